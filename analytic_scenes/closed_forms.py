@@ -1,0 +1,182 @@
+"""Closed forms used by the analytic references.
+
+Each function states the quantity, its measure and where it comes from.
+"""
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+
+
+def gauss_legendre(n: int, a: float = -1.0, b: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre nodes and weights on [a, b]."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    return 0.5 * (b - a) * x + 0.5 * (b + a), 0.5 * (b - a) * w
+
+
+# ----------------------------------------------------------- irradiance
+def sphere_light_irradiance(points, normals, center, radius, radiance):
+    """Irradiance at surface points from a uniform spherical emitter.
+
+    A sphere of radiance Le subtending half-angle alpha (sin alpha = r/d)
+    whose centre is at angle theta from the normal and *entirely above the
+    horizon* (theta + alpha <= pi/2) gives E = pi Le sin^2(alpha) cos(theta):
+    the projected solid angle of a cap is pi sin^2 alpha times the cosine of
+    its axis (Snyder 1996, "Area light sources for real-time graphics";
+    the sphere-to-element configuration factor F = (r/d)^2 cos theta).
+    Returns E per point (N,) times radiance broadcast to (N, 3).
+    """
+    v = np.asarray(center)[None, :] - points
+    d2 = np.einsum("ij,ij->i", v, v)
+    d = np.sqrt(d2)
+    cos_t = np.einsum("ij,ij->i", v, normals) / d
+    sin2 = radius**2 / d2
+    if np.any(cos_t * d < radius * (1 - 1e-12)):
+        raise ValueError("sphere light is not entirely above the horizon of every point")
+    return (math.pi * sin2 * cos_t)[:, None] * np.asarray(radiance)[None, :]
+
+
+def polygon_irradiance(points, normals, vertices, radiance):
+    """Irradiance from a uniform Lambertian polygon (Lambert's formula).
+
+    E = (Le / 2) sum_i gamma_i  n . (v_i x v_{i+1}) / |v_i x v_{i+1}|, with v_i
+    the unit vectors to the vertices and gamma_i the angle between consecutive
+    ones (Lambert 1760; Arvo 1995, "Applications of irradiance tensors").
+    Valid when the polygon lies entirely above the tangent plane. The absolute
+    value makes it independent of vertex order; one-sidedness is the caller's.
+    """
+    v = np.asarray(vertices, dtype=float)[None, :, :] - points[:, None, :]
+    v /= np.linalg.norm(v, axis=2, keepdims=True)
+    total = np.zeros(len(points))
+    k = v.shape[1]
+    for i in range(k):
+        a, b = v[:, i], v[:, (i + 1) % k]
+        c = np.cross(a, b)
+        cn = np.linalg.norm(c, axis=1)
+        gamma = np.arctan2(cn, np.einsum("ij,ij->i", a, b))
+        total += gamma * np.einsum("ij,ij->i", c, normals) / cn
+    return (0.5 * np.abs(total))[:, None] * np.asarray(radiance)[None, :]
+
+
+def parallel_disk_view_factor(h, s, r):
+    """Configuration factor from a differential element to a parallel,
+    coaxially offset disk: the element faces the disk at height h, radial
+    offset s from the axis, disk radius r.
+
+    F = 1/2 [1 - (h^2 + s^2 - r^2) / sqrt((h^2 + s^2 + r^2)^2 - 4 r^2 s^2)]
+    (Howell, Menguc & Siegel, *Thermal Radiation Heat Transfer*, catalogue of
+    configuration factors, "plane element to parallel circular disk").
+    The irradiance is E = pi Le F.
+    """
+    h, s = np.asarray(h, float), np.asarray(s, float)
+    z = h * h + s * s + r * r
+    return 0.5 * (1.0 - (h * h + s * s - r * r) / np.sqrt(z * z - 4.0 * r * r * s * s))
+
+
+def parallel_rectangle_corner_view_factor(a, b, c):
+    """Configuration factor from a differential element to a parallel
+    rectangle a x b at distance c, the element's normal through one corner:
+    F = 1/(2 pi) [A/sqrt(1+A^2) atan(B/sqrt(1+A^2)) + B/sqrt(1+B^2) atan(A/sqrt(1+B^2))],
+    A = a/c, B = b/c (Howell's catalogue, "plane element to parallel rectangle,
+    normal to element passes through corner of rectangle")."""
+    A, B = a / c, b / c
+    sa, sb = math.sqrt(1 + A * A), math.sqrt(1 + B * B)
+    return (A / sa * math.atan(B / sa) + B / sb * math.atan(A / sb)) / (2 * math.pi)
+
+
+# ----------------------------------------------------------- BRDF albedos
+def phong_albedo(mu_o, exponent: float, n_nodes: int = 200):
+    """Directional albedo of the normalised Phong lobe with ks = 1,
+    A(mu_o) = int fr cos(theta_i) d omega_i, integrated in the *lobe frame*
+    (c = cos alpha around the mirror direction r, phi around r).
+
+    fr = (n+2)/(2 pi) c^n, and wi.N = c mu_o + sqrt(1-c^2) sin(theta_o) cos(phi),
+    so the phi integral of max(0, wi.N) has the closed form
+    2 (a acos(-a/b) + sqrt(b^2 - a^2)) (a = c mu_o, b = sqrt(1-c^2) sin theta_o),
+    or 2 pi a when the whole circle is above the horizon (c >= sin theta_o).
+    The remaining 1-D integral over c is split at that kink, c* = sin(theta_o),
+    and done by Gauss-Legendre on each side.
+    """
+    mu_o = np.atleast_1d(np.asarray(mu_o, dtype=float))
+    n = float(exponent)
+    sin_o = np.sqrt(np.maximum(0.0, 1.0 - mu_o**2))
+    x, w = np.polynomial.legendre.leggauss(n_nodes)
+    x, w = 0.5 * (x + 1.0), 0.5 * w
+
+    def piece(lo, hi, clipped):
+        c = lo[:, None] + (hi - lo)[:, None] * x[None, :]
+        wt = (hi - lo)[:, None] * w[None, :]
+        a = c * mu_o[:, None]
+        if clipped:
+            b = np.sqrt(np.maximum(0.0, 1.0 - c * c)) * sin_o[:, None]
+            r = np.clip(-a / np.maximum(b, 1e-300), -1.0, 1.0)
+            inner = 2.0 * (a * np.arccos(r) + np.sqrt(np.maximum(0.0, b * b - a * a)))
+        else:
+            inner = 2.0 * math.pi * a
+        return np.sum(wt * c**n * inner, axis=1)
+
+    total = piece(np.zeros_like(mu_o), sin_o, True) + piece(sin_o, np.ones_like(mu_o), False)
+    return (n + 2) / (2 * math.pi) * total
+
+
+def ggx_d(cos_m, alpha):
+    """GGX normal distribution D(m), per unit projected... per unit solid angle of m."""
+    c2 = cos_m * cos_m
+    t2 = (1 - c2) / np.maximum(c2, 1e-300)
+    return 1.0 / (math.pi * alpha**2 * c2 * c2 * (1 + t2 / alpha**2) ** 2)
+
+
+def ggx_g1(cos_t, alpha):
+    """Smith masking for GGX, G1(w) = 2 / (1 + sqrt(1 + alpha^2 tan^2 theta))."""
+    c2 = np.clip(cos_t * cos_t, 1e-300, 1.0)
+    return 2.0 / (1.0 + np.sqrt(1.0 + alpha**2 * (1 - c2) / c2))
+
+
+def ggx_albedo(mu_o, alpha: float, n_theta: int = 256, n_phi: int = 256):
+    """Directional albedo of GGX with F = 1 and separable Smith G,
+    A(mu_o) = int D(m) G1(wo) G1(wi) |wo.m| / cos(theta_o) d omega_m over
+    microfacet normals m whose mirrored direction wi lies above the surface
+    (change of variables d omega_i = 4 |wo.m| d omega_m). Quadrature in the
+    half-vector parametrisation tan(theta_m) = alpha * tan(u * pi/2), which
+    follows the width of D, times Gauss-Legendre in phi."""
+    mu_o = np.atleast_1d(np.asarray(mu_o, dtype=float))
+    u, wu = gauss_legendre(n_theta, 0.0, 1.0)
+    tan_m = alpha * np.tan(u * math.pi / 2)
+    dtan = alpha * math.pi / 2 / np.cos(u * math.pi / 2) ** 2
+    cos_m = 1 / np.sqrt(1 + tan_m**2)
+    sin_m = tan_m * cos_m
+    # d omega_m = sin(theta_m) d theta_m dphi; d theta_m = cos^2 dtan
+    jac = sin_m * cos_m**2 * dtan
+    phi, wp = gauss_legendre(n_phi, 0.0, 2 * math.pi)
+    out = np.empty(len(mu_o))
+    for k, mo in enumerate(mu_o):
+        so = math.sqrt(max(0.0, 1 - mo * mo))
+        wo = np.array([so, 0.0, mo])
+        m = np.stack([sin_m[:, None] * np.cos(phi)[None, :], sin_m[:, None] * np.sin(phi)[None, :],
+                      np.broadcast_to(cos_m[:, None], (n_theta, n_phi))], axis=-1)
+        wom = m @ wo
+        wi_z = 2 * wom * m[..., 2] - mo
+        ok = (wi_z > 0) & (wom > 0)
+        val = ggx_d(cos_m, alpha)[:, None] * ggx_g1(mo, alpha) * ggx_g1(np.where(ok, wi_z, 1.0), alpha) * wom / mo
+        val = np.where(ok, val, 0.0) * jac[:, None]
+        out[k] = wu @ val @ wp
+    return out
+
+
+@lru_cache(maxsize=32)
+def albedo_table(kind: str, param: float, n: int = 2049) -> tuple[np.ndarray, np.ndarray]:
+    """Tabulated directional albedo on a grid in mu_o = cos(theta_o) (0, 1]."""
+    mu = np.linspace(0.0, 1.0, n)
+    mu[0] = 1e-6
+    if kind == "phong":
+        return mu, phong_albedo(mu, param)
+    if kind == "ggx":
+        return mu, ggx_albedo(mu, param)
+    raise ValueError(kind)
+
+
+def directional_albedo(kind: str, param: float, mu_o):
+    mu, a = albedo_table(kind, float(param))
+    return np.interp(mu_o, mu, a)

@@ -1,0 +1,96 @@
+"""EstimatorConfig: the validated description of one path-tracing estimator."""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+__all__ = ["EstimatorConfig", "ConfigError"]
+
+
+class ConfigError(ValueError):
+    """An estimator option is out of range; the message names it."""
+
+
+_CHOICES = {
+    "direction": ("uniform", "brdf"),
+    "emission": ("implicit", "explicit", "mis"),
+    "heuristic": ("balance", "power"),
+    "light_pick": ("all", "uniform", "power"),
+    "sphere_sampling": ("area", "solid_angle"),
+    "rr": ("none", "albedo", "weight", "throughput"),
+    "pixel": ("center", "box"),
+    "dtype": ("float64", "float32"),
+}
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """One estimator of the rendering equation.
+
+    direction
+        ``uniform``: uniform hemisphere sampling, weight 2 pi fr cos;
+        ``brdf``: importance sampling of the material (cosine for Lambertian,
+        the lobe for Phong, visible normals for GGX; delta lobes always).
+    emission
+        ``implicit``: emission counted where a sampled ray hits a light;
+        ``explicit``: a shadow ray to a point chosen on a light at every
+        non-delta vertex (emission then counted only from the camera and after
+        delta bounces); ``mis``: both, combined with ``heuristic``.
+    light_pick
+        with several lights: one shadow ray to each (``all``), or one light
+        chosen uniformly or in proportion to its power; the choice
+        probability multiplies the light pdf (so it enters the MIS weights).
+    sphere_sampling
+        sphere lights sampled uniformly by ``area`` or, from outside, by the
+        ``solid_angle`` they subtend (cone sampling).
+    rr
+        Russian roulette from vertex ``rr_depth`` on: ``albedo`` (q = the
+        material's albedo, before sampling), ``weight`` (q = min(1, max
+        fr cos / p) after sampling), ``throughput`` (q = min(max beta, 0.95),
+        Mitsuba's rule), or ``none`` (paths stop at ``max_depth``: truncation
+        bias). Survivors are divided by q; with ``mis_rr`` the BSDF pdf in the
+        MIS weights is q p_b, the density of actually continuing that way.
+    max_depth
+        the most vertices a path may have (None: unbounded, needs RR).
+    """
+
+    direction: str = "brdf"
+    emission: str = "mis"
+    heuristic: str = "power"
+    light_pick: str = "power"
+    sphere_sampling: str = "area"
+    rr: str = "throughput"
+    rr_depth: int = 5
+    mis_rr: bool = True
+    max_depth: int | None = None
+    pixel: str = "box"
+    dtype: str = "float64"
+    chunk: int = 1 << 15
+    specialise: bool = True
+
+    def __post_init__(self):
+        for name, allowed in _CHOICES.items():
+            v = getattr(self, name)
+            if v not in allowed:
+                raise ConfigError(f"EstimatorConfig.{name} must be one of {', '.join(allowed)}; got {v!r}")
+        for name in ("rr_depth", "chunk"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ConfigError(f"EstimatorConfig.{name} must be an integer >= 1, got {v!r}")
+        if self.max_depth is not None and (isinstance(self.max_depth, bool) or not isinstance(self.max_depth, int)
+                                           or self.max_depth < 1):
+            raise ConfigError(f"EstimatorConfig.max_depth must be None or an integer >= 1, got {self.max_depth!r}")
+        if self.rr == "none" and self.max_depth is None:
+            raise ConfigError("EstimatorConfig.max_depth must be set when rr='none' (paths would never end)")
+        if not isinstance(self.mis_rr, bool):
+            raise ConfigError(f"EstimatorConfig.mis_rr must be a bool, got {self.mis_rr!r}")
+
+    def replace(self, **kw) -> "EstimatorConfig":
+        return replace(self, **kw)
+
+    @property
+    def uses_light_sampling(self) -> bool:
+        return self.emission in ("explicit", "mis")
+
+    @property
+    def uses_implicit(self) -> bool:
+        return self.emission in ("implicit", "mis")

@@ -1,0 +1,82 @@
+"""Named estimator variants: the estimators of the path-tracing lecture.
+
+Every name maps to an :class:`EstimatorConfig`. Base names use Russian
+roulette with Mitsuba's throughput rule from vertex 5 (unbiased, unbounded
+depth); ``-nrr`` turns RR off and truncates at 1000 vertices; ``-rr-albedo``
+and ``-rr-weight`` apply the lecture's two survival rules at every vertex.
+Light-selection suffixes pick one light uniformly or by power, or send one
+shadow ray to every light; ``-solid-angle`` samples sphere lights by cone.
+"""
+from __future__ import annotations
+
+import difflib
+
+from .config import EstimatorConfig
+
+__all__ = ["VARIANTS", "get_variant", "variant_names", "UnknownVariantError", "applicable", "describe"]
+
+
+class UnknownVariantError(KeyError):
+    def __str__(self):
+        return self.args[0]
+
+
+_BASE = {
+    "uniform": (EstimatorConfig(direction="uniform", emission="implicit"),
+                "uniform hemisphere sampling, emission only where rays hit lights"),
+    "brdf": (EstimatorConfig(direction="brdf", emission="implicit"),
+             "BRDF importance sampling, emission only where rays hit lights"),
+    "light": (EstimatorConfig(direction="brdf", emission="explicit"),
+              "explicit light sampling (shadow rays), BRDF sampling to continue"),
+    "mis-balance": (EstimatorConfig(emission="mis", heuristic="balance"),
+                    "light + BRDF sampling combined by MIS, balance heuristic"),
+    "mis-power": (EstimatorConfig(emission="mis", heuristic="power"),
+                  "light + BRDF sampling combined by MIS, power heuristic"),
+}
+
+VARIANTS: dict[str, tuple[EstimatorConfig, str]] = {}
+for _name, (_cfg, _doc) in _BASE.items():
+    VARIANTS[_name] = (_cfg, _doc)
+    VARIANTS[f"{_name}-nrr"] = (_cfg.replace(rr="none", max_depth=1000), f"{_doc}; no RR, max depth 1000")
+    VARIANTS[f"{_name}-rr-albedo"] = (_cfg.replace(rr="albedo", rr_depth=1),
+                                      f"{_doc}; RR with q = albedo at every vertex")
+    VARIANTS[f"{_name}-rr-weight"] = (_cfg.replace(rr="weight", rr_depth=1),
+                                      f"{_doc}; RR with q = sample weight fr cos/p at every vertex")
+    if _cfg.uses_light_sampling:
+        for _pick, _pdoc in (("uniform", "one light picked uniformly"),
+                             ("power", "one light picked in proportion to power"),
+                             ("all", "one shadow ray to every light")):
+            _suffix = "all-lights" if _pick == "all" else f"{_pick}-pick"
+            VARIANTS[f"{_name}-{_suffix}"] = (_cfg.replace(light_pick=_pick), f"{_doc}; {_pdoc}")
+        VARIANTS[f"{_name}-solid-angle"] = (_cfg.replace(sphere_sampling="solid_angle"),
+                                            f"{_doc}; sphere lights sampled by solid angle")
+    if _name.startswith("mis"):
+        VARIANTS[f"{_name}-no-rr-in-mis"] = (_cfg.replace(rr="weight", rr_depth=1, mis_rr=False),
+                                             f"{_doc}; RR q = sample weight, q left out of the MIS weights")
+
+
+def variant_names() -> list[str]:
+    return list(VARIANTS)
+
+
+def get_variant(name: str) -> EstimatorConfig:
+    try:
+        return VARIANTS[name][0]
+    except KeyError:
+        close = difflib.get_close_matches(name, variant_names(), n=3, cutoff=0.5)
+        hint = f"; did you mean {', '.join(close)}?" if close else "; run 'furnace estimators' for the list"
+        raise UnknownVariantError(f"unknown estimator {name!r}{hint}") from None
+
+
+def describe(name: str) -> str:
+    return VARIANTS[name][1]
+
+
+def applicable(scene, config: EstimatorConfig) -> tuple[bool, str]:
+    """Whether an estimator can be unbiased on a scene, with the reason if not."""
+    if scene.point_lights and not config.uses_light_sampling:
+        return False, "point lights can only be reached by light sampling"
+    lossless_or_closed = any(o.shape.kind == "sphere" and o.shape.inward for o in scene.objects)
+    if config.rr == "none" and lossless_or_closed:
+        return False, "paths never escape a closed sphere: truncation without RR is biased"
+    return True, ""

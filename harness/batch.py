@@ -1,0 +1,106 @@
+"""The ``Batch``: what one independent renderer run returns.
+
+The renderer protocol is ``render(scene, spp, seed) -> Batch``. A batch is one
+run with its own seed; the checks work on batch means, so they assume nothing
+about what happens inside a renderer.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Batch", "BatchStack", "BatchError", "stack"]
+
+
+class BatchError(ValueError):
+    """A batch is malformed (wrong shape, wrong type); the message says how."""
+
+
+@dataclass(frozen=True)
+class Batch:
+    """One independent run.
+
+    mean
+        (H, W, 3) float64, the per-pixel average of ``spp`` samples (over the
+        finite samples when ``nonfinite`` > 0).
+    second_moment
+        (H, W, 3) per-pixel average of squared samples, or None when the
+        renderer cannot report it.
+    spp, seed, seconds
+        samples per pixel, the seed, wall time of the run.
+    nonfinite
+        number of samples that were NaN or infinite (any channel).
+    """
+
+    mean: np.ndarray
+    spp: int
+    seed: int
+    seconds: float = 0.0
+    second_moment: np.ndarray | None = None
+    nonfinite: int = 0
+    meta: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self):
+        m = np.asarray(self.mean, dtype=np.float64)
+        if m.ndim != 3 or m.shape[2] != 3:
+            raise BatchError(f"Batch.mean must have shape (H, W, 3), got {m.shape}")
+        object.__setattr__(self, "mean", m)
+        if self.second_moment is not None:
+            s = np.asarray(self.second_moment, dtype=np.float64)
+            if s.shape != m.shape:
+                raise BatchError(f"Batch.second_moment shape {s.shape} differs from mean shape {m.shape}")
+            object.__setattr__(self, "second_moment", s)
+        if isinstance(self.spp, bool) or not isinstance(self.spp, (int, np.integer)) or self.spp < 1:
+            raise BatchError(f"Batch.spp must be an integer >= 1, got {self.spp!r}")
+        object.__setattr__(self, "spp", int(self.spp))
+        object.__setattr__(self, "seed", int(self.seed))
+        object.__setattr__(self, "nonfinite", int(self.nonfinite))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.mean.shape[:2]
+
+    def sample_variance(self) -> np.ndarray | None:
+        """Unbiased per-sample variance per pixel from the second moment."""
+        if self.second_moment is None or self.spp < 2:
+            return None
+        v = (self.second_moment - self.mean**2) * (self.spp / (self.spp - 1))
+        return np.maximum(v, 0.0)  # rounding can make an exact zero slightly negative
+
+
+@dataclass(frozen=True)
+class BatchStack:
+    """B batches of equal shape and spp: the input of every check."""
+
+    means: np.ndarray                 # (B, H, W, 3)
+    spp: int
+    seeds: tuple
+    seconds: np.ndarray               # (B,)
+    variances: np.ndarray | None      # (B, H, W, 3) per-sample variance estimates, or None
+    nonfinite: int
+
+    @property
+    def n(self) -> int:
+        return self.means.shape[0]
+
+
+def stack(batches) -> BatchStack:
+    batches = list(batches)
+    if not batches:
+        raise BatchError("no batches to stack")
+    shapes = {b.mean.shape for b in batches}
+    if len(shapes) != 1:
+        raise BatchError(f"batches differ in shape: {sorted(shapes)}")
+    spps = {b.spp for b in batches}
+    if len(spps) != 1:
+        raise BatchError(f"batches differ in spp: {sorted(spps)}")
+    vs = [b.sample_variance() for b in batches]
+    return BatchStack(
+        means=np.stack([b.mean for b in batches]),
+        spp=batches[0].spp,
+        seeds=tuple(b.seed for b in batches),
+        seconds=np.array([b.seconds for b in batches]),
+        variances=None if any(v is None for v in vs) else np.stack(vs),
+        nonfinite=sum(b.nonfinite for b in batches),
+    )
