@@ -1,0 +1,347 @@
+"""Statistical checks as pure functions returning :class:`CheckResult`.
+
+Inputs are stacks of independent batch means (B, H, W, 3), a reference image
+(H, W, 3) and a mask (H, W) of pixels where the reference is exact. Every
+decision comes from the data's own variance and a stated alpha; there is no
+fixed tolerance on a Monte Carlo estimate and no variance floor: a pixel or
+statistic with zero spread is handled explicitly (exact to rounding, or a
+failure that says so).
+"""
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+
+from . import distributions as D
+from .multiple import sidak
+from .power import detectable_bias
+from .result import CheckResult
+
+__all__ = ["pixel_tests", "global_mean_test", "welch_global", "welch_pixels", "variance_test",
+           "variance_test_samples", "variance_ordering", "zero_variance", "convergence_rate",
+           "nonfinite_check", "ROUNDING"]
+
+ROUNDING = 64 * np.finfo(np.float64).eps  # "exact to rounding": relative slack for float64 sums
+
+
+def _masked(x, mask):
+    """(B, H, W, 3) -> (B, K, 3) over the masked pixels."""
+    return x[:, mask, :]
+
+
+def _t_to_z(t, dof):
+    """Signed normal score with the same two-sided p-value as t on dof."""
+    t = np.asarray(t, float)
+    p_half = np.asarray(D.t_sf(np.abs(t), dof), float)
+    z = np.where(p_half > 0, -np.asarray(D.norm_ppf(np.clip(p_half, 1e-320, 0.5)), float), np.inf)
+    return np.sign(t) * z, 2 * p_half
+
+
+def _tol_p(b, se, dof, delta):
+    """p-value of H0: |bias| <= delta, at the boundary |bias| = delta
+    (for delta = 0 this is the two-sided t test)."""
+    b = abs(b)
+    return float(min(1.0, D.t_sf((b - delta) / se, dof) + D.t_cdf((-b - delta) / se, dof)))
+
+
+@lru_cache(maxsize=4096)
+def _t_crit_cached(q: float, dof: float) -> float:
+    return D.t_isf(q, dof)
+
+
+def _t_crit(q: float, dof: float) -> float:
+    return _t_crit_cached(float(q), round(float(dof), 6))
+
+
+def _exact(a, b):
+    return np.abs(a - b) <= ROUNDING * np.maximum(np.abs(a), np.abs(b)) + 1e-300
+
+
+# ----------------------------------------------------------- one sample
+def pixel_tests(means, reference, mask, alpha: float, *, name: str = "pixels"):
+    """Per-pixel Student t of batch means against the reference (B - 1 dof),
+    combined two ways: chi-square of the normal scores (most power for many
+    small deviations) and the largest |z| with Sidak (for a few large ones).
+    Both combinations assume pixels are independent; the z map is returned in
+    ``maps`` either way. Returns (chi2 result, max-z result)."""
+    B = means.shape[0]
+    if B < 2:
+        raise ValueError(f"pixel tests need at least 2 batches, got {B}")
+    x = _masked(means, mask)
+    r = reference[mask]
+    mean = x.mean(0)
+    s = x.std(0, ddof=1)
+    se = s / math.sqrt(B)
+    zero = se == 0
+    exact = zero & _exact(mean, r)
+    broken = zero & ~exact
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(zero, 0.0, (mean - r) / np.where(zero, 1.0, se))
+    z, p = _t_to_z(t, B - 1)
+    z = np.where(broken, np.sign(mean - r) * np.inf, z)
+    p = np.where(broken, 0.0, np.where(exact, 1.0, p))
+    zmap = np.full(reference.shape, np.nan)
+    zmap[mask] = z
+    random_px = ~zero
+    k = int(random_px.sum())
+    chi = float(np.sum(z[random_px] ** 2)) if k else 0.0
+    p_chi = float(D.chi2_sf(chi, k)) if k else 1.0
+    nb = int(broken.sum())
+    where = ""
+    if nb:
+        idx = np.argwhere(broken)[0]
+        pix = np.argwhere(mask)[idx[0]]
+        where = (f"; {nb} pixel-channels have zero variance yet differ from the reference "
+                 f"(first: pixel {tuple(pix)}, channel {idx[1]}, {mean[tuple(idx)]:.6g} vs {r[tuple(idx)]:.6g})")
+        p_chi = 0.0
+    res_chi = CheckResult(
+        f"{name}-chi2", chi, p_chi, alpha, p_chi > alpha,
+        f"sum of z^2 over {k} pixel-channels = {chi:.4g} (expected {k}){where}",
+        dof=k, assumes_independent_pixels=True, maps={"z": zmap}, extra={"exact_pixels": int(exact.sum())})
+    finite_p = p.ravel()
+    p_min = float(np.min(finite_p)) if finite_p.size else 1.0
+    m_tests = max(int((~exact).sum()), 1)
+    p_max = sidak(p_min, m_tests) if nb == 0 else 0.0
+    zmax = float(np.max(np.abs(z))) if z.size else 0.0
+    res_max = CheckResult(
+        f"{name}-max-z", zmax, p_max, alpha, p_max > alpha,
+        f"largest |z| = {zmax:.3g} over {m_tests} pixel-channels (Sidak){where}",
+        dof=B - 1, assumes_independent_pixels=True, maps={"z": zmap})
+    return res_chi, res_max
+
+
+def _per_batch_relative(means, reference, mask):
+    """Per batch, the relative error of the masked image total, averaged over
+    the channels whose reference total is positive (absolute error where
+    every channel's total is zero). Returns (g (B,), per-channel (B, 3), unit)."""
+    x = _masked(means, mask).sum(1)           # (B, 3)
+    r = reference[mask].sum(0)                # (3,)
+    rel = r > 0
+    if rel.any():
+        per = (x[:, rel] - r[rel]) / r[rel]
+        return per.mean(1), per, "relative"
+    return (x - r).mean(1), x - r, "absolute"
+
+
+def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float = 0.0,
+                     name: str = "image-mean") -> CheckResult:
+    """One-sample t test on the masked image total across batches.
+
+    The statistic per batch is the relative error of the image total averaged
+    over channels: one number per independent batch, so the t test on B - 1
+    dof is exact whatever the correlation between pixels (and between
+    channels). It has the most power for a systematic bias; per-channel and
+    per-pixel deviations are the pixel tests' job. With ``tolerance`` delta > 0
+    it tests H0: |bias| <= delta at the boundary."""
+    B = means.shape[0]
+    if B < 2:
+        raise ValueError(f"global_mean_test needs at least 2 batches, got {B}")
+    g, per, unit = _per_batch_relative(means, reference, mask)
+    b = float(g.mean())
+    se = float(g.std(ddof=1) / math.sqrt(B))
+    if se == 0:
+        exact = abs(b) <= ROUNDING * max(1.0, float(np.abs(reference[mask]).sum()))
+        p = 1.0 if (exact or abs(b) <= tolerance) else 0.0
+        t = 0.0
+        extra_msg = "" if exact else f"; zero spread across batches but off by {b:.3g}"
+    else:
+        t = b / se
+        p = _tol_p(b, se, B - 1, tolerance)
+        extra_msg = ""
+    tcrit = _t_crit(alpha / 2, B - 1)
+    ci = (b - tcrit * se, b + tcrit * se)
+    det = detectable_bias(se, B - 1, alpha) + tolerance
+    msg = (f"bias {b:+.3g} ({unit}), CI [{ci[0]:+.3g}, {ci[1]:+.3g}], t = {t:.3g} on {B - 1} dof"
+           + (f", tolerance {tolerance:g}" if tolerance else "") + extra_msg)
+    return CheckResult(name, t, p, alpha, p > alpha, msg, dof=B - 1, detectable_bias=det, bias=b, ci=ci,
+                       bias_unit=unit, tolerance=tolerance, assumes_independent_pixels=False,
+                       extra={"channel_bias": per.mean(0).tolist()})
+
+
+# ----------------------------------------------------------- two sample
+def _welch(a, b):
+    na, nb = len(a), len(b)
+    va, vb = a.var(0, ddof=1) / na, b.var(0, ddof=1) / nb
+    se = np.sqrt(va + vb)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dof = (va + vb) ** 2 / (va**2 / (na - 1) + vb**2 / (nb - 1))
+    return a.mean(0) - b.mean(0), se, dof
+
+
+def welch_global(means_a, means_b, mask, alpha: float, *, tolerance: float = 0.0,
+                 name: str = "welch-image-mean") -> CheckResult:
+    """Welch two-sample test of the per-batch masked image totals (averaged
+    over channels, relative to b's mean) of two renderers. Exact under any
+    pixel correlation; Welch-Satterthwaite dof."""
+    xa = _masked(means_a, mask).sum(1)
+    xb = _masked(means_b, mask).sum(1)
+    mb = xb.mean(0)
+    pos = np.abs(mb) > 0
+    if pos.any():
+        ga, gb = (xa[:, pos] / np.abs(mb[pos])).mean(1), (xb[:, pos] / np.abs(mb[pos])).mean(1)
+    else:
+        ga, gb = xa.mean(1), xb.mean(1)
+    diff, se, dof = _welch(ga[:, None], gb[:, None])
+    diff, se, dof = float(diff[0]), float(se[0]), float(dof[0])
+    if se == 0:
+        p, t = (1.0 if abs(diff) <= tolerance + ROUNDING else 0.0), 0.0
+        dof = None
+    else:
+        t = diff / se
+        p = _tol_p(diff, se, dof, tolerance)
+    tcrit = _t_crit(alpha / 2, dof) if dof else D.norm_isf(alpha / 2)
+    ci = (diff - tcrit * se, diff + tcrit * se)
+    det = detectable_bias(se, dof, alpha) + tolerance
+    return CheckResult(name, t, p, alpha, p > alpha,
+                       f"difference {diff:+.3g} (relative), CI [{ci[0]:+.3g}, {ci[1]:+.3g}], Welch t = {t:.3g} "
+                       f"on {dof if dof is None else round(dof, 1)} dof", dof=dof, detectable_bias=det, bias=diff,
+                       ci=ci, tolerance=tolerance)
+
+
+def welch_pixels(means_a, means_b, mask, alpha: float, *, name: str = "welch-pixels") -> CheckResult:
+    """Per-pixel Welch tests combined by the largest |z| (Sidak; assumes independent pixels)."""
+    a, b = _masked(means_a, mask), _masked(means_b, mask)
+    diff, se, dof = _welch(a, b)
+    zero = se == 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(zero, 0.0, diff / np.where(zero, 1.0, se))
+    z, p = _t_to_z(t, np.where(np.isfinite(dof), dof, 1e6))
+    broken = zero & ~_exact(a.mean(0), b.mean(0))
+    p = np.where(broken, 0.0, np.where(zero, 1.0, p))
+    zmap = np.full(means_a.shape[1:], np.nan)
+    zmap[mask] = np.where(broken, np.inf, z)
+    pm = sidak(float(p.min()), max(int((~zero).sum()), 1)) if not broken.any() else 0.0
+    return CheckResult(name, float(np.nanmax(np.abs(zmap))), pm, alpha, pm > alpha,
+                       f"largest per-pixel Welch |z| = {np.nanmax(np.abs(zmap)):.3g}",
+                       assumes_independent_pixels=True, maps={"z": zmap})
+
+
+# ----------------------------------------------------------- variance
+def variance_test(variances, sigma2, mask, alpha: float, *, name: str = "variance") -> CheckResult:
+    """Per-sample variance against a closed form. Each batch gives an unbiased
+    per-sample variance estimate per pixel; the ratio of their masked total to
+    the theoretical total, per batch, is averaged over batches and t-tested
+    against 1. The spread across batches carries the fourth moment, so this is
+    not a normal-data chi-square / F test, and it is valid under pixel
+    correlation."""
+    B = variances.shape[0]
+    v = _masked(variances, mask).sum(1)                # (B, 3)
+    s2 = sigma2[mask].sum(0)                           # (3,)
+    pos = s2 > 0
+    if not pos.any():
+        raise ValueError("variance_test: theory gives zero variance; use zero_variance")
+    g = v[:, pos] / s2[pos] - 1.0
+    b, se = g.mean(0), g.std(0, ddof=1) / math.sqrt(B)
+    ps = [(_tol_p(b[c], se[c], B - 1, 0.0) if se[c] > 0 else (1.0 if abs(b[c]) <= 1e-12 else 0.0))
+          for c in range(g.shape[1])]
+    p = min(1.0, len(ps) * min(ps))
+    w = int(np.argmin(ps))
+    tcrit = _t_crit(alpha / 2, B - 1)
+    ci = (float(b[w] - tcrit * se[w]), float(b[w] + tcrit * se[w]))
+    return CheckResult(name, float(b[w] / se[w]) if se[w] > 0 else 0.0, p, alpha, p > alpha,
+                       f"variance / theory - 1 = {b[w]:+.3g}, CI [{ci[0]:+.3g}, {ci[1]:+.3g}]",
+                       dof=B - 1, bias=float(b[w]), ci=ci, detectable_bias=detectable_bias(float(se.max()), B - 1, alpha),
+                       extra={"ratio": (1 + b).tolist()})
+
+
+def variance_test_samples(x, sigma2: float, alpha: float, *, name: str = "variance-samples") -> CheckResult:
+    """Sample variance of raw samples x against sigma2, with Var(S^2) from the
+    sample fourth moment: Var(S^2) ~ (m4 - (n - 3)/(n - 1) S^4) / n."""
+    x = np.asarray(x, float).ravel()
+    n = len(x)
+    if n < 4:
+        raise ValueError(f"variance_test_samples needs n >= 4, got {n}")
+    s2 = x.var(ddof=1)
+    m4 = np.mean((x - x.mean()) ** 4)
+    v = (m4 - (n - 3) / (n - 1) * s2 * s2) / n
+    if v <= 0:
+        ok = abs(s2 - sigma2) <= ROUNDING * max(s2, sigma2, 1e-300)
+        return CheckResult(name, 0.0, 1.0 if ok else 0.0, alpha, ok, f"S^2 = {s2:.6g} with no spread; theory {sigma2:.6g}")
+    z = (s2 - sigma2) / math.sqrt(v)
+    p = 2 * D.norm_sf(abs(z))
+    return CheckResult(name, z, p, alpha, p > alpha, f"S^2 = {s2:.6g} vs {sigma2:.6g}, z = {z:.3g}",
+                       bias=s2 / sigma2 - 1 if sigma2 > 0 else s2)
+
+
+def variance_ordering(var_lo, var_hi, mask, alpha: float, *, margin: float = 0.0,
+                      name: str = "variance-order") -> CheckResult:
+    """One-sided Welch test that the theory-lower estimator's per-sample
+    variance does *not* exceed the other's plus ``margin`` (per pixel-channel
+    average). Rejects (fails) when var_lo is significantly larger."""
+    a = _masked(var_lo, mask).mean(axis=(1, 2))
+    b = _masked(var_hi, mask).mean(axis=(1, 2))
+    diff, se, dof = _welch(a[:, None], b[:, None])
+    diff, se, dof = float(diff[0]) - margin, float(se[0]), float(dof[0])
+    if se == 0:
+        p = 1.0 if diff <= 0 else 0.0
+        t = 0.0
+    else:
+        t = diff / se
+        p = float(D.t_sf(t, dof))
+    return CheckResult(name, t, p, alpha, p > alpha,
+                       f"mean variance {a.mean():.4g} vs {b.mean():.4g} (+ margin {margin:.3g}); one-sided t = {t:.3g}",
+                       dof=dof, bias=diff)
+
+
+def zero_variance(means, variances, reference, mask, *, name: str = "zero-variance") -> CheckResult:
+    """Theory says the estimator is exact: every batch mean must equal the
+    reference to rounding and every per-sample variance must be zero to
+    rounding. Deterministic (p is 1 or 0)."""
+    x = _masked(means, mask)
+    r = reference[mask][None]
+    dev = np.abs(x - r) / np.maximum(np.abs(r), 1e-300)
+    worst = float(dev.max()) if dev.size else 0.0
+    ok = bool(np.all(_exact(x, r)))
+    vmax = 0.0
+    if variances is not None:
+        v = _masked(variances, mask)
+        rel = np.sqrt(v) / np.maximum(np.abs(r), 1e-300)
+        vmax = float(rel.max())
+        ok &= bool(np.all(rel <= math.sqrt(ROUNDING)))
+    msg = f"largest relative deviation {worst:.3g}, largest relative sample std {vmax:.3g}"
+    return CheckResult(name, worst, 1.0 if ok else 0.0, 0.0, ok, msg + ("" if ok else " (should be exact)"))
+
+
+def convergence_rate(levels, reference, mask, alpha: float, *, name: str = "convergence") -> CheckResult:
+    """Slope of log RMSE against log N. ``levels`` is a list of (spp, means
+    (B, H, W, 3)). Per level, the per-batch relative MSE e_b gives MSE and the
+    delta-method variance of log MSE; weighted least squares gives the slope
+    and its standard error; z tests slope = -1/2. A bias floor makes the slope
+    shallower and is detected."""
+    xs, ys, ws = [], [], []
+    r = reference[mask]
+    scale = float(np.mean(r**2)) or 1.0
+    for spp, means in levels:
+        e = ((_masked(means, mask) - r[None]) ** 2).mean(axis=(1, 2)) / scale
+        mse = float(e.mean())
+        if mse == 0:
+            raise ValueError("convergence_rate: zero error at a level (exact estimator); nothing to fit")
+        var_log = float(e.var(ddof=1) / len(e)) / mse**2
+        xs.append(math.log(spp))
+        ys.append(math.log(mse))
+        ws.append(1.0 / max(var_log, 1e-300))
+    x, y, w = np.array(xs), np.array(ys), np.array(ws)
+    xm = np.sum(w * x) / w.sum()
+    ym = np.sum(w * y) / w.sum()
+    sxx = np.sum(w * (x - xm) ** 2)
+    slope_mse = float(np.sum(w * (x - xm) * (y - ym)) / sxx)
+    se_mse = math.sqrt(1.0 / sxx)
+    slope, se = slope_mse / 2, se_mse / 2
+    z = (slope + 0.5) / se
+    p = 2 * D.norm_sf(abs(z))
+    zc = D.norm_isf(alpha / 2)
+    ci = (slope - zc * se, slope + zc * se)
+    msg = f"RMSE slope {slope:.3f} +- {se:.3f} (expected -0.5), CI [{ci[0]:.3f}, {ci[1]:.3f}]"
+    if p <= alpha and slope > -0.5:
+        msg += ": shallower than N^-1/2 (a bias floor)"
+    return CheckResult(name, z, p, alpha, p > alpha, msg, bias=slope + 0.5, ci=(ci[0] + 0.5, ci[1] + 0.5),
+                       bias_unit="slope", detectable_bias=detectable_bias(se, None, alpha),
+                       extra={"slope": slope, "se": se, "levels": [int(math.exp(v) + 0.5) for v in xs]})
+
+
+def nonfinite_check(count: int, total: int, *, name: str = "finite") -> CheckResult:
+    ok = count == 0
+    return CheckResult(name, float(count), 1.0 if ok else 0.0, 0.0, ok,
+                       f"{count} of {total} samples were NaN or infinite" if count else f"all {total} samples finite")

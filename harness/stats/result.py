@@ -1,0 +1,66 @@
+"""The frozen result every check returns; reports only read it."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, asdict
+import math
+
+import numpy as np
+
+__all__ = ["CheckResult"]
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """Outcome of one statistical check.
+
+    ``p_value`` is the check's own; ``passed`` compares it with ``alpha`` (a
+    suite may re-decide with Holm, see ``harness.stats.multiple``).
+    ``bias`` with ``ci`` (confidence interval at 1 - alpha) is the estimated
+    error, ``detectable_bias`` the smallest error the check finds with 99%
+    power, both in ``bias_unit`` ("relative" or "absolute").
+    ``assumes_independent_pixels`` says whether combining pixels relied on
+    independence between pixels. ``maps`` holds per-pixel arrays (z, p) for
+    diagnostics; it is left out of JSON.
+    """
+
+    name: str
+    statistic: float
+    p_value: float
+    alpha: float
+    passed: bool
+    message: str
+    dof: float | None = None
+    detectable_bias: float | None = None
+    bias: float | None = None
+    ci: tuple | None = None
+    bias_unit: str = "relative"
+    tolerance: float = 0.0
+    assumes_independent_pixels: bool = False
+    skipped: bool = False
+    maps: dict = field(default_factory=dict, compare=False, repr=False)
+    extra: dict = field(default_factory=dict, compare=False)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d.pop("maps")
+
+        def clean(v):
+            if isinstance(v, (float, np.floating)):
+                v = float(v)
+                return v if math.isfinite(v) else str(v)
+            if isinstance(v, (np.integer,)):
+                return int(v)
+            if isinstance(v, (np.bool_,)):
+                return bool(v)
+            if isinstance(v, (list, tuple)):
+                return [clean(x) for x in v]
+            if isinstance(v, dict):
+                return {k: clean(x) for k, x in v.items()}
+            if isinstance(v, np.ndarray):
+                return clean(v.tolist())
+            return v
+        return {k: clean(v) for k, v in d.items()}
+
+    @staticmethod
+    def skip(name: str, reason: str, alpha: float = 0.01) -> "CheckResult":
+        return CheckResult(name, math.nan, math.nan, alpha, True, f"skipped: {reason}", skipped=True)
