@@ -74,13 +74,14 @@ def pixel_tests(means, reference, mask, alpha: float, *, name: str = "pixels"):
     mean = x.mean(0)
     s = x.std(0, ddof=1)
     se = s / math.sqrt(B)
-    zero = se == 0
+    # a spread at rounding level (identical batch means summed in float) is no spread
+    zero = s <= ROUNDING * np.abs(mean)
     exact = zero & _exact(mean, r)
     broken = zero & ~exact
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(zero, 0.0, (mean - r) / np.where(zero, 1.0, se))
     z, p = _t_to_z(t, B - 1)
-    z = np.where(broken, np.sign(mean - r) * np.inf, z)
+    z = np.where(broken, np.where(mean > r, np.inf, -np.inf), z)
     p = np.where(broken, 0.0, np.where(exact, 1.0, p))
     zmap = np.full(reference.shape, np.nan)
     zmap[mask] = z
@@ -141,8 +142,10 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
     g, per, unit = _per_batch_relative(means, reference, mask)
     b = float(g.mean())
     se = float(g.std(ddof=1) / math.sqrt(B))
-    if se == 0:
-        exact = abs(b) <= ROUNDING * max(1.0, float(np.abs(reference[mask]).sum()))
+    # spread at rounding level is no spread: relative errors of exact estimators are ~1e-16
+    scale = 1.0 if unit == "relative" else max(1.0, float(np.abs(_masked(means, mask)).sum(1).mean()))
+    if se <= ROUNDING * scale:
+        exact = abs(b) <= ROUNDING * scale
         p = 1.0 if (exact or abs(b) <= tolerance) else 0.0
         t = 0.0
         extra_msg = "" if exact else f"; zero spread across batches but off by {b:.3g}"

@@ -1,0 +1,141 @@
+"""The ``furnace`` command line.
+
+Every error a user can cause becomes one line on stderr and a non-zero exit
+(2 for bad usage or input); tracebacks are reserved for bugs.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from .errors import FurnaceError
+
+EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2
+        raise FurnaceError(f"{message} (see {self.prog} --help)", EXIT_USAGE)
+
+
+def _scene_rows():
+    import analytic_scenes as A
+    from estimators.variants import VARIANTS, applicable
+    base = ["uniform", "brdf", "light", "mis-balance", "mis-power"]
+    rows = []
+    for name in A.names():
+        e = A.get(name)
+        s = e.scene()
+        apps = [v for v in base if applicable(s, VARIANTS[v][0])[0]]
+        rows.append({"name": name, "summary": e.summary, "tags": list(e.tags),
+                     "estimators": apps, "closed_form_variance": sorted(e.variances)})
+    return rows
+
+
+def cmd_scenes(args) -> int:
+    rows = _scene_rows()
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return EXIT_OK
+    from reports.console import table
+    table("analytic scenes", ["scene", "what it tests", "estimators that apply"],
+          [[r["name"], r["summary"], ", ".join(r["estimators"])] for r in rows])
+    return EXIT_OK
+
+
+def cmd_estimators(args) -> int:
+    from estimators.variants import VARIANTS
+    if args.json:
+        print(json.dumps([{"name": k, "description": d} for k, (_, d) in VARIANTS.items()], indent=2))
+        return EXIT_OK
+    from reports.console import table
+    table("estimator variants", ["name", "description"], [[k, d] for k, (_, d) in VARIANTS.items()])
+    return EXIT_OK
+
+
+def _get_scene(name: str):
+    import analytic_scenes as A
+    try:
+        return A.get(name)
+    except A.UnknownSceneError as e:
+        raise FurnaceError(str(e)) from None
+
+
+def cmd_export(args) -> int:
+    from analytic_scenes import export as X
+    entry = _get_scene(args.scene)
+    scene = entry.scene(args.width, args.height)
+    try:
+        if args.format == "json":
+            text = X.to_json(scene)
+        else:
+            text = X.to_mitsuba_xml(scene, spp=args.spp)
+    except X.UnsupportedExport as e:
+        raise FurnaceError(f"cannot export {args.scene!r} as {args.format}: {e}") from None
+    if args.output in (None, "-"):
+        sys.stdout.write(text)
+    else:
+        try:
+            with open(args.output, "w") as f:
+                f.write(text)
+        except OSError as e:
+            raise FurnaceError(f"cannot write {args.output}: {e.strerror}") from None
+        print(f"wrote {args.output}", file=sys.stderr)
+    return EXIT_OK
+
+
+def _positive_int(s: str) -> int:
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="furnace", description="Convergence and variance tests for Monte Carlo path tracers.")
+    sub = p.add_subparsers(dest="command", parser_class=_Parser)
+    sp = sub.add_parser("scenes", help="list the analytic scenes")
+    sp.add_argument("--json", action="store_true", help="machine-readable list")
+    sp.set_defaults(func=cmd_scenes)
+    sp = sub.add_parser("estimators", help="list the reference tracer's estimator variants")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=cmd_estimators)
+    sp = sub.add_parser("export", help="export a scene (Mitsuba XML or furnace JSON)")
+    sp.add_argument("scene")
+    sp.add_argument("--format", choices=["mitsuba-xml", "json"], default="mitsuba-xml")
+    sp.add_argument("-o", "--output", default=None, help="output path ('-' or omitted: stdout)")
+    sp.add_argument("--width", type=_positive_int, default=None)
+    sp.add_argument("--height", type=_positive_int, default=None)
+    sp.add_argument("--spp", type=_positive_int, default=16)
+    sp.set_defaults(func=cmd_export)
+    try:
+        from .suite_cli import add_suite_commands
+    except ImportError:  # pragma: no cover - during bootstrap
+        pass
+    else:
+        add_suite_commands(sub, _positive_int)
+    return p
+
+
+def main(argv=None) -> int:
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if not getattr(args, "command", None):
+            parser.print_help()
+            return EXIT_USAGE
+        return int(args.func(args))
+    except FurnaceError as e:
+        print(f"furnace: error: {e}", file=sys.stderr)
+        return e.code
+    except KeyboardInterrupt:
+        print("furnace: interrupted (finished batches are stored; resume with --resume)", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

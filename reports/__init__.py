@@ -1,0 +1,1 @@
+"""Everything a person reads: console tables, JSON, JUnit XML, EXR images."""

@@ -1,0 +1,51 @@
+"""CLI: scenes, estimators, export; errors are one line with exit 2."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from harness.cli import main
+
+
+def test_scenes_json_lists_at_least_ten(capsys):
+    assert main(["scenes", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert len(rows) >= 10
+    assert all({"name", "summary", "estimators"} <= set(r) for r in rows)
+
+
+def test_scenes_table(capsys):
+    assert main(["scenes"]) == 0
+    assert "closed-furnace-0.9" in capsys.readouterr().out
+
+
+def test_unknown_scene_is_one_line_exit_2(capsys):
+    assert main(["export", "open-furnce"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "open-furnace-diffuse" in err
+
+
+def test_export_json_and_xml(tmp_path, capsys):
+    p = tmp_path / "s.json"
+    assert main(["export", "disk-light-plane", "--format", "json", "-o", str(p)]) == 0
+    assert json.loads(p.read_text())["format"] == "furnace-scene"
+    q = tmp_path / "s.xml"
+    assert main(["export", "disk-light-plane", "-o", str(q)]) == 0
+    assert q.read_text().startswith("<?xml")
+
+
+def test_export_phong_to_mitsuba_is_refused(capsys):
+    assert main(["export", "phong-furnace", "--format", "mitsuba-xml"]) == 2
+    assert "no Phong" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [["bogus"], ["export"], ["export", "mirror-furnace", "--width", "0"]])
+def test_bad_usage_exit_2(argv, capsys):
+    assert main(argv) == 2
+    assert capsys.readouterr().err.startswith("furnace: error:")
+
+
+def test_console_script_runs():
+    r = subprocess.run([sys.executable, "-m", "harness.cli", "estimators", "--json"], capture_output=True, text=True)
+    assert r.returncode == 0 and len(json.loads(r.stdout)) >= 10

@@ -1,0 +1,147 @@
+"""Distributions against tabulated values (sources cited) and an
+arbitrary-precision oracle (mpmath, 50 digits) deep into the tails."""
+import math
+
+import mpmath as mp
+import numpy as np
+import pytest
+
+from harness.stats import distributions as D
+
+mp.mp.dps = 50
+
+# Abramowitz & Stegun (1964), Table 26.1: P(x) = Phi(x), and 26.2.23 critical values
+NORMAL_TABLE = [(0.0, 0.5), (0.5, 0.691462461274013), (1.0, 0.841344746068543), (1.96, 0.975002104851780),
+                (2.0, 0.977249868051821), (3.0, 0.998650101968370), (4.0, 0.999968328758167)]
+# Student t critical values t_{q, df} (A&S Table 26.10; also NIST/SEMATECH e-Handbook 1.3.6.7.2)
+T_TABLE = [(0.975, 1, 12.7062047361747), (0.975, 10, 2.22813885198627), (0.975, 30, 2.04227245630124),
+           (0.995, 5, 4.03214298355523), (0.95, 2, 2.91998558035372)]
+# As printed to 3 decimals in the NIST e-Handbook table 1.3.6.7.2 (upper critical values of t)
+T_TABLE_PRINTED = [(0.999, 20, 3.552), (0.99, 100, 2.364), (0.95, 60, 1.671)]
+# df = 1 is the Cauchy distribution: t_q = tan(pi (q - 1/2)) exactly
+T_CAUCHY = [0.6, 0.9, 0.999, 1 - 1e-12]
+# Chi-square critical values chi2_{q, df} (A&S Table 26.8; NIST e-Handbook 1.3.6.7.4)
+CHI2_TABLE = [(0.95, 1, 3.84145882069412), (0.95, 10, 18.3070380532751), (0.99, 2, 9.21034037197618),
+              (0.05, 10, 3.94029913611906), (0.999, 5, 20.5150056524329), (0.01, 30, 14.9534565284493)]
+# Kolmogorov-Smirnov critical values of D_n (Massey 1951, Table 1; 3 decimals as printed)
+KS_TABLE = [(5, 0.05, 0.565), (10, 0.05, 0.409), (20, 0.05, 0.294), (10, 0.01, 0.490), (30, 0.05, 0.242)]
+
+
+@pytest.mark.parametrize("x,p", NORMAL_TABLE)
+def test_normal_table(x, p):
+    assert D.norm_cdf(x) == pytest.approx(p, rel=1e-13)
+    assert D.norm_sf(-x) == pytest.approx(p, rel=1e-13)
+    if 0 < x:
+        assert D.norm_ppf(p) == pytest.approx(x, rel=1e-11)
+
+
+@pytest.mark.parametrize("q,df,t", T_TABLE)
+def test_t_table(q, df, t):
+    assert D.t_ppf(q, df) == pytest.approx(t, rel=1e-11)
+    assert D.t_cdf(t, df) == pytest.approx(q, rel=1e-12)
+
+
+@pytest.mark.parametrize("q,df,t", T_TABLE_PRINTED)
+def test_t_table_printed_precision(q, df, t):
+    assert round(D.t_ppf(q, df), 3) == t
+
+
+@pytest.mark.parametrize("q", T_CAUCHY)
+def test_t_one_dof_is_cauchy(q):
+    assert D.t_ppf(q, 1) == pytest.approx(float(mp.tan(mp.pi * (mp.mpf(q) - mp.mpf(1) / 2))), rel=1e-9)
+
+
+@pytest.mark.parametrize("q,df,x", CHI2_TABLE)
+def test_chi2_table(q, df, x):
+    assert D.chi2_ppf(q, df) == pytest.approx(x, rel=1e-11)
+    assert D.chi2_cdf(x, df) == pytest.approx(q, rel=1e-12)
+
+
+@pytest.mark.parametrize("n,alpha,d", KS_TABLE)
+def test_ks_table(n, alpha, d):
+    # the printed critical value rounds d_crit to 3 decimals: P(D_n >= d) brackets alpha
+    assert D.ks_sf(d - 0.0015, n) > alpha * 0.93
+    assert D.ks_sf(d + 0.0015, n) < alpha * 1.07
+
+
+def test_ks_exact_small_cases():
+    # n = 1: P(D_1 >= d) = 2 (1 - d) for d >= 1/2
+    for d in (0.55, 0.7, 0.9):
+        assert D.ks_sf(d, 1) == pytest.approx(2 * (1 - d), rel=1e-12)
+    # limiting distribution: P(K > 1.3581) = 0.05 (Smirnov 1948 table)
+    assert D.kolmogorov_sf(1.35810) == pytest.approx(0.05, rel=2e-4)
+
+
+def _mp_t_sf(t, df):
+    x = mp.mpf(df) / (df + mp.mpf(t) ** 2)
+    half = mp.betainc(mp.mpf(df) / 2, mp.mpf(1) / 2, 0, x, regularized=True) / 2
+    return half if t > 0 else 1 - half
+
+
+@pytest.mark.parametrize("x", [-38.0, -20.0, -8.0, -1.5, 0.3, 5.0, 12.0, 37.5])
+def test_normal_tails_against_mpmath(x):
+    exact = float(mp.ncdf(x))
+    assert D.norm_cdf(x) == pytest.approx(exact, rel=1e-13)
+    assert D.norm_sf(-x) == pytest.approx(exact, rel=1e-13)
+
+
+@pytest.mark.parametrize("p", [1e-300, 1e-100, 1e-20, 1e-8, 0.01, 0.4])
+def test_normal_quantile_against_mpmath(p):
+    # invert mpmath's ncdf by its own root finder
+    exact = float(mp.findroot(lambda x: mp.log(mp.ncdf(x)) - mp.log(p), -math.sqrt(-2 * math.log(p)) + 0.1))
+    assert D.norm_ppf(p) == pytest.approx(exact, rel=1e-12)
+    assert D.norm_isf(p) == pytest.approx(-exact, rel=1e-12)
+
+
+@pytest.mark.parametrize("df", [1, 2, 3, 7.5, 30, 1000])
+@pytest.mark.parametrize("t", [-6.0, -0.4, 0.0, 1.2, 9.0, 300.0, 1e8])
+def test_t_sf_against_mpmath(df, t):
+    exact = float(_mp_t_sf(t, df))
+    assert D.t_sf(t, df) == pytest.approx(exact, rel=1e-11)
+
+
+@pytest.mark.parametrize("df", [1, 3, 10, 250])
+@pytest.mark.parametrize("q", [1e-280, 1e-40, 1e-6, 0.02])
+def test_t_isf_far_tail_against_mpmath(df, q):
+    x = D.t_isf(q, df)
+    assert float(_mp_t_sf(mp.mpf(x), df)) == pytest.approx(q, rel=1e-9)
+
+
+@pytest.mark.parametrize("df", [1, 2, 5, 40, 400])
+@pytest.mark.parametrize("x", [1e-3, 0.7, 3.0, 50.0, 900.0, 1300.0])
+def test_chi2_against_mpmath(df, x):
+    sf = float(mp.gammainc(mp.mpf(df) / 2, mp.mpf(x) / 2, mp.inf, regularized=True))
+    cdf = float(mp.gammainc(mp.mpf(df) / 2, 0, mp.mpf(x) / 2, regularized=True))
+    if sf > 1e-300:
+        assert D.chi2_sf(x, df) == pytest.approx(sf, rel=1e-11)
+    if cdf > 1e-300:
+        assert D.chi2_cdf(x, df) == pytest.approx(cdf, rel=1e-11)
+
+
+def test_p_values_do_not_underflow_where_representable():
+    assert 0 < D.norm_sf(37.0) < 1e-290
+    assert 0 < D.t_sf(1e100, 3) < 1e-290
+    assert 0 < D.chi2_sf(1350.0, 2) < 1e-290
+
+
+def test_arrays_and_f_distribution():
+    x = np.linspace(-3, 3, 7)
+    assert np.allclose(D.t_cdf(x, 5) + D.t_sf(x, 5), 1.0, rtol=1e-14)
+    # F(d1, d2) sf against the incomplete-beta identity computed with mpmath
+    exact = float(mp.betainc(5, 2.5, 0, 10 / (10 + 5 * 3.0), regularized=True))
+    assert D.f_sf(3.0, 5, 10) == pytest.approx(exact, rel=1e-12)
+
+
+def test_quantile_arguments_are_checked():
+    with pytest.raises(ValueError, match="p in"):
+        D.norm_ppf(1.5)
+    with pytest.raises(ValueError, match="q in"):
+        D.t_isf(-0.1, 3)
+
+
+def test_harness_does_not_import_scipy():
+    import subprocess
+    import sys
+    code = "import sys, harness, harness.stats, harness.cli, estimators, analytic_scenes; print('scipy' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
