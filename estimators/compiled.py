@@ -24,7 +24,7 @@ class Light:
     kind: str            # environment | sphere | rectangle | disk | point
     radiance: np.ndarray  # radiance (area, env) or intensity (point), RGB
     obj: int = -1        # object index for area lights
-    power: float = 0.0   # luminance of the emitted power, for power-proportional picking
+    power_factor: float = 0.0   # emitted power per unit radiance (or intensity)
 
 
 @dataclass
@@ -69,6 +69,15 @@ def _luminance(rgb) -> float:
     return float(np.dot(S.luminance_weights(), rgb))
 
 
+def light_powers(C) -> list[float]:
+    """Luminance of each light's emitted power (area lights: pi A Le; point:
+    4 pi I; environment: pi Le times the scene's bounding disk, pbrt's convention)."""
+    out = []
+    for lt in C.lights:
+        out.append(lt.power_factor * _luminance(lt.radiance))
+    return out
+
+
 def compile_scene(scene: Scene, *, specialise: bool = True) -> Compiled:
     objs = scene.objects
     pts = [np.asarray(scene.camera.origin)]
@@ -107,15 +116,15 @@ def compile_scene(scene: Scene, *, specialise: bool = True) -> Compiled:
         le = np.asarray(o.emitter.radiance, float)
         obj_emit[i] = le
         obj_light[i] = len(lights)
-        lights.append(Light(o.shape.kind, le, i, math.pi * o.shape.area * _luminance(le)))
+        lights.append(Light(o.shape.kind, le, i, math.pi * o.shape.area))
     env = None
     if scene.environment is not None:
         env = np.asarray(scene.environment.radiance, float)
         # pbrt's convention: the power an infinite light sends into the scene's bounding disk
-        lights.append(Light("environment", env, -1, math.pi * math.pi * scene_radius**2 * _luminance(env)))
+        lights.append(Light("environment", env, -1, math.pi * math.pi * scene_radius**2))
     for p in scene.point_lights:
         inten = np.asarray(p.intensity, float)
-        lights.append(Light("point", inten, -1, 4 * math.pi * _luminance(inten)))
+        lights.append(Light("point", inten, -1, 4 * math.pi))
         lights[-1].position = np.asarray(p.position, float)
 
     mats = [flatten(o.material) for o in objs]

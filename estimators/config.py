@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-__all__ = ["EstimatorConfig", "ConfigError"]
+__all__ = ["EstimatorConfig", "ConfigError", "FAULTS"]
 
 
 class ConfigError(ValueError):
@@ -19,6 +19,17 @@ _CHOICES = {
     "rr": ("none", "albedo", "weight", "throughput"),
     "pixel": ("center", "box"),
     "dtype": ("float64", "float32"),
+    "fault": (None, "no-rr-division", "no-cos", "light-pdf-x2", "mis-ignores-pick", "cosine-as-uniform",
+              "no-env-weight"),
+}
+
+FAULTS = {
+    "no-rr-division": "Russian roulette survivors are not divided by q",
+    "no-cos": "the cosine factor is left out of uniform-hemisphere and light-sample weights",
+    "light-pdf-x2": "the light-sampling pdf is off by a factor of 2",
+    "mis-ignores-pick": "MIS weights of BSDF hits leave out the light-selection probability",
+    "cosine-as-uniform": "cosine-sampled directions are weighted as if sampled uniformly",
+    "no-env-weight": "emission from the environment ignores the MIS weight (always 1)",
 }
 
 
@@ -66,6 +77,7 @@ class EstimatorConfig:
     dtype: str = "float64"
     chunk: int = 1 << 15
     specialise: bool = True
+    fault: str | None = None
 
     def __post_init__(self):
         for name, allowed in _CHOICES.items():

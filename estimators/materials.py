@@ -145,9 +145,12 @@ def fresnel_dielectric(cos_i, eta):
     sin2_t = (1.0 - cos_i * cos_i) / (eta * eta)
     tir = sin2_t >= 1.0
     cos_t = np.sqrt(np.maximum(0.0, 1.0 - sin2_t))
-    rs = (cos_i - eta * cos_t) / (cos_i + eta * cos_t)
-    rp = (eta * cos_i - cos_t) / (eta * cos_i + cos_t)
-    f = np.where(tir, 1.0, 0.5 * (rs * rs + rp * rp))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rs = (cos_i - eta * cos_t) / (cos_i + eta * cos_t)
+        rp = (eta * cos_i - cos_t) / (eta * cos_i + cos_t)
+        f = 0.5 * (rs * rs + rp * rp)
+    # total internal reflection, and grazing incidence (cos_i = 0, the limit F -> 1)
+    f = np.where(tir | (cos_i <= 0) | ~np.isfinite(f), 1.0, f)
     return f, cos_t
 
 

@@ -17,7 +17,8 @@ __all__ = ["ReferenceRenderer", "render_sums"]
 
 def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
     """Per-pixel sum and sum of squares of ``spp`` samples, float64, plus the
-    count of non-finite samples. Samples are processed in chunks of
+    count of non-finite samples and of paths stopped at the hard depth cap.
+    Samples are processed in chunks of
     ``cfg.chunk`` paths, each with its own stream spawned from ``seed``, so
     memory is bounded and the result does not depend on anything but
     (scene, cfg, spp, seed)."""
@@ -52,7 +53,7 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
         for ch in range(3):
             s1[:, ch] += np.bincount(pix, weights=L[:, ch], minlength=npix)
             s2[:, ch] += np.bincount(pix, weights=L[:, ch] ** 2, minlength=npix)
-    return s1.reshape(H, W, 3), s2.reshape(H, W, 3), bad
+    return s1.reshape(H, W, 3), s2.reshape(H, W, 3), bad, tracer.truncated
 
 
 class ReferenceRenderer:
@@ -68,8 +69,7 @@ class ReferenceRenderer:
         if isinstance(spp, bool) or not isinstance(spp, (int, np.integer)) or spp < 1:
             raise ValueError(f"spp must be an integer >= 1, got {spp!r}")
         t0 = time.perf_counter()
-        s1, s2, bad = render_sums(scene, self.config, int(spp), int(seed))
-        n_ok = np.maximum(spp - 0, 1)
-        mean = s1 / n_ok
-        return Batch(mean=mean, spp=int(spp), seed=int(seed), seconds=time.perf_counter() - t0,
-                     second_moment=s2 / n_ok, nonfinite=bad, meta={"renderer": self.name})
+        s1, s2, bad, truncated = render_sums(scene, self.config, int(spp), int(seed))
+        return Batch(mean=s1 / spp, spp=int(spp), seed=int(seed), seconds=time.perf_counter() - t0,
+                     second_moment=s2 / spp, nonfinite=bad,
+                     meta={"renderer": self.name, "truncated_paths": truncated})

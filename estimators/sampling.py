@@ -8,6 +8,7 @@ axis (normal, lobe axis or cone axis).
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -221,11 +222,16 @@ def invert_discrete(idx, pmf, frac=0.5):
     return cdf[idx] + frac * (cdf[idx + 1] - cdf[idx])
 
 
+@lru_cache(maxsize=1)
+def _luminance_weights() -> tuple:
+    import colour  # imported on first use only: it is slow to import
+    cs = colour.RGB_COLOURSPACES["sRGB"]
+    return tuple(float(x) for x in np.asarray(cs.matrix_RGB_to_XYZ)[1])
+
+
 def luminance_weights() -> np.ndarray:
     """Rec. 709 / sRGB luminance weights (Y row of RGB->XYZ) from colour-science."""
-    import colour
-    cs = colour.RGB_COLOURSPACES["sRGB"]
-    return np.asarray(cs.matrix_RGB_to_XYZ)[1].copy()
+    return np.array(_luminance_weights())
 
 
 # ------------------------------------------------------------- frames

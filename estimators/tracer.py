@@ -14,7 +14,7 @@ import numpy as np
 
 from . import materials as M
 from . import sampling as S
-from .compiled import Compiled
+from .compiled import Compiled, light_powers
 from .config import EstimatorConfig
 
 
@@ -84,6 +84,12 @@ def _mis(p_a, p_b, power: bool):
     return np.where(np.isfinite(p_a) & (p_a > 0), np.where(np.isfinite(w), w, 1.0), 0.0)
 
 
+HARD_MAX_DEPTH = 4096
+"""Paths still alive after this many vertices are stopped and *counted*
+(``PathTracer.truncated``): a ray caught by total internal reflection at the
+critical angle, under a survival rule that keeps q = 1, would never end."""
+
+
 class PathTracer:
     """Renders a compiled scene with one estimator configuration."""
 
@@ -92,10 +98,13 @@ class PathTracer:
         self.dt = np.float32 if cfg.dtype == "float32" else np.float64
         self.eps = (1e-7 if cfg.dtype == "float64" else 5e-4) * C.scale
         n = C.n_lights
-        if cfg.light_pick == "all" or n == 0:
+        if cfg.light_pick == "all" or n <= 1:
             self.pmf = np.ones(max(n, 1))
+        elif cfg.light_pick == "uniform":
+            self.pmf = np.full(n, 1.0 / n)
         else:
-            self.pmf = S.light_pick_pmf([lt.power for lt in C.lights], cfg.light_pick)
+            self.pmf = S.light_pick_pmf(light_powers(C), "power")
+        self.truncated = 0
         self.env_li = next((i for i, lt in enumerate(C.lights) if lt.kind == "environment"), -1)
         # with one light there is nothing to select, unless specialisation is off
         self.select = cfg.light_pick != "all" and (n > 1 or not C.specialised)
@@ -254,6 +263,8 @@ class PathTracer:
             # ---- environment on escape
             if C.has_env and C.env is not None and miss.any():
                 w = self._emission_weight(prev_pb[miss], self.pmf[self.env_li] * S.INV_FOUR_PI, power)
+                if cfg.fault == "no-env-weight":
+                    w = np.ones_like(w)
                 Ltot[idx[miss]] += beta[miss] * C.env * w[:, None]
             hit = ~miss
             if not hit.all():
@@ -277,9 +288,14 @@ class PathTracer:
                         for li in np.unique(li_hit[sub]):
                             s2 = sub[li_hit[sub] == li]
                             pl = self.light_pdf_at_hit(int(li), o[s2], p[s2], n_geo[s2], d[s2], t[s2])
+                            if cfg.fault == "mis-ignores-pick":
+                                pl = pl / self.pmf[li]
                             w[li_hit[sub] == li] = self._emission_weight(prev_pb[s2], pl, power)
                     Ltot[idx[lit]] += beta[lit] * C.obj_emit[obj[lit]] * w[:, None]
             if cfg.max_depth is not None and depth >= cfg.max_depth:
+                break
+            if depth >= HARD_MAX_DEPTH:
+                self.truncated += int(idx.size)
                 break
             # ---- scatter, object by object (each has one material)
             new_state = []
@@ -328,7 +344,9 @@ class PathTracer:
                 wi = S.to_local(wi_w, tb[0][g], tb[1][g], ns[g])
                 f, pb = self.mixture_eval(comps, wo[g], wi, mode)
                 cos_i = np.maximum(wi[:, 2], 0.0)
-                contrib = f * cos_i[:, None] * le
+                contrib = f * (cos_i if cfg.fault != "no-cos" else (cos_i > 0))[:, None] * le
+                if cfg.fault == "light-pdf-x2":
+                    p_l = 2.0 * p_l
                 ok = (cos_i > 0) & np.any(contrib > 0, axis=1) & np.isfinite(p_l) & (dist > 0)
                 if not ok.any():
                     continue
@@ -362,6 +380,10 @@ class PathTracer:
                 wi[sel] = S.to_world(wl, tbg[0], tbg[1], n_geo[sel])
             else:
                 wl, w, pdf, dl = M.sample(c, wo[sel], u[1][sel], u[2][sel], mode)
+                if cfg.fault == "no-cos" and mode == "uniform":
+                    w = w / np.maximum(wl[:, 2:3], 1e-300) * (wl[:, 2:3] > 0)
+                elif cfg.fault == "cosine-as-uniform" and c.kind == "lambertian" and mode == "brdf":
+                    w = M.eval_fr(c, wo[sel], wl) * (wl[:, 2] * S.TWO_PI)[:, None]
                 wi[sel] = S.to_world(wl, tb[0][sel], tb[1][sel], ns[sel])
             weight[sel] = w
             pb_sample[sel] = pdf
@@ -389,7 +411,7 @@ class PathTracer:
             return None
         a = alive
         qa = q[a]
-        beta_new = beta[a] * weight[a] / qa[:, None].astype(dt)
+        beta_new = beta[a] * weight[a] / (qa[:, None].astype(dt) if cfg.fault != "no-rr-division" else 1.0)
         pbs = np.where(delta[a], np.inf, pb_sample[a] * (qa if cfg.mis_rr else 1.0))
         side = np.where(_dot(wi[a], n_geo[a]) > 0, 1.0, -1.0).astype(dt)
         o_new = p[a] + (self.eps * side)[:, None] * n_geo[a]

@@ -13,7 +13,7 @@ import difflib
 
 from .config import EstimatorConfig
 
-__all__ = ["VARIANTS", "get_variant", "variant_names", "UnknownVariantError", "applicable", "describe"]
+__all__ = ["BROKEN", "VARIANTS", "get_variant", "variant_names", "UnknownVariantError", "applicable", "describe"]
 
 
 class UnknownVariantError(KeyError):
@@ -55,11 +55,27 @@ for _name, (_cfg, _doc) in _BASE.items():
                                              f"{_doc}; RR q = sample weight, q left out of the MIS weights")
 
 
+# Deliberately wrong estimators, to show that the checks catch them. Not
+# listed by ``furnace estimators``; reachable as ``broken:<fault>``.
+from .config import FAULTS  # noqa: E402
+
+BROKEN: dict[str, tuple[EstimatorConfig, str]] = {
+    "no-rr-division": (VARIANTS["brdf-rr-albedo"][0].replace(fault="no-rr-division"), FAULTS["no-rr-division"]),
+    "no-cos": (VARIANTS["uniform"][0].replace(fault="no-cos"), FAULTS["no-cos"]),
+    "light-pdf-x2": (VARIANTS["light"][0].replace(fault="light-pdf-x2"), FAULTS["light-pdf-x2"]),
+    "mis-ignores-pick": (VARIANTS["mis-balance"][0].replace(fault="mis-ignores-pick"), FAULTS["mis-ignores-pick"]),
+    "cosine-as-uniform": (VARIANTS["brdf"][0].replace(fault="cosine-as-uniform"), FAULTS["cosine-as-uniform"]),
+    "no-env-weight": (VARIANTS["mis-balance"][0].replace(fault="no-env-weight"), FAULTS["no-env-weight"]),
+}
+
+
 def variant_names() -> list[str]:
     return list(VARIANTS)
 
 
 def get_variant(name: str) -> EstimatorConfig:
+    if name.startswith("broken:") and name[7:] in BROKEN:
+        return BROKEN[name[7:]][0]
     try:
         return VARIANTS[name][0]
     except KeyError:
@@ -69,6 +85,8 @@ def get_variant(name: str) -> EstimatorConfig:
 
 
 def describe(name: str) -> str:
+    if name.startswith("broken:"):
+        return BROKEN[name[7:]][1]
     return VARIANTS[name][1]
 
 

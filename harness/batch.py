@@ -22,8 +22,9 @@ class Batch:
     """One independent run.
 
     mean
-        (H, W, 3) float64, the per-pixel average of ``spp`` samples (over the
-        finite samples when ``nonfinite`` > 0).
+        (H, W, 3) float64, the per-pixel average of ``spp`` samples; a
+        renderer that can see its samples counts non-finite ones in
+        ``nonfinite`` and adds them as 0 (any such sample fails the suite).
     second_moment
         (H, W, 3) per-pixel average of squared samples, or None when the
         renderer cannot report it.

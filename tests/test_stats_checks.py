@@ -67,18 +67,29 @@ def test_unbiased_passes_and_biased_fails():
 def test_one_pixel_off_is_caught_by_max_z():
     rng = np.random.default_rng(2)
     ref, m, mask = _data(rng)
-    m[:, 3, 4, 1] += 0.3           # 3 sd of a pixel's batch mean... times sqrt(16): z ~ 12
+    m[:, 3, 4, :] += 0.1           # batch sd 0.1/sqrt(3) per channel mean: z ~ 0.1/(0.058/sqrt(12)) ~ 6
     chi, mz = checks.pixel_tests(m, ref, mask, ALPHA)
     assert not mz.passed
-    assert np.nanargmax(np.abs(mz.maps["z"])) == np.ravel_multi_index((3, 4, 1), ref.shape)
+    assert np.nanargmax(np.abs(mz.maps["z"])) == np.ravel_multi_index((3, 4), ref.shape[:2])
+
+
+def test_pixel_selection_uses_independent_data():
+    # a rare-event pixel: most batches see nothing, a few see a lot
+    rng = np.random.default_rng(21)
+    ref = np.full((4, 4, 3), 0.1)
+    mask = np.ones((4, 4), bool)
+    m = rng.binomial(16, 0.1 / 16 * 0 + 1 / 160, (40, 4, 4, 1)) * 10.0 / 16 * 1.6 * np.ones(3)
+    m = m * (0.1 / m.mean())
+    chi, mz = checks.pixel_tests(m, ref, mask, ALPHA)
+    assert chi.extra["untested"] > 0 and "too skewed" in chi.message
 
 
 def test_zero_variance_pixels_are_handled_explicitly():
     ref = np.ones((4, 4, 3))
     mask = np.ones((4, 4), bool)
-    exact = np.broadcast_to(ref, (8, 4, 4, 3)).copy()
+    exact = np.broadcast_to(ref, (12, 4, 4, 3)).copy()
     chi, mz = checks.pixel_tests(exact, ref, mask, ALPHA)
-    assert chi.passed and mz.passed and chi.extra["exact_pixels"] == 48
+    assert chi.passed and mz.passed and chi.extra["exact_pixels"] == 16
     wrong = exact * 1.001
     chi, mz = checks.pixel_tests(wrong, ref, mask, ALPHA)
     assert not chi.passed and "zero variance" in chi.message

@@ -19,11 +19,12 @@ from .multiple import sidak
 from .power import detectable_bias
 from .result import CheckResult
 
-__all__ = ["pixel_tests", "global_mean_test", "welch_global", "welch_pixels", "variance_test",
+__all__ = ["pixel_tests", "testable_pixels", "global_mean_test", "welch_global", "welch_pixels", "variance_test",
            "variance_test_samples", "variance_ordering", "zero_variance", "convergence_rate",
            "nonfinite_check", "ROUNDING"]
 
 ROUNDING = 64 * np.finfo(np.float64).eps  # "exact to rounding": relative slack for float64 sums
+MAX_REL_SPREAD = 0.3  # pixel tests need batch means whose sd is at most this fraction of their value
 
 
 def _masked(x, mask):
@@ -60,17 +61,58 @@ def _exact(a, b):
 
 
 # ----------------------------------------------------------- one sample
-def pixel_tests(means, reference, mask, alpha: float, *, name: str = "pixels"):
+def testable_pixels(means, reference, mask, variances=None, spp: int | None = None):
+    """Pixels whose batch means are near enough to normal for a t test:
+    the spread of batch means (channel-averaged) is at most MAX_REL_SPREAD of
+    the value. For rare-event estimators the skewness of a batch mean is about
+    its relative spread. Decide this on data *independent* of the tested
+    batches (a pilot run): choosing pixels by the same data biases the test."""
+    x = means[:, mask, :].mean(2)
+    r = reference[mask].mean(1)
+    if variances is not None and spp:
+        # per-sample variance pooled over all held-out samples (channel sum bounds the channel mean's)
+        v = variances[:, mask, :].mean(0)
+        s = np.sqrt(v.mean(1) / spp)
+    else:
+        s = x.std(0, ddof=1)
+    scale = np.maximum(np.abs(r), np.abs(x.mean(0)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ok = (s <= MAX_REL_SPREAD * scale) | (s <= ROUNDING * scale)
+    out = np.zeros(mask.shape, bool)
+    out[mask] = ok
+    return out
+
+
+def pixel_tests(means, reference, mask, alpha: float, *, testable=None, variances=None, spp: int | None = None,
+                name: str = "pixels"):
     """Per-pixel Student t of batch means against the reference (B - 1 dof),
-    combined two ways: chi-square of the normal scores (most power for many
-    small deviations) and the largest |z| with Sidak (for a few large ones).
-    Both combinations assume pixels are independent; the z map is returned in
-    ``maps`` either way. Returns (chi2 result, max-z result)."""
+    combined two ways: chi-square of the normal scores (power for many small
+    deviations) and the largest |z| with Sidak (for a few large ones).
+
+    The three channels of a pixel come from the same paths and are strongly
+    correlated, so each pixel is tested once, on its channel average. Both
+    combinations assume *pixels* are independent (true for box-filtered
+    renderers; say otherwise with ``assumes_independent_pixels``).
+
+    ``testable`` (H, W) marks pixels whose batch means are near-normal; it must
+    come from data independent of ``means`` (see :func:`testable_pixels`). If
+    omitted, the first quarter of the batches decides it and the rest are tested.
+    Returns (chi2 result, max-z result)."""
     B = means.shape[0]
+    if testable is None:
+        if B < 8:
+            raise ValueError(f"pixel tests without a pilot need at least 8 batches, got {B}")
+        k0 = max(2, B // 4)
+        testable = testable_pixels(means[:k0], reference, mask,
+                                   None if variances is None else variances[:k0], spp)
+        means = means[k0:]
+        B = means.shape[0]
     if B < 2:
         raise ValueError(f"pixel tests need at least 2 batches, got {B}")
-    x = _masked(means, mask)
-    r = reference[mask]
+    sel = mask & testable
+    x = means[:, mask, :].mean(2)                   # (B, K) channel averages
+    r = reference[mask].mean(1)
+    test_k = sel[mask]
     mean = x.mean(0)
     s = x.std(0, ddof=1)
     se = s / math.sqrt(B)
@@ -83,32 +125,38 @@ def pixel_tests(means, reference, mask, alpha: float, *, name: str = "pixels"):
     z, p = _t_to_z(t, B - 1)
     z = np.where(broken, np.where(mean > r, np.inf, -np.inf), z)
     p = np.where(broken, 0.0, np.where(exact, 1.0, p))
-    zmap = np.full(reference.shape, np.nan)
-    zmap[mask] = z
-    random_px = ~zero
+    untested = ~zero & ~test_k
+    p = np.where(untested, 1.0, p)
+    zmap = np.full(mask.shape, np.nan)
+    zmap[mask] = np.where(untested, np.nan, z)
+    random_px = ~zero & test_k
     k = int(random_px.sum())
     chi = float(np.sum(z[random_px] ** 2)) if k else 0.0
     p_chi = float(D.chi2_sf(chi, k)) if k else 1.0
     nb = int(broken.sum())
     where = ""
     if nb:
-        idx = np.argwhere(broken)[0]
-        pix = np.argwhere(mask)[idx[0]]
-        where = (f"; {nb} pixel-channels have zero variance yet differ from the reference "
-                 f"(first: pixel {tuple(pix)}, channel {idx[1]}, {mean[tuple(idx)]:.6g} vs {r[tuple(idx)]:.6g})")
+        i = int(np.argmax(broken))
+        pix = tuple(int(v) for v in np.argwhere(mask)[i])
+        where = (f"; {nb} pixels have zero variance yet differ from the reference "
+                 f"(first: pixel {pix}, {mean[i]:.6g} vs {r[i]:.6g})")
         p_chi = 0.0
+    nu = int(untested.sum())
+    if nu:
+        where += f"; {nu} pixels untested (batch means too skewed: spread > {MAX_REL_SPREAD:g} of value)"
     res_chi = CheckResult(
         f"{name}-chi2", chi, p_chi, alpha, p_chi > alpha,
-        f"sum of z^2 over {k} pixel-channels = {chi:.4g} (expected {k}){where}",
-        dof=k, assumes_independent_pixels=True, maps={"z": zmap}, extra={"exact_pixels": int(exact.sum())})
-    finite_p = p.ravel()
-    p_min = float(np.min(finite_p)) if finite_p.size else 1.0
-    m_tests = max(int((~exact).sum()), 1)
+        f"sum of z^2 over {k} pixels = {chi:.4g} (expected {k}){where}",
+        dof=k, assumes_independent_pixels=True, maps={"z": zmap},
+        extra={"exact_pixels": int(exact.sum()), "untested": nu})
+    m_tests = max(k + nb, 1)
+    p_min = float(np.min(p)) if p.size else 1.0
     p_max = sidak(p_min, m_tests) if nb == 0 else 0.0
-    zmax = float(np.max(np.abs(z))) if z.size else 0.0
+    zt = np.abs(z[random_px | broken])
+    zmax = float(np.max(zt)) if zt.size else 0.0
     res_max = CheckResult(
         f"{name}-max-z", zmax, p_max, alpha, p_max > alpha,
-        f"largest |z| = {zmax:.3g} over {m_tests} pixel-channels (Sidak){where}",
+        f"largest |z| = {zmax:.3g} over {m_tests} pixels (Sidak){where}",
         dof=B - 1, assumes_independent_pixels=True, maps={"z": zmap})
     return res_chi, res_max
 

@@ -1,0 +1,163 @@
+"""The reference tracer through ``render(scene, spp, seed)``.
+
+The unbiasedness matrix runs every variant on every scene where it applies
+and has finite variance, then decides with Holm at a family-wise 1%: one
+statistical decision for the whole matrix, not hundreds of separate 1% bets.
+"""
+import math
+import tracemalloc
+
+import numpy as np
+import pytest
+
+import analytic_scenes as A
+from estimators import ReferenceRenderer, applicable, get_variant, variant_names
+from estimators.theory import finite_variance
+from estimators.variants import BROKEN
+from harness.batch import stack
+from harness.stats import checks, multiple
+
+FAMILY_ALPHA = 0.01
+
+
+def _stack(variant, scene_name, B=10, spp=16, size=8, seed0=0, **kw):
+    e = A.get(scene_name)
+    s = e.scene(size, size)
+    r = ReferenceRenderer(variant, **kw)
+    return e, s, stack([r.render(s, spp, seed0 + k) for k in range(B)])
+
+
+def _cases(scenes, variants):
+    out = []
+    for sc in scenes:
+        s = A.get(sc).scene(8, 8)
+        for v in variants:
+            cfg = get_variant(v)
+            if applicable(s, cfg)[0] and finite_variance(s, cfg)[0]:
+                out.append((sc, v))
+    return out
+
+
+def _matrix(cases, B, spp, seed0):
+    ps, labels = [], []
+    for sc, v in cases:
+        e, s, st = _stack(v, sc, B=B, spp=spp, seed0=seed0)
+        ref = e.reference(s, "box")
+        assert st.nonfinite == 0, (sc, v)
+        g = checks.global_mean_test(st.means, ref.value, ref.mask, FAMILY_ALPHA)
+        # which pixels have near-normal batch means is decided on an independent, larger pilot
+        _, _, pilot = _stack(v, sc, B=2, spp=16 * spp, seed0=seed0 + 10**6)
+        testable = checks.testable_pixels(pilot.means, ref.value, ref.mask, pilot.variances, spp)
+        chi, _ = checks.pixel_tests(st.means, ref.value, ref.mask, FAMILY_ALPHA, testable=testable)
+        ps += [g.p_value, chi.p_value]
+        labels += [f"{sc}/{v}/image-mean: {g.message}", f"{sc}/{v}/pixels: {chi.message}"]
+    reject, adj = multiple.holm(ps, FAMILY_ALPHA)
+    return [f"{lab} (Holm p {a:.2g})" for lab, r, a in zip(labels, reject, adj) if r]
+
+
+QUICK_SCENES = ["open-furnace-diffuse", "closed-furnace-0.5", "dielectric-furnace", "mixture-furnace",
+                "ggx-furnace", "rect-lights-plane", "sphere-light-plane", "point-light-sphere"]
+QUICK_VARIANTS = ["uniform", "brdf", "light", "mis-balance", "mis-power", "brdf-rr-albedo", "uniform-rr-weight",
+                  "light-uniform-pick", "mis-balance-all-lights", "mis-power-solid-angle", "mis-balance-no-rr-in-mis",
+                  "mis-power-rr-weight"]
+
+
+def test_variants_are_unbiased_quick_matrix():
+    failures = _matrix(_cases(QUICK_SCENES, QUICK_VARIANTS), B=10, spp=32, seed0=1000)
+    assert not failures, "\n".join(failures)
+
+
+@pytest.mark.slow
+def test_every_variant_unbiased_on_every_applicable_scene():
+    failures = _matrix(_cases(A.names(), variant_names()), B=16, spp=32, seed0=5000)
+    assert not failures, "\n".join(failures)
+
+
+BROKEN_TARGETS = {
+    "no-rr-division": "open-furnace-diffuse",
+    "no-cos": "open-furnace-diffuse",
+    "light-pdf-x2": "disk-light-plane",
+    "mis-ignores-pick": "rect-lights-plane",
+    "cosine-as-uniform": "open-furnace-diffuse",
+    "no-env-weight": "open-furnace-diffuse",
+}
+
+
+@pytest.mark.parametrize("fault", list(BROKEN))
+def test_broken_variants_are_caught(fault):
+    e, s, st = _stack(f"broken:{fault}", BROKEN_TARGETS[fault], B=10, spp=16, seed0=77)
+    ref = e.reference(s, "box")
+    g = checks.global_mean_test(st.means, ref.value, ref.mask, FAMILY_ALPHA)
+    assert not g.passed, g.message
+
+
+def test_same_seed_same_image_different_seeds_independent():
+    s = A.get("sphere-light-plane").scene(8, 8)
+    r = ReferenceRenderer("mis-power")
+    a, b, c = r.render(s, 8, 42), r.render(s, 8, 42), r.render(s, 8, 43)
+    assert np.array_equal(a.mean, b.mean) and np.array_equal(a.second_moment, b.second_moment)
+    assert not np.array_equal(a.mean, c.mean)
+    # independence: correlation of per-pixel noise between seeds is ~0
+    ref = A.get("sphere-light-plane").reference(s, "box").value
+    ms = np.stack([r.render(s, 4, k).mean - ref for k in range(40)])
+    x, y = ms[0::2].ravel(), ms[1::2].ravel()
+    corr = np.corrcoef(x, y)[0, 1]
+    assert abs(corr) < 4 / math.sqrt(x.size)
+
+
+@pytest.mark.parametrize("name", ["open-furnace-diffuse", "mirror-furnace", "dielectric-furnace", "mixture-furnace"])
+def test_cosine_sampling_has_zero_variance_without_rr(name):
+    e, s, st = _stack("brdf-nrr", name, B=4, spp=8)
+    ref = e.reference(s, "box")
+    z = checks.zero_variance(st.means, st.variances, ref.value, ref.mask)
+    assert z.passed, z.message
+
+
+def test_zero_variance_check_fails_with_rr():
+    e, s, st = _stack("brdf-rr-albedo", "open-furnace-diffuse", B=4, spp=8)
+    ref = e.reference(s, "box")
+    assert not checks.zero_variance(st.means, st.variances, ref.value, ref.mask).passed
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+@pytest.mark.parametrize("name", A.names())
+def test_no_nan_or_inf_on_any_scene(name, dtype):
+    s = A.get(name).scene(8, 8)
+    for v in ["uniform", "brdf", "light", "mis-balance", "mis-power-solid-angle", "light-all-lights"]:
+        cfg = get_variant(v)
+        if not applicable(s, cfg)[0]:
+            continue
+        b = ReferenceRenderer(v, dtype=dtype).render(s, 8, 3)
+        assert b.nonfinite == 0 and np.all(np.isfinite(b.mean)), (name, v, dtype)
+
+
+def test_truncation_bias_matches_theory():
+    # closed furnace without RR at max depth D: Le (1 - rho^D) / (1 - rho), zero variance
+    e = A.get("closed-furnace-0.5")
+    s = e.scene(4, 4)
+    b = ReferenceRenderer("brdf-nrr", max_depth=3).render(s, 4, 1)
+    np.testing.assert_allclose(b.mean, e.truncated(s, 3), rtol=1e-12)
+
+
+def test_memory_is_bounded_by_chunks():
+    s = A.get("open-furnace-diffuse").scene(16, 16)
+    r = ReferenceRenderer("mis-power", chunk=1 << 14)
+    tracemalloc.start()
+    r.render(s, 1000, 0)                    # 256k paths in 16 chunks
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    # a chunk of 2^14 paths uses ~ a few hundred bytes per path and per live array; the
+    # image accumulators are 2 x H x W x 3 doubles: peak stays far below the 1e8-sample budget
+    assert peak < 64 * 2**20, peak
+
+
+def test_bad_config_and_unknown_variant():
+    from estimators import ConfigError, UnknownVariantError
+    with pytest.raises(ConfigError, match="rr_depth"):
+        get_variant("brdf").replace(rr_depth=0)
+    with pytest.raises(ConfigError, match="max_depth"):
+        get_variant("brdf").replace(rr="none")
+    with pytest.raises(UnknownVariantError, match="mis-power"):
+        get_variant("mis-powr")
+    with pytest.raises(ValueError, match="spp"):
+        ReferenceRenderer("brdf").render(A.get("mirror-furnace").scene(4, 4), 0, 1)
