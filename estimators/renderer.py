@@ -16,7 +16,7 @@ __all__ = ["ReferenceRenderer", "render_sums"]
 
 
 def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
-    """Per-pixel sum and sum of squares of ``spp`` samples, float64, plus the
+    """Per-pixel sums of samples, squares and cubes (``spp`` samples, float64), plus the
     count of non-finite samples and of paths stopped at the hard depth cap.
     Samples are processed in chunks of
     ``cfg.chunk`` paths, each with its own stream spawned from ``seed``, so
@@ -32,6 +32,7 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
     seqs = np.random.SeedSequence(seed).spawn(n_chunks)
     s1 = np.zeros((npix, 3))
     s2 = np.zeros((npix, 3))
+    s3 = np.zeros((npix, 3))
     bad = 0
     origin = np.asarray(cam.origin, float)
     for ci in range(n_chunks):
@@ -52,8 +53,10 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
             L[~finite] = 0.0
         for ch in range(3):
             s1[:, ch] += np.bincount(pix, weights=L[:, ch], minlength=npix)
-            s2[:, ch] += np.bincount(pix, weights=L[:, ch] ** 2, minlength=npix)
-    return s1.reshape(H, W, 3), s2.reshape(H, W, 3), bad, tracer.truncated
+            sq = L[:, ch] ** 2
+            s2[:, ch] += np.bincount(pix, weights=sq, minlength=npix)
+            s3[:, ch] += np.bincount(pix, weights=sq * L[:, ch], minlength=npix)
+    return s1.reshape(H, W, 3), s2.reshape(H, W, 3), s3.reshape(H, W, 3), bad, tracer.truncated
 
 
 class ReferenceRenderer:
@@ -69,7 +72,7 @@ class ReferenceRenderer:
         if isinstance(spp, bool) or not isinstance(spp, (int, np.integer)) or spp < 1:
             raise ValueError(f"spp must be an integer >= 1, got {spp!r}")
         t0 = time.perf_counter()
-        s1, s2, bad, truncated = render_sums(scene, self.config, int(spp), int(seed))
+        s1, s2, s3, bad, truncated = render_sums(scene, self.config, int(spp), int(seed))
         return Batch(mean=s1 / spp, spp=int(spp), seed=int(seed), seconds=time.perf_counter() - t0,
-                     second_moment=s2 / spp, nonfinite=bad,
+                     second_moment=s2 / spp, third_moment=s3 / spp, nonfinite=bad,
                      meta={"renderer": self.name, "truncated_paths": truncated})

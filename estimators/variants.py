@@ -91,10 +91,9 @@ def describe(name: str) -> str:
 
 
 def applicable(scene, config: EstimatorConfig) -> tuple[bool, str]:
-    """Whether an estimator can be unbiased on a scene, with the reason if not."""
+    """Whether an estimator can reach all the light of a scene, with the reason
+    if not. (Truncation without RR is a bias the suite checks against the
+    truncated closed form where the catalogue knows it.)"""
     if scene.point_lights and not config.uses_light_sampling:
         return False, "point lights can only be reached by light sampling"
-    lossless_or_closed = any(o.shape.kind == "sphere" and o.shape.inward for o in scene.objects)
-    if config.rr == "none" and lossless_or_closed:
-        return False, "paths never escape a closed sphere: truncation without RR is biased"
     return True, ""

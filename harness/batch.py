@@ -32,6 +32,9 @@ class Batch:
         samples per pixel, the seed, wall time of the run.
     nonfinite
         number of samples that were NaN or infinite (any channel).
+    third_moment
+        (H, W, 3) per-pixel average of cubed samples, or None. Lets the
+        harness judge how skewed batch means are before trusting t tests.
     """
 
     mean: np.ndarray
@@ -40,6 +43,7 @@ class Batch:
     seconds: float = 0.0
     second_moment: np.ndarray | None = None
     nonfinite: int = 0
+    third_moment: np.ndarray | None = None
     meta: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self):
@@ -52,6 +56,11 @@ class Batch:
             if s.shape != m.shape:
                 raise BatchError(f"Batch.second_moment shape {s.shape} differs from mean shape {m.shape}")
             object.__setattr__(self, "second_moment", s)
+        if self.third_moment is not None:
+            t3 = np.asarray(self.third_moment, dtype=np.float64)
+            if t3.shape != m.shape:
+                raise BatchError(f"Batch.third_moment shape {t3.shape} differs from mean shape {m.shape}")
+            object.__setattr__(self, "third_moment", t3)
         if isinstance(self.spp, bool) or not isinstance(self.spp, (int, np.integer)) or self.spp < 1:
             raise BatchError(f"Batch.spp must be an integer >= 1, got {self.spp!r}")
         object.__setattr__(self, "spp", int(self.spp))
@@ -80,6 +89,7 @@ class BatchStack:
     seconds: np.ndarray               # (B,)
     variances: np.ndarray | None      # (B, H, W, 3) per-sample variance estimates, or None
     nonfinite: int
+    skewness: float | None = None     # pooled per-sample skewness over all pixels, when third moments exist
 
     @property
     def n(self) -> int:
@@ -97,6 +107,15 @@ def stack(batches) -> BatchStack:
     if len(spps) != 1:
         raise BatchError(f"batches differ in spp: {sorted(spps)}")
     vs = [b.sample_variance() for b in batches]
+    skew = None
+    if all(b.third_moment is not None and b.second_moment is not None for b in batches):
+        m1 = np.mean([b.mean for b in batches], axis=0)
+        m2 = np.mean([b.second_moment for b in batches], axis=0)
+        m3 = np.mean([b.third_moment for b in batches], axis=0)
+        c2 = np.maximum(m2 - m1**2, 0.0)
+        c3 = m3 - 3 * m1 * m2 + 2 * m1**3          # central third moment per pixel-channel
+        den = np.sum(c2) ** 1.5
+        skew = float(np.abs(np.sum(c3)) / den * np.sqrt(c2.size)) if den > 0 else 0.0
     return BatchStack(
         means=np.stack([b.mean for b in batches]),
         spp=batches[0].spp,
@@ -104,4 +123,5 @@ def stack(batches) -> BatchStack:
         seconds=np.array([b.seconds for b in batches]),
         variances=None if any(v is None for v in vs) else np.stack(vs),
         nonfinite=sum(b.nonfinite for b in batches),
+        skewness=skew,
     )

@@ -92,9 +92,13 @@ def test_zero_variance_pixels_are_handled_explicitly():
     assert chi.passed and mz.passed and chi.extra["exact_pixels"] == 16
     wrong = exact * 1.001
     chi, mz = checks.pixel_tests(wrong, ref, mask, ALPHA)
-    assert not chi.passed and "zero variance" in chi.message
+    # identical in every batch but not the reference: untestable per pixel (a discrete
+    # estimator can repeat itself); the image-mean test and the zero-variance check decide
+    assert chi.extra["stuck"] == 16 and "identical in every batch" in chi.message
+    assert not checks.global_mean_test(wrong, ref, mask, ALPHA).passed
     z = checks.zero_variance(wrong, np.zeros_like(wrong), ref, mask)
     assert not z.passed and "should be exact" in z.message
+    assert checks.zero_variance(exact * (1 + 1e-12), None, ref, mask).passed     # rounding, not noise
     assert checks.zero_variance(exact, np.zeros_like(exact), ref, mask).passed
     noisy = checks.zero_variance(exact, np.full_like(exact, 1e-6), ref, mask)
     assert not noisy.passed

@@ -16,6 +16,7 @@ from estimators.theory import finite_variance
 from estimators.variants import BROKEN
 from harness.batch import stack
 from harness.stats import checks, multiple
+from harness.suite import reference_for
 
 FAMILY_ALPHA = 0.01
 
@@ -30,9 +31,13 @@ def _stack(variant, scene_name, B=10, spp=16, size=8, seed0=0, **kw):
 def _cases(scenes, variants):
     out = []
     for sc in scenes:
-        s = A.get(sc).scene(8, 8)
+        e = A.get(sc)
+        s = e.scene(8, 8)
+        closed = any(o.shape.kind == "sphere" and o.shape.inward for o in s.objects)
         for v in variants:
             cfg = get_variant(v)
+            if cfg.rr == "none" and closed and e.truncated is None:
+                continue
             if applicable(s, cfg)[0] and finite_variance(s, cfg)[0]:
                 out.append((sc, v))
     return out
@@ -42,15 +47,18 @@ def _matrix(cases, B, spp, seed0):
     ps, labels = [], []
     for sc, v in cases:
         e, s, st = _stack(v, sc, B=B, spp=spp, seed0=seed0)
-        ref = e.reference(s, "box")
+        ref = reference_for(e, s, get_variant(v))
         assert st.nonfinite == 0, (sc, v)
         g = checks.global_mean_test(st.means, ref.value, ref.mask, FAMILY_ALPHA)
         # which pixels have near-normal batch means is decided on an independent, larger pilot
         _, _, pilot = _stack(v, sc, B=2, spp=16 * spp, seed0=seed0 + 10**6)
-        testable = checks.testable_pixels(pilot.means, ref.value, ref.mask, pilot.variances, spp)
-        chi, _ = checks.pixel_tests(st.means, ref.value, ref.mask, FAMILY_ALPHA, testable=testable)
-        ps += [g.p_value, chi.p_value]
-        labels += [f"{sc}/{v}/image-mean: {g.message}", f"{sc}/{v}/pixels: {chi.message}"]
+        ps.append(g.p_value)
+        labels.append(f"{sc}/{v}/image-mean: {g.message}")
+        if checks.pixel_skew_ok(pilot.skewness, st.n * st.spp)[0]:
+            testable = checks.testable_pixels(pilot.means, ref.value, ref.mask, pilot.variances, spp)
+            chi, _ = checks.pixel_tests(st.means, ref.value, ref.mask, FAMILY_ALPHA, testable=testable)
+            ps.append(chi.p_value)
+            labels.append(f"{sc}/{v}/pixels: {chi.message}")
     reject, adj = multiple.holm(ps, FAMILY_ALPHA)
     return [f"{lab} (Holm p {a:.2g})" for lab, r, a in zip(labels, reject, adj) if r]
 

@@ -19,12 +19,13 @@ from .multiple import sidak
 from .power import detectable_bias
 from .result import CheckResult
 
-__all__ = ["pixel_tests", "testable_pixels", "global_mean_test", "welch_global", "welch_pixels", "variance_test",
+__all__ = ["pixel_tests", "testable_pixels", "pixel_skew_ok", "global_mean_test", "welch_global", "welch_pixels", "variance_test",
            "variance_test_samples", "variance_ordering", "zero_variance", "convergence_rate",
            "nonfinite_check", "ROUNDING"]
 
 ROUNDING = 64 * np.finfo(np.float64).eps  # "exact to rounding": relative slack for float64 sums
 MAX_REL_SPREAD = 0.3  # pixel tests need batch means whose sd is at most this fraction of their value
+MAX_MEAN_SKEW = 0.1   # ... and a tested mean whose skewness gamma / sqrt(B spp) is at most this
 
 
 def _masked(x, mask):
@@ -83,6 +84,23 @@ def testable_pixels(means, reference, mask, variances=None, spp: int | None = No
     return out
 
 
+def pixel_skew_ok(skewness: float | None, n_samples: int) -> tuple[bool, str]:
+    """Whether per-pixel t tests are trustworthy given the pooled per-sample
+    skewness (from an independent pilot's third moments) and the number of
+    samples behind each tested pixel mean. Edgeworth: the t test's error
+    terms grow with gamma / sqrt(n); the first-order term cancels in a
+    two-sided test, the second-order one is ~ (gamma^2 / n) per pixel, which
+    summed over K pixels must stay small next to the chi-square's sd sqrt(2K)."""
+    if skewness is None:
+        return True, ""
+    g = skewness / math.sqrt(n_samples)
+    if g > MAX_MEAN_SKEW:
+        need = int(math.ceil((skewness / MAX_MEAN_SKEW) ** 2))
+        return False, (f"samples too skewed for per-pixel t tests (skewness {skewness:.3g} per sample, "
+                       f"{g:.2f} per pixel mean > {MAX_MEAN_SKEW:g}; needs ~{need} samples per pixel)")
+    return True, ""
+
+
 def pixel_tests(means, reference, mask, alpha: float, *, testable=None, variances=None, spp: int | None = None,
                 name: str = "pixels"):
     """Per-pixel Student t of batch means against the reference (B - 1 dof),
@@ -116,43 +134,46 @@ def pixel_tests(means, reference, mask, alpha: float, *, testable=None, variance
     mean = x.mean(0)
     s = x.std(0, ddof=1)
     se = s / math.sqrt(B)
-    # a spread at rounding level (identical batch means summed in float) is no spread
+    # A spread at rounding level (identical batch means summed in float) is no
+    # spread. Equal to the reference: exact, passes. Different: *untestable*,
+    # not "broken": a discrete estimator can repeat itself across batches (all
+    # paths of a pixel stopped by RR at the same vertex). Exactness is theory's
+    # call (zero_variance); a renderer that repeats its whole image is caught by
+    # the image-mean test and the seed check.
     zero = s <= ROUNDING * np.abs(mean)
     exact = zero & _exact(mean, r)
-    broken = zero & ~exact
+    stuck = zero & ~exact
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(zero, 0.0, (mean - r) / np.where(zero, 1.0, se))
     z, p = _t_to_z(t, B - 1)
-    z = np.where(broken, np.where(mean > r, np.inf, -np.inf), z)
-    p = np.where(broken, 0.0, np.where(exact, 1.0, p))
-    untested = ~zero & ~test_k
+    p = np.where(zero, 1.0, p)
+    untested = (~zero & ~test_k) | stuck
     p = np.where(untested, 1.0, p)
     zmap = np.full(mask.shape, np.nan)
-    zmap[mask] = np.where(untested, np.nan, z)
+    zmap[mask] = np.where(untested, np.nan, np.where(exact, 0.0, z))
     random_px = ~zero & test_k
     k = int(random_px.sum())
     chi = float(np.sum(z[random_px] ** 2)) if k else 0.0
     p_chi = float(D.chi2_sf(chi, k)) if k else 1.0
-    nb = int(broken.sum())
     where = ""
-    if nb:
-        i = int(np.argmax(broken))
+    ns = int(stuck.sum())
+    if ns:
+        i = int(np.argmax(stuck))
         pix = tuple(int(v) for v in np.argwhere(mask)[i])
-        where = (f"; {nb} pixels have zero variance yet differ from the reference "
+        where = (f"; {ns} pixels untested: identical in every batch yet not the reference "
                  f"(first: pixel {pix}, {mean[i]:.6g} vs {r[i]:.6g})")
-        p_chi = 0.0
-    nu = int(untested.sum())
+    nu = int(untested.sum()) - ns
     if nu:
         where += f"; {nu} pixels untested (batch means too skewed: spread > {MAX_REL_SPREAD:g} of value)"
     res_chi = CheckResult(
         f"{name}-chi2", chi, p_chi, alpha, p_chi > alpha,
         f"sum of z^2 over {k} pixels = {chi:.4g} (expected {k}){where}",
         dof=k, assumes_independent_pixels=True, maps={"z": zmap},
-        extra={"exact_pixels": int(exact.sum()), "untested": nu})
-    m_tests = max(k + nb, 1)
+        extra={"exact_pixels": int(exact.sum()), "untested": nu + ns, "stuck": ns})
+    m_tests = max(k, 1)
     p_min = float(np.min(p)) if p.size else 1.0
-    p_max = sidak(p_min, m_tests) if nb == 0 else 0.0
-    zt = np.abs(z[random_px | broken])
+    p_max = sidak(p_min, m_tests)
+    zt = np.abs(z[random_px])
     zmax = float(np.max(zt)) if zt.size else 0.0
     res_max = CheckResult(
         f"{name}-max-z", zmax, p_max, alpha, p_max > alpha,
@@ -252,20 +273,23 @@ def welch_global(means_a, means_b, mask, alpha: float, *, tolerance: float = 0.0
 
 
 def welch_pixels(means_a, means_b, mask, alpha: float, *, name: str = "welch-pixels") -> CheckResult:
-    """Per-pixel Welch tests combined by the largest |z| (Sidak; assumes independent pixels)."""
-    a, b = _masked(means_a, mask), _masked(means_b, mask)
+    """Per-pixel Welch tests on channel averages, combined by the largest |z|
+    (Sidak; assumes independent pixels). Pixels identical in every batch of
+    both renderers are untestable (see :func:`pixel_tests`)."""
+    a, b = means_a[:, mask, :].mean(2), means_b[:, mask, :].mean(2)
     diff, se, dof = _welch(a, b)
-    zero = se == 0
+    zero = se <= ROUNDING * np.maximum(np.abs(a.mean(0)), np.abs(b.mean(0)))
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(zero, 0.0, diff / np.where(zero, 1.0, se))
-    z, p = _t_to_z(t, np.where(np.isfinite(dof), dof, 1e6))
-    broken = zero & ~_exact(a.mean(0), b.mean(0))
-    p = np.where(broken, 0.0, np.where(zero, 1.0, p))
-    zmap = np.full(means_a.shape[1:], np.nan)
-    zmap[mask] = np.where(broken, np.inf, z)
-    pm = sidak(float(p.min()), max(int((~zero).sum()), 1)) if not broken.any() else 0.0
-    return CheckResult(name, float(np.nanmax(np.abs(zmap))), pm, alpha, pm > alpha,
-                       f"largest per-pixel Welch |z| = {np.nanmax(np.abs(zmap)):.3g}",
+    z, p = _t_to_z(t, np.where(np.isfinite(dof) & ~zero, dof, 1e6))
+    p = np.where(zero, 1.0, p)
+    zmap = np.full(mask.shape, np.nan)
+    zmap[mask] = np.where(zero, np.nan, z)
+    m = max(int((~zero).sum()), 1)
+    pm = sidak(float(p.min()), m) if p.size else 1.0
+    zmax = float(np.nanmax(np.abs(zmap))) if np.any(~zero) else 0.0
+    return CheckResult(name, zmax, pm, alpha, pm > alpha,
+                       f"largest per-pixel Welch |z| = {zmax:.3g} over {m} pixels (Sidak)",
                        assumes_independent_pixels=True, maps={"z": zmap})
 
 
@@ -336,23 +360,28 @@ def variance_ordering(var_lo, var_hi, mask, alpha: float, *, margin: float = 0.0
                        dof=dof, bias=diff)
 
 
-def zero_variance(means, variances, reference, mask, *, name: str = "zero-variance") -> CheckResult:
+def zero_variance(means, variances, reference, mask, *, rtol: float = 1e-7,
+                  name: str = "zero-variance") -> CheckResult:
     """Theory says the estimator is exact: every batch mean must equal the
-    reference to rounding and every per-sample variance must be zero to
-    rounding. Deterministic (p is 1 or 0)."""
+    reference and every per-sample standard deviation must vanish, both to
+    ``rtol`` relative. Rounding accumulates over a long path and is amplified
+    where geometry nearly degenerates (two points of a sphere almost
+    coinciding: ~1e-8 relative seen), while Monte Carlo noise needs ~1e14
+    samples to come within 1e-7; use ~1e-4 for float32 renderers.
+    Deterministic (p is 1 or 0)."""
     x = _masked(means, mask)
     r = reference[mask][None]
-    dev = np.abs(x - r) / np.maximum(np.abs(r), 1e-300)
+    scale = np.maximum(np.abs(r), 1e-300)
+    dev = np.abs(x - r) / scale
     worst = float(dev.max()) if dev.size else 0.0
-    ok = bool(np.all(_exact(x, r)))
+    ok = worst <= rtol
     vmax = 0.0
     if variances is not None:
-        v = _masked(variances, mask)
-        rel = np.sqrt(v) / np.maximum(np.abs(r), 1e-300)
-        vmax = float(rel.max())
-        ok &= bool(np.all(rel <= math.sqrt(ROUNDING)))
-    msg = f"largest relative deviation {worst:.3g}, largest relative sample std {vmax:.3g}"
-    return CheckResult(name, worst, 1.0 if ok else 0.0, 0.0, ok, msg + ("" if ok else " (should be exact)"))
+        rel = np.sqrt(_masked(variances, mask)) / scale
+        vmax = float(rel.max()) if rel.size else 0.0
+        ok &= vmax <= rtol
+    msg = f"largest relative deviation {worst:.3g}, largest relative sample std {vmax:.3g} (tolerance {rtol:g})"
+    return CheckResult(name, worst, 1.0 if ok else 0.0, 0.0, bool(ok), msg + ("" if ok else ": should be exact"))
 
 
 def convergence_rate(levels, reference, mask, alpha: float, *, name: str = "convergence") -> CheckResult:

@@ -1,0 +1,62 @@
+"""Any Python function ``render(scene, spp, seed)`` returning an (H, W, 3)
+array or a :class:`~harness.batch.Batch`."""
+from __future__ import annotations
+
+import importlib
+import time
+
+import numpy as np
+
+from ..batch import Batch
+from . import RendererError
+from ..errors import FurnaceError
+
+
+class CallableRenderer:
+    def __init__(self, fn, name: str | None = None):
+        if not callable(fn):
+            raise FurnaceError(f"renderer {fn!r} is not callable")
+        self.fn = fn
+        self.name = name or f"python:{getattr(fn, '__module__', '?')}:{getattr(fn, '__qualname__', fn)}"
+
+    def render(self, scene, spp: int, seed: int) -> Batch:
+        t0 = time.perf_counter()
+        try:
+            out = self.fn(scene, spp, seed)
+        except Exception as e:  # a user's renderer crashing is a finding, not our traceback
+            raise RendererError(f"{self.name} raised {type(e).__name__}: {e}") from None
+        dt = time.perf_counter() - t0
+        if isinstance(out, Batch):
+            return out
+        return batch_from_image(out, scene, spp, seed, dt, self.name)
+
+
+def batch_from_image(img, scene, spp, seed, seconds, name) -> Batch:
+    """Validate a renderer's image: shape (H, W, 3) of the scene's camera; NaN/Inf counted."""
+    cam = scene.camera
+    try:
+        arr = np.asarray(img, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise RendererError(f"{name} returned {type(img).__name__}, not an image array") from None
+    if arr.ndim == 3 and arr.shape[2] == 4:
+        arr = arr[..., :3]
+    if arr.shape != (cam.height, cam.width, 3):
+        raise RendererError(f"{name} returned an image of shape {arr.shape}; expected ({cam.height}, {cam.width}, 3)")
+    bad = ~np.isfinite(arr)
+    nonfinite = int(np.any(bad, axis=2).sum())
+    return Batch(mean=arr, spp=spp, seed=seed, seconds=seconds, nonfinite=nonfinite,
+                 meta={"renderer": name, "nonfinite_pixels": nonfinite})
+
+
+def import_callable(body: str, spec: str):
+    mod, _, fn = body.rpartition(":")
+    if not mod or not fn:
+        raise FurnaceError(f"python renderer spec must be python:<module>:<function>, got {spec!r}")
+    try:
+        m = importlib.import_module(mod)
+    except ImportError as e:
+        raise FurnaceError(f"cannot import {mod!r} for {spec!r}: {e}") from None
+    f = getattr(m, fn, None)
+    if f is None:
+        raise FurnaceError(f"module {mod!r} has no attribute {fn!r}")
+    return CallableRenderer(f, name=spec)

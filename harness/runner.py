@@ -1,0 +1,154 @@
+"""The runner: plans seeds, renders batches (a local process pool by
+default), stores each finished batch at once, shows progress.
+
+Batches are independent tasks: ``Task(case_id, purpose, idx, spec, scene,
+spp, seed)``. Seeds come from ``SeedSequence(run_seed).spawn`` per case and
+purpose, so any batch can be recomputed alone, in any order, on any machine.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+
+import numpy as np
+
+from .batch import Batch
+from .errors import FurnaceError
+from .renderers import RendererError, make_renderer
+from .store import RunStore
+
+__all__ = ["Task", "batch_seeds", "Runner", "case_key"]
+
+
+@dataclass(frozen=True)
+class Task:
+    case_id: str
+    purpose: str
+    idx: int
+    spec: str
+    scene: object
+    spp: int
+    seed: int
+
+
+def case_key(*parts) -> str:
+    return hashlib.sha1("|".join(str(p) for p in parts).encode()).hexdigest()[:12]
+
+
+def batch_seeds(run_seed: int, case_id: str, purpose: str, n: int) -> list[int]:
+    """n independent 63-bit seeds for one case and purpose, reproducible from run_seed."""
+    key = int(hashlib.sha1(f"{case_id}/{purpose}".encode()).hexdigest()[:8], 16)
+    ss = np.random.SeedSequence([int(run_seed), key])
+    return [int(c.generate_state(2, np.uint64)[0] >> np.uint64(1)) for c in ss.spawn(n)]
+
+
+_RENDERERS: dict = {}
+
+
+def _render_task(task: Task):
+    """Runs in a worker: returns a Batch or an error string (never raises across the pool)."""
+    try:
+        r = _RENDERERS.get(task.spec)
+        if r is None:
+            r = _RENDERERS[task.spec] = make_renderer(task.spec)
+        return r.render(task.scene, task.spp, task.seed)
+    except (RendererError, FurnaceError) as e:
+        return f"{e}"
+    except MemoryError:
+        return f"{task.spec} ran out of memory at {task.spp} spp"
+    except Exception as e:  # a renderer bug must not kill the run
+        return f"{task.spec} failed: {type(e).__name__}: {e}"
+
+
+class Runner:
+    """Renders tasks, storing every finished batch; reuses stored ones."""
+
+    def __init__(self, store: RunStore, run_id: str, *, workers: int | None = None, progress: bool = True):
+        self.store, self.run_id = store, run_id
+        self.workers = workers if workers is not None else (os.cpu_count() or 1)
+        self.progress = progress
+        self.errors: dict[str, str] = {}
+        self.rendered = 0
+        self.reused = 0
+
+    def run(self, tasks: list[Task], label: str = "rendering") -> dict[tuple, Batch]:
+        out: dict[tuple, Batch] = {}
+        todo = []
+        for t in tasks:
+            b = self.store.get(self.run_id, t.case_id, t.purpose, t.idx)
+            if b is not None and b.spp == t.spp and b.seed == t.seed:
+                out[(t.case_id, t.purpose, t.idx)] = b
+                self.reused += 1
+            else:
+                todo.append(t)
+        if not todo:
+            return out
+        prog = _Progress(label, todo, enabled=self.progress)
+        try:
+            serial = self.workers <= 1 or len(todo) == 1 or any(not _parallel_ok(t.spec) for t in todo)
+            if serial:
+                for t in todo:
+                    self._finish(t, _render_task(t), out, prog)
+            else:
+                with ProcessPoolExecutor(max_workers=self.workers) as ex:
+                    pending: dict[Future, Task] = {}
+                    it = iter(todo)
+                    for t in it:
+                        pending[ex.submit(_render_task, t)] = t
+                        if len(pending) >= 2 * self.workers:
+                            break
+                    while pending:
+                        done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                        for f in done:
+                            t = pending.pop(f)
+                            self._finish(t, f.result(), out, prog)
+                            nxt = next(it, None)
+                            if nxt is not None:
+                                pending[ex.submit(_render_task, nxt)] = nxt
+        finally:
+            prog.close()
+        return out
+
+    def _finish(self, t: Task, res, out, prog):
+        if isinstance(res, str):
+            self.errors.setdefault(t.case_id, res)
+        else:
+            self.store.put(self.run_id, t.case_id, t.purpose, t.idx, res)
+            out[(t.case_id, t.purpose, t.idx)] = res
+            self.rendered += 1
+        prog.advance(t)
+
+
+def _parallel_ok(spec: str) -> bool:
+    # Mitsuba's LLVM backend threads by itself; external commands may too
+    return spec.startswith("reference:") or spec.startswith("python:")
+
+
+class _Progress:
+    def __init__(self, label, tasks, enabled):
+        self.enabled = enabled
+        self.total_paths = sum(t.spp * t.scene.camera.width * t.scene.camera.height for t in tasks)
+        self.done_paths = 0
+        self.t0 = time.perf_counter()
+        if enabled:
+            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+            from reports.console import console
+            self.p = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                              TextColumn("{task.fields[rate]}"), TimeRemainingColumn(), console=console(stderr=True),
+                              transient=True)
+            self.p.start()
+            self.task = self.p.add_task(label, total=len(tasks), rate="")
+
+    def advance(self, t: Task):
+        self.done_paths += t.spp * t.scene.camera.width * t.scene.camera.height
+        if self.enabled:
+            el = time.perf_counter() - self.t0
+            rate = f"{self.done_paths / max(el, 1e-9) / 1e6:.2f} Mpaths/s"
+            self.p.update(self.task, advance=1, rate=rate)
+
+    def close(self):
+        if self.enabled:
+            self.p.stop()

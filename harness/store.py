@@ -1,0 +1,145 @@
+"""The run store: a SQLite index plus one ``.npz`` file per finished batch.
+
+Every batch is written the moment it finishes, atomically (temporary file,
+fsync, ``os.replace``), and only then indexed, so an interrupted run loses at
+most the batches that were still rendering. ``--resume`` reuses stored batches
+by (run, case, purpose, index): nothing finished is computed twice.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sqlite3
+import tempfile
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from .batch import Batch
+from .errors import FurnaceError
+
+__all__ = ["RunStore", "default_root"]
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS runs (
+    run_id TEXT PRIMARY KEY, created REAL, command TEXT, config TEXT, status TEXT, verdict TEXT
+);
+CREATE TABLE IF NOT EXISTS batches (
+    run_id TEXT, case_id TEXT, purpose TEXT, idx INTEGER, seed INTEGER, spp INTEGER,
+    seconds REAL, nonfinite INTEGER, path TEXT, meta TEXT,
+    PRIMARY KEY (run_id, case_id, purpose, idx)
+);
+"""
+
+
+def default_root() -> Path:
+    return Path(os.environ.get("FURNACE_HOME", ".furnace"))
+
+
+class RunStore:
+    def __init__(self, root: str | os.PathLike | None = None):
+        self.root = Path(root) if root is not None else default_root()
+        try:
+            (self.root / "batches").mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise FurnaceError(f"cannot create the run store at {self.root}: {e.strerror}") from None
+        self.db_path = self.root / "index.sqlite"
+        with self._db() as db:
+            db.executescript(SCHEMA)
+
+    @contextmanager
+    def _db(self):
+        db = sqlite3.connect(self.db_path, timeout=30)
+        try:
+            yield db
+            db.commit()
+        except sqlite3.DatabaseError as e:
+            raise FurnaceError(f"run store {self.db_path} is unreadable: {e}") from None
+        finally:
+            db.close()
+
+    # ------------------------------------------------------------ runs
+    def create_run(self, command: str, config: dict, run_id: str | None = None) -> str:
+        run_id = run_id or time.strftime("%Y%m%d-%H%M%S") + f"-{os.getpid() % 10000:04d}"
+        with self._db() as db:
+            db.execute("INSERT OR IGNORE INTO runs VALUES (?, ?, ?, ?, ?, ?)",
+                       (run_id, time.time(), command, json.dumps(config, sort_keys=True), "running", None))
+        return run_id
+
+    def find_resumable(self, command: str, config: dict) -> str | None:
+        with self._db() as db:
+            row = db.execute("SELECT run_id FROM runs WHERE command = ? AND config = ? ORDER BY created DESC LIMIT 1",
+                             (command, json.dumps(config, sort_keys=True))).fetchone()
+        return row[0] if row else None
+
+    def run_config(self, run_id: str) -> dict | None:
+        with self._db() as db:
+            row = db.execute("SELECT config FROM runs WHERE run_id = ?", (run_id,)).fetchone()
+        return json.loads(row[0]) if row else None
+
+    def finish_run(self, run_id: str, status: str, verdict: dict | None = None):
+        with self._db() as db:
+            db.execute("UPDATE runs SET status = ?, verdict = ? WHERE run_id = ?",
+                       (status, json.dumps(verdict) if verdict is not None else None, run_id))
+
+    def runs(self) -> list[dict]:
+        with self._db() as db:
+            rows = db.execute("SELECT r.run_id, r.created, r.command, r.status, r.verdict, "
+                              "(SELECT COUNT(*) FROM batches b WHERE b.run_id = r.run_id), "
+                              "(SELECT COALESCE(SUM(seconds), 0) FROM batches b WHERE b.run_id = r.run_id) "
+                              "FROM runs r ORDER BY r.created DESC").fetchall()
+        return [{"run_id": r[0], "created": r[1], "command": r[2], "status": r[3],
+                 "verdict": json.loads(r[4]) if r[4] else None, "batches": r[5], "render_seconds": r[6]}
+                for r in rows]
+
+    # --------------------------------------------------------- batches
+    def has(self, run_id, case_id, purpose, idx) -> bool:
+        with self._db() as db:
+            return db.execute("SELECT 1 FROM batches WHERE run_id=? AND case_id=? AND purpose=? AND idx=?",
+                              (run_id, case_id, purpose, idx)).fetchone() is not None
+
+    def put(self, run_id: str, case_id: str, purpose: str, idx: int, batch: Batch) -> None:
+        d = self.root / "batches" / run_id
+        d.mkdir(parents=True, exist_ok=True)
+        name = f"{case_id}-{purpose}-{idx:05d}.npz"
+        arrays = {"mean": batch.mean}
+        if batch.second_moment is not None:
+            arrays["second_moment"] = batch.second_moment
+        if batch.third_moment is not None:
+            arrays["third_moment"] = batch.third_moment
+        fd, tmp = tempfile.mkstemp(dir=d, suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, **arrays)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, d / name)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        meta = {k: v for k, v in batch.meta.items() if isinstance(v, (int, float, str, bool, type(None)))}
+        with self._db() as db:
+            db.execute("INSERT OR REPLACE INTO batches VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                       (run_id, case_id, purpose, idx, batch.seed, batch.spp, batch.seconds, batch.nonfinite,
+                        str(Path(run_id) / name), json.dumps(meta)))
+
+    def get(self, run_id, case_id, purpose, idx) -> Batch | None:
+        with self._db() as db:
+            row = db.execute("SELECT seed, spp, seconds, nonfinite, path, meta FROM batches "
+                             "WHERE run_id=? AND case_id=? AND purpose=? AND idx=?",
+                             (run_id, case_id, purpose, idx)).fetchone()
+        if row is None:
+            return None
+        path = self.root / "batches" / row[4]
+        try:
+            with np.load(path) as z:
+                mean = z["mean"]
+                sm = z["second_moment"] if "second_moment" in z.files else None
+                tm = z["third_moment"] if "third_moment" in z.files else None
+        except (OSError, ValueError, KeyError):
+            return None  # a damaged file is recomputed, never trusted
+        return Batch(mean=mean, spp=row[1], seed=row[0], seconds=row[2], second_moment=sm, third_moment=tm,
+                     nonfinite=row[3], meta=json.loads(row[5]))
