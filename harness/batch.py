@@ -95,6 +95,17 @@ class BatchStack:
     def n(self) -> int:
         return self.means.shape[0]
 
+    def batch_mean_skewness(self) -> float:
+        """|skewness| of batch means, standardised per pixel-channel and pooled
+        over the image (for renderers that report no third moments)."""
+        x = self.means.reshape(self.n, -1)
+        s = x.std(0, ddof=1)
+        ok = s > 0
+        if not ok.any() or self.n < 3:
+            return 0.0
+        z = (x[:, ok] - x[:, ok].mean(0)) / s[ok]
+        return float(abs(np.mean(z**3)))
+
 
 def stack(batches) -> BatchStack:
     batches = list(batches)

@@ -37,6 +37,8 @@ class Case:
     checks: tuple = ("unbiased", "pixels")
     size: int = 16
     label: str = ""
+    skip: str = ""                     # a reason known before rendering (e.g. not expressible)
+    independent_pixels: bool = True    # does the renderer guarantee independent pixels?
 
     @property
     def variant(self) -> str | None:
@@ -212,9 +214,29 @@ def _reference(case: Case, scene):
     return e, reference_for(e, scene, _config_of(case))
 
 
+def _theory_config(case: Case):
+    """An EstimatorConfig with the same path-sampling and RR behaviour as the
+    case's renderer, where known: the reference tracer's own; Mitsuba's
+    ``path``/``ptracer`` use BSDF sampling with the throughput RR rule
+    q = min(max beta, 0.95) from ``rr_depth`` (default 5)."""
+    cfg = _config_of(case)
+    if cfg is not None:
+        return cfg
+    if case.renderer.startswith(("mitsuba:path", "mitsuba:ptracer")) or case.renderer in ("mitsuba", "mitsuba:"):
+        from urllib.parse import parse_qsl
+        q = dict(parse_qsl(case.renderer.partition("?")[2]))
+        return get_variant("mis-power").replace(rr_depth=int(q.get("rr_depth", 5)))
+    return None
+
+
 def _skip_reason(case: Case, scene) -> str:
     cfg = _config_of(case)
     if cfg is None:
+        tc = _theory_config(case)
+        if tc is not None:
+            ok, why = finite_variance(scene, tc)
+            if not ok:
+                return why + " (Mitsuba's RR rule; the batch-means test is not calibrated)"
         return ""
     e = A.get(case.scene)
     if cfg.rr == "none" and _closed(scene) and e.truncated is None:
@@ -257,7 +279,7 @@ def _per_sample_var_of_g(pilot, ref):
     return float(np.var(g, ddof=1) * pilot.spp) if len(g) > 1 else math.inf
 
 
-def run_suite(cases, pairs=(), *, alpha: float = 0.01, target_bias: float = 0.01, profile: str = "quick",
+def run_suite(cases, pairs=(), comparisons=(), *, alpha: float = 0.01, target_bias: float = 0.01, profile: str = "quick",
               store: RunStore, run_id: str, run_seed: int = 0, workers: int | None = None,
               tolerance: float = 0.0, progress: bool = True, diagnostics_dir=None) -> Verdict:
     import time
@@ -267,7 +289,7 @@ def run_suite(cases, pairs=(), *, alpha: float = 0.01, target_bias: float = 0.01
     # one entry per (scene, renderer, size): a case used by a pair and by itself
     # is rendered once, with the union of their checks
     merged: dict[str, Case] = {}
-    for c in list(cases) + [p.lo for p in pairs] + [p.hi for p in pairs]:
+    for c in list(cases) + [p.lo for p in pairs] + [p.hi for p in pairs] + [x for cp in comparisons for x in cp]:
         if c.key in merged:
             old = merged[c.key]
             merged[c.key] = replace(old, checks=tuple(dict.fromkeys(old.checks + c.checks)))
@@ -277,7 +299,7 @@ def run_suite(cases, pairs=(), *, alpha: float = 0.01, target_bias: float = 0.01
     scenes = {c.key: A.get(c.scene).scene(c.size, c.size) for c in all_cases}
     refs, skips = {}, {}
     for c in all_cases:
-        skips[c.key] = _skip_reason(c, scenes[c.key])
+        skips[c.key] = c.skip or _skip_reason(c, scenes[c.key])
         if not skips[c.key]:
             refs[c.key] = _reference(c, scenes[c.key])
     live = [c for c in all_cases if not skips[c.key]]
@@ -339,6 +361,8 @@ def run_suite(cases, pairs=(), *, alpha: float = 0.01, target_bias: float = 0.01
         stacks[c.key] = st
         e, ref = refs[c.key]
         rows.append(Row(c.name, checks.nonfinite_check(st.nonfinite, st.n * st.spp * ref.mask.size)))
+        if not c.renderer.startswith("reference:"):
+            rows.append(Row(c.name, checks.seed_check(st.means, st.seeds, ref.value, ref.mask)))
         truncated = sum(b.meta.get("truncated_paths", 0) for b in got)
         if truncated:
             notes.append(f"{c.name}: {truncated} paths reached the hard depth cap (reported as bias)")
@@ -363,6 +387,17 @@ def run_suite(cases, pairs=(), *, alpha: float = 0.01, target_bias: float = 0.01
         r = checks.variance_ordering(a.variances, b.variances, ref.mask, alpha, margin=margin,
                                      name="variance-order" + ("-veach" if p.margin == "veach" else ""))
         rows.append(Row(p.name, r))
+    for a_case, b_case in comparisons:
+        a, b = stacks.get(a_case.key), stacks.get(b_case.key)
+        label = f"{a_case.name}  vs  {b_case.renderer}"
+        if a is None or b is None:
+            why = skips.get(a_case.key) or skips.get(b_case.key) or "a side failed to render"
+            rows.append(Row(label, CheckResult.skip("welch", why, alpha), status="SKIP"))
+            continue
+        mask = refs[a_case.key][1].mask
+        rows.append(Row(label, checks.welch_global(a.means, b.means, mask, alpha, tolerance=tolerance)))
+        if a_case.independent_pixels:
+            rows.append(Row(label, checks.welch_pixels(a.means, b.means, mask, alpha)))
     # ---- Holm over the suite's statistical p-values
     stat_idx = [i for i, r in enumerate(rows) if r.status != "SKIP" and r.check.alpha > 0]
     reject, adj = multiple.holm([rows[i].check.p_value if np.isfinite(rows[i].check.p_value) else 0.0
@@ -387,7 +422,16 @@ def _run_check(chk, c, st, e, ref, scene, pilot, res, prof, alpha, tolerance, ta
     if chk == "pixels":
         if pilot is None:
             return [Row(c.name, CheckResult.skip("pixels", "no pilot", alpha), status="SKIP")]
-        ok, why = checks.pixel_skew_ok(pilot.skewness, st.n * st.spp)
+        if not c.independent_pixels:
+            return [Row(c.name, CheckResult.skip("pixels", "the renderer does not guarantee independent pixels "
+                                                           "(--independent-pixels to combine pixel tests)", alpha),
+                        status="SKIP")]
+        skew = pilot.skewness
+        if skew is None:
+            # no third moments: the pooled skewness of standardised batch means of
+            # the main batches, scaled to one sample (a single number for the image)
+            skew = st.batch_mean_skewness() * math.sqrt(st.spp)
+        ok, why = checks.pixel_skew_ok(skew, st.n * st.spp)
         if not ok:
             return [Row(c.name, CheckResult.skip("pixels", why, alpha), status="SKIP")]
         testable = checks.testable_pixels(pilot.means, ref.value, ref.mask, pilot.variances, st.spp)

@@ -93,7 +93,7 @@ def _check_names(args):
             raise FurnaceError(str(e)) from None
 
 
-def execute(args, cases, pairs, command: str, config: dict, title: str) -> int:
+def execute(args, cases, pairs, command: str, config: dict, title: str, comparisons=()) -> int:
     from .store import RunStore
     from .suite import run_suite
     from reports.verdict import print_verdict, write_json, write_junit
@@ -115,7 +115,7 @@ def execute(args, cases, pairs, command: str, config: dict, title: str) -> int:
     if run_id is None:
         run_id = store.create_run(command, config)
     try:
-        verdict = run_suite(cases, pairs, alpha=args.alpha, target_bias=args.target_bias, profile=args.profile,
+        verdict = run_suite(cases, pairs, comparisons, alpha=args.alpha, target_bias=args.target_bias, profile=args.profile,
                             store=store, run_id=run_id, run_seed=args.seed, workers=args.workers,
                             tolerance=args.tolerance, progress=not args.no_progress,
                             diagnostics_dir=store.root / "diagnostics" / run_id)

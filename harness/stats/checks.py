@@ -21,7 +21,7 @@ from .result import CheckResult
 
 __all__ = ["pixel_tests", "testable_pixels", "pixel_skew_ok", "global_mean_test", "welch_global", "welch_pixels", "variance_test",
            "variance_test_samples", "variance_ordering", "zero_variance", "convergence_rate",
-           "nonfinite_check", "ROUNDING"]
+           "nonfinite_check", "seed_check", "ROUNDING"]
 
 ROUNDING = 64 * np.finfo(np.float64).eps  # "exact to rounding": relative slack for float64 sums
 MAX_REL_SPREAD = 0.3  # pixel tests need batch means whose sd is at most this fraction of their value
@@ -419,6 +419,29 @@ def convergence_rate(levels, reference, mask, alpha: float, *, name: str = "conv
     return CheckResult(name, z, p, alpha, p > alpha, msg, bias=slope + 0.5, ci=(ci[0] + 0.5, ci[1] + 0.5),
                        bias_unit="slope", detectable_bias=detectable_bias(se, None, alpha),
                        extra={"slope": slope, "se": se, "levels": [int(math.exp(v) + 0.5) for v in xs]})
+
+
+def seed_check(means, seeds, reference=None, mask=None, *, name: str = "seeds") -> CheckResult:
+    """Different seeds must give different images, unless the image is exact
+    (an estimator with zero variance, e.g. any correct one on the mirror
+    furnace, repeats itself by right). A renderer that repeats a *wrong or
+    noisy* image whatever the seed makes every batch-means test meaningless."""
+    distinct_seeds = len(set(seeds))
+    x = means.reshape(means.shape[0], -1)
+    same = distinct_seeds > 1 and all(np.array_equal(x[0], x[i]) for i in range(1, len(x)))
+    exact = False
+    if same and reference is not None:
+        m = means[0][mask] if mask is not None else means[0]
+        r = reference[mask] if mask is not None else reference
+        exact = bool(np.all(np.abs(m - r) <= 1e-4 * np.maximum(np.abs(r), 1e-300)))
+    ok = (not same) or exact
+    if not same:
+        msg = f"{len(x)} batches with {distinct_seeds} seeds differ"
+    elif exact:
+        msg = f"{len(x)} batches identical across seeds, and exact: a zero-variance estimator"
+    else:
+        msg = f"{len(x)} batches with {distinct_seeds} seeds are bit-identical: the renderer ignores its seed"
+    return CheckResult(name, float(same), 1.0 if ok else 0.0, 0.0, ok, msg)
 
 
 def nonfinite_check(count: int, total: int, *, name: str = "finite") -> CheckResult:

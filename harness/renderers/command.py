@@ -1,0 +1,94 @@
+"""An external renderer run as a command that writes an EXR.
+
+The template may use ``{scene}`` (path of the exported scene: Mitsuba XML or
+furnace JSON, by ``scene_format``), ``{spp}``, ``{seed}``, ``{width}``,
+``{height}`` and ``{output}`` (the EXR the command must write). Exit status,
+time limit, the EXR's existence, size and channels are checked, each with a
+one-line diagnosis. The command runs without a shell (``shlex.split``).
+"""
+from __future__ import annotations
+
+import os
+import shlex
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+from ..errors import FurnaceError
+from . import RendererError
+from .callable import batch_from_image
+
+FIELDS = ("scene", "spp", "seed", "width", "height", "output")
+
+
+class CommandRenderer:
+    def __init__(self, template: str, *, spec: str | None = None, scene_format: str | None = None,
+                 timeout: float | None = None):
+        if not template.strip():
+            raise FurnaceError("cmd: renderer needs a command template, e.g. 'cmd:myrender {scene} -o {output}'")
+        try:
+            shlex.split(template)
+            template.format(**{f: "x" for f in FIELDS})
+        except (ValueError, KeyError, IndexError) as e:
+            raise FurnaceError(f"bad cmd template {template!r}: {e} (fields: {', '.join(FIELDS)})") from None
+        if "{output}" not in template:
+            raise FurnaceError("cmd template must contain {output}: the EXR path the command writes")
+        self.template = template
+        self.name = spec or f"cmd:{template}"
+        self.scene_format = scene_format or os.environ.get("FURNACE_SCENE_FORMAT", "mitsuba-xml")
+        if self.scene_format not in ("mitsuba-xml", "json"):
+            raise FurnaceError(f"scene format must be mitsuba-xml or json, got {self.scene_format!r}")
+        self.timeout = timeout if timeout is not None else float(os.environ.get("FURNACE_CMD_TIMEOUT", "600"))
+        self._dir = tempfile.mkdtemp(prefix="furnace-cmd-")
+        self._scene_files: dict = {}
+
+    def _scene_file(self, scene, spp, seed) -> str:
+        from analytic_scenes import export as X
+        if self.scene_format == "json":
+            key = hash(scene)
+            if key not in self._scene_files:
+                p = Path(self._dir) / f"scene-{len(self._scene_files)}.json"
+                p.write_text(X.to_json(scene))
+                self._scene_files[key] = str(p)
+            return self._scene_files[key]
+        p = Path(self._dir) / f"scene-{abs(hash(scene))}-{spp}-{seed}.xml"
+        try:
+            p.write_text(X.to_mitsuba_xml(scene, spp=spp, seed=seed % 2**31))
+        except X.UnsupportedExport as e:
+            raise RendererError(f"{self.name}: {e}") from None
+        return str(p)
+
+    def render(self, scene, spp: int, seed: int):
+        from reports.exr import read_exr
+        cam = scene.camera
+        out = Path(self._dir) / f"out-{os.getpid()}-{seed}.exr"
+        if out.exists():
+            out.unlink()
+        args = [a.format(scene=self._scene_file(scene, spp, seed), spp=spp, seed=seed, width=cam.width,
+                         height=cam.height, output=str(out)) for a in shlex.split(self.template)]
+        t0 = time.perf_counter()
+        try:
+            r = subprocess.run(args, capture_output=True, text=True, timeout=self.timeout, stdin=subprocess.DEVNULL)
+        except FileNotFoundError:
+            raise RendererError(f"{self.name}: command not found: {args[0]}") from None
+        except PermissionError:
+            raise RendererError(f"{self.name}: not executable: {args[0]}") from None
+        except subprocess.TimeoutExpired:
+            raise RendererError(f"{self.name}: timed out after {self.timeout:g} s (spp {spp}, seed {seed})") from None
+        dt = time.perf_counter() - t0
+        if r.returncode != 0:
+            tail = (r.stderr.strip().splitlines() or [""])[-1][:200]
+            raise RendererError(f"{self.name}: exit status {r.returncode}" + (f": {tail}" if tail else ""))
+        if not out.exists():
+            raise RendererError(f"{self.name}: exited 0 but wrote no EXR at {{output}}")
+        try:
+            img = read_exr(out)
+        except Exception as e:
+            raise RendererError(f"{self.name}: output is not a readable EXR with RGB channels: {e}") from None
+        finally:
+            try:
+                out.unlink()
+            except OSError:
+                pass
+        return batch_from_image(img, scene, spp, seed, dt, self.name)

@@ -1,0 +1,183 @@
+"""Mitsuba 3 behind the renderer protocol.
+
+Variant choice: ``llvm_ad_rgb`` is preferred, ``scalar_rgb`` is the fallback,
+and the batch says which ran. drjit *aborts the process* (not an exception)
+when it loads a libLLVM it cannot drive (Debian's default libLLVM 15 dies on
+the first kernel), so a candidate library is first tried in a subprocess that
+renders a tiny scene; only a library that survives is pinned with
+``DRJIT_LIBLLVM_PATH`` before drjit is imported here. The probe's answer is
+cached for the process.
+
+Scenes are exported with the box reconstruction filter (Mitsuba's default
+Gaussian correlates neighbouring pixels) and ``fov_axis = y``.
+"""
+from __future__ import annotations
+
+import glob
+import os
+import re
+import subprocess
+import sys
+import time
+from functools import lru_cache
+
+import numpy as np
+
+from ..batch import Batch
+from ..errors import FurnaceError
+from . import RendererError
+
+LLVM_CANDIDATES = (
+    "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1",
+    "/usr/lib/x86_64-linux-gnu/libLLVM-19.so",
+    "/usr/lib/aarch64-linux-gnu/libLLVM.so.19.1",
+    "/usr/lib/llvm-19/lib/libLLVM.so.19.1",
+)
+
+_PROBE = r"""
+import mitsuba as mi
+mi.set_variant('llvm_ad_rgb')
+s = mi.load_dict({'type': 'scene', 'integrator': {'type': 'path'},
+                  'sensor': {'type': 'perspective', 'film': {'type': 'hdrfilm', 'width': 4, 'height': 4}},
+                  'e': {'type': 'constant'}})
+import numpy as np
+print(float(np.array(mi.render(s, spp=4)).mean()))
+"""
+
+
+def _llvm_candidates() -> list[str]:
+    out = []
+    env = os.environ.get("DRJIT_LIBLLVM_PATH")
+    if env:
+        out.append(env)
+    out += [p for p in LLVM_CANDIDATES if os.path.exists(p)]
+    found = glob.glob("/usr/lib/*/libLLVM*.so*") + glob.glob("/usr/lib/llvm-*/lib/libLLVM*.so*")
+
+    def ver(p):
+        m = re.search(r"LLVM[-.]?(?:so\.)?(\d+)", os.path.basename(p))
+        return int(m.group(1)) if m else 0
+    out += sorted((p for p in found if ver(p) >= 16), key=ver, reverse=True)
+    return list(dict.fromkeys(out))
+
+
+@lru_cache(maxsize=1)
+def probe_llvm() -> tuple[str | None, str]:
+    """(working libLLVM path or None, explanation)."""
+    tried = []
+    for path in _llvm_candidates():
+        env = dict(os.environ, DRJIT_LIBLLVM_PATH=path)
+        try:
+            r = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=180)
+        except subprocess.TimeoutExpired:
+            tried.append(f"{path}: probe timed out")
+            continue
+        if r.returncode == 0:
+            return path, f"llvm_ad_rgb works with {path}"
+        last = (r.stderr.strip().splitlines() or ["?"])[-1][:120]
+        tried.append(f"{path}: exit {r.returncode} ({last})")
+    return None, "no usable libLLVM (" + ("; ".join(tried) if tried else "none found; apt-get install libllvm19") + ")"
+
+
+@lru_cache(maxsize=1)
+def _mitsuba(variant: str):
+    """Import Mitsuba with ``variant`` ('auto' prefers LLVM). Returns (mi, variant, note)."""
+    note = ""
+    if variant in ("auto", "llvm_ad_rgb"):
+        path, note = probe_llvm()
+        if path is not None:
+            os.environ["DRJIT_LIBLLVM_PATH"] = path
+            chosen = "llvm_ad_rgb"
+        elif variant == "llvm_ad_rgb":
+            raise FurnaceError(f"Mitsuba variant llvm_ad_rgb unavailable: {note}")
+        else:
+            chosen = "scalar_rgb"
+    else:
+        chosen = variant
+    try:
+        import mitsuba as mi
+    except ImportError as e:
+        raise FurnaceError(f"Mitsuba is not installed ({e}); pip install mitsuba") from None
+    if chosen not in mi.variants():
+        raise FurnaceError(f"Mitsuba variant {chosen!r} is not available; have {', '.join(mi.variants())}")
+    try:
+        mi.set_variant(chosen)
+    except Exception as e:  # e.g. ImportError for a too-old libLLVM
+        if variant == "auto" and chosen != "scalar_rgb":
+            mi.set_variant("scalar_rgb")
+            chosen, note = "scalar_rgb", f"{note}; llvm_ad_rgb failed to load ({e})"
+        else:
+            raise FurnaceError(f"Mitsuba variant {chosen!r} failed to load: {e}") from None
+    return mi, chosen, note
+
+
+INTEGRATORS = ("path", "direct", "ptracer")
+
+
+class MitsubaRenderer:
+    """``mitsuba[:integrator][?variant=auto|llvm_ad_rgb|scalar_rgb&max_depth=..&rr_depth=..
+    &emitter_samples=..&bsdf_samples=..]``."""
+
+    def __init__(self, integrator: str = "path", *, variant: str = "auto", spec: str | None = None, **params):
+        if integrator not in INTEGRATORS:
+            raise FurnaceError(f"Mitsuba integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+        if variant not in ("auto", "llvm_ad_rgb", "scalar_rgb"):
+            raise FurnaceError(f"Mitsuba variant must be auto, llvm_ad_rgb or scalar_rgb, got {variant!r}")
+        allowed = {"path": {"max_depth", "rr_depth", "hide_emitters"},
+                   "direct": {"emitter_samples", "bsdf_samples", "shading_samples", "hide_emitters"},
+                   "ptracer": {"max_depth", "rr_depth", "hide_emitters", "samples_per_pass"}}[integrator]
+        bad = set(params) - allowed
+        if bad:
+            raise FurnaceError(f"Mitsuba '{integrator}' integrator has no option(s) {sorted(bad)}; "
+                               f"allowed: {sorted(allowed)}")
+        self.integrator = integrator
+        self.params = params
+        self.variant_request = variant
+        self.name = spec or f"mitsuba:{integrator}"
+        self._scenes: dict = {}
+        self.variant = None
+        self.note = ""
+
+    @classmethod
+    def from_spec(cls, body: str, opts: dict, spec: str):
+        from . import _typed
+        opts = dict(opts)
+        variant = opts.pop("variant", "auto")
+        return cls(body or "path", variant=variant, spec=spec, **{k: _typed(v) for k, v in opts.items()})
+
+    def integrator_dict(self) -> dict:
+        d = {"type": self.integrator}
+        if self.integrator in ("path", "ptracer"):
+            d["max_depth"] = -1
+        d.update({k: v for k, v in self.params.items()})
+        return d
+
+    def _scene(self, scene):
+        key = hash(scene)
+        if key not in self._scenes:
+            mi, self.variant, self.note = _mitsuba(self.variant_request)
+            from analytic_scenes.export import UnsupportedExport, to_mitsuba_dict
+            try:
+                self._scenes[key] = mi.load_dict(to_mitsuba_dict(scene, integrator=self.integrator_dict()))
+            except UnsupportedExport as e:
+                raise RendererError(f"{self.name}: {e}") from None
+            except Exception as e:
+                raise RendererError(f"{self.name}: Mitsuba refused the exported scene: {e}") from None
+        return self._scenes[key]
+
+    def render(self, scene, spp: int, seed: int) -> Batch:
+        mscene = self._scene(scene)
+        mi, _, _ = _mitsuba(self.variant_request)
+        t0 = time.perf_counter()
+        try:
+            img = np.array(mi.render(mscene, spp=int(spp), seed=int(seed) % 2**32), dtype=np.float64)
+        except Exception as e:
+            raise RendererError(f"{self.name} failed to render: {e}") from None
+        dt = time.perf_counter() - t0
+        cam = scene.camera
+        if img.shape[:2] != (cam.height, cam.width):
+            raise RendererError(f"{self.name} rendered shape {img.shape}, expected ({cam.height}, {cam.width}, 3)")
+        img = img[..., :3]
+        nonfinite = int(np.any(~np.isfinite(img), axis=2).sum())
+        return Batch(mean=img, spp=int(spp), seed=int(seed), seconds=dt, nonfinite=nonfinite,
+                     meta={"renderer": self.name, "mitsuba_variant": self.variant, "mitsuba_note": self.note,
+                           "mitsuba_version": mi.__version__})

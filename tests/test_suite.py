@@ -1,0 +1,133 @@
+"""The suite end to end: verdicts, reports, resume, bad options, and the
+test of the tests (false-positive rate across seeds, broken variants fail)."""
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from harness.cli import main
+from harness.stats.distributions import ks_test
+from harness.store import RunStore
+from harness.suite import Case, run_suite
+
+SMALL = [Case("open-furnace-diffuse", "reference:mis-balance", ("unbiased", "pixels", "variance"), 8),
+         Case("sphere-light-plane", "reference:light", ("unbiased", "pixels"), 8),
+         Case("disk-light-plane", "reference:mis-power", ("unbiased",), 8)]
+
+
+def _run(tmp_path, cases, seed=0, **kw):
+    store = RunStore(tmp_path / f"store{seed}")
+    run_id = store.create_run("test", {"seed": seed})
+    return run_suite(cases, alpha=0.01, store=store, run_id=run_id, run_seed=seed, workers=1, progress=False, **kw)
+
+
+def test_quick_suite_via_cli_passes_and_writes_reports(tmp_path, capsys):
+    j, x = tmp_path / "v.json", tmp_path / "v.xml"
+    rc = main(["suite", "--scenes", "open-furnace-diffuse", "mirror-furnace", "--store", str(tmp_path / "s"),
+               "--no-progress", "--json", str(j), "--junit", str(x), "--workers", "2"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    d = json.loads(j.read_text())
+    assert d["passed"] and d["counts"]["FAIL"] == 0 and d["counts"]["PASS"] > 10
+    assert all({"statistic", "p_value", "alpha", "passed", "detectable_bias", "message"} <= set(r) for r in d["results"])
+    assert "<testsuite" in x.read_text()
+    assert "passed" in out
+
+
+@pytest.mark.parametrize("fault,scene", [("no-rr-division", "open-furnace-diffuse"),
+                                         ("mis-ignores-pick", "rect-lights-plane"),
+                                         ("light-pdf-x2", "disk-light-plane"),
+                                         ("cosine-as-uniform", "open-furnace-diffuse")])
+def test_broken_variants_fail_the_suite(tmp_path, capsys, fault, scene):
+    rc = main(["suite", "--scenes", scene, "--estimators", f"broken:{fault}", "--store", str(tmp_path),
+               "--no-progress", "--workers", "1"])
+    assert rc == 1, capsys.readouterr().out
+
+
+def test_bad_options_are_one_line_exit_2(tmp_path, capsys):
+    for argv in (["suite", "--alpha", "2"], ["suite", "--target-bias", "-1"], ["suite", "--scenes", "nope"],
+                 ["suite", "--estimators", "mis-powr"], ["suite", "--profile", "huge"],
+                 ["suite", "--renderer", "warp:drive"], ["suite", "--tolerance", "nan"],
+                 ["suite", "--resume", "no-such-run", "--store", str(tmp_path)]):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("furnace: error:") and "\n" not in err, (argv, err)
+
+
+def test_runs_lists_stored_runs(tmp_path, capsys):
+    _run(tmp_path, SMALL[:1])
+    assert main(["runs", "--store", str(tmp_path / "store0"), "--json"]) == 0
+    runs = json.loads(capsys.readouterr().out)
+    assert len(runs) == 1 and runs[0]["batches"] > 0
+
+
+def test_resume_recomputes_nothing(tmp_path):
+    store = RunStore(tmp_path)
+    rid = store.create_run("test", {})
+    v1 = run_suite(SMALL, store=store, run_id=rid, workers=1, progress=False)
+    n1 = len(store.runs()[0:1]) and store.runs()[0]["batches"]
+    from harness import runner as R
+    calls = []
+    orig = R._render_task
+    R._render_task = lambda t: calls.append(t) or orig(t)
+    try:
+        v2 = run_suite(SMALL, store=store, run_id=rid, workers=1, progress=False)
+    finally:
+        R._render_task = orig
+    assert calls == [] and store.runs()[0]["batches"] == n1
+    assert [r.check.p_value for r in v1.rows] == [r.check.p_value for r in v2.rows]
+
+
+def test_interrupted_run_resumes_without_loss(tmp_path):
+    env = dict(os.environ, FURNACE_HOME=str(tmp_path))
+    cmd = [sys.executable, "-m", "harness.cli", "suite", "--scenes", "closed-furnace-0.9", "sphere-light-plane",
+           "--no-progress", "--workers", "1"]
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    store = RunStore(tmp_path)
+    deadline = time.time() + 120
+    while time.time() < deadline:                 # wait until some batches are stored
+        runs = store.runs()
+        if runs and runs[0]["batches"] >= 6:
+            break
+        time.sleep(0.2)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 130, (out, err)
+    assert "--resume" in err and "Traceback" not in err
+    before = store.runs()[0]["batches"]
+    assert before >= 6
+    r = subprocess.run(cmd + ["--resume"], env=env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    runs = store.runs()
+    assert len(runs) == 1 and runs[0]["batches"] >= before and runs[0]["status"] == "passed"
+
+
+def test_same_seed_same_verdict(tmp_path):
+    a = _run(tmp_path / "a", SMALL, seed=3)
+    b = _run(tmp_path / "b", SMALL, seed=3)
+    assert [r.check.statistic for r in a.rows] == [r.check.statistic for r in b.rows]
+
+
+@pytest.mark.slow
+def test_false_positive_rate_across_seeds_and_uniform_p_values(tmp_path):
+    """The suite over correct variants, 40 seeds: family-wise false positives
+    at most alpha (Holm is conservative), per-check p-values KS-uniform."""
+    fails, ps = 0, []
+    n_seeds = 40
+    for seed in range(n_seeds):
+        v = _run(tmp_path, SMALL, seed=1000 + seed)
+        fails += not v.passed
+        ps += [r.check.p_value for r in v.rows if r.check.name == "image-mean"]
+    rate = fails / n_seeds
+    print(f"\nsuite false-positive rate over {n_seeds} seeds: {rate:.3f} (alpha 0.01); {len(ps)} image-mean p-values")
+    # binomial: P(X >= fails | p = 0.01) must not be tiny
+    from harness.stats.distributions import betainc
+    p_binom = float(betainc(fails, n_seeds - fails + 1, 0.01)[0]) if fails else 1.0
+    assert p_binom > 1e-3, rate
+    assert ks_test(ps)[1] > 1e-3
