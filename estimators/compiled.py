@@ -16,7 +16,7 @@ import numpy as np
 
 from analytic_scenes.model import Scene, Sphere, Rectangle, Disk
 from . import sampling as S
-from .materials import Component, flatten
+from .materials import flatten
 
 
 @dataclass

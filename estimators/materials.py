@@ -6,7 +6,6 @@ A Mixture is flattened into weighted components; the tracer picks one.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

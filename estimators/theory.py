@@ -8,7 +8,6 @@ its batch means are not asymptotically normal).
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 

@@ -299,19 +299,48 @@ class PathTracer:
                 break
             # ---- scatter, object by object (each has one material)
             new_state = []
-            for k in np.unique(obj):
+            present = np.nonzero(np.bincount(obj, minlength=len(C.obj_material)))[0]
+            for k in present:
                 comps = C.obj_material[k]
-                sel = np.nonzero(obj == k)[0]
                 if not comps:
                     continue
-                res = self._scatter(comps, idx[sel], p[sel], n_geo[sel], wo[sel], cos_o[sel], beta[sel],
-                                    depth, rng, Ltot, mode, power)
+                if len(present) == 1:           # one material hit by every path: no gathers
+                    res = self._scatter(comps, idx, p, n_geo, wo, cos_o, beta, depth, rng, Ltot, mode, power)
+                else:
+                    sel = np.nonzero(obj == k)[0]
+                    res = self._scatter(comps, idx[sel], p[sel], n_geo[sel], wo[sel], cos_o[sel], beta[sel],
+                                        depth, rng, Ltot, mode, power)
                 if res is not None:
                     new_state.append(res)
             if not new_state:
                 break
             idx, o, d, beta, prev_pb = (np.concatenate(x) for x in zip(*new_state))
         return Ltot
+
+    def _continue_single(self, comps, idx, p, n_geo, wo, ns, tb, beta, depth, u, mode):
+        """Direction sampling and RR for a material with one interaction
+        (the common case), without selection masks."""
+        cfg, dt = self.cfg, self.dt
+        c = comps[0]
+        wl, weight, pdf, delta = M.sample(c, wo, u[1], u[2], mode)
+        if cfg.fault == "no-cos" and mode == "uniform":
+            weight = weight / np.maximum(wl[:, 2:3], 1e-300) * (wl[:, 2:3] > 0)
+        elif cfg.fault == "cosine-as-uniform" and c.kind == "lambertian" and mode == "brdf":
+            weight = M.eval_fr(c, wo, wl) * (wl[:, 2] * S.TWO_PI)[:, None]
+        q = self.rr_q(comps, weight, beta * weight, depth)
+        alive = (u[3] < q) & np.any(weight > 0, axis=1)
+        if not alive.any():
+            return None
+        a = None if alive.all() else alive
+        take = (lambda x: x) if a is None else (lambda x: x[a])
+        wi = S.to_world(take(wl), take(tb[0]), take(tb[1]), take(ns))
+        qa = take(q)
+        beta_new = take(beta) * take(weight) / (qa[:, None].astype(dt) if cfg.fault != "no-rr-division" else 1.0)
+        pbs = np.where(take(delta), np.inf, take(pdf) * (qa if cfg.mis_rr else 1.0))
+        ng = take(n_geo)
+        side = np.where(_dot(wi, ng) > 0, 1.0, -1.0).astype(dt)
+        o_new = take(p) + (self.eps * side)[:, None] * ng
+        return take(idx), o_new, wi, beta_new, pbs
 
     def _emission_weight(self, prev_pb, p_l, power):
         e = self.cfg.emission
@@ -339,16 +368,31 @@ class PathTracer:
             for li, g in groups:
                 if g.size == 0:
                     continue
+                full = g.size == n
+                pg = p if full else p[g]
                 u = rng.random((2, g.size), dtype=dt)
-                wi_w, dist, le, p_l, is_delta = self.sample_light(li, p[g], u[0], u[1])
-                wi = S.to_local(wi_w, tb[0][g], tb[1][g], ns[g])
-                f, pb = self.mixture_eval(comps, wo[g], wi, mode)
+                wi_w, dist, le, p_l, is_delta = self.sample_light(li, pg, u[0], u[1])
+                if full:
+                    wi = S.to_local(wi_w, tb[0], tb[1], ns)
+                    f, pb = self.mixture_eval(comps, wo, wi, mode)
+                else:
+                    wi = S.to_local(wi_w, tb[0][g], tb[1][g], ns[g])
+                    f, pb = self.mixture_eval(comps, wo[g], wi, mode)
                 cos_i = np.maximum(wi[:, 2], 0.0)
                 contrib = f * (cos_i if cfg.fault != "no-cos" else (cos_i > 0))[:, None] * le
                 if cfg.fault == "light-pdf-x2":
                     p_l = 2.0 * p_l
                 ok = (cos_i > 0) & np.any(contrib > 0, axis=1) & np.isfinite(p_l) & (dist > 0)
                 if not ok.any():
+                    continue
+                if ok.all() and full and C.visibility_certain and not is_delta and cfg.emission == "mis":
+                    # the common closed-scene case: no shadow rays, no compaction
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        wmix = f * (cos_i / pb)[:, None]
+                    wmix = np.where(np.isfinite(wmix), wmix, 0.0)
+                    q = self.rr_q(comps, wmix, beta * wmix, depth) if cfg.mis_rr else 1.0
+                    w_l = _mis(p_l, q * pb, power)
+                    Ltot[idx] += beta * contrib * (w_l / p_l)[:, None]
                     continue
                 gg = g[ok]
                 if not is_delta and cfg.emission == "mis":
@@ -363,6 +407,8 @@ class PathTracer:
                 Ltot[idx[gg]] += (beta[gg] * contrib[ok] * (w_l * vis / p_l[ok])[:, None])
         # ---- direction sampling: pick one interaction in proportion to its weight
         u = rng.random((4, n), dtype=dt)
+        if len(comps) == 1 and comps[0].weight == 1.0 and comps[0].kind != "dielectric":
+            return self._continue_single(comps, idx, p, n_geo, wo, ns, tb, beta, depth, u, mode)
         wi = np.zeros((n, 3), dt)
         weight = np.zeros((n, 3), dt)
         pb_sample = np.zeros(n)

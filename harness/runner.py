@@ -91,6 +91,9 @@ class Runner:
             serial = self.workers <= 1 or len(todo) == 1 or any(not _parallel_ok(t.spec) for t in todo)
             if serial:
                 for t in todo:
+                    if t.case_id in self.errors:      # one failure per case is enough evidence
+                        prog.advance(t)
+                        continue
                     self._finish(t, _render_task(t), out, prog)
             else:
                 with ProcessPoolExecutor(max_workers=self.workers) as ex:

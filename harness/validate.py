@@ -13,6 +13,14 @@ SINGLE_BOUNCE = {"open-furnace-diffuse", "mirror-furnace", "mixture-furnace", "p
                  "sphere-light-plane", "rect-lights-plane", "disk-light-plane"}
 
 
+def _has_delta(scene) -> bool:
+    def delta(m):
+        if m.kind == "mixture":
+            return any(delta(c) for c in m.components)
+        return m.kind in ("mirror", "dielectric")
+    return any(delta(o.material) for o in scene.objects)
+
+
 def add_validate(sub, positive_int, common):
     sp = sub.add_parser("validate", help="validate another renderer against the closed forms")
     sp.add_argument("--renderer", required=True,
@@ -81,6 +89,8 @@ def cmd_validate(args) -> int:
                 skip = f"not expressible for this renderer: {e}"
         if direct and name not in SINGLE_BOUNCE:
             skip = "direct lighting only: this scene's answer needs more than one bounce"
+        elif direct and "bsdf_samples=0" in spec and _has_delta(scene):
+            skip = "emitter samples only: light sampling cannot reach light through a delta (mirror) lobe"
         c = Case(name, spec, ("unbiased", "pixels"), size, skip=skip, independent_pixels=independent)
         cases.append(c)
         if args.against == "reference":

@@ -1,14 +1,12 @@
 """The suite end to end: verdicts, reports, resume, bad options, and the
 test of the tests (false-positive rate across seeds, broken variants fail)."""
 import json
-import math
 import os
 import signal
 import subprocess
 import sys
 import time
 
-import numpy as np
 import pytest
 
 from harness.cli import main

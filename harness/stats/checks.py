@@ -161,7 +161,7 @@ def pixel_tests(means, reference, mask, alpha: float, *, testable=None, variance
         i = int(np.argmax(stuck))
         pix = tuple(int(v) for v in np.argwhere(mask)[i])
         where = (f"; {ns} pixels untested: identical in every batch yet not the reference "
-                 f"(first: pixel {pix}, {mean[i]:.6g} vs {r[i]:.6g})")
+                 f"(first: pixel {pix}, {mean[i]:.10g} vs {r[i]:.10g})")
     nu = int(untested.sum()) - ns
     if nu:
         where += f"; {nu} pixels untested (batch means too skewed: spread > {MAX_REL_SPREAD:g} of value)"
