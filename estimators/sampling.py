@@ -224,7 +224,12 @@ def invert_discrete(idx, pmf, frac=0.5):
 
 @lru_cache(maxsize=1)
 def _luminance_weights() -> tuple:
-    import colour  # imported on first use only: it is slow to import
+    import warnings
+    with warnings.catch_warnings():
+        # colour-science announces, on import, that its optional SciPy-based
+        # features are off when SciPy is absent; we use none of them
+        warnings.filterwarnings("ignore", message=".*SciPy.*")
+        import colour  # imported on first use only: it is slow to import
     cs = colour.RGB_COLOURSPACES["sRGB"]
     return tuple(float(x) for x in np.asarray(cs.matrix_RGB_to_XYZ)[1])
 
