@@ -75,6 +75,17 @@ def geometric_normal(C: Compiled, obj, p):
     return n
 
 
+def cone_sampled(dc2, r, inward: bool, cfg) -> np.ndarray:
+    """Whether a sphere light is sampled by solid angle (cone) from points at
+    squared distance dc2 from its centre. Sampling and the pdf of a BSDF hit
+    must use this one predicate: two different inside/outside tests (say,
+    one with a margin and one without) disagree for points on the sphere
+    itself, and the MIS weights then no longer sum to one."""
+    if cfg.sphere_sampling != "solid_angle" or inward:
+        return np.zeros(np.shape(dc2), bool)
+    return dc2 > r * r * (1.0 + 1e-6)
+
+
 def _mis(p_a, p_b, power: bool):
     """Weight of the technique with density p_a against p_b (balance or power)."""
     if power:
@@ -116,9 +127,9 @@ class PathTracer:
         if lt.kind == "sphere":
             k = int(np.nonzero(C.sph_obj == lt.obj)[0][0])
             c, r = C.sph_c[k], C.sph_r[k]
-            if self.cfg.sphere_sampling == "solid_angle":
+            outside = cone_sampled(_dot(o - c, o - c), r, bool(C.sph_in[k]), self.cfg)
+            if outside.any():
                 dc2 = _dot(o - c, o - c)
-                outside = dc2 > r * r
                 cos_max = np.sqrt(np.maximum(0.0, 1.0 - r * r / np.where(outside, dc2, 1.0)))
                 p_cone = 1.0 / (S.TWO_PI * np.maximum(1.0 - cos_max, 1e-300))
             area = 4.0 * math.pi * r * r
@@ -131,7 +142,7 @@ class PathTracer:
         cos_y = np.abs(_dot(n_hit, d))
         with np.errstate(divide="ignore"):
             pa = t * t / (cos_y * area)
-        if lt.kind == "sphere" and self.cfg.sphere_sampling == "solid_angle":
+        if lt.kind == "sphere" and outside.any():
             pa = np.where(outside, p_cone, pa)
         return pa * self.pmf[li]
 
@@ -152,15 +163,16 @@ class PathTracer:
             k = int(np.nonzero(C.sph_obj == lt.obj)[0][0])
             c, r, inward = C.sph_c[k], C.sph_r[k], C.sph_in[k]
             vc = c - p
-            dc2 = _dot(vc, vc)
-            outside = dc2 > r * r * (1 + 1e-9)
-            if self.cfg.sphere_sampling == "solid_angle" and np.any(outside) and not inward:
+            outside = cone_sampled(_dot(vc, vc), r, bool(inward), self.cfg)
+            if outside.all():
                 return self._sample_sphere_cone(lt, c, r, p, u1, u2, pick, outside)
-            y = S.sample_sphere_area(u1, u2, c, r)
-            ny = (y - c) / r
-            if inward:
-                ny = -ny
-            area = 4.0 * math.pi * r * r
+            if outside.any():   # some points outside, some on or in the sphere: each its own technique
+                out = self._sample_sphere_cone(lt, c, r, p, u1, u2, pick, outside)
+                inn = self._sample_sphere_area_from(lt, c, r, inward, p, u1, u2, pick)
+                sel = outside[:, None]
+                return (np.where(sel, out[0], inn[0]), np.where(outside, out[1], inn[1]),
+                        np.where(sel, out[2], inn[2]), np.where(outside, out[3], inn[3]), False)
+            return self._sample_sphere_area_from(lt, c, r, inward, p, u1, u2, pick)
         elif lt.kind == "rectangle":
             k = int(np.nonzero(C.rect_obj == lt.obj)[0][0])
             y = S.sample_parallelogram_area(u1, u2, C.rect_c[k], C.rect_e0[k], C.rect_e1[k])
@@ -180,6 +192,21 @@ class PathTracer:
         front = cos_y > 0
         with np.errstate(divide="ignore"):
             p_l = np.where(front, dist * dist / (cos_y * area), np.inf) * pick
+        le = np.where(front[:, None], lt.radiance[None, :], 0.0)
+        return wi, dist, le, p_l, False
+
+    def _sample_sphere_area_from(self, lt, c, r, inward, p, u1, u2, pick):
+        y = S.sample_sphere_area(u1, u2, c, r)
+        ny = (y - c) / r
+        if inward:
+            ny = -ny
+        v = y - p
+        dist = np.sqrt(_dot(v, v))
+        wi = v / np.maximum(dist, 1e-300)[:, None]
+        cos_y = -_dot(ny, wi)
+        front = (cos_y > 0) & (dist > 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            p_l = np.where(front, dist * dist / (cos_y * 4.0 * math.pi * r * r), np.inf) * pick
         le = np.where(front[:, None], lt.radiance[None, :], 0.0)
         return wi, dist, le, p_l, False
 
@@ -258,7 +285,8 @@ class PathTracer:
         depth = 0
         while idx.size:
             depth += 1
-            t, obj = intersect(C, o, d, t_eps=0.0)
+            # camera rays start in free space; later rays at a surface point: skip its self-hit
+            t, obj = intersect(C, o, d, t_eps=0.0 if depth == 1 else self.eps)
             miss = obj < 0
             # ---- environment on escape
             if C.has_env and C.env is not None and miss.any():
@@ -287,6 +315,8 @@ class PathTracer:
                         sub = np.nonzero(lit)[0]
                         for li in np.unique(li_hit[sub]):
                             s2 = sub[li_hit[sub] == li]
+                            # rays start exactly at the previous surface point (no offset), so this
+                            # pdf is the one light sampling used there: the MIS weights sum to one
                             pl = self.light_pdf_at_hit(int(li), o[s2], p[s2], n_geo[s2], d[s2], t[s2])
                             if cfg.fault == "mis-ignores-pick":
                                 pl = pl / self.pmf[li]
@@ -337,10 +367,9 @@ class PathTracer:
         qa = take(q)
         beta_new = take(beta) * take(weight) / (qa[:, None].astype(dt) if cfg.fault != "no-rr-division" else 1.0)
         pbs = np.where(take(delta), np.inf, take(pdf) * (qa if cfg.mis_rr else 1.0))
-        ng = take(n_geo)
-        side = np.where(_dot(wi, ng) > 0, 1.0, -1.0).astype(dt)
-        o_new = take(p) + (self.eps * side)[:, None] * ng
-        return take(idx), o_new, wi, beta_new, pbs
+        # the next ray starts at the surface point itself; intersect() skips the
+        # self-hit with t > eps (an offset origin would break MIS consistency)
+        return take(idx), take(p), wi, beta_new, pbs
 
     def _emission_weight(self, prev_pb, p_l, power):
         e = self.cfg.emission
@@ -459,6 +488,4 @@ class PathTracer:
         qa = q[a]
         beta_new = beta[a] * weight[a] / (qa[:, None].astype(dt) if cfg.fault != "no-rr-division" else 1.0)
         pbs = np.where(delta[a], np.inf, pb_sample[a] * (qa if cfg.mis_rr else 1.0))
-        side = np.where(_dot(wi[a], n_geo[a]) > 0, 1.0, -1.0).astype(dt)
-        o_new = p[a] + (self.eps * side)[:, None] * n_geo[a]
-        return idx[a], o_new, wi[a], beta_new, pbs
+        return idx[a], p[a], wi[a], beta_new, pbs

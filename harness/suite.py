@@ -150,7 +150,8 @@ def build_suite(renderer: str | None = None, *, scenes=None, estimators=None, pr
         }
     else:
         from estimators import variant_names
-        plan = {s: variant_names() for s in A.names()}
+        plan = {s: [v + ("?max_depth=12" if s.startswith("closed-furnace") and get_variant(v).rr == "none" else "")
+                    for v in variant_names()] for s in A.names()}
     for s in names:
         for v in plan.get(s, []):
             cases.append(Case(s, f"reference:{v}", _auto_checks(s, v), sz))

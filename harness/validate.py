@@ -91,6 +91,8 @@ def cmd_validate(args) -> int:
             skip = "direct lighting only: this scene's answer needs more than one bounce"
         elif direct and "bsdf_samples=0" in spec and _has_delta(scene):
             skip = "emitter samples only: light sampling cannot reach light through a delta (mirror) lobe"
+        elif spec.startswith("mitsuba:ptracer") and _has_delta(scene):
+            skip = "a light tracer cannot connect to a pinhole camera through a delta lobe the camera sees"
         c = Case(name, spec, ("unbiased", "pixels"), size, skip=skip, independent_pixels=independent)
         cases.append(c)
         if args.against == "reference":

@@ -46,12 +46,15 @@ def _cases(scenes, variants):
 def _matrix(cases, B, spp, seed0):
     ps, labels = [], []
     for sc, v in cases:
-        e, s, st = _stack(v, sc, B=B, spp=spp, seed0=seed0)
-        ref = reference_for(e, s, get_variant(v))
+        kw = {}
+        if get_variant(v).rr == "none" and sc.startswith("closed-furnace"):
+            kw = {"max_depth": 12}          # truncation is tested against the truncated closed form
+        e, s, st = _stack(v, sc, B=B, spp=spp, seed0=seed0, **kw)
+        ref = reference_for(e, s, get_variant(v).replace(**kw))
         assert st.nonfinite == 0, (sc, v)
         g = checks.global_mean_test(st.means, ref.value, ref.mask, FAMILY_ALPHA)
         # which pixels have near-normal batch means is decided on an independent, larger pilot
-        _, _, pilot = _stack(v, sc, B=2, spp=16 * spp, seed0=seed0 + 10**6)
+        _, _, pilot = _stack(v, sc, B=2, spp=16 * spp, seed0=seed0 + 10**6, **kw)
         ps.append(g.p_value)
         labels.append(f"{sc}/{v}/image-mean: {g.message}")
         if checks.pixel_skew_ok(pilot.skewness, st.n * st.spp)[0]:
