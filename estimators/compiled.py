@@ -2,9 +2,10 @@
 
 The flags let the path loop skip what a scene does not need: environment
 lookups without an environment, light sampling without lights, selection
-with a single light, shadow rays where visibility is certain (every object
-is one closed convex surface seen from inside), and only the material
-kernels present. ``specialise=False`` turns every flag to its general value,
+with a single light, and shadow rays where visibility is certain (every
+object is one closed convex surface seen from inside). Materials are
+flattened per object, so the path loop only ever runs the kernels of the
+materials it hits. ``specialise=False`` turns every flag to its general value,
 which is how the specialisation benchmark measures the gain.
 """
 from __future__ import annotations
@@ -57,7 +58,6 @@ class Compiled:
     has_area: bool
     has_point: bool
     visibility_certain: bool
-    kinds: frozenset
     specialised: bool = True
 
     @property
@@ -128,14 +128,12 @@ def compile_scene(scene: Scene, *, specialise: bool = True) -> Compiled:
         lights[-1].position = np.asarray(p.position, float)
 
     mats = [flatten(o.material) for o in objs]
-    kinds = frozenset(c.kind for m in mats for c in m)
     # every object is one inward sphere: any segment between points inside it is unoccluded
     enclosure = (len(objs) == 1 and isinstance(objs[0].shape, Sphere) and objs[0].shape.inward)
     if enclosure:
         s = objs[0].shape
         inside = lambda p: np.linalg.norm(np.asarray(p) - np.asarray(s.center)) < s.radius  # noqa: E731
         enclosure = inside(scene.camera.origin) and all(inside(p.position) for p in scene.point_lights)
-    all_kinds = frozenset({"lambertian", "phong", "ggx", "mirror", "dielectric"})
     return Compiled(
         scene=scene,
         sph_c=arr(sph, lambda s: s.center, (3,)), sph_r=arr(sph, lambda s: s.radius, ()),
@@ -149,6 +147,5 @@ def compile_scene(scene: Scene, *, specialise: bool = True) -> Compiled:
         has_area=bool(np.any(obj_light >= 0)) if specialise else True,
         has_point=bool(scene.point_lights) if specialise else True,
         visibility_certain=bool(enclosure) if specialise else False,
-        kinds=kinds if specialise else all_kinds,
         specialised=specialise,
     )

@@ -127,9 +127,9 @@ class PathTracer:
         if lt.kind == "sphere":
             k = int(np.nonzero(C.sph_obj == lt.obj)[0][0])
             c, r = C.sph_c[k], C.sph_r[k]
-            outside = cone_sampled(_dot(o - c, o - c), r, bool(C.sph_in[k]), self.cfg)
+            dc2 = _dot(o - c, o - c)
+            outside = cone_sampled(dc2, r, bool(C.sph_in[k]), self.cfg)
             if outside.any():
-                dc2 = _dot(o - c, o - c)
                 cos_max = np.sqrt(np.maximum(0.0, 1.0 - r * r / np.where(outside, dc2, 1.0)))
                 p_cone = 1.0 / (S.TWO_PI * np.maximum(1.0 - cos_max, 1e-300))
             area = 4.0 * math.pi * r * r
@@ -347,16 +347,29 @@ class PathTracer:
             idx, o, d, beta, prev_pb = (np.concatenate(x) for x in zip(*new_state))
         return Ltot
 
+    def _sample_component(self, c, wo, u1, u2, mode):
+        """``M.sample`` plus the deliberate faults of the ``broken:`` variants."""
+        wl, w, pdf, dl = M.sample(c, wo, u1, u2, mode)
+        if self.cfg.fault == "no-cos" and mode == "uniform":
+            w = w / np.maximum(wl[:, 2:3], 1e-300) * (wl[:, 2:3] > 0)
+        elif self.cfg.fault == "cosine-as-uniform" and c.kind == "lambertian" and mode == "brdf":
+            w = M.eval_fr(c, wo, wl) * (wl[:, 2] * S.TWO_PI)[:, None]
+        return wl, w, pdf, dl
+
+    def _nee_weight(self, comps, f, cos_i, pb, beta, p_l, depth, power):
+        """MIS weight of light samples against BSDF sampling, whose density is
+        q p_b when ``mis_rr`` (q: the survival probability RR would give that direction)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            wmix = f * (cos_i / pb)[:, None]
+        wmix = np.where(np.isfinite(wmix), wmix, 0.0)
+        q = self.rr_q(comps, wmix, beta * wmix, depth) if self.cfg.mis_rr else 1.0
+        return _mis(p_l, q * pb, power)
+
     def _continue_single(self, comps, idx, p, n_geo, wo, ns, tb, beta, depth, u, mode):
         """Direction sampling and RR for a material with one interaction
         (the common case), without selection masks."""
         cfg, dt = self.cfg, self.dt
-        c = comps[0]
-        wl, weight, pdf, delta = M.sample(c, wo, u[1], u[2], mode)
-        if cfg.fault == "no-cos" and mode == "uniform":
-            weight = weight / np.maximum(wl[:, 2:3], 1e-300) * (wl[:, 2:3] > 0)
-        elif cfg.fault == "cosine-as-uniform" and c.kind == "lambertian" and mode == "brdf":
-            weight = M.eval_fr(c, wo, wl) * (wl[:, 2] * S.TWO_PI)[:, None]
+        wl, weight, pdf, delta = self._sample_component(comps[0], wo, u[1], u[2], mode)
         q = self.rr_q(comps, weight, beta * weight, depth)
         alive = (u[3] < q) & np.any(weight > 0, axis=1)
         if not alive.any():
@@ -416,20 +429,12 @@ class PathTracer:
                     continue
                 if ok.all() and full and C.visibility_certain and not is_delta and cfg.emission == "mis":
                     # the common closed-scene case: no shadow rays, no compaction
-                    with np.errstate(divide="ignore", invalid="ignore"):
-                        wmix = f * (cos_i / pb)[:, None]
-                    wmix = np.where(np.isfinite(wmix), wmix, 0.0)
-                    q = self.rr_q(comps, wmix, beta * wmix, depth) if cfg.mis_rr else 1.0
-                    w_l = _mis(p_l, q * pb, power)
+                    w_l = self._nee_weight(comps, f, cos_i, pb, beta, p_l, depth, power)
                     Ltot[idx] += beta * contrib * (w_l / p_l)[:, None]
                     continue
                 gg = g[ok]
                 if not is_delta and cfg.emission == "mis":
-                    with np.errstate(divide="ignore", invalid="ignore"):
-                        wmix = f[ok] * (cos_i[ok] / pb[ok])[:, None]
-                    wmix = np.where(np.isfinite(wmix), wmix, 0.0)
-                    q = self.rr_q(comps, wmix, beta[gg] * wmix, depth) if cfg.mis_rr else 1.0
-                    w_l = _mis(p_l[ok], q * pb[ok], power)
+                    w_l = self._nee_weight(comps, f[ok], cos_i[ok], pb[ok], beta[gg], p_l[ok], depth, power)
                 else:
                     w_l = np.ones(len(gg))
                 vis = ~self.occluded(p[gg] + self.eps * ns[gg], p[gg], wi_w[ok], dist[ok])
@@ -454,11 +459,7 @@ class PathTracer:
                 wl, w, pdf, dl = M.sample(c, wog, u[1][sel], u[2][sel], mode)
                 wi[sel] = S.to_world(wl, tbg[0], tbg[1], n_geo[sel])
             else:
-                wl, w, pdf, dl = M.sample(c, wo[sel], u[1][sel], u[2][sel], mode)
-                if cfg.fault == "no-cos" and mode == "uniform":
-                    w = w / np.maximum(wl[:, 2:3], 1e-300) * (wl[:, 2:3] > 0)
-                elif cfg.fault == "cosine-as-uniform" and c.kind == "lambertian" and mode == "brdf":
-                    w = M.eval_fr(c, wo[sel], wl) * (wl[:, 2] * S.TWO_PI)[:, None]
+                wl, w, pdf, dl = self._sample_component(c, wo[sel], u[1][sel], u[2][sel], mode)
                 wi[sel] = S.to_world(wl, tb[0][sel], tb[1][sel], ns[sel])
             weight[sel] = w
             pb_sample[sel] = pdf
