@@ -1,7 +1,7 @@
 """A scene compiled once into flat arrays plus feature flags.
 
 The flags let the path loop skip what a scene does not need: environment
-lookups without an environment, light sampling without lights, selection
+lookups without an environment, emission checks without area lights, selection
 with a single light, and shadow rays where visibility is certain (every
 object is one closed convex surface seen from inside). Materials are
 flattened per object, so the path loop only ever runs the kernels of the
@@ -56,7 +56,6 @@ class Compiled:
     # feature flags
     has_env: bool
     has_area: bool
-    has_point: bool
     visibility_certain: bool
     specialised: bool = True
 
@@ -145,7 +144,6 @@ def compile_scene(scene: Scene, *, specialise: bool = True) -> Compiled:
         obj_material=mats, obj_emit=obj_emit, obj_light=obj_light, lights=lights, env=env, scale=scale,
         has_env=(env is not None) if specialise else True,
         has_area=bool(np.any(obj_light >= 0)) if specialise else True,
-        has_point=bool(scene.point_lights) if specialise else True,
         visibility_certain=bool(enclosure) if specialise else False,
         specialised=specialise,
     )

@@ -102,7 +102,3 @@ class EstimatorConfig:
     @property
     def uses_light_sampling(self) -> bool:
         return self.emission in ("explicit", "mis")
-
-    @property
-    def uses_implicit(self) -> bool:
-        return self.emission in ("implicit", "mis")

@@ -133,7 +133,6 @@ def _parallel_ok(spec: str) -> bool:
 class _Progress:
     def __init__(self, label, tasks, enabled):
         self.enabled = enabled
-        self.total_paths = sum(t.spp * t.scene.camera.width * t.scene.camera.height for t in tasks)
         self.done_paths = 0
         self.t0 = time.perf_counter()
         if enabled:

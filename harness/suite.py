@@ -410,8 +410,8 @@ def run_suite(cases, pairs=(), comparisons=(), *, alpha: float = 0.01, target_bi
             rows[i] = replace(r, status="PASS" if r.check.passed else "FAIL")
     if diagnostics_dir is not None:
         rows = _write_diagnostics(rows, diagnostics_dir)
-    v = Verdict(rows, alpha, target_bias, run_id, time.perf_counter() - t0, notes)
-    return v
+    notes.append(f"{runner.rendered} batches rendered, {runner.reused} reused from the run store")
+    return Verdict(rows, alpha, target_bias, run_id, time.perf_counter() - t0, notes)
 
 
 def _run_check(chk, c, st, e, ref, scene, pilot, res, prof, alpha, tolerance, target_bias) -> list[Row]:

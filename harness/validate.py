@@ -14,10 +14,12 @@ SINGLE_BOUNCE = {"open-furnace-diffuse", "mirror-furnace", "mixture-furnace", "p
 
 
 def _has_delta(scene) -> bool:
+    from analytic_scenes.model import DELTA_KINDS
+
     def delta(m):
         if m.kind == "mixture":
             return any(delta(c) for c in m.components)
-        return m.kind in ("mirror", "dielectric")
+        return m.kind in DELTA_KINDS
     return any(delta(o.material) for o in scene.objects)
 
 

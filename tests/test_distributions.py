@@ -35,10 +35,15 @@ def test_normal_table(x, p):
         assert D.norm_ppf(p) == pytest.approx(x, rel=1e-11)
 
 
-@pytest.mark.parametrize("q,df,t", T_TABLE)
-def test_t_table(q, df, t):
-    assert D.t_ppf(q, df) == pytest.approx(t, rel=1e-11)
-    assert D.t_cdf(t, df) == pytest.approx(q, rel=1e-12)
+QUANTILE_TABLES = [("t", D.t_ppf, D.t_cdf, q, df, x) for q, df, x in T_TABLE] + \
+                  [("chi2", D.chi2_ppf, D.chi2_cdf, q, df, x) for q, df, x in CHI2_TABLE]
+
+
+@pytest.mark.parametrize("name,ppf,cdf,q,df,x", QUANTILE_TABLES,
+                         ids=[f"{r[0]}-{r[3]}-{r[4]}" for r in QUANTILE_TABLES])
+def test_quantile_tables(name, ppf, cdf, q, df, x):
+    assert ppf(q, df) == pytest.approx(x, rel=1e-11)
+    assert cdf(x, df) == pytest.approx(q, rel=1e-12)
 
 
 @pytest.mark.parametrize("q,df,t", T_TABLE_PRINTED)
@@ -49,12 +54,6 @@ def test_t_table_printed_precision(q, df, t):
 @pytest.mark.parametrize("q", T_CAUCHY)
 def test_t_one_dof_is_cauchy(q):
     assert D.t_ppf(q, 1) == pytest.approx(float(mp.tan(mp.pi * (mp.mpf(q) - mp.mpf(1) / 2))), rel=1e-9)
-
-
-@pytest.mark.parametrize("q,df,x", CHI2_TABLE)
-def test_chi2_table(q, df, x):
-    assert D.chi2_ppf(q, df) == pytest.approx(x, rel=1e-11)
-    assert D.chi2_cdf(x, df) == pytest.approx(q, rel=1e-12)
 
 
 @pytest.mark.parametrize("n,alpha,d", KS_TABLE)

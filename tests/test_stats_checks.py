@@ -248,3 +248,33 @@ def test_false_positive_rate_across_many_seeds(dist):
     assert abs(rate - ALPHA) <= 4 * math.sqrt(ALPHA * (1 - ALPHA) / n), rate
     ks_p = ks_test(np.concatenate([calibrate_two_sample(g, n_sets=200, seed=100 + s).p_values for s in range(5)]))[1]
     assert ks_p > 1e-3
+
+
+def test_welch_pixels_fails_on_one_shifted_pixel():
+    rng = np.random.default_rng(31)
+    mask = np.ones((6, 6), bool)
+    a = 1 + rng.normal(0, 0.1, (16, 6, 6, 3))
+    b = 1 + rng.normal(0, 0.1, (16, 6, 6, 3))
+    a[:, 2, 3, :] += 0.2
+    r = checks.welch_pixels(a, b, mask, ALPHA)
+    assert not r.passed and np.nanargmax(np.abs(r.maps["z"])) == np.ravel_multi_index((2, 3), (6, 6))
+
+
+def test_seed_check_pass_exact_and_fail():
+    rng = np.random.default_rng(32)
+    ref = np.ones((3, 3, 3))
+    mask = np.ones((3, 3), bool)
+    noisy = 1 + rng.normal(0, 0.1, (4, 3, 3, 3))
+    assert checks.seed_check(noisy, (1, 2, 3, 4), ref, mask).passed
+    same_exact = np.broadcast_to(ref, (4, 3, 3, 3))
+    assert checks.seed_check(same_exact, (1, 2, 3, 4), ref, mask).passed
+    same_noisy = np.broadcast_to(noisy[0], (4, 3, 3, 3))
+    r = checks.seed_check(same_noisy, (1, 2, 3, 4), ref, mask)
+    assert not r.passed and "ignores its seed" in r.message
+
+
+def test_pixel_skew_rule():
+    assert checks.pixel_skew_ok(2.0, 10_000)[0]              # 2 / 100 = 0.02
+    ok, why = checks.pixel_skew_ok(10.0, 400)                 # 10 / 20 = 0.5
+    assert not ok and "needs ~10000 samples" in why
+    assert checks.pixel_skew_ok(None, 1)[0]                   # no third moments: no verdict here

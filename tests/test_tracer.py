@@ -172,3 +172,20 @@ def test_bad_config_and_unknown_variant():
         get_variant("mis-powr")
     with pytest.raises(ValueError, match="spp"):
         ReferenceRenderer("brdf").render(A.get("mirror-furnace").scene(4, 4), 0, 1)
+
+
+def test_variance_check_on_tracer_output_passes_theory_and_fails_wrong_theory():
+    e, s, st = _stack("uniform", "open-furnace-diffuse", B=16, spp=64, size=8, seed0=900)
+    ref = e.reference(s, "box")
+    right = e.variance("uniform", s)
+    assert checks.variance_test(st.variances, right, ref.mask, FAMILY_ALPHA).passed
+    wrong = e.variance("light", s)          # 5/3 (rho Le)^2 instead of 1/3: a wrong formula
+    assert not checks.variance_test(st.variances, wrong, ref.mask, FAMILY_ALPHA).passed
+
+
+def test_variance_ordering_on_tracer_output():
+    _, s, cos = _stack("brdf-rr-albedo", "open-furnace-diffuse", B=12, spp=32, seed0=950)
+    _, _, uni = _stack("uniform-rr-albedo", "open-furnace-diffuse", B=12, spp=32, seed0=970)
+    mask = A.get("open-furnace-diffuse").reference(s, "box").mask
+    assert checks.variance_ordering(cos.variances, uni.variances, mask, FAMILY_ALPHA).passed
+    assert not checks.variance_ordering(uni.variances, cos.variances, mask, FAMILY_ALPHA).passed

@@ -106,31 +106,36 @@ def norm_isf(q):
 
 
 # ------------------------------------------------------------ incomplete beta
+_TINY = 1e-300
+
+
+def _lentz_step(an, bn, c, d):
+    """One step of the modified Lentz algorithm for a continued fraction
+    b0 + a1/(b1 + a2/(b2 + ...)): returns the new (c, d) and the factor that
+    multiplies the running value."""
+    d = bn + an * d
+    d = np.where(np.abs(d) < _TINY, _TINY, d)
+    c = bn + an / c
+    c = np.where(np.abs(c) < _TINY, _TINY, c)
+    d = 1.0 / d
+    return c, d, d * c
+
+
 def _betacf(a, b, x, itmax=500, eps=1e-16):
-    tiny = 1e-300
     qab, qap, qam = a + b, a + 1.0, a - 1.0
     c = np.ones_like(x)
     d = 1.0 - qab * x / qap
-    d = np.where(np.abs(d) < tiny, tiny, d)
+    d = np.where(np.abs(d) < _TINY, _TINY, d)
     d = 1.0 / d
     h = d.copy()
     active = np.ones(x.shape, bool)
     for m in range(1, itmax + 1):
         m2 = 2 * m
         aa = m * (b - m) * x / ((qam + m2) * (a + m2))
-        d = 1.0 + aa * d
-        d = np.where(np.abs(d) < tiny, tiny, d)
-        c = 1.0 + aa / c
-        c = np.where(np.abs(c) < tiny, tiny, c)
-        d = 1.0 / d
-        h = np.where(active, h * d * c, h)
+        c, d, de = _lentz_step(aa, 1.0, c, d)
+        h = np.where(active, h * de, h)
         aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))
-        d = 1.0 + aa * d
-        d = np.where(np.abs(d) < tiny, tiny, d)
-        c = 1.0 + aa / c
-        c = np.where(np.abs(c) < tiny, tiny, c)
-        d = 1.0 / d
-        de = d * c
+        c, d, de = _lentz_step(aa, 1.0, c, d)
         h = np.where(active, h * de, h)
         active &= np.abs(de - 1.0) > eps
         if not active.any():
@@ -188,21 +193,15 @@ def gammainc(a, x, itmax=1000, eps=1e-16):
     cf = pos & ~ser
     if cf.any():
         aa, xx = a[cf], x[cf]
-        tiny = 1e-300
         b = xx + 1 - aa
-        c = np.full(xx.shape, 1 / tiny)
+        c = np.full(xx.shape, 1 / _TINY)
         d = 1 / b
         h = d.copy()
         active = np.ones(xx.shape, bool)
         for i in range(1, itmax):
             an = -i * (i - aa)
             b = b + 2
-            d = an * d + b
-            d = np.where(np.abs(d) < tiny, tiny, d)
-            c = b + an / c
-            c = np.where(np.abs(c) < tiny, tiny, c)
-            d = 1 / d
-            de = d * c
+            c, d, de = _lentz_step(an, b, c, d)
             h = np.where(active, h * de, h)
             active &= np.abs(de - 1) > eps
             if not active.any():
