@@ -132,8 +132,8 @@ def _betacf(a, b, x, itmax=500, eps=1e-16):
     for m in range(1, itmax + 1):
         m2 = 2 * m
         aa = m * (b - m) * x / ((qam + m2) * (a + m2))
-        c, d, de = _lentz_step(aa, 1.0, c, d)
-        h = np.where(active, h * de, h)
+        c, d, _ = _lentz_step(aa, 1.0, c, d)
+        h = np.where(active, h * d * c, h)
         aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))
         c, d, de = _lentz_step(aa, 1.0, c, d)
         h = np.where(active, h * de, h)
