@@ -19,6 +19,7 @@ _CHOICES = {
     "rr": ("none", "albedo", "weight", "throughput"),
     "pixel": ("center", "box"),
     "dtype": ("float64", "float32"),
+    "kernel": ("auto", "general", "fast"),
     "fault": (None, "no-rr-division", "no-cos", "light-pdf-x2", "mis-ignores-pick", "cosine-as-uniform",
               "no-env-weight"),
 }
@@ -62,6 +63,11 @@ class EstimatorConfig:
         MIS weights is q p_b, the density of actually continuing that way.
     max_depth
         the most vertices a path may have (None: unbounded, needs RR).
+    kernel
+        ``auto``: the struct-of-arrays kernel of :mod:`estimators.fast` where
+        the scene is in its class (Lambertian or black surfaces, area lights
+        only), else the general loop; ``general`` or ``fast`` to force one
+        (``fast`` on a scene outside its class is an error).
     """
 
     direction: str = "brdf"
@@ -77,6 +83,7 @@ class EstimatorConfig:
     dtype: str = "float64"
     chunk: int = 1 << 15
     specialise: bool = True
+    kernel: str = "auto"
     fault: str | None = None
 
     def __post_init__(self):

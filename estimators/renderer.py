@@ -1,6 +1,7 @@
 """``ReferenceRenderer``: the project's own tracer behind the renderer protocol."""
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -8,55 +9,149 @@ import numpy as np
 from analytic_scenes.model import Scene
 from harness.batch import Batch
 from .compiled import compile_scene
-from .config import EstimatorConfig
+from .config import ConfigError, EstimatorConfig
+from .fast import FastTracer, ineligible
 from .tracer import PathTracer
 from .variants import get_variant
 
 __all__ = ["ReferenceRenderer", "render_sums"]
 
 
+def make_tracer(C, cfg: EstimatorConfig):
+    """The fast kernel where the scene is in its class (and ``cfg.kernel`` allows), else the general loop."""
+    why = ineligible(C, cfg)
+    if cfg.kernel == "fast" and why:
+        raise ConfigError(f"EstimatorConfig.kernel='fast' cannot render this scene: {why}")
+    if cfg.kernel == "fast" or (cfg.kernel == "auto" and C.specialised and why is None):
+        return FastTracer(C, cfg)
+    return PathTracer(C, cfg)
+
+
+class _FilmRays:
+    """Camera rays of paths a..b-1 (spp consecutive paths per pixel, pixels in row-major
+    order) as rows (3, n) in the tracer's dtype: ``Camera.directions``, rearranged so
+    the per-pixel part is computed once per image and zero basis components cost nothing."""
+
+    def __init__(self, cam, spp: int, pixel: str, dtype):
+        self.spp, self.box, self.dt = spp, pixel == "box", dtype
+        right, up, fwd = cam.frame()
+        th = math.tan(math.radians(cam.fov) / 2)
+        self.sx = 2.0 * th / cam.height                  # film x per pixel column
+        self.sy = -2.0 * th / cam.height                 # film y per pixel row
+        self.x0 = -th * cam.width / cam.height
+        self.y0 = th
+        self.W = cam.width
+        self.basis = (right, up, fwd)
+        self.shift = spp.bit_length() - 1 if spp & (spp - 1) == 0 else None
+
+    def __call__(self, a, b, uniform):
+        """uniform(rows, n) -> film offsets in [0, 1)."""
+        dt = self.dt
+        j = np.arange(a, b)
+        pix = j >> self.shift if self.shift is not None else j // self.spp
+        rows, cols = np.divmod(pix, self.W)
+        if self.box:
+            uv = uniform(2, b - a)
+            x = cols.astype(dt)
+            x += uv[0]
+            y = rows.astype(dt)
+            y += uv[1]
+        else:
+            x = cols.astype(dt)
+            x += 0.5
+            y = rows.astype(dt)
+            y += 0.5
+        x *= self.sx
+        x += self.x0
+        y *= self.sy
+        y += self.y0
+        right, up, fwd = self.basis
+        d = np.empty((3, b - a), dt)
+        for i in range(3):
+            if right[i] != 0:
+                np.multiply(x, right[i], out=d[i])
+            else:
+                d[i] = 0.0
+            if up[i] != 0:
+                d[i] += y * up[i]
+            if fwd[i] != 0:
+                d[i] += fwd[i]
+        nrm = d[0] * d[0]
+        nrm += d[1] * d[1]
+        nrm += d[2] * d[2]
+        np.sqrt(nrm, out=nrm)
+        d /= nrm
+        return d
+
+
 def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
     """Per-pixel sums of samples, squares and cubes (``spp`` samples, float64), plus the
     count of non-finite samples and of paths stopped at the hard depth cap.
-    Samples are processed in chunks of
-    ``cfg.chunk`` paths, each with its own stream spawned from ``seed``, so
-    memory is bounded and the result does not depend on anything but
-    (scene, cfg, spp, seed)."""
+
+    Paths are numbered pixel by pixel (spp consecutive paths each) and traced
+    in windows of paths, each with its own stream spawned from ``seed``, so
+    memory is bounded and the result depends on nothing but (scene, cfg, spp,
+    seed). The general loop takes a window of ``cfg.chunk`` paths at a time;
+    the fast kernel ``WINDOW_CHUNKS`` chunks, admitting paths into a pool of
+    ``cfg.chunk`` live ones as others end."""
     C = compile_scene(scene, specialise=cfg.specialise)
-    tracer = PathTracer(C, cfg)
+    tracer = make_tracer(C, cfg)
+    fast = isinstance(tracer, FastTracer)
     cam = scene.camera
     H, W = cam.height, cam.width
     npix = H * W
     total = npix * spp
-    n_chunks = -(-total // cfg.chunk)
-    seqs = np.random.SeedSequence(seed).spawn(n_chunks)
-    s1 = np.zeros((npix, 3))
-    s2 = np.zeros((npix, 3))
-    s3 = np.zeros((npix, 3))
+    window = cfg.chunk * (WINDOW_CHUNKS if fast else 1)
+    n_win = -(-total // window)
+    seqs = np.random.SeedSequence(seed).spawn(n_win)
+    sums = np.zeros((3, 3, npix))          # power, channel, pixel
     bad = 0
     origin = np.asarray(cam.origin, float)
-    for ci in range(n_chunks):
-        rng = np.random.Generator(np.random.PCG64(seqs[ci]))
-        a, b = ci * cfg.chunk, min(total, (ci + 1) * cfg.chunk)
+
+    def film(a, b, rng):
+        """Rows, columns and film offsets of paths a..b-1."""
         pix = np.arange(a, b) // spp
         rows, cols = np.divmod(pix, W)
         if cfg.pixel == "box":
             uv = rng.random((2, b - a))
         else:
             uv = np.full((2, b - a), 0.5)
-        d = cam.directions(rows, cols, uv[0], uv[1])
-        o = np.broadcast_to(origin, d.shape)
-        L = tracer.trace(o, d, rng).astype(np.float64)
-        finite = np.all(np.isfinite(L), axis=1)
+        return rows, cols, uv
+
+    rays = _FilmRays(cam, spp, cfg.pixel, tracer.dt) if fast else None
+    for wi in range(n_win):
+        rng = np.random.Generator(np.random.PCG64(seqs[wi]))
+        a, b = wi * window, min(total, (wi + 1) * window)
+        if fast:
+            def camera(i, j, rng, a=a):
+                return rays(a + i, a + j, lambda rows, n: tracer.uniform(rng, rows, n))
+            L = tracer.run(b - a, camera, rng).astype(np.float64)
+        else:
+            rows, cols, uv = film(a, b, rng)
+            d = cam.directions(rows, cols, uv[0], uv[1])
+            L = tracer.trace(np.broadcast_to(origin, d.shape), d, rng).T.astype(np.float64)
+        finite = np.isfinite(L).all(axis=0)
         if not finite.all():
             bad += int((~finite).sum())
-            L[~finite] = 0.0
-        for ch in range(3):
-            s1[:, ch] += np.bincount(pix, weights=L[:, ch], minlength=npix)
-            sq = L[:, ch] ** 2
-            s2[:, ch] += np.bincount(pix, weights=sq, minlength=npix)
-            s3[:, ch] += np.bincount(pix, weights=sq * L[:, ch], minlength=npix)
-    return s1.reshape(H, W, 3), s2.reshape(H, W, 3), s3.reshape(H, W, 3), bad, tracer.truncated
+            L[:, ~finite] = 0.0
+        # pixels are consecutive runs of paths: sum each run
+        first = (-a) % spp                      # offset of the first pixel boundary in the window
+        starts = np.arange(first, b - a, spp)
+        if first:
+            starts = np.concatenate([[0], starts])
+        upix = (a + starts) // spp
+        sums[0][:, upix] += np.add.reduceat(L, starts, axis=1)
+        L2 = L * L
+        sums[1][:, upix] += np.add.reduceat(L2, starts, axis=1)
+        L2 *= L
+        sums[2][:, upix] += np.add.reduceat(L2, starts, axis=1)
+    s1, s2, s3 = (sums[k].T.reshape(H, W, 3) for k in range(3))
+    return s1, s2, s3, bad, tracer.truncated
+
+
+WINDOW_CHUNKS = 16
+"""Chunks per window of the fast kernel: its pool refills from the window, so
+only the window's last paths run in a thinning pool."""
 
 
 class ReferenceRenderer:

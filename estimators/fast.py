@@ -1,0 +1,760 @@
+"""A struct-of-arrays kernel for diffuse scenes lit by area lights.
+
+The general loop in :mod:`estimators.tracer` handles every material and light
+through arrays of shape ``(n, 3)``, masks and gathers; it costs about a
+microsecond per path vertex. This kernel handles one scene class -- every
+surface Lambertian or black, every light an area light (sphere, rectangle,
+disk), no environment, no point light -- and runs every estimator option of
+:class:`~estimators.config.EstimatorConfig` on it at a few tens of
+nanoseconds per vertex. How (measured in ``benchmarks/``, after
+``shared/PERFORMANCE.md``):
+
+* structure of arrays: the whole path state is one ``(13, n)`` block of
+  rows (origin, direction, throughput, radiance, pdf), so compaction of the
+  paths that ended is one ``np.take`` and every arithmetic step is an
+  in-place ufunc over contiguous rows;
+* no shading frames: a cosine-distributed direction about n is
+  ``normalize(n + s)`` with s uniform on the unit sphere, a uniform one is s
+  turned into n's hemisphere, and the cosines the estimators need are dot
+  products with n;
+* float32 throughout on request; in float64 only sin/cos are evaluated in
+  float32 (10x cheaper) and the azimuth is renormalised, so directions stay
+  unit vectors to float64 precision;
+* random numbers as raw 32-bit words from the bit generator (float32);
+* what the scene does not need is not computed: no shadow rays inside a
+  closed convex emitter, no light selection with one light, no MIS weights
+  at the camera vertex, the enclosure's intersection as a single root.
+
+It draws random numbers in its own order, so its images differ from the
+general loop's sample by sample; they agree in distribution, which
+``tests/test_fast_kernel.py`` checks (two-sample tests against the general
+loop and the closed forms, and the deliberate faults caught here too).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .compiled import Compiled, light_powers
+from .config import EstimatorConfig
+from . import sampling as S
+
+__all__ = ["FastTracer", "ineligible"]
+
+HARD_MAX_DEPTH = 4096
+_FAULTS = (None, "no-rr-division", "no-cos", "light-pdf-x2", "mis-ignores-pick", "cosine-as-uniform",
+           "no-env-weight")   # the last has nothing to act on without an environment
+
+
+def ineligible(C: Compiled, cfg: EstimatorConfig) -> str | None:
+    """Why this kernel cannot render (C, cfg), or None if it can."""
+    if cfg.fault not in _FAULTS:
+        return f"fault {cfg.fault!r} is only implemented in the general loop"
+    if C.env is not None:
+        return "the scene has an environment light"
+    if any(lt.kind not in ("sphere", "rectangle", "disk") for lt in C.lights):
+        return "the scene has a non-area light"
+    for comps in C.obj_material:
+        if comps and (len(comps) != 1 or comps[0].kind != "lambertian" or comps[0].weight != 1.0):
+            return "a material is not plain Lambertian or black"
+    return None
+
+
+def _lin(x, a):
+    """sum_i a[i] x[i] for rows x (3, n) and constants a (3,), skipping zero coefficients
+    (axis-aligned planes need one product, not three)."""
+    terms = [i for i in range(3) if a[i] != 0]
+    if not terms:
+        return np.zeros(x.shape[1], x.dtype)
+    out = x[terms[0]] * a[terms[0]]
+    for i in terms[1:]:
+        out += x[i] * a[i]
+    return out
+
+
+def _dot(a, b, out, tmp):
+    """out = a . b for (3, n) row blocks, in place (tmp: scratch of length n)."""
+    np.multiply(a[0], b[0], out=out)
+    np.multiply(a[1], b[1], out=tmp)
+    out += tmp
+    np.multiply(a[2], b[2], out=tmp)
+    out += tmp
+    return out
+
+
+class FastTracer:
+    """Renders a compiled diffuse / area-light scene with one estimator configuration."""
+
+    def __init__(self, C: Compiled, cfg: EstimatorConfig):
+        why = ineligible(C, cfg)
+        if why:
+            raise ValueError(f"the fast kernel cannot render this scene: {why}")
+        self.C, self.cfg = C, cfg
+        dt = self.dt = np.float32 if cfg.dtype == "float32" else np.float64
+        self.eps = (1e-7 if cfg.dtype == "float64" else 5e-4) * C.scale
+        self.shrink = 1.0 - (1e-6 if cfg.dtype == "float64" else 1e-3)
+        self.truncated = 0
+        n_obj = len(C.obj_material)
+        self.albedo = np.zeros((n_obj, 3))
+        for k, comps in enumerate(C.obj_material):
+            if comps:
+                self.albedo[k] = comps[0].rgb
+        self.black = ~np.any(self.albedo > 0, axis=1)
+        self.emit = C.obj_emit.astype(dt)
+        # shapes for intersection: (kind, object, constants...)
+        self.shapes = []
+        for k in range(len(C.sph_r)):
+            c = C.sph_c[k]
+            self.shapes.append(("sphere", int(C.sph_obj[k]), c.astype(dt)[:, None], float(C.sph_r[k]) ** 2,
+                                not np.any(c), float(C.sph_r[k]), bool(C.sph_in[k])))
+        for k in range(len(C.rect_obj)):
+            c, nk, a0, a1 = C.rect_c[k], C.rect_n[k], C.rect_a0[k], C.rect_a1[k]
+            self.shapes.append(("rect", int(C.rect_obj[k]), nk, float(nk @ c), a0, float(a0 @ c), a1, float(a1 @ c)))
+        for k in range(len(C.disk_obj)):
+            c, nk = C.disk_c[k], C.disk_n[k]
+            self.shapes.append(("disk", int(C.disk_obj[k]), nk, float(nk @ c), c, float(C.disk_r[k]) ** 2))
+        self._occluder_cache = {}
+        # lights
+        n = C.n_lights
+        if cfg.light_pick == "all" or n <= 1:
+            self.pmf = np.ones(max(n, 1))
+        elif cfg.light_pick == "uniform":
+            self.pmf = np.full(n, 1.0 / n)
+        else:
+            self.pmf = S.light_pick_pmf(light_powers(C), "power")
+        self.select = cfg.light_pick != "all" and (n > 1 or not C.specialised)
+        self.obj_light = C.obj_light
+        self.light_data = [self._light_data(lt) for lt in C.lights]
+        # the camera inside one inward sphere, nothing else: every ray's hit
+        # is that sphere's far root, and no shadow ray can be blocked
+        self.enclosure = bool(C.visibility_certain and n_obj == 1 and self.shapes[0][0] == "sphere")
+        self.n_obj = n_obj
+
+    def _light_data(self, lt):
+        C = self.C
+        if lt.kind == "sphere":
+            k = int(np.nonzero(C.sph_obj == lt.obj)[0][0])
+            r = float(C.sph_r[k])
+            return dict(kind="sphere", c=C.sph_c[k], r=r, inward=bool(C.sph_in[k]), area=4 * math.pi * r * r,
+                        cone=self.cfg.sphere_sampling == "solid_angle" and not C.sph_in[k])
+        if lt.kind == "rectangle":
+            k = int(np.nonzero(C.rect_obj == lt.obj)[0][0])
+            return dict(kind="rectangle", c=C.rect_c[k], e0=C.rect_e0[k], e1=C.rect_e1[k], n=C.rect_n[k],
+                        area=float(np.linalg.norm(np.cross(C.rect_e0[k], C.rect_e1[k]))))
+        k = int(np.nonzero(C.disk_obj == lt.obj)[0][0])
+        t, b = S.frame_from_normal(C.disk_n[k][None, :])
+        return dict(kind="disk", c=C.disk_c[k], n=C.disk_n[k], r=float(C.disk_r[k]), t=t[0], b=b[0],
+                    area=math.pi * float(C.disk_r[k]) ** 2)
+
+    # ------------------------------------------------------------ random numbers
+    def uniform(self, rng, rows, n):
+        """(rows, n) uniforms in [0, 1): raw 32-bit words for float32 (24-bit mantissa)."""
+        if self.dt is np.float32:
+            w = rng.bit_generator.random_raw((rows * n + 1) // 2).view(np.uint32)[: rows * n]
+            u = np.right_shift(w, 8).astype(np.float32)
+            u *= np.float32(2.0**-24)
+            return u.reshape(rows, n)
+        return rng.random((rows, n))
+
+    def _cos_sin(self, u):
+        """cos and sin of 2 pi u; in float64 evaluated in float32 and renormalised."""
+        if self.dt is np.float32:
+            phi = u * np.float32(S.TWO_PI)
+            return np.cos(phi), np.sin(phi)
+        phi = (u * S.TWO_PI).astype(np.float32)
+        c = np.cos(phi).astype(np.float64)
+        s = np.sin(phi).astype(np.float64)
+        k = c * c
+        k += s * s
+        np.sqrt(k, out=k)
+        c /= k
+        s /= k
+        return c, s
+
+    def _unit_sphere(self, u1, u2):
+        """Uniform directions on the unit sphere, (3, n)."""
+        out = np.empty((3, len(u1)), self.dt)
+        z = out[2]
+        np.multiply(u1, -2.0, out=z)
+        z += 1.0
+        r = z * z
+        np.subtract(1.0, r, out=r)
+        np.maximum(r, 0.0, out=r)
+        np.sqrt(r, out=r)
+        c, s = self._cos_sin(u2)
+        np.multiply(r, c, out=out[0])
+        np.multiply(r, s, out=out[1])
+        return out
+
+    # ------------------------------------------------------------ geometry
+    def intersect(self, o, d, t_eps, skip=None):
+        """Closest hit with t > t_eps: (t, object index or -1); the enclosure gives (t, None).
+        ``skip``: a flat object every ray starts on (it cannot hit it again)."""
+        n = o.shape[1]
+        dt = self.dt
+        if self.enclosure:
+            c, r2, at0 = self.shapes[0][2:5]
+            oc = o if at0 else o - c
+            tmp = np.empty(n, dt)
+            b = _dot(oc, d, np.empty(n, dt), tmp)
+            cc = _dot(oc, oc, np.empty(n, dt), tmp)
+            cc -= r2
+            disc = np.multiply(b, b, out=tmp)
+            disc -= cc
+            np.maximum(disc, 0.0, out=disc)
+            np.sqrt(disc, out=disc)
+            disc -= b                      # far root: every origin is inside or on the sphere
+            return disc, None
+        t = np.full(n, np.inf, dt)
+        obj = np.full(n, -1, np.int16)
+        for sh in self.shapes:
+            if sh[1] == skip and sh[0] != "sphere":
+                continue
+            tk, ok = self._candidate(sh, o, d, t_eps)
+            ok &= tk < t
+            np.copyto(t, tk, where=ok)
+            obj[ok] = sh[1]
+        return t, obj
+
+    def _candidate(self, sh, o, d, t_eps, tmax=None):
+        """Ray parameter of the hit with one shape and whether it is one (t_eps < t < tmax)."""
+        n = o.shape[1]
+        kind = sh[0]
+        if kind == "sphere":
+            c, r2, at0 = sh[2:5]
+            oc = o if at0 else o - c
+            tmp = np.empty(n, self.dt)
+            b = _dot(oc, d, np.empty(n, self.dt), tmp)
+            cc = _dot(oc, oc, np.empty(n, self.dt), tmp)
+            cc -= r2
+            disc = np.multiply(b, b)
+            disc -= cc
+            ok = disc >= 0
+            np.maximum(disc, 0.0, out=disc)
+            np.sqrt(disc, out=disc)
+            np.negative(b, out=b)
+            tk = b - disc                 # near root, or the far one where the near is behind
+            far = tk <= t_eps
+            if far.any():
+                disc += disc
+                disc *= far
+                tk += disc
+        else:
+            nk, nc = sh[2], sh[3]
+            den = _lin(d, nk)
+            tk = _lin(o, nk)
+            np.subtract(nc, tk, out=tk)
+            tk /= den
+            ok = np.ones(n, bool)
+        ok &= tk > t_eps
+        if tmax is not None:
+            ok &= tk < tmax
+        if kind == "rect":
+            for a, ca in ((sh[4], sh[5]), (sh[6], sh[7])):
+                s = _lin(d, a)                # (o + t d - c) . a = o.a - c.a + t d.a
+                s *= tk
+                s += _lin(o, a)
+                s -= ca
+                ok &= s >= 0
+                ok &= s <= 1
+        elif kind == "disk":
+            q = d * tk
+            q += o
+            q -= sh[4][:, None]
+            s = _dot(q, q, np.empty(n, self.dt), np.empty(n, self.dt))
+            ok &= s <= sh[5]
+        return tk, ok
+
+    def normals(self, obj, p, k0):
+        """Geometric normals (3, n) at hit points p of objects obj (None: every path hit object k0)."""
+        n = np.empty_like(p)
+        for sh in self.shapes:
+            k = sh[1]
+            if obj is not None:
+                sel = np.flatnonzero(obj == k)
+                if sel.size == 0:
+                    continue
+            elif k != k0:
+                continue
+            if sh[0] == "sphere":
+                c, at0, r, inward = sh[2], sh[4], sh[5], sh[6]
+                s = -1.0 / r if inward else 1.0 / r
+                if obj is None:
+                    np.multiply(p if at0 else p - c, s, out=n)
+                else:
+                    n[:, sel] = (p[:, sel] - c) * s
+            else:
+                nk = sh[2]
+                if obj is None:
+                    n[:] = nk[:, None]
+                else:
+                    for i in range(3):
+                        n[i][sel] = nk[i]
+        return n
+
+    def occluders(self, li, k0):
+        """Shapes that can block a shadow ray to light li from points on object k0 (None: any).
+        Not the light itself (convex, and only front-facing points are connected), nor
+        a flat surface the shading points all lie on."""
+        key = (li, k0)
+        if key not in self._occluder_cache:
+            own = self.C.lights[li].obj
+            self._occluder_cache[key] = [sh for sh in self.shapes
+                                         if sh[1] != own and not (sh[1] == k0 and sh[0] != "sphere")]
+        return self._occluder_cache[key]
+
+    def occluded(self, o, y, shapes):
+        """Whether the segment from o to light point y (both (3, n)) is blocked by one of ``shapes``."""
+        v = y - o
+        dist = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        v /= dist
+        dist *= self.shrink
+        blocked = np.zeros(o.shape[1], bool)
+        for sh in shapes:
+            blocked |= self._candidate(sh, o, v, 0.0, dist)[1]
+        return blocked
+
+    # ------------------------------------------------------------ lights
+    def light_pdf_at_hit(self, li, o, t, cos_y):
+        """p_l per steradian, times the pick probability, with which light sampling at o
+        would have chosen the hit at distance t (|cos| cos_y at the light)."""
+        Ld = self.light_data[li]
+        pick = self.pmf[li] if self.cfg.fault != "mis-ignores-pick" else 1.0
+        pa = t * t
+        pa *= pick / Ld["area"]
+        pa /= cos_y
+        if Ld.get("cone"):
+            c = Ld["c"]
+            dc2 = (o[0] - c[0]) ** 2 + (o[1] - c[1]) ** 2 + (o[2] - c[2]) ** 2
+            out = dc2 > Ld["r"] ** 2 * (1.0 + 1e-6)      # the same predicate as sampling (tracer.cone_sampled)
+            if out.any():
+                cos_max = np.sqrt(np.maximum(0.0, 1.0 - Ld["r"] ** 2 / np.where(out, dc2, 1.0)))
+                p_cone = pick / (S.TWO_PI * np.maximum(1.0 - cos_max, 1e-300))
+                pa = np.where(out, p_cone, pa).astype(self.dt)
+        return pa
+
+    def sample_light(self, Ld, p, u1, u2):
+        """A point y (3, n) on light Ld seen from p, the direction wi and distance to it, and
+        1 / p_l (p_l per steradian, without the pick probability; 0 where y sends nothing to p)."""
+        dt = self.dt
+        n = p.shape[1]
+        if Ld["kind"] == "sphere" and Ld["cone"]:
+            return self._sample_sphere_cone(Ld, p, u1, u2)
+        if Ld["kind"] == "sphere":
+            return self._sample_sphere_area(Ld, p, u1, u2)
+        y = np.empty((3, n), dt)
+        if Ld["kind"] == "rectangle":
+            for i in range(3):
+                np.multiply(u1, Ld["e0"][i], out=y[i])
+                y[i] += u2 * Ld["e1"][i]
+                y[i] += Ld["c"][i]
+        else:
+            rr = np.sqrt(u1)
+            rr *= Ld["r"]
+            c, s = self._cos_sin(u2)
+            c *= rr
+            s *= rr
+            for i in range(3):
+                np.multiply(c, Ld["t"][i], out=y[i])
+                y[i] += s * Ld["b"][i]
+                y[i] += Ld["c"][i]
+        return y, *self._towards(y, p, Ld["n"], Ld["area"])
+
+    def _sample_sphere_area(self, Ld, p, u1, u2):
+        s = self._unit_sphere(u1, u2)               # the outward normal at the sampled point
+        y = s * Ld["r"]
+        y += Ld["c"][:, None].astype(self.dt)
+        if Ld["inward"]:
+            np.negative(s, out=s)
+        return y, *self._towards(y, p, s, Ld["area"])
+
+    def _sample_sphere_cone(self, Ld, p, u1, u2):
+        """Uniform in the cone a sphere light subtends from p, for p outside it (the predicate
+        of ``tracer.cone_sampled``); points on or in it sample its area."""
+        dt = self.dt
+        c, r = Ld["c"][:, None], Ld["r"]
+        vc = c - p
+        dc2 = vc[0] * vc[0] + vc[1] * vc[1] + vc[2] * vc[2]
+        out = dc2 > r * r * (1.0 + 1e-6)
+        dc = np.sqrt(dc2)
+        axis = vc / np.maximum(dc, 1e-30)
+        cos_max = np.sqrt(np.maximum(0.0, 1.0 - (r / np.maximum(dc, r)) ** 2))
+        z = 1.0 - u1 * (1.0 - cos_max)
+        rad = np.sqrt(np.maximum(0.0, 1.0 - z * z))
+        cph, sph = self._cos_sin(u2)
+        x, yl = rad * cph, rad * sph
+        # frame about the axis (Duff et al. 2017)
+        sign = np.where(axis[2] >= 0, 1.0, -1.0).astype(dt)
+        a = -1.0 / (sign + axis[2])
+        b = axis[0] * axis[1] * a
+        wi = np.stack([x * (1.0 + sign * axis[0] ** 2 * a) + yl * b + z * axis[0],
+                       x * (sign * b) + yl * (sign + axis[1] ** 2 * a) + z * axis[1],
+                       x * (-sign * axis[0]) + yl * (-axis[1]) + z * axis[2]]).astype(dt)
+        oc = p - c
+        b2 = oc[0] * wi[0] + oc[1] * wi[1] + oc[2] * wi[2]
+        disc = np.maximum(b2 * b2 - (dc2 - r * r), 0.0)
+        dist = (-b2 - np.sqrt(disc)).astype(dt)
+        inv_pl = (S.TWO_PI * (1.0 - cos_max)).astype(dt) * out
+        y = wi * dist
+        y += p
+        if not out.all():
+            yA, wA, dA, iA = self._sample_sphere_area(Ld, p, u1, u2)
+            sel = out[None, :]
+            y, wi = np.where(sel, y, yA), np.where(sel, wi, wA)
+            dist, inv_pl = np.where(out, dist, dA), np.where(out, inv_pl, iA)
+        return y, wi, dist, inv_pl
+
+    def _towards(self, y, p, ny, area):
+        """(wi, dist, 1 / p_l) from p to light points y with normals ny (constant (3,) or (3, n));
+        1 / p_l = max(cos_y, 0) A / d^2, 0 for points that face away."""
+        n = p.shape[1]
+        wi = y - p
+        tmp = np.empty(n, self.dt)
+        d2 = _dot(wi, wi, np.empty(n, self.dt), tmp)
+        dist = np.sqrt(d2)
+        wi /= dist
+        if ny.ndim == 1:
+            cos_y = wi[0] * (-ny[0])
+            cos_y -= wi[1] * ny[1]
+            cos_y -= wi[2] * ny[2]
+        else:
+            cos_y = np.negative(_dot(ny, wi, np.empty(n, self.dt), tmp))
+        np.maximum(cos_y, 0.0, out=cos_y)
+        cos_y *= area
+        cos_y /= d2
+        return wi, dist, cos_y
+
+    # ------------------------------------------------------------ estimator pieces
+    def _weight(self, r):
+        """MIS weight 1 / (1 + r^2) (power) or 1 / (1 + r) (balance) of a technique whose density is
+        1/r times the other's: the heuristic divided through by its own density, so infinite
+        or zero densities need no special case (r = 0: weight 1; r = inf: weight 0)."""
+        if self.cfg.heuristic == "power":
+            r *= r
+        r += 1.0
+        return np.reciprocal(r, out=r)
+
+    def _q(self, wmax, beta_wmax, alb_q, rr_on):
+        """Russian-roulette survival probability (None: no roulette at any of these vertices), from
+        the largest channel of the sample weight (``weight``), of throughput times it
+        (``throughput``), or the material's albedo bound (``albedo``); 1 where ``rr_on`` is False."""
+        if rr_on is None:
+            return None
+        rr = self.cfg.rr
+        if rr == "albedo":
+            q = alb_q
+        elif rr == "weight":
+            q = np.minimum(wmax, 1.0)
+        else:
+            q = np.minimum(beta_wmax, 0.95)
+        return q if rr_on is True else np.maximum(q, ~rr_on)
+
+    # ------------------------------------------------------------ trace
+    def run(self, n_paths, camera, rng):
+        """Radiance (3, n_paths), in the kernel's dtype, of ``n_paths`` camera paths.
+
+        ``camera(a, b, rng)`` gives the unit directions (3, b - a) of paths a..b-1
+        (all from the camera origin). Paths are admitted ``cfg.chunk`` at a time
+        into a pool; when fewer than 1/16 of a chunk are left, the next chunk
+        joins them, so the few long paths of a chunk ride along with the next
+        one instead of running near-empty bounces of their own (a bounce costs
+        ~100 ufunc calls whatever its size). A path that ends has its radiance
+        written out at once and stays in the pool as dead weight until more
+        than 1/8 of the pool is dead: compaction copies the whole state, so it
+        is done rarely rather than after every death. Throughput that overflows
+        (float32, infinite-variance estimators) gives a non-finite sample, which
+        the renderer counts and reports."""
+        cfg, dt = self.cfg, self.dt
+        self._out = np.zeros((3, n_paths), dt)
+        origin = np.asarray(self.C.scene.camera.origin, dt)[:, None]
+        cap = cfg.chunk
+        # state rows: 0-2 origin, 3-5 direction, 6-8 throughput, 9-11 radiance,
+        # 12 pdf (x q) of the sampled direction (inf: camera ray), 13 vertices so far
+        self._st = np.empty((14, 0), dt)
+        self._idx = np.empty(0, np.int64)
+        self._live, self._n_live = None, 0
+        self._from = None           # a flat object every live ray starts on, if any
+        nxt = 0
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            while True:
+                if nxt < n_paths and self._n_live <= cap // 16:
+                    self._compact()
+                    k = min(cap, n_paths - nxt)
+                    new = np.empty((14, k), dt)
+                    new[0:3] = origin
+                    new[3:6] = camera(nxt, nxt + k, rng)
+                    new[6:9] = 1.0
+                    new[9:12] = 0.0
+                    new[12] = np.inf
+                    new[13] = 0.0
+                    if self._n_live:
+                        self._st = np.concatenate([self._st, new], axis=1)
+                        self._idx = np.concatenate([self._idx, np.arange(nxt, nxt + k)])
+                    else:
+                        self._st, self._idx = new, np.arange(nxt, nxt + k)
+                    self._n_live += k
+                    self._from = None
+                    nxt += k
+                if self._n_live == 0:
+                    break
+                self._bounce(rng)
+                if self._live is not None and self._idx.size - self._n_live > self._idx.size // 8:
+                    self._compact()
+        out, self._out, self._st, self._idx = self._out, None, None, None
+        return out
+
+    def _kill(self, mask):
+        """Ends the live paths where mask is True: their radiance is final."""
+        live = self._live
+        newly = mask if live is None else mask & live
+        k = np.flatnonzero(newly)
+        if k.size == 0:
+            return
+        di = self._idx[k]
+        for r in range(3):
+            self._out[r][di] = self._st[9 + r].take(k)
+        self._live = ~mask if live is None else live & ~mask
+        self._n_live -= k.size
+
+    def _compact(self):
+        """Drops the dead paths from the pool."""
+        if self._live is None:
+            return
+        keep = np.flatnonzero(self._live)
+        self._st, self._idx = np.take(self._st, keep, axis=1), self._idx[keep]
+        self._live = None
+
+    def _bounce(self, rng):
+        cfg, dt = self.cfg, self.dt
+        brdf = cfg.direction == "brdf"
+        explicit = cfg.uses_light_sampling and self.C.n_lights > 0
+        fault = cfg.fault
+        st = self._st
+        n = st.shape[1]
+        o, d, beta, L, pb, depth = st[0:3], st[3:6], st[6:9], st[9:12], st[12], st[13]
+        camera_rays = ~np.isfinite(pb)
+        cams = camera_rays.any()
+        teps = self.eps if not cams else np.where(camera_rays, 0.0, self.eps).astype(dt)
+        t, obj = self.intersect(o, d, teps, skip=self._from)
+        if obj is not None:
+            miss = obj < 0
+            if miss.any():
+                self._kill(miss)
+                if self._n_live == 0:
+                    return
+                # dead paths stay in the pool: give them a finite hit on some object
+                t[miss] = 0.0
+                obj[miss] = obj[np.argmin(miss)]
+        p = d * t
+        p += o
+        one = obj is None or bool((obj == obj[0]).all())
+        k0 = 0 if obj is None else int(obj[0])
+        # ---- emission where rays hit the front of a light
+        if one:
+            ng = self.normals(None, p, k0)
+            tmp = np.empty(n, dt)
+            cos_o = np.negative(_dot(ng, d, np.empty(n, dt), tmp))
+            self._emission(k0, o, t, cos_o, pb, beta, L, cams)
+        else:
+            self._emission_some(obj, o, d, t, p, pb, beta, L, cams)
+        depth += 1
+        # ---- paths at the depth limit, and paths on black surfaces, end here
+        limit = HARD_MAX_DEPTH if cfg.max_depth is None else min(cfg.max_depth, HARD_MAX_DEPTH)
+        at_limit = depth >= limit
+        if cfg.max_depth is None or cfg.max_depth > HARD_MAX_DEPTH:
+            if at_limit.any():
+                self.truncated += int((at_limit if self._live is None else at_limit & self._live).sum())
+        if one and self.black[k0]:
+            self._kill(np.ones(n, bool))
+            return
+        ends = at_limit if one else at_limit | self.black[obj]
+        if ends.any():
+            self._kill(ends)
+            if self._n_live == 0:
+                return
+        if not one:
+            # dead paths take a live path's object, so that a bounce whose live
+            # paths all sit on one object runs as a one-object bounce
+            if self._live is not None:
+                obj[~self._live] = obj[np.argmax(self._live)]
+            one = bool((obj == obj[0]).all())
+            k0 = int(obj[0])
+            ng = self.normals(None if one else obj, p, k0)
+            tmp = np.empty(n, dt)
+            cos_o = np.negative(_dot(ng, d, np.empty(n, dt), tmp))
+        if one:
+            alb = self.albedo[k0].astype(dt)[:, None]
+            alb_q = min(1.0, float(np.max(self.albedo[k0])))
+            amax = dt(np.max(self.albedo[k0]))
+        else:
+            alb = self.albedo[obj].T.astype(dt)
+            alb_q = np.minimum(np.max(self.albedo, axis=1), 1.0)[obj].astype(dt)
+            amax = alb.max(axis=0)
+        # shading normal on the side of wo
+        back = cos_o < 0
+        if back.any():
+            ng[:, back] *= -1.0
+        # ---- Russian roulette applies from vertex rr_depth on
+        rr_on = None
+        if cfg.rr != "none":
+            rr_on = depth >= cfg.rr_depth
+            rr_on = True if rr_on.all() else (rr_on if rr_on.any() else None)
+        bw = (beta * alb).max(axis=0) if (rr_on is not None and cfg.rr == "throughput" and brdf) else None
+        n_nee = (2 + self.select) if explicit else 0
+        u = self.uniform(rng, 2 + (rr_on is not None) + n_nee, n)
+        # ---- next-event estimation
+        if explicit:
+            self._nee(p, ng, beta, L, alb, amax, alb_q, bw, rr_on, u[u.shape[0] - n_nee:], k0 if one else None)
+        # ---- continue: sample a direction, Russian roulette
+        s = self._unit_sphere(u[0], u[1])
+        if brdf:
+            s += ng                                   # cosine-distributed about n
+            nrm = _dot(s, s, np.empty(n, dt), tmp)
+            np.sqrt(nrm, out=nrm)
+            np.maximum(nrm, 1e-30, out=nrm)
+            s /= nrm
+            cos_i = _dot(s, ng, np.empty(n, dt), tmp)
+            pdf = cos_i * S.INV_PI
+            wscal = cos_i * 2.0 if fault == "cosine-as-uniform" else None   # weight = albedo * wscal
+        else:
+            cos_i = _dot(s, ng, np.empty(n, dt), tmp)
+            s[:, cos_i < 0] *= -1.0                   # uniform on n's hemisphere
+            np.abs(cos_i, out=cos_i)
+            pdf = np.full(n, S.INV_TWO_PI, dt)
+            wscal = cos_i * 2.0 if fault != "no-cos" else np.full(n, 2.0, dt)
+        good = cos_i > 0
+        q = None
+        if rr_on is not None:
+            wmax = amax if wscal is None else amax * wscal
+            if cfg.rr == "throughput" and bw is None:
+                bw = (beta * (alb * wscal)).max(axis=0)
+            q = self._q(wmax, bw, alb_q, rr_on)
+            good &= u[2] < q
+        # the new state, in place: origin <- p, direction <- s, beta *= weight / q, pdf <- q pdf
+        st[0:3] = p
+        st[3:6] = s
+        if wscal is not None:
+            beta *= wscal
+        beta *= alb
+        if q is not None:
+            if fault != "no-rr-division":
+                beta /= q
+            if cfg.mis_rr:
+                pdf *= q
+        st[12] = pdf
+        if not good.all():
+            self._kill(~good)
+        self._from = k0 if one else None
+
+    def _emission(self, k0, o, t, cos_o, pb, beta, L, cams):
+        """Adds emission where rays that all hit object k0 hit the front of it, if it is a light.
+        Camera rays (pdf inf) count it in full; later rays with their MIS weight, or not at
+        all under ``explicit`` (light sampling counted it; this class has no delta lobes)."""
+        emission = self.cfg.emission
+        li = self.obj_light[k0]
+        if li < 0 or (emission == "explicit" and not cams):
+            return
+        front = cos_o > 0
+        w = None if front.all() else front.astype(self.dt)
+        if emission == "explicit":
+            w = ~np.isfinite(pb) & front
+        elif emission == "mis":
+            r = self.light_pdf_at_hit(li, o, t, np.abs(cos_o))
+            r /= pb                                 # camera rays: pb = inf, weight 1
+            wm = self._weight(r)
+            if w is not None:
+                wm *= w
+            w = np.fmax(wm, 0.0, out=wm)            # 0 where both densities are infinite
+        contrib = beta * self.emit[k0][:, None]
+        if w is not None:
+            contrib *= w
+        L += contrib
+
+    def _emission_some(self, obj, o, d, t, p, pb, beta, L, cams):
+        """Emission for rays that hit several objects: only the paths that hit a light are touched."""
+        emission = self.cfg.emission
+        if emission == "explicit" and not cams:
+            return
+        li_hit = self.obj_light[obj]
+        lit = li_hit >= 0
+        if self._live is not None:
+            lit &= self._live
+        if emission == "explicit":
+            lit &= ~np.isfinite(pb)
+        sel = np.flatnonzero(lit)
+        if sel.size == 0:
+            return
+        ps, ds = p[:, sel], d[:, sel]
+        ng = self.normals(obj[sel], ps, 0)
+        cos_o = -(ng[0] * ds[0] + ng[1] * ds[1] + ng[2] * ds[2])
+        contrib = beta[:, sel] * self.emit[obj[sel]].T
+        w = (cos_o > 0).astype(self.dt)
+        if emission == "mis":
+            lis = li_hit[sel]
+            for li in np.unique(lis):
+                s2 = np.flatnonzero(lis == li)
+                g = sel[s2]
+                r = self.light_pdf_at_hit(int(li), o[:, g], t[g], cos_o[s2])
+                r /= pb[g]
+                w[s2] *= self._weight(r)
+            np.fmax(w, 0.0, out=w)
+        contrib *= w
+        L[:, sel] += contrib
+
+    def _nee(self, p, ng, beta, L, alb, amax, alb_q, bw, rr_on, u, k0):
+        """One shadow ray per light, or to one picked light, added to L with its MIS weight.
+        With G = cos_i / p_l the sample is beta fr Le G; the MIS weight against BSDF
+        sampling (density q p_b: RR decides whether that direction would be continued)
+        is the heuristic of r = q p_b / p_l."""
+        cfg, C, dt = self.cfg, self.C, self.dt
+        if self.select:
+            pick, _ = S.sample_discrete(u[2], self.pmf)
+            groups = [(li, np.flatnonzero(pick == li)) for li in range(C.n_lights)]
+        else:
+            groups = [(li, None) for li in range(C.n_lights)]
+        mis = cfg.emission == "mis"
+        brdf = cfg.direction == "brdf"
+
+        def sub(x):
+            return x if (g is None or np.ndim(x) == 0 or x.shape[-1] == 1) else x[..., g]
+
+        for li, g in groups:
+            if g is not None and g.size == 0:
+                continue
+            pg, ngg = sub(p), sub(ng)
+            y, wi, dist, inv_pl = self.sample_light(self.light_data[li], pg, sub(u[0]), sub(u[1]))
+            scale = 1.0 / self.pmf[li]
+            if cfg.fault == "light-pdf-x2":
+                scale *= 0.5
+            if scale != 1.0:
+                inv_pl *= scale
+            m = wi.shape[1]
+            cos_i = _dot(wi, ngg, np.empty(m, dt), np.empty(m, dt))
+            G = (np.maximum(cos_i, 0.0) if cfg.fault != "no-cos" else (cos_i > 0).astype(dt))
+            G *= inv_pl
+            if mis:
+                r = cos_i * S.INV_PI if brdf else np.full(m, S.INV_TWO_PI, dt)
+                if cfg.mis_rr and rr_on is not None:
+                    # q of continuing along wi
+                    w2 = None if brdf else 2.0 * np.maximum(cos_i, 0.0)
+                    wm = sub(amax) if brdf else sub(amax) * w2
+                    bwg = None
+                    if cfg.rr == "throughput":
+                        bwg = sub(bw) if brdf else (sub(beta) * (sub(alb) * w2)).max(axis=0)
+                    r *= self._q(wm, bwg, sub(alb_q), rr_on if rr_on is True else sub(rr_on))
+                r *= inv_pl
+                G *= self._weight(r)
+            np.fmax(G, 0.0, out=G)                  # 0 for degenerate samples (light point = p)
+            shapes = [] if C.visibility_certain else self.occluders(li, k0)
+            if shapes:
+                okk = np.flatnonzero(G > 0)
+                o = pg[:, okk] + ngg[:, okk] * self.eps
+                blocked = self.occluded(o, y[:, okk], shapes)
+                G[okk[blocked]] = 0.0
+            contrib = sub(beta) * (sub(alb) * (self.emit[C.lights[li].obj][:, None] * S.INV_PI))
+            contrib *= G
+            if g is None:
+                L += contrib
+            else:
+                L[:, g] += contrib
