@@ -149,16 +149,22 @@ class FastTracer:
 
     # ------------------------------------------------------------ random numbers
     def uniform(self, rng, rows, n):
-        """(rows, n) uniforms in [0, 1): raw 32-bit words for float32 (24-bit mantissa)."""
+        """(rows, n) uniforms in [0, 1): in float32 from raw 32-bit words of the bit generator
+        (resolution 2^-23), in float64 from ``Generator.random`` (2^-53)."""
         if self.dt is np.float32:
             w = rng.bit_generator.random_raw((rows * n + 1) // 2).view(np.uint32)[: rows * n]
-            u = np.right_shift(w, 8).astype(np.float32)
-            u *= np.float32(2.0**-24)
+            # 23 random mantissa bits under the exponent of 1.0: a float in [1, 2), minus 1
+            w >>= np.uint32(9)
+            w |= np.uint32(0x3F800000)
+            u = w.view(np.float32)
+            u -= np.float32(1.0)
             return u.reshape(rows, n)
         return rng.random((rows, n))
 
     def _cos_sin(self, u):
-        """cos and sin of 2 pi u; in float64 evaluated in float32 and renormalised."""
+        """cos and sin of 2 pi u. In float64 they are evaluated in float32 (10x cheaper) and
+        renormalised to the unit circle to first order, 1/sqrt(1+e) ~ 1 - e/2 (|e| < 1e-6,
+        so the error left is ~1e-13): directions stay unit vectors in float64."""
         if self.dt is np.float32:
             phi = u * np.float32(S.TWO_PI)
             return np.cos(phi), np.sin(phi)
@@ -167,9 +173,10 @@ class FastTracer:
         s = np.sin(phi).astype(np.float64)
         k = c * c
         k += s * s
-        np.sqrt(k, out=k)
-        c /= k
-        s /= k
+        k *= -0.5
+        k += 1.5
+        c *= k
+        s *= k
         return c, s
 
     def _unit_sphere(self, u1, u2):
@@ -190,8 +197,9 @@ class FastTracer:
     # ------------------------------------------------------------ geometry
     def intersect(self, o, d, t_eps, skip=None):
         """Closest hit with t > t_eps: (t, object index or -1); the enclosure gives (t, None).
-        ``skip``: a flat object every ray starts on (it cannot hit it again)."""
-        n = o.shape[1]
+        ``o`` may be one origin (3, 1) for all rays. ``skip``: a flat object every ray
+        starts on (it cannot hit it again)."""
+        n = d.shape[1]
         dt = self.dt
         if self.enclosure:
             c, r2, at0 = self.shapes[0][2:5]
@@ -219,15 +227,18 @@ class FastTracer:
 
     def _candidate(self, sh, o, d, t_eps, tmax=None):
         """Ray parameter of the hit with one shape and whether it is one (t_eps < t < tmax)."""
-        n = o.shape[1]
+        n = d.shape[1]
         kind = sh[0]
         if kind == "sphere":
             c, r2, at0 = sh[2:5]
             oc = o if at0 else o - c
             tmp = np.empty(n, self.dt)
             b = _dot(oc, d, np.empty(n, self.dt), tmp)
-            cc = _dot(oc, oc, np.empty(n, self.dt), tmp)
-            cc -= r2
+            if oc.shape[1] == 1:
+                cc = float(oc[:, 0] @ oc[:, 0]) - r2
+            else:
+                cc = _dot(oc, oc, np.empty(n, self.dt), tmp)
+                cc -= r2
             disc = np.multiply(b, b)
             disc -= cc
             ok = disc >= 0
@@ -242,10 +253,9 @@ class FastTracer:
                 tk += disc
         else:
             nk, nc = sh[2], sh[3]
-            den = _lin(d, nk)
-            tk = _lin(o, nk)
-            np.subtract(nc, tk, out=tk)
-            tk /= den
+            num = nc - _lin(o, nk)        # one number when all rays share an origin
+            tk = _lin(d, nk)
+            np.divide(num, tk, out=tk)
             ok = np.ones(n, bool)
         ok &= tk > t_eps
         if tmax is not None:
@@ -365,9 +375,7 @@ class FastTracer:
         s = self._unit_sphere(u1, u2)               # the outward normal at the sampled point
         y = s * Ld["r"]
         y += Ld["c"][:, None].astype(self.dt)
-        if Ld["inward"]:
-            np.negative(s, out=s)
-        return y, *self._towards(y, p, s, Ld["area"])
+        return y, *self._towards(y, p, s, Ld["area"], flip=Ld["inward"])
 
     def _sample_sphere_cone(self, Ld, p, u1, u2):
         """Uniform in the cone a sphere light subtends from p, for p outside it (the predicate
@@ -405,21 +413,24 @@ class FastTracer:
             dist, inv_pl = np.where(out, dist, dA), np.where(out, inv_pl, iA)
         return y, wi, dist, inv_pl
 
-    def _towards(self, y, p, ny, area):
-        """(wi, dist, 1 / p_l) from p to light points y with normals ny (constant (3,) or (3, n));
-        1 / p_l = max(cos_y, 0) A / d^2, 0 for points that face away."""
+    def _towards(self, y, p, ny, area, flip=False):
+        """(wi, dist, 1 / p_l) from p to light points y with normals ny (constant (3,) or (3, n);
+        ``flip``: the normals are -ny); 1 / p_l = max(cos_y, 0) A / d^2, 0 for points facing away."""
         n = p.shape[1]
         wi = y - p
         tmp = np.empty(n, self.dt)
         d2 = _dot(wi, wi, np.empty(n, self.dt), tmp)
         dist = np.sqrt(d2)
-        wi /= dist
+        inv = np.reciprocal(dist)
+        wi *= inv
         if ny.ndim == 1:
             cos_y = wi[0] * (-ny[0])
             cos_y -= wi[1] * ny[1]
             cos_y -= wi[2] * ny[2]
         else:
-            cos_y = np.negative(_dot(ny, wi, np.empty(n, self.dt), tmp))
+            cos_y = _dot(ny, wi, np.empty(n, self.dt), tmp)
+            if not flip:
+                np.negative(cos_y, out=cos_y)
         np.maximum(cos_y, 0.0, out=cos_y)
         cos_y *= area
         cos_y /= d2
@@ -504,18 +515,19 @@ class FastTracer:
         out, self._out, self._st, self._idx = self._out, None, None, None
         return out
 
-    def _kill(self, mask):
-        """Ends the live paths where mask is True: their radiance is final."""
+    def _kill(self, mask, unlit=None):
+        """Ends the live paths where mask is True: their radiance is final. ``unlit``: paths
+        known to carry no radiance yet (camera rays), whose output slot is already 0."""
         live = self._live
         newly = mask if live is None else mask & live
-        k = np.flatnonzero(newly)
-        if k.size == 0:
-            return
-        di = self._idx[k]
-        for r in range(3):
-            self._out[r][di] = self._st[9 + r].take(k)
         self._live = ~mask if live is None else live & ~mask
-        self._n_live -= k.size
+        write = newly if unlit is None else newly & ~unlit
+        k = np.flatnonzero(write)
+        self._n_live -= int(np.count_nonzero(newly)) if unlit is not None else k.size
+        if k.size:
+            di = self._idx[k]
+            for r in range(3):
+                self._out[r][di] = self._st[9 + r].take(k)
 
     def _compact(self):
         """Drops the dead paths from the pool."""
@@ -535,12 +547,16 @@ class FastTracer:
         o, d, beta, L, pb, depth = st[0:3], st[3:6], st[6:9], st[9:12], st[12], st[13]
         camera_rays = ~np.isfinite(pb)
         cams = camera_rays.any()
-        teps = self.eps if not cams else np.where(camera_rays, 0.0, self.eps).astype(dt)
-        t, obj = self.intersect(o, d, teps, skip=self._from)
+        if cams and camera_rays.all():
+            # a fresh pool: every ray starts at the camera, so origin terms are constants
+            t, obj = self.intersect(o[:, :1], d, 0.0)
+        else:
+            teps = self.eps if not cams else np.where(camera_rays, 0.0, self.eps).astype(dt)
+            t, obj = self.intersect(o, d, teps, skip=self._from)
         if obj is not None:
             miss = obj < 0
             if miss.any():
-                self._kill(miss)
+                self._kill(miss, unlit=camera_rays if cams else None)
                 if self._n_live == 0:
                     return
                 # dead paths stay in the pool: give them a finite hit on some object
@@ -613,7 +629,7 @@ class FastTracer:
             nrm = _dot(s, s, np.empty(n, dt), tmp)
             np.sqrt(nrm, out=nrm)
             np.maximum(nrm, 1e-30, out=nrm)
-            s /= nrm
+            s *= np.reciprocal(nrm, out=nrm)
             cos_i = _dot(s, ng, np.empty(n, dt), tmp)
             pdf = cos_i * S.INV_PI
             wscal = cos_i * 2.0 if fault == "cosine-as-uniform" else None   # weight = albedo * wscal

@@ -42,29 +42,38 @@ class _FilmRays:
         self.y0 = th
         self.W = cam.width
         self.basis = (right, up, fwd)
-        self.shift = spp.bit_length() - 1 if spp & (spp - 1) == 0 else None
 
     def __call__(self, a, b, uniform):
         """uniform(rows, n) -> film offsets in [0, 1)."""
-        dt = self.dt
-        j = np.arange(a, b)
-        pix = j >> self.shift if self.shift is not None else j // self.spp
-        rows, cols = np.divmod(pix, self.W)
-        if self.box:
-            uv = uniform(2, b - a)
-            x = cols.astype(dt)
-            x += uv[0]
-            y = rows.astype(dt)
-            y += uv[1]
-        else:
-            x = cols.astype(dt)
+        dt, spp = self.dt, self.spp
+        p0, p1 = a // spp, (b - 1) // spp + 1
+        rows, cols = np.divmod(np.arange(p0, p1), self.W)
+        # per pixel: film position of its corner (or centre); paths repeat it
+        x = cols.astype(dt)
+        y = rows.astype(dt)
+        if not self.box:
             x += 0.5
-            y = rows.astype(dt)
             y += 0.5
         x *= self.sx
         x += self.x0
         y *= self.sy
         y += self.y0
+        if p1 - p0 > 1 or b - a != spp:
+            counts = np.full(p1 - p0, spp)
+            counts[0] = min(b, (p0 + 1) * spp) - a
+            if p1 - p0 > 1:
+                counts[-1] = b - (p1 - 1) * spp
+            x = np.repeat(x, counts)
+            y = np.repeat(y, counts)
+        else:
+            x = np.repeat(x, spp)
+            y = np.repeat(y, spp)
+        if self.box:
+            uv = uniform(2, b - a)
+            uv[0] *= self.sx
+            uv[1] *= self.sy
+            x += uv[0]
+            y += uv[1]
         right, up, fwd = self.basis
         d = np.empty((3, b - a), dt)
         for i in range(3):
@@ -80,8 +89,39 @@ class _FilmRays:
         nrm += d[1] * d[1]
         nrm += d[2] * d[2]
         np.sqrt(nrm, out=nrm)
-        d /= nrm
+        d *= np.reciprocal(nrm, out=nrm)
         return d
+
+
+def _add_moments(sums, L, a, spp):
+    """Adds sums of L, L^2, L^3 (L: (3, n) samples of paths a..a+n-1) to their pixels
+    in ``sums`` (power, channel, pixel). Where the paths are whole pixels the sums
+    are matrix-vector products over cache-sized blocks (BLAS: ~3x faster than
+    ``reduceat``); otherwise runs are summed with ``reduceat``."""
+    n = L.shape[1]
+    if a % spp == 0 and n % spp == 0:
+        p0 = a // spp
+        block = max(spp, (1 << 14) // spp * spp)
+        ones = np.ones(spp)
+        M = np.empty((3, 3, min(block, n)))
+        for s in range(0, n, block):
+            e = min(n, s + block)
+            m = M[:, :, : e - s]
+            m[0] = L[:, s:e]
+            np.multiply(m[0], m[0], out=m[1])
+            np.multiply(m[1], m[0], out=m[2])
+            sums[:, :, p0 + s // spp: p0 + e // spp] += (m.reshape(-1, spp) @ ones).reshape(3, 3, -1)
+        return
+    first = (-a) % spp                      # offset of the first pixel boundary
+    starts = np.arange(first, n, spp)
+    if first:
+        starts = np.concatenate([[0], starts])
+    upix = (a + starts) // spp
+    sums[0][:, upix] += np.add.reduceat(L, starts, axis=1)
+    L2 = L * L
+    sums[1][:, upix] += np.add.reduceat(L2, starts, axis=1)
+    L2 *= L
+    sums[2][:, upix] += np.add.reduceat(L2, starts, axis=1)
 
 
 def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
@@ -92,8 +132,8 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
     in windows of paths, each with its own stream spawned from ``seed``, so
     memory is bounded and the result depends on nothing but (scene, cfg, spp,
     seed). The general loop takes a window of ``cfg.chunk`` paths at a time;
-    the fast kernel ``WINDOW_CHUNKS`` chunks, admitting paths into a pool of
-    ``cfg.chunk`` live ones as others end."""
+    the fast kernel about ``WINDOW_CHUNKS`` chunks (whole pixels where spp
+    allows), admitting paths into a pool of ``cfg.chunk`` live ones as others end."""
     C = compile_scene(scene, specialise=cfg.specialise)
     tracer = make_tracer(C, cfg)
     fast = isinstance(tracer, FastTracer)
@@ -101,7 +141,11 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
     H, W = cam.height, cam.width
     npix = H * W
     total = npix * spp
-    window = cfg.chunk * (WINDOW_CHUNKS if fast else 1)
+    window = cfg.chunk
+    if fast:
+        window *= WINDOW_CHUNKS
+        if spp <= window:
+            window -= window % spp
     n_win = -(-total // window)
     seqs = np.random.SeedSequence(seed).spawn(n_win)
     sums = np.zeros((3, 3, npix))          # power, channel, pixel
@@ -120,31 +164,22 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
 
     rays = _FilmRays(cam, spp, cfg.pixel, tracer.dt) if fast else None
     for wi in range(n_win):
-        rng = np.random.Generator(np.random.PCG64(seqs[wi]))
+        # the fast kernel draws ~7 numbers per vertex: SFC64 is the fastest of NumPy's generators
+        rng = np.random.Generator((np.random.SFC64 if fast else np.random.PCG64)(seqs[wi]))
         a, b = wi * window, min(total, (wi + 1) * window)
         if fast:
             def camera(i, j, rng, a=a):
                 return rays(a + i, a + j, lambda rows, n: tracer.uniform(rng, rows, n))
-            L = tracer.run(b - a, camera, rng).astype(np.float64)
+            L = tracer.run(b - a, camera, rng)
         else:
             rows, cols, uv = film(a, b, rng)
             d = cam.directions(rows, cols, uv[0], uv[1])
-            L = tracer.trace(np.broadcast_to(origin, d.shape), d, rng).T.astype(np.float64)
+            L = tracer.trace(np.broadcast_to(origin, d.shape), d, rng).T
         finite = np.isfinite(L).all(axis=0)
         if not finite.all():
             bad += int((~finite).sum())
             L[:, ~finite] = 0.0
-        # pixels are consecutive runs of paths: sum each run
-        first = (-a) % spp                      # offset of the first pixel boundary in the window
-        starts = np.arange(first, b - a, spp)
-        if first:
-            starts = np.concatenate([[0], starts])
-        upix = (a + starts) // spp
-        sums[0][:, upix] += np.add.reduceat(L, starts, axis=1)
-        L2 = L * L
-        sums[1][:, upix] += np.add.reduceat(L2, starts, axis=1)
-        L2 *= L
-        sums[2][:, upix] += np.add.reduceat(L2, starts, axis=1)
+        _add_moments(sums, L, a, spp)
     s1, s2, s3 = (sums[k].T.reshape(H, W, 3) for k in range(3))
     return s1, s2, s3, bad, tracer.truncated
 
