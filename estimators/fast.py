@@ -53,8 +53,9 @@ def ineligible(C: Compiled, cfg: EstimatorConfig) -> str | None:
         return f"fault {cfg.fault!r} is only implemented in the general loop"
     if C.env is not None:
         return "the scene has an environment light"
-    if any(lt.kind not in ("sphere", "rectangle", "disk") for lt in C.lights):
-        return "the scene has a non-area light"
+    for lt in C.lights:
+        if lt.kind not in ("sphere", "rectangle", "disk"):
+            return f"the scene has a {lt.kind} light (the kernel handles area lights only)"
     for comps in C.obj_material:
         if comps and (len(comps) != 1 or comps[0].kind != "lambertian" or comps[0].weight != 1.0):
             return "a material is not plain Lambertian or black"

@@ -125,8 +125,9 @@ def _add_moments(sums, L, a, spp):
 
 
 def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
-    """Per-pixel sums of samples, squares and cubes (``spp`` samples, float64), plus the
-    count of non-finite samples and of paths stopped at the hard depth cap.
+    """Per-pixel sums of samples, squares and cubes (``spp`` samples, float64), the
+    count of non-finite samples and of paths stopped at the hard depth cap, and
+    which kernel ran (``fast`` or ``general``).
 
     Paths are numbered pixel by pixel (spp consecutive paths each) and traced
     in windows of paths, each with its own stream spawned from ``seed``, so
@@ -181,7 +182,7 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
             L[:, ~finite] = 0.0
         _add_moments(sums, L, a, spp)
     s1, s2, s3 = (sums[k].T.reshape(H, W, 3) for k in range(3))
-    return s1, s2, s3, bad, tracer.truncated
+    return s1, s2, s3, bad, tracer.truncated, "fast" if fast else "general"
 
 
 WINDOW_CHUNKS = 16
@@ -202,7 +203,7 @@ class ReferenceRenderer:
         if isinstance(spp, bool) or not isinstance(spp, (int, np.integer)) or spp < 1:
             raise ValueError(f"spp must be an integer >= 1, got {spp!r}")
         t0 = time.perf_counter()
-        s1, s2, s3, bad, truncated = render_sums(scene, self.config, int(spp), int(seed))
+        s1, s2, s3, bad, truncated, kernel = render_sums(scene, self.config, int(spp), int(seed))
         return Batch(mean=s1 / spp, spp=int(spp), seed=int(seed), seconds=time.perf_counter() - t0,
                      second_moment=s2 / spp, third_moment=s3 / spp, nonfinite=bad,
-                     meta={"renderer": self.name, "truncated_paths": truncated})
+                     meta={"renderer": self.name, "truncated_paths": truncated, "kernel": kernel})

@@ -172,18 +172,21 @@ def _auto_checks(scene: str, variant: str) -> tuple:
     out = ["unbiased", "pixels"]
     if variant.split("?")[0] in e.variances and "?" not in variant:
         out.append("variance")
-    if _exact_by_theory(scene, variant):
+    if exact_by_theory(scene, variant):
         out = ["zero-variance"]
     return tuple(out)
 
 
-def _exact_by_theory(scene: str, variant: str) -> bool:
+def exact_by_theory(scene: str, variant: str) -> bool:
     """Estimators that theory says are exact on a scene (zero variance).
 
     Cosine sampling without RR on a convex Lambertian or lossless furnace;
     any estimator on the mirror furnace whose RR starts after the one bounce;
     in the closed furnace without RR, cosine sampling (throughput rho^k) and
-    area light sampling (rho Le per vertex) are deterministic."""
+    area light sampling (rho Le per vertex) are deterministic, and so is their
+    MIS combination: from a point of the sphere both have the same density,
+    cos_x / pi = d / (2 pi R) = d^2 / (cos_y 4 pi R^2), so every weight is 1/2
+    (balance and power alike) and every term constant."""
     cfg = _config_of(Case(scene, f"reference:{variant}"))
     if scene in ("open-furnace-diffuse", "mirror-furnace", "dielectric-furnace", "mixture-furnace"):
         if cfg.rr == "none" and cfg.direction == "brdf" and cfg.emission == "implicit":
@@ -191,7 +194,7 @@ def _exact_by_theory(scene: str, variant: str) -> bool:
     if scene == "mirror-furnace" and cfg.rr in ("throughput", "none") and cfg.rr_depth > 2:
         return True
     if scene.startswith("closed-furnace") and cfg.rr == "none" and cfg.direction == "brdf" \
-            and cfg.emission in ("implicit", "explicit"):
+            and cfg.sphere_sampling == "area":
         return True
     return False
 

@@ -1,0 +1,195 @@
+"""The struct-of-arrays kernel (``estimators.fast``) against the general loop and the closed forms.
+
+It draws its random numbers in its own order, so images differ sample by
+sample; what must agree is the distribution. Each statistical check here is
+shown to pass on the right estimator and to fail on a wrong one.
+"""
+import numpy as np
+import pytest
+
+import analytic_scenes as A
+from estimators import ConfigError, ReferenceRenderer, applicable, get_variant
+from estimators.compiled import compile_scene
+from estimators.fast import ineligible
+from estimators.renderer import _FilmRays, _add_moments
+from estimators.theory import finite_variance
+from harness.batch import stack
+from harness.stats import checks, multiple
+from harness.suite import exact_by_theory, reference_for
+
+ALPHA = 0.01
+FAST_SCENES = ["closed-furnace-0.5", "closed-furnace-0.9", "closed-furnace-0.99", "sphere-light-plane",
+               "rect-lights-plane", "disk-light-plane"]
+VARIANTS = ["uniform", "brdf", "light", "mis-balance", "mis-power", "brdf-rr-albedo", "uniform-rr-weight",
+            "light-uniform-pick", "light-power-pick", "mis-balance-all-lights", "mis-power-solid-angle",
+            "mis-balance-no-rr-in-mis", "mis-power-rr-weight", "mis-power-nrr"]
+
+
+def _stack(variant, scene_name, kernel, B=8, spp=16, size=8, seed0=0, **kw):
+    e = A.get(scene_name)
+    s = e.scene(size, size)
+    r = ReferenceRenderer(variant, kernel=kernel, **kw)
+    batches = [r.render(s, spp, seed0 + k) for k in range(B)]
+    assert all(b.meta["kernel"] == kernel for b in batches)
+    return e, s, stack(batches)
+
+
+def test_which_scenes_the_fast_kernel_takes():
+    cfg = get_variant("mis-power")
+    taken = [n for n in A.names() if ineligible(compile_scene(A.get(n).scene(4, 4)), cfg) is None]
+    assert taken == FAST_SCENES
+    why = ineligible(compile_scene(A.get("open-furnace-diffuse").scene(4, 4)), cfg)
+    assert "environment" in why
+    assert "point" in ineligible(compile_scene(A.get("point-light-sphere").scene(4, 4)), cfg)
+    # auto picks it where it can, the general loop elsewhere; the batch says which ran
+    s = A.get("sphere-light-plane").scene(4, 4)
+    assert ReferenceRenderer("mis-power").render(s, 1, 0).meta["kernel"] == "fast"
+    assert ReferenceRenderer("mis-power", kernel="general").render(s, 1, 0).meta["kernel"] == "general"
+    assert ReferenceRenderer("mis-power", specialise=False).render(s, 1, 0).meta["kernel"] == "general"
+    m = A.get("mirror-furnace").scene(4, 4)
+    assert ReferenceRenderer("mis-power").render(m, 1, 0).meta["kernel"] == "general"
+    with pytest.raises(ConfigError, match="kernel='fast' cannot render this scene: .*environment"):
+        ReferenceRenderer("mis-power", kernel="fast").render(m, 1, 0)
+    with pytest.raises(ConfigError, match="kernel must be one of"):
+        get_variant("brdf").replace(kernel="gpu")
+
+
+def _cases():
+    out = []
+    for sc in FAST_SCENES:
+        s = A.get(sc).scene(8, 8)
+        for v in VARIANTS:
+            cfg = get_variant(v)
+            if applicable(s, cfg)[0] and finite_variance(s, cfg)[0]:
+                out.append((sc, v))
+    return out
+
+
+def test_fast_kernel_is_unbiased_and_agrees_with_the_general_loop():
+    """Against the closed form (one-sample) and against the general loop (Welch), Holm at 1%
+    family-wise over the whole matrix."""
+    ps, labels = [], []
+    for sc, v in _cases():
+        kw = {"max_depth": 12} if get_variant(v).rr == "none" else {}
+        e, s, fast = _stack(v, sc, "fast", seed0=3000, **kw)
+        _, _, gen = _stack(v, sc, "general", seed0=4000, **kw)
+        ref = reference_for(e, s, get_variant(v).replace(**kw))
+        assert fast.nonfinite == 0
+        if exact_by_theory(sc, v):
+            # theory says exact: both kernels must hit the closed form (a t test would only
+            # compare their rounding, ~1e-16)
+            for st in (fast, gen):
+                z = checks.zero_variance(st.means, st.variances, ref.value, ref.mask)
+                assert z.passed, (sc, v, z.message)
+            continue
+        g = checks.global_mean_test(fast.means, ref.value, ref.mask, ALPHA)
+        w = checks.welch_global(fast.means, gen.means, ref.mask, ALPHA)
+        ps += [g.p_value, w.p_value]
+        labels += [f"{sc}/{v}/fast-vs-closed-form: {g.message}", f"{sc}/{v}/fast-vs-general: {w.message}"]
+    reject, _ = multiple.holm(ps, ALPHA)
+    bad = [lab for lab, r in zip(labels, reject) if r]
+    assert not bad, "\n".join(bad)
+    assert len(ps) >= 80
+
+
+def test_welch_against_the_general_loop_catches_a_wrong_fast_estimator():
+    e, s, wrong = _stack("broken:light-pdf-x2", "disk-light-plane", "fast", seed0=10)
+    _, _, right = _stack("light", "disk-light-plane", "general", seed0=20)
+    mask = e.reference(s, "box").mask
+    assert not checks.welch_global(wrong.means, right.means, mask, ALPHA).passed
+    _, _, fast_right = _stack("light", "disk-light-plane", "fast", seed0=30)
+    assert checks.welch_global(fast_right.means, right.means, mask, ALPHA).passed
+
+
+FAST_FAULT_TARGETS = {
+    "no-rr-division": "closed-furnace-0.5",
+    "no-cos": "sphere-light-plane",
+    "light-pdf-x2": "disk-light-plane",
+    "mis-ignores-pick": "rect-lights-plane",
+    "cosine-as-uniform": "closed-furnace-0.5",
+}
+
+
+@pytest.mark.parametrize("fault", list(FAST_FAULT_TARGETS))
+def test_deliberate_faults_are_caught_in_the_fast_kernel(fault):
+    e, s, st = _stack(f"broken:{fault}", FAST_FAULT_TARGETS[fault], "fast", B=10, seed0=77)
+    ref = e.reference(s, "box")
+    assert not checks.global_mean_test(st.means, ref.value, ref.mask, ALPHA).passed
+
+
+@pytest.mark.parametrize("name", ["closed-furnace-0.5", "closed-furnace-0.99"])
+def test_light_sampling_without_rr_is_exact_in_the_closed_furnace(name):
+    # explicit light sampling by area from a point on the sphere gives rho Le exactly
+    # (cos_x = cos_y = d / 2R): without RR every path returns Le (1 - rho^D) / (1 - rho)
+    e = A.get(name)
+    s = e.scene(8, 8)
+    st = stack([ReferenceRenderer("light-nrr", kernel="fast", max_depth=12).render(s, 8, k) for k in range(4)])
+    want = e.truncated(s, 12)
+    mask = np.ones(want.shape[:2], bool)
+    assert checks.zero_variance(st.means, st.variances, want, mask).passed
+    # and the check fails when the path length is off by one
+    assert not checks.zero_variance(st.means, st.variances, e.truncated(s, 11), mask).passed
+
+
+def test_same_seed_same_image_and_streams_independent():
+    s = A.get("rect-lights-plane").scene(8, 8)
+    r = ReferenceRenderer("mis-power-power-pick", kernel="fast")
+    a, b, c = r.render(s, 8, 42), r.render(s, 8, 42), r.render(s, 8, 43)
+    assert np.array_equal(a.mean, b.mean) and np.array_equal(a.third_moment, b.third_moment)
+    assert not np.array_equal(a.mean, c.mean)
+    ref = A.get("rect-lights-plane").reference(s, "box").value
+    ms = np.stack([r.render(s, 4, k).mean - ref for k in range(40)])
+    x, y = ms[0::2].ravel(), ms[1::2].ravel()
+    assert abs(np.corrcoef(x, y)[0, 1]) < 4 / np.sqrt(x.size)
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+@pytest.mark.parametrize("name", FAST_SCENES)
+def test_no_nan_or_inf_for_any_variant(name, dtype):
+    from estimators import variant_names
+    s = A.get(name).scene(6, 6)
+    for v in variant_names():
+        cfg = get_variant(v)
+        if not applicable(s, cfg)[0] or cfg.rr == "none":
+            continue
+        b = ReferenceRenderer(v, kernel="fast", dtype=dtype).render(s, 4, 5)
+        assert b.nonfinite == 0 and np.all(np.isfinite(b.mean)), (name, v, dtype)
+
+
+def test_pool_and_window_boundaries_do_not_matter_in_distribution():
+    """Tiny chunks (many pool refills, pixels split across windows) against the default."""
+    e = A.get("closed-furnace-0.9")
+    s = e.scene(5, 3)
+    small = stack([ReferenceRenderer("mis-power", kernel="fast", chunk=64).render(s, 37, k) for k in range(8)])
+    big = stack([ReferenceRenderer("mis-power", kernel="fast").render(s, 37, 100 + k) for k in range(8)])
+    mask = np.ones((3, 5), bool)
+    assert checks.welch_global(small.means, big.means, mask, ALPHA).passed
+    ref = e.reference(s, "box")
+    assert checks.global_mean_test(small.means, ref.value, ref.mask, ALPHA).passed
+
+
+@pytest.mark.parametrize("a,n,spp", [(0, 64, 8), (16, 48, 8), (3, 50, 7), (5, 3, 10), (0, 12, 1)])
+def test_moment_sums_by_pixel_run(a, n, spp):
+    rng = np.random.default_rng(a + n + spp)
+    L = rng.random((3, n))
+    pix = np.arange(a, a + n) // spp
+    npix = pix.max() + 1
+    sums = np.zeros((3, 3, npix))
+    _add_moments(sums, L, a, spp)
+    for k in range(3):
+        for ch in range(3):
+            want = np.bincount(pix, weights=L[ch] ** (k + 1), minlength=npix)
+            np.testing.assert_allclose(sums[k, ch], want, rtol=1e-13, atol=1e-15)
+
+
+@pytest.mark.parametrize("pixel", ["center", "box"])
+def test_film_rays_equal_camera_directions(pixel):
+    cam = A.get("sphere-light-plane").scene(7, 5).camera
+    spp = 3
+    rays = _FilmRays(cam, spp, pixel, np.float64)
+    uv = np.random.default_rng(1).random((2, 40))
+    got = rays(4, 44, lambda rows, n: uv.copy())
+    pix = np.arange(4, 44) // spp
+    rows, cols = np.divmod(pix, 7)
+    u, v = (uv[0], uv[1]) if pixel == "box" else (np.full(40, 0.5), np.full(40, 0.5))
+    np.testing.assert_allclose(got.T, cam.directions(rows, cols, u, v), rtol=0, atol=1e-14)
