@@ -127,6 +127,7 @@ class FastTracer:
         self.select = cfg.light_pick != "all" and (n > 1 or not C.specialised)
         self.obj_light = C.obj_light
         self.light_data = [self._light_data(lt) for lt in C.lights]
+        self.any_cone = any(Ld.get("cone") for Ld in self.light_data)
         # the camera inside one inward sphere, nothing else: every ray's hit
         # is that sphere's far root, and no shadow ray can be blocked
         self.enclosure = bool(C.visibility_certain and n_obj == 1 and self.shapes[0][0] == "sphere")
@@ -180,9 +181,10 @@ class FastTracer:
         s *= k
         return c, s
 
-    def _unit_sphere(self, u1, u2):
+    def _unit_sphere(self, u1, u2, out=None):
         """Uniform directions on the unit sphere, (3, n)."""
-        out = np.empty((3, len(u1)), self.dt)
+        if out is None:
+            out = np.empty((3, len(u1)), self.dt)
         z = out[2]
         np.multiply(u1, -2.0, out=z)
         z += 1.0
@@ -214,6 +216,7 @@ class FastTracer:
             np.maximum(disc, 0.0, out=disc)
             np.sqrt(disc, out=disc)
             disc -= b                      # far root: every origin is inside or on the sphere
+            self._b = b                    # (o - c).d, from which the hit's cosine follows
             return disc, None
         t = np.full(n, np.inf, dt)
         obj = np.full(n, -1, np.int16)
@@ -563,15 +566,25 @@ class FastTracer:
                 # dead paths stay in the pool: give them a finite hit on some object
                 t[miss] = 0.0
                 obj[miss] = obj[np.argmin(miss)]
-        p = d * t
-        p += o
         one = obj is None or bool((obj == obj[0]).all())
         k0 = 0 if obj is None else int(obj[0])
+        if self.any_cone:
+            p = d * t                   # the emission pdf of a cone-sampled light needs the old origin
+            p += o
+        else:
+            p = o                       # the hit point overwrites the origin in place
+            p += d * t
         # ---- emission where rays hit the front of a light
         if one:
             ng = self.normals(None, p, k0)
             tmp = np.empty(n, dt)
-            cos_o = np.negative(_dot(ng, d, np.empty(n, dt), tmp))
+            if obj is None:
+                # inward sphere: n = -(p - c) / R and (p - c).d = (o - c).d + t
+                cos_o = self._b
+                cos_o += t
+                cos_o *= 1.0 / self.shapes[0][5]
+            else:
+                cos_o = np.negative(_dot(ng, d, np.empty(n, dt), tmp))
             self._emission(k0, o, t, cos_o, pb, beta, L, cams)
         else:
             self._emission_some(obj, o, d, t, p, pb, beta, L, cams)
@@ -624,14 +637,15 @@ class FastTracer:
         if explicit:
             self._nee(p, ng, beta, L, alb, amax, alb_q, bw, rr_on, u[u.shape[0] - n_nee:], k0 if one else None)
         # ---- continue: sample a direction, Russian roulette
-        s = self._unit_sphere(u[0], u[1])
+        s = self._unit_sphere(u[0], u[1], out=st[3:6])   # the next direction, in place of d
         if brdf:
             s += ng                                   # cosine-distributed about n
             nrm = _dot(s, s, np.empty(n, dt), tmp)
             np.sqrt(nrm, out=nrm)
+            # for unit s and n, |s + n|^2 = 2 + 2 s.n, so the cosine of (s + n)/|s + n| is |s + n| / 2
+            cos_i = nrm * 0.5
             np.maximum(nrm, 1e-30, out=nrm)
             s *= np.reciprocal(nrm, out=nrm)
-            cos_i = _dot(s, ng, np.empty(n, dt), tmp)
             pdf = cos_i * S.INV_PI
             wscal = cos_i * 2.0 if fault == "cosine-as-uniform" else None   # weight = albedo * wscal
         else:
@@ -649,8 +663,8 @@ class FastTracer:
             q = self._q(wmax, bw, alb_q, rr_on)
             good &= u[2] < q
         # the new state, in place: origin <- p, direction <- s, beta *= weight / q, pdf <- q pdf
-        st[0:3] = p
-        st[3:6] = s
+        if p is not o:
+            st[0:3] = p
         if wscal is not None:
             beta *= wscal
         beta *= alb
@@ -751,7 +765,9 @@ class FastTracer:
             G = (np.maximum(cos_i, 0.0) if cfg.fault != "no-cos" else (cos_i > 0).astype(dt))
             G *= inv_pl
             if mis:
-                r = cos_i * S.INV_PI if brdf else np.full(m, S.INV_TWO_PI, dt)
+                # r = q p_b / p_l; with p_b = cos_i / pi that is q G / pi (G = 0: weight irrelevant)
+                r = G * S.INV_PI if (brdf and cfg.fault != "no-cos") else \
+                    (cos_i * S.INV_PI if brdf else np.full(m, S.INV_TWO_PI, dt)) * inv_pl
                 if cfg.mis_rr and rr_on is not None:
                     # q of continuing along wi
                     w2 = None if brdf else 2.0 * np.maximum(cos_i, 0.0)
@@ -760,7 +776,6 @@ class FastTracer:
                     if cfg.rr == "throughput":
                         bwg = sub(bw) if brdf else (sub(beta) * (sub(alb) * w2)).max(axis=0)
                     r *= self._q(wm, bwg, sub(alb_q), rr_on if rr_on is True else sub(rr_on))
-                r *= inv_pl
                 G *= self._weight(r)
             np.fmax(G, 0.0, out=G)                  # 0 for degenerate samples (light point = p)
             shapes = [] if C.visibility_certain else self.occluders(li, k0)
