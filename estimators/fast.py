@@ -74,14 +74,17 @@ def _lin(x, a):
     return out
 
 
-def _dot(a, b, out, tmp):
-    """out = a . b for (3, n) row blocks, in place (tmp: scratch of length n)."""
-    np.multiply(a[0], b[0], out=out)
-    np.multiply(a[1], b[1], out=tmp)
-    out += tmp
-    np.multiply(a[2], b[2], out=tmp)
-    out += tmp
-    return out
+def _dot(a, b, out, tmp=None):
+    """out = a . b for (3, n) row blocks (either may be one column (3, 1)); ``einsum`` is one
+    pass, twice as fast as five ufunc calls."""
+    if a.shape[1] == 1 and b.shape[1] == 1:
+        out[...] = a[:, 0] @ b[:, 0]
+        return out
+    if a.shape[1] == 1:
+        return np.matmul(a[:, 0], b, out=out)
+    if b.shape[1] == 1:
+        return np.matmul(b[:, 0], a, out=out)
+    return np.einsum("ij,ij->j", a, b, out=out)
 
 
 class FastTracer:
@@ -109,12 +112,16 @@ class FastTracer:
             c = C.sph_c[k]
             self.shapes.append(("sphere", int(C.sph_obj[k]), c.astype(dt)[:, None], float(C.sph_r[k]) ** 2,
                                 not np.any(c), float(C.sph_r[k]), bool(C.sph_in[k])))
+        # (constants are stored in the kernel's dtype: a NumPy float64 scalar times a float32
+        # array would silently give float64)
         for k in range(len(C.rect_obj)):
             c, nk, a0, a1 = C.rect_c[k], C.rect_n[k], C.rect_a0[k], C.rect_a1[k]
-            self.shapes.append(("rect", int(C.rect_obj[k]), nk, float(nk @ c), a0, float(a0 @ c), a1, float(a1 @ c)))
+            self.shapes.append(("rect", int(C.rect_obj[k]), nk.astype(dt), float(nk @ c), a0.astype(dt),
+                                float(a0 @ c), a1.astype(dt), float(a1 @ c)))
         for k in range(len(C.disk_obj)):
             c, nk = C.disk_c[k], C.disk_n[k]
-            self.shapes.append(("disk", int(C.disk_obj[k]), nk, float(nk @ c), c, float(C.disk_r[k]) ** 2))
+            self.shapes.append(("disk", int(C.disk_obj[k]), nk.astype(dt), float(nk @ c), c.astype(dt),
+                                float(C.disk_r[k]) ** 2))
         self._occluder_cache = {}
         # lights
         n = C.n_lights
@@ -126,7 +133,8 @@ class FastTracer:
             self.pmf = S.light_pick_pmf(light_powers(C), "power")
         self.select = cfg.light_pick != "all" and (n > 1 or not C.specialised)
         self.obj_light = C.obj_light
-        self.light_data = [self._light_data(lt) for lt in C.lights]
+        self.light_data = [{k: (v.astype(dt) if isinstance(v, np.ndarray) else v) for k, v in self._light_data(lt).items()}
+                           for lt in C.lights]
         self.any_cone = any(Ld.get("cone") for Ld in self.light_data)
         # the camera inside one inward sphere, nothing else: every ray's hit
         # is that sphere's far root, and no shadow ray can be blocked
@@ -189,8 +197,7 @@ class FastTracer:
         np.multiply(u1, -2.0, out=z)
         z += 1.0
         r = z * z
-        np.subtract(1.0, r, out=r)
-        np.maximum(r, 0.0, out=r)
+        np.subtract(1.0, r, out=r)         # >= 0: |z| <= 1 and z * z rounds to at most 1
         np.sqrt(r, out=r)
         c, s = self._cos_sin(u2)
         np.multiply(r, c, out=out[0])

@@ -41,7 +41,7 @@ class _FilmRays:
         self.x0 = -th * cam.width / cam.height
         self.y0 = th
         self.W = cam.width
-        self.basis = (right, up, fwd)
+        self.basis = (right.tolist(), up.tolist(), fwd.tolist())     # Python floats keep float32 float32
 
     def __call__(self, a, b, uniform):
         """uniform(rows, n) -> film offsets in [0, 1)."""
