@@ -66,7 +66,7 @@ print(r.variant, {size}*{size}*{spp} / statistics.median(ts))
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--size", type=int, default=256)
-    ap.add_argument("--spp", type=int, default=8)
+    ap.add_argument("--spp", type=int, default=32)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     a = ap.parse_args()

@@ -105,7 +105,21 @@ class FastTracer:
             if comps:
                 self.albedo[k] = comps[0].rgb
         self.black = ~np.any(self.albedo > 0, axis=1)
-        self.emit = C.obj_emit.astype(dt)
+        self.emit = C.obj_emit.copy()
+        # colour factorisation: with grey albedos and every light the same colour, the
+        # radiance of every path is a scalar times that colour, so throughput and
+        # radiance are one row each instead of three (the colour is applied at the end)
+        self.colour = None
+        grey = np.all(self.albedo == self.albedo[:, :1], axis=1)
+        lit = C.obj_light >= 0
+        if C.specialised and grey.all() and lit.any():
+            col = self.emit[lit][0]
+            k = self.emit[:, np.argmax(col)] / col.max()
+            if np.all(self.emit == k[:, None] * col[None, :]):
+                self.colour = col
+                self.albedo, self.emit = self.albedo[:, :1], k[:, None]
+        self.nc = 1 if self.colour is not None else 3
+        self.emit = self.emit.astype(dt)
         # shapes for intersection: (kind, object, constants...)
         self.shapes = []
         for k in range(len(C.sph_r)):
@@ -487,13 +501,14 @@ class FastTracer:
         is done rarely rather than after every death. Throughput that overflows
         (float32, infinite-variance estimators) gives a non-finite sample, which
         the renderer counts and reports."""
-        cfg, dt = self.cfg, self.dt
-        self._out = np.zeros((3, n_paths), dt)
+        cfg, dt, nc = self.cfg, self.dt, self.nc
+        self._out = np.zeros((nc, n_paths), dt)
         origin = np.asarray(self.C.scene.camera.origin, dt)[:, None]
         cap = cfg.chunk
-        # state rows: 0-2 origin, 3-5 direction, 6-8 throughput, 9-11 radiance,
-        # 12 pdf (x q) of the sampled direction (inf: camera ray), 13 vertices so far
-        self._st = np.empty((14, 0), dt)
+        # state rows: 0-2 origin, 3-5 direction, then nc rows throughput, nc rows
+        # radiance, the pdf (x q) of the sampled direction (inf: camera ray), vertices so far
+        rows = 8 + 2 * nc
+        self._st = np.empty((rows, 0), dt)
         self._idx = np.empty(0, np.int64)
         self._live, self._n_live = None, 0
         self._from = None           # a flat object every live ray starts on, if any
@@ -503,13 +518,13 @@ class FastTracer:
                 if nxt < n_paths and self._n_live <= cap // 16:
                     self._compact()
                     k = min(cap, n_paths - nxt)
-                    new = np.empty((14, k), dt)
+                    new = np.empty((rows, k), dt)
                     new[0:3] = origin
                     new[3:6] = camera(nxt, nxt + k, rng)
-                    new[6:9] = 1.0
-                    new[9:12] = 0.0
-                    new[12] = np.inf
-                    new[13] = 0.0
+                    new[6:6 + nc] = 1.0
+                    new[6 + nc:6 + 2 * nc] = 0.0
+                    new[6 + 2 * nc] = np.inf
+                    new[7 + 2 * nc] = 0.0
                     if self._n_live:
                         self._st = np.concatenate([self._st, new], axis=1)
                         self._idx = np.concatenate([self._idx, np.arange(nxt, nxt + k)])
@@ -524,6 +539,8 @@ class FastTracer:
                 if self._live is not None and self._idx.size - self._n_live > self._idx.size // 8:
                     self._compact()
         out, self._out, self._st, self._idx = self._out, None, None, None
+        if self.colour is not None:
+            out = out * self.colour.astype(dt)[:, None]
         return out
 
     def _kill(self, mask, unlit=None):
@@ -537,8 +554,8 @@ class FastTracer:
         self._n_live -= int(np.count_nonzero(newly)) if unlit is not None else k.size
         if k.size:
             di = self._idx[k]
-            for r in range(3):
-                self._out[r][di] = self._st[9 + r].take(k)
+            for r in range(self.nc):
+                self._out[r][di] = self._st[6 + self.nc + r].take(k)
 
     def _compact(self):
         """Drops the dead paths from the pool."""
@@ -555,7 +572,8 @@ class FastTracer:
         fault = cfg.fault
         st = self._st
         n = st.shape[1]
-        o, d, beta, L, pb, depth = st[0:3], st[3:6], st[6:9], st[9:12], st[12], st[13]
+        nc = self.nc
+        o, d, beta, L, pb, depth = st[0:3], st[3:6], st[6:6 + nc], st[6 + nc:6 + 2 * nc], st[6 + 2 * nc], st[7 + 2 * nc]
         camera_rays = ~np.isfinite(pb)
         cams = camera_rays.any()
         if cams and camera_rays.all():
@@ -680,7 +698,7 @@ class FastTracer:
                 beta /= q
             if cfg.mis_rr:
                 pdf *= q
-        st[12] = pdf
+        st[6 + 2 * nc] = pdf
         if not good.all():
             self._kill(~good)
         self._from = k0 if one else None
