@@ -355,7 +355,8 @@ class FastTracer:
         """p_l per steradian, times the pick probability, with which light sampling at o
         would have chosen the hit at distance t (|cos| cos_y at the light)."""
         Ld = self.light_data[li]
-        pick = self.pmf[li] if self.cfg.fault != "mis-ignores-pick" else 1.0
+        pick = float(self.pmf[li]) if self.cfg.fault != "mis-ignores-pick" else 1.0   # Python float: a
+        # NumPy float64 scalar would run the in-place product below in float64 for float32 arrays
         pa = t * t
         pa *= pick / Ld["area"]
         pa /= cos_y
@@ -655,7 +656,9 @@ class FastTracer:
         if cfg.rr != "none":
             rr_on = depth >= cfg.rr_depth
             rr_on = True if rr_on.all() else (rr_on if rr_on.any() else None)
-        bw = (beta * alb).max(axis=0) if (rr_on is not None and cfg.rr == "throughput" and brdf) else None
+        bw = None
+        if rr_on is not None and cfg.rr == "throughput" and brdf:
+            bw = (beta * alb)[0] if nc == 1 else (beta * alb).max(axis=0)
         n_nee = (2 + self.select) if explicit else 0
         u = self.uniform(rng, 2 + (rr_on is not None) + n_nee, n)
         # ---- next-event estimation
@@ -780,7 +783,7 @@ class FastTracer:
                 continue
             pg, ngg = sub(p), sub(ng)
             y, wi, dist, inv_pl = self.sample_light(self.light_data[li], pg, sub(u[0]), sub(u[1]))
-            scale = 1.0 / self.pmf[li]
+            scale = 1.0 / float(self.pmf[li])
             if cfg.fault == "light-pdf-x2":
                 scale *= 0.5
             if scale != 1.0:
