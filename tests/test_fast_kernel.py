@@ -193,3 +193,16 @@ def test_film_rays_equal_camera_directions(pixel):
     rows, cols = np.divmod(pix, 7)
     u, v = (uv[0], uv[1]) if pixel == "box" else (np.full(40, 0.5), np.full(40, 0.5))
     np.testing.assert_allclose(got.T, cam.directions(rows, cols, u, v), rtol=0, atol=1e-14)
+
+
+def test_memory_is_bounded_by_windows():
+    import tracemalloc
+    s = A.get("sphere-light-plane").scene(16, 16)
+    r = ReferenceRenderer("mis-power", kernel="fast")
+    tracemalloc.start()
+    r.render(s, 4000, 0)                     # 1M paths in two windows of 2^19
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    # a window: radiance 3 x 2^19 doubles (12 MB) plus a pool of at most 2 x 2^15 paths of
+    # 14 rows, and temporaries; nothing grows with the number of windows
+    assert peak < 96 * 2**20, peak
