@@ -3,88 +3,130 @@
 Same scenes, same estimator: MIS (power heuristic) between light and BSDF
 sampling, Russian roulette from vertex 5 with q = min(max beta, 0.95) -- the
 reference variant ``mis-power`` and Mitsuba's ``path`` integrator. Box filter,
-one run each after a warm-up, median of ``--repeats``. Prints ratios; asserts
-nothing (speed is measured here, not in unit tests).
+both cores (Mitsuba's thread pool; two reference processes, each rendering
+half the samples). The machine's speed drifts by 10-20% from minute to
+minute, so the renderers are timed in interleaved rounds -- one render of
+each per round -- and the table gives the median over rounds with the
+range, and ratios of medians. Prints; asserts nothing (speed is measured
+here, not in unit tests).
 
-    python benchmarks/bench_throughput.py [--size 256] [--spp 4] [--repeats 3]
+    python benchmarks/bench_throughput.py [--size 256] [--spp 32] [--rounds 5]
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
+import subprocess
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+sys.path.insert(0, ROOT)
 
 import analytic_scenes as A  # noqa: E402
 from estimators import ReferenceRenderer  # noqa: E402
 
 SCENES = {"A: closed furnace rho 0.5": "closed-furnace-0.5", "B: plane under a sphere light": "sphere-light-plane"}
 
+_MITSUBA = """
+import json, sys
+sys.path.insert(0, {root!r})
+from harness.renderers.mitsuba import MitsubaRenderer
+import analytic_scenes as A
+r = MitsubaRenderer('path', variant={variant!r}, rr_depth=5)
+s = A.get({scene!r}).scene({size}, {size})
+r.render(s, 1, 0)                                    # compile / warm
+for line in sys.stdin:                               # one timed render per request
+    b = r.render(s, {spp}, int(line))
+    print(json.dumps([r.variant, b.seconds]), flush=True)
+"""
+
+
+class Mitsuba:
+    """A warm Mitsuba process that renders on request (so JIT compilation is not timed)."""
+
+    def __init__(self, scene, size, spp, variant):
+        code = _MITSUBA.format(root=ROOT, variant=variant, scene=scene, size=size, spp=spp)
+        self.p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True)
+        self.paths = size * size * spp
+        self.variant = None
+
+    def rate(self, seed):
+        if self.p.poll() is not None:
+            return None
+        self.p.stdin.write(f"{seed}\n")
+        self.p.stdin.flush()
+        line = self.p.stdout.readline()
+        if not line:
+            return None
+        self.variant, seconds = json.loads(line)
+        return self.paths / seconds
+
+    def error(self):
+        err = self.p.stderr.read().strip().splitlines() if self.p.poll() is not None else []
+        return err[-1] if err else "failed"
+
+    def close(self):
+        if self.p.poll() is None:
+            self.p.stdin.close()
+            self.p.wait(timeout=60)
+
 
 def _ours(args):
     scene_name, size, spp, seed, dtype = args
     s = A.get(scene_name).scene(size, size)
-    return ReferenceRenderer("mis-power", dtype=dtype).render(s, spp, seed).seconds
+    b = ReferenceRenderer("mis-power", dtype=dtype).render(s, spp, seed)
+    return b.seconds, b.meta["kernel"]
 
 
-def ours(scene_name, size, spp, dtype, workers, repeats):
-    """Paths/s with ``workers`` processes, each rendering its share of the spp."""
+def ours(ex, workers, scene_name, size, spp, dtype, seed):
+    """Paths/s with ``workers`` processes, each rendering its share of the spp (wall time)."""
     per = max(1, spp // workers)
-    with ProcessPoolExecutor(workers) as ex:
-        list(ex.map(_ours, [(scene_name, 16, 1, 0, dtype)] * workers))          # warm-up
-        times = []
-        for r in range(repeats):
-            t0 = time.perf_counter()
-            list(ex.map(_ours, [(scene_name, size, per, 100 * r + k, dtype) for k in range(workers)]))
-            times.append(time.perf_counter() - t0)
-    return size * size * per * workers / statistics.median(times)
-
-
-def mitsuba(scene_name, size, spp, variant, repeats):
-    import subprocess
-    code = f"""
-import sys, time, statistics; sys.path.insert(0, {os.path.join(os.path.dirname(__file__), '..')!r})
-from harness.renderers.mitsuba import MitsubaRenderer
-import analytic_scenes as A
-r = MitsubaRenderer('path', variant={variant!r}, rr_depth=5)
-s = A.get({scene_name!r}).scene({size}, {size})
-r.render(s, 1, 0)                                    # compile / warm
-ts = [r.render(s, {spp}, k).seconds for k in range({repeats})]
-print(r.variant, {size}*{size}*{spp} / statistics.median(ts))
-"""
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    if out.returncode != 0:
-        return None, out.stderr.strip().splitlines()[-1] if out.stderr else "failed"
-    v, rate = out.stdout.split()
-    return float(rate), v
+    t0 = time.perf_counter()
+    out = list(ex.map(_ours, [(scene_name, size, per, seed + k, dtype) for k in range(workers)]))
+    return size * size * per * workers / (time.perf_counter() - t0), out[0][1]
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--spp", type=int, default=32)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     a = ap.parse_args()
-    print(f"{a.size}x{a.size}, {a.spp} spp, median of {a.repeats}; reference tracer with {a.workers} processes")
-    print(f"{'scene':34s} {'renderer':28s} {'Mpaths/s':>9s} {'vs llvm':>8s} {'vs scalar':>9s}")
-    for label, name in SCENES.items():
-        llvm, v1 = mitsuba(name, a.size, a.spp, "llvm_ad_rgb", a.repeats)
-        scal, v2 = mitsuba(name, a.size, a.spp, "scalar_rgb", a.repeats)
-        rows = [(f"Mitsuba {v1}", llvm), (f"Mitsuba {v2}", scal)]
-        for dt in ("float64", "float32"):
-            rows.append((f"reference mis-power {dt}", ours(name, a.size, a.spp, dt, a.workers, a.repeats)))
-        for rname, rate in rows:
-            if rate is None:
-                print(f"{label:34s} {rname:28s} {'n/a':>9s}")
-                continue
-            r1 = f"{rate / llvm:.2f}x" if llvm else "-"
-            r2 = f"{rate / scal:.2f}x" if scal else "-"
-            print(f"{label:34s} {rname:28s} {rate / 1e6:9.3f} {r1:>8s} {r2:>9s}")
+    print(f"{a.size}x{a.size}, {a.spp} spp, median of {a.rounds} interleaved rounds; "
+          f"reference tracer with {a.workers} processes")
+    print(f"{'scene':31s} {'renderer':32s} {'Mpaths/s':>9s} {'range':>13s} {'vs llvm':>8s} {'vs scalar':>9s}")
+    with ProcessPoolExecutor(a.workers) as ex:
+        for label, name in SCENES.items():
+            list(ex.map(_ours, [(name, 16, 1, 0, dt) for dt in ("float64", "float32") for _ in range(a.workers)]))
+            mits = {v: Mitsuba(name, a.size, a.spp, v) for v in ("llvm_ad_rgb", "scalar_rgb")}
+            rates: dict[str, list] = {}
+            names: dict[str, str] = {}
+            for r in range(a.rounds):
+                for v, m in mits.items():
+                    x = m.rate(r)
+                    rates.setdefault(v, []).append(x)
+                    names[v] = f"Mitsuba {m.variant or v}"
+                for dt in ("float64", "float32"):
+                    x, kernel = ours(ex, a.workers, name, a.size, a.spp, dt, 1000 * r)
+                    rates.setdefault(dt, []).append(x)
+                    names[dt] = f"reference mis-power {dt} ({kernel})"
+            med = {k: (statistics.median(v) if None not in v else None) for k, v in rates.items()}
+            for k, v in rates.items():
+                if med[k] is None:
+                    print(f"{label:31s} {names[k]:32s} {'n/a':>9s}  {mits[k].error() if k in mits else ''}")
+                    continue
+                r1 = f"{med[k] / med['llvm_ad_rgb']:.2f}x" if med.get("llvm_ad_rgb") else "-"
+                r2 = f"{med[k] / med['scalar_rgb']:.2f}x" if med.get("scalar_rgb") else "-"
+                rng = f"{min(v) / 1e6:.2f}-{max(v) / 1e6:.2f}"
+                print(f"{label:31s} {names[k]:32s} {med[k] / 1e6:9.3f} {rng:>13s} {r1:>8s} {r2:>9s}")
+            for m in mits.values():
+                m.close()
 
 
 if __name__ == "__main__":

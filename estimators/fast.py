@@ -5,30 +5,33 @@ through arrays of shape ``(n, 3)``, masks and gathers; it costs about a
 microsecond per path vertex. This kernel handles one scene class -- every
 surface Lambertian or black, every light an area light (sphere, rectangle,
 disk), no environment, no point light -- and runs every estimator option of
-:class:`~estimators.config.EstimatorConfig` on it at a few tens of
-nanoseconds per vertex. How (measured in ``benchmarks/``, after
+:class:`~estimators.config.EstimatorConfig` (and the ``broken:`` faults that
+apply) on it at 40-100 ns per vertex. How (each step measured, after
 ``shared/PERFORMANCE.md``):
 
-* structure of arrays: the whole path state is one ``(13, n)`` block of
-  rows (origin, direction, throughput, radiance, pdf), so compaction of the
-  paths that ended is one ``np.take`` and every arithmetic step is an
-  in-place ufunc over contiguous rows;
+* structure of arrays: the path state is one ``(8 + 2 nc, n)`` block of rows
+  (origin, direction, throughput, radiance, pdf, depth), every arithmetic step
+  an in-place ufunc or an ``einsum`` dot product over contiguous rows;
+* paths enter a pool of ``cfg.chunk`` as others end; a path that ends has its
+  radiance written out at once and is compacted away lazily, when more than
+  1/8 of the pool is dead (compaction copies the whole state);
 * no shading frames: a cosine-distributed direction about n is
-  ``normalize(n + s)`` with s uniform on the unit sphere, a uniform one is s
-  turned into n's hemisphere, and the cosines the estimators need are dot
-  products with n;
+  ``normalize(n + s)`` with s uniform on the unit sphere (its cosine is
+  ``|n + s| / 2``), a uniform one is s turned into n's hemisphere;
 * float32 throughout on request; in float64 only sin/cos are evaluated in
-  float32 (10x cheaper) and the azimuth is renormalised, so directions stay
-  unit vectors to float64 precision;
-* random numbers as raw 32-bit words from the bit generator (float32);
-* what the scene does not need is not computed: no shadow rays inside a
-  closed convex emitter, no light selection with one light, no MIS weights
-  at the camera vertex, the enclosure's intersection as a single root.
+  float32 (10x cheaper) and renormalised, so directions stay unit vectors to
+  float64 precision; random numbers from SFC64, as raw 32-bit words in float32;
+* what the scene does not need is not computed: no shadow rays where
+  visibility is certain and none against shapes that cannot block (the light
+  itself, the flat surface the points lie on); no light selection with one
+  light; the enclosure's intersection as its far root and its cosine from the
+  ray parameter; with grey albedos and one light colour (``nc = 1``),
+  throughput and radiance are one row each and the colour is applied at the end.
 
 It draws random numbers in its own order, so its images differ from the
 general loop's sample by sample; they agree in distribution, which
-``tests/test_fast_kernel.py`` checks (two-sample tests against the general
-loop and the closed forms, and the deliberate faults caught here too).
+``tests/test_fast_kernel.py`` checks (one- and two-sample tests against the
+closed forms and the general loop, and the deliberate faults caught here too).
 """
 from __future__ import annotations
 
@@ -112,7 +115,7 @@ class FastTracer:
         self.colour = None
         grey = np.all(self.albedo == self.albedo[:, :1], axis=1)
         lit = C.obj_light >= 0
-        if C.specialised and grey.all() and lit.any():
+        if C.specialised and grey.all() and lit.any() and self.emit[lit][0].max() > 0:
             col = self.emit[lit][0]
             k = self.emit[:, np.argmax(col)] / col.max()
             if np.all(self.emit == k[:, None] * col[None, :]):
@@ -271,26 +274,32 @@ class FastTracer:
             np.sqrt(disc, out=disc)
             np.negative(b, out=b)
             tk = b - disc                 # near root, or the far one where the near is behind
-            far = tk <= t_eps
-            if far.any():
-                disc += disc
-                disc *= far
-                tk += disc
+            # from outside (cc > 0) the roots have the same sign: the far one is never needed
+            if not (np.ndim(cc) == 0 and cc > 0):
+                far = tk <= t_eps
+                if far.any():
+                    disc += disc
+                    disc *= far
+                    tk += disc
+            ok &= tk > t_eps
         else:
             nk, nc = sh[2], sh[3]
             num = nc - _lin(o, nk)        # one number when all rays share an origin
             tk = _lin(d, nk)
             np.divide(num, tk, out=tk)
-            ok = np.ones(n, bool)
-        ok &= tk > t_eps
+            ok = tk > t_eps
         if tmax is not None:
             ok &= tk < tmax
         if kind == "rect":
             for a, ca in ((sh[4], sh[5]), (sh[6], sh[7])):
                 s = _lin(d, a)                # (o + t d - c) . a = o.a - c.a + t d.a
                 s *= tk
-                s += _lin(o, a)
-                s -= ca
+                oa = _lin(o, a)
+                if oa.size == 1:
+                    s += float(oa[0]) - ca
+                else:
+                    oa -= ca
+                    s += oa
                 ok &= s >= 0
                 ok &= s <= 1
         elif kind == "disk":
@@ -399,8 +408,9 @@ class FastTracer:
 
     def _sample_sphere_area(self, Ld, p, u1, u2):
         s = self._unit_sphere(u1, u2)               # the outward normal at the sampled point
-        y = s * Ld["r"]
-        y += Ld["c"][:, None].astype(self.dt)
+        y = s * Ld["r"] if Ld["r"] != 1.0 else s     # (s is only read from here on)
+        if np.any(Ld["c"]):
+            y += Ld["c"][:, None]
         return y, *self._towards(y, p, s, Ld["area"], flip=Ld["inward"])
 
     def _sample_sphere_cone(self, Ld, p, u1, u2):
@@ -719,7 +729,8 @@ class FastTracer:
         if emission == "explicit":
             w = ~np.isfinite(pb) & front
         elif emission == "mis":
-            r = self.light_pdf_at_hit(li, o, t, np.abs(cos_o))
+            # back-facing hits (cos_o <= 0) get weight 0 from ``front`` below
+            r = self.light_pdf_at_hit(li, o, t, cos_o)
             r /= pb                                 # camera rays: pb = inf, weight 1
             wm = self._weight(r)
             if w is not None:
