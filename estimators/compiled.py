@@ -77,6 +77,20 @@ def light_powers(C) -> list[float]:
     return out
 
 
+def light_selection(C: Compiled, light_pick: str) -> tuple[np.ndarray, bool]:
+    """(pick probability of each light, whether a light is picked per shadow ray).
+    ``all`` sends a shadow ray to every light (probability 1 each); with one
+    light there is nothing to pick, unless specialisation is off."""
+    n = C.n_lights
+    if light_pick == "all" or n <= 1:
+        pmf = np.ones(max(n, 1))
+    elif light_pick == "uniform":
+        pmf = np.full(n, 1.0 / n)
+    else:
+        pmf = S.light_pick_pmf(light_powers(C), "power")
+    return pmf, light_pick != "all" and (n > 1 or not C.specialised)
+
+
 def compile_scene(scene: Scene, *, specialise: bool = True) -> Compiled:
     objs = scene.objects
     pts = [np.asarray(scene.camera.origin)]

@@ -39,13 +39,13 @@ import math
 
 import numpy as np
 
-from .compiled import Compiled, light_powers
+from .compiled import Compiled, light_selection
 from .config import EstimatorConfig
+from .tracer import HARD_MAX_DEPTH
 from . import sampling as S
 
 __all__ = ["FastTracer", "ineligible"]
 
-HARD_MAX_DEPTH = 4096
 _FAULTS = (None, "no-rr-division", "no-cos", "light-pdf-x2", "mis-ignores-pick", "cosine-as-uniform",
            "no-env-weight")   # the last has nothing to act on without an environment
 
@@ -141,14 +141,7 @@ class FastTracer:
                                 float(C.disk_r[k]) ** 2))
         self._occluder_cache = {}
         # lights
-        n = C.n_lights
-        if cfg.light_pick == "all" or n <= 1:
-            self.pmf = np.ones(max(n, 1))
-        elif cfg.light_pick == "uniform":
-            self.pmf = np.full(n, 1.0 / n)
-        else:
-            self.pmf = S.light_pick_pmf(light_powers(C), "power")
-        self.select = cfg.light_pick != "all" and (n > 1 or not C.specialised)
+        self.pmf, self.select = light_selection(C, cfg.light_pick)
         self.obj_light = C.obj_light
         self.light_data = [{k: (v.astype(dt) if isinstance(v, np.ndarray) else v) for k, v in self._light_data(lt).items()}
                            for lt in C.lights]

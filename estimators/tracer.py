@@ -14,7 +14,7 @@ import numpy as np
 
 from . import materials as M
 from . import sampling as S
-from .compiled import Compiled, light_powers
+from .compiled import Compiled, light_selection
 from .config import EstimatorConfig
 
 
@@ -108,17 +108,9 @@ class PathTracer:
         self.C, self.cfg = C, cfg
         self.dt = np.float32 if cfg.dtype == "float32" else np.float64
         self.eps = (1e-7 if cfg.dtype == "float64" else 5e-4) * C.scale
-        n = C.n_lights
-        if cfg.light_pick == "all" or n <= 1:
-            self.pmf = np.ones(max(n, 1))
-        elif cfg.light_pick == "uniform":
-            self.pmf = np.full(n, 1.0 / n)
-        else:
-            self.pmf = S.light_pick_pmf(light_powers(C), "power")
+        self.pmf, self.select = light_selection(C, cfg.light_pick)
         self.truncated = 0
         self.env_li = next((i for i, lt in enumerate(C.lights) if lt.kind == "environment"), -1)
-        # with one light there is nothing to select, unless specialisation is off
-        self.select = cfg.light_pick != "all" and (n > 1 or not C.specialised)
 
     # ------------------------------------------------------------ lights
     def light_pdf_at_hit(self, li, o, p, n_hit, d, t):

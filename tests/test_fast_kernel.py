@@ -131,18 +131,6 @@ def test_light_sampling_without_rr_is_exact_in_the_closed_furnace(name):
     assert not checks.zero_variance(st.means, st.variances, e.truncated(s, 11), mask).passed
 
 
-def test_same_seed_same_image_and_streams_independent():
-    s = A.get("rect-lights-plane").scene(8, 8)
-    r = ReferenceRenderer("mis-power-power-pick", kernel="fast")
-    a, b, c = r.render(s, 8, 42), r.render(s, 8, 42), r.render(s, 8, 43)
-    assert np.array_equal(a.mean, b.mean) and np.array_equal(a.third_moment, b.third_moment)
-    assert not np.array_equal(a.mean, c.mean)
-    ref = A.get("rect-lights-plane").reference(s, "box").value
-    ms = np.stack([r.render(s, 4, k).mean - ref for k in range(40)])
-    x, y = ms[0::2].ravel(), ms[1::2].ravel()
-    assert abs(np.corrcoef(x, y)[0, 1]) < 4 / np.sqrt(x.size)
-
-
 @pytest.mark.parametrize("dtype", ["float64", "float32"])
 @pytest.mark.parametrize("name", FAST_SCENES)
 def test_no_nan_or_inf_for_any_variant(name, dtype):

@@ -102,9 +102,10 @@ def test_broken_variants_are_caught(fault):
     assert not g.passed, g.message
 
 
-def test_same_seed_same_image_different_seeds_independent():
+@pytest.mark.parametrize("kernel", ["general", "fast"])
+def test_same_seed_same_image_different_seeds_independent(kernel):
     s = A.get("sphere-light-plane").scene(8, 8)
-    r = ReferenceRenderer("mis-power")
+    r = ReferenceRenderer("mis-power", kernel=kernel)
     a, b, c = r.render(s, 8, 42), r.render(s, 8, 42), r.render(s, 8, 43)
     assert np.array_equal(a.mean, b.mean) and np.array_equal(a.second_moment, b.second_moment)
     assert not np.array_equal(a.mean, c.mean)
