@@ -516,6 +516,7 @@ class FastTracer:
         self._idx = np.empty(0, np.int64)
         self._live, self._n_live = None, 0
         self._from = None           # a flat object every live ray starts on, if any
+        self._dmin = self._dmax = 0
         nxt = 0
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             while True:
@@ -534,6 +535,9 @@ class FastTracer:
                         self._idx = np.concatenate([self._idx, np.arange(nxt, nxt + k)])
                     else:
                         self._st, self._idx = new, np.arange(nxt, nxt + k)
+                    # bounds of the vertex count over the pool (dead paths included)
+                    self._dmax = self._dmax if self._n_live else 0
+                    self._dmin = 0
                     self._n_live += k
                     self._from = None
                     nxt += k
@@ -580,7 +584,8 @@ class FastTracer:
         o, d, beta, L, pb, depth = st[0:3], st[3:6], st[6:6 + nc], st[6 + nc:6 + 2 * nc], st[6 + 2 * nc], st[7 + 2 * nc]
         camera_rays = ~np.isfinite(pb)
         cams = camera_rays.any()
-        if cams and camera_rays.all():
+        only_cams = cams and bool(camera_rays.all())
+        if only_cams:
             # a fresh pool: every ray starts at the camera, so origin terms are constants
             t, obj = self.intersect(o[:, :1], d, 0.0)
         else:
@@ -614,21 +619,24 @@ class FastTracer:
                 cos_o *= 1.0 / self.shapes[0][5]
             else:
                 cos_o = np.negative(_dot(ng, d, np.empty(n, dt), tmp))
-            self._emission(k0, o, t, cos_o, pb, beta, L, cams)
+            self._emission(k0, o, t, cos_o, pb, beta, L, cams, only_cams)
         else:
             self._emission_some(obj, o, d, t, p, pb, beta, L, cams)
         depth += 1
+        self._dmin += 1
+        self._dmax += 1
         # ---- paths at the depth limit, and paths on black surfaces, end here
         limit = HARD_MAX_DEPTH if cfg.max_depth is None else min(cfg.max_depth, HARD_MAX_DEPTH)
-        at_limit = depth >= limit
-        if cfg.max_depth is None or cfg.max_depth > HARD_MAX_DEPTH:
-            if at_limit.any():
+        at_limit = None
+        if self._dmax >= limit:                  # (the pool's depth bounds skip the test otherwise)
+            at_limit = depth >= limit
+            if cfg.max_depth is None or cfg.max_depth > HARD_MAX_DEPTH:
                 self.truncated += int((at_limit if self._live is None else at_limit & self._live).sum())
         if one and self.black[k0]:
             self._kill(np.ones(n, bool))
             return
-        ends = at_limit if one else at_limit | self.black[obj]
-        if ends.any():
+        ends = at_limit if one else (self.black[obj] if at_limit is None else at_limit | self.black[obj])
+        if ends is not None and ends.any():
             self._kill(ends)
             if self._n_live == 0:
                 return
@@ -656,9 +664,8 @@ class FastTracer:
             ng[:, back] *= -1.0
         # ---- Russian roulette applies from vertex rr_depth on
         rr_on = None
-        if cfg.rr != "none":
-            rr_on = depth >= cfg.rr_depth
-            rr_on = True if rr_on.all() else (rr_on if rr_on.any() else None)
+        if cfg.rr != "none" and self._dmax >= cfg.rr_depth:
+            rr_on = True if self._dmin >= cfg.rr_depth else depth >= cfg.rr_depth
         bw = None
         if rr_on is not None and cfg.rr == "throughput" and brdf:
             bw = (beta * alb)[0] if nc == 1 else (beta * alb).max(axis=0)
@@ -709,7 +716,7 @@ class FastTracer:
             self._kill(~good)
         self._from = k0 if one else None
 
-    def _emission(self, k0, o, t, cos_o, pb, beta, L, cams):
+    def _emission(self, k0, o, t, cos_o, pb, beta, L, cams, only_cams=False):
         """Adds emission where rays that all hit object k0 hit the front of it, if it is a light.
         Camera rays (pdf inf) count it in full; later rays with their MIS weight, or not at
         all under ``explicit`` (light sampling counted it; this class has no delta lobes)."""
@@ -719,7 +726,9 @@ class FastTracer:
             return
         front = cos_o > 0
         w = None if front.all() else front.astype(self.dt)
-        if emission == "explicit":
+        if only_cams:
+            pass                                    # camera rays count emission in full
+        elif emission == "explicit":
             w = ~np.isfinite(pb) & front
         elif emission == "mis":
             # back-facing hits (cos_o <= 0) get weight 0 from ``front`` below
