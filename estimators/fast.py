@@ -375,12 +375,39 @@ class FastTracer:
     def sample_light(self, Ld, p, u1, u2):
         """A point y (3, n) on light Ld seen from p, the direction wi and distance to it, and
         1 / p_l (p_l per steradian, without the pick probability; 0 where y sends nothing to p)."""
-        dt = self.dt
-        n = p.shape[1]
         if Ld["kind"] == "sphere" and Ld["cone"]:
             return self._sample_sphere_cone(Ld, p, u1, u2)
+        return self._sample_area(Ld, p, u1, u2)
+
+    def _sample_area(self, Ld, p, u1, u2):
+        """``sample_light`` by area: 1 / p_l = max(cos_y, 0) A / d^2."""
+        y, wi, cos_y = self._area_point(Ld, p, u1, u2)
+        n = p.shape[1]
+        d2 = _dot(wi, wi, np.empty(n, self.dt))
+        dist = np.sqrt(d2)
+        inv = np.reciprocal(dist)
+        wi *= inv
+        cos_y *= inv
+        np.maximum(cos_y, 0.0, out=cos_y)
+        cos_y *= Ld["area"]
+        cos_y /= d2
+        return y, wi, dist, cos_y
+
+    def _area_point(self, Ld, p, u1, u2):
+        """A point y uniform on the area of light Ld, v = y - p and cos_y |v| (signed: > 0
+        where y faces p), for the kinds sampled by area."""
+        dt = self.dt
+        n = p.shape[1]
         if Ld["kind"] == "sphere":
-            return self._sample_sphere_area(Ld, p, u1, u2)
+            s = self._unit_sphere(u1, u2)           # the outward normal at y
+            y = s * Ld["r"] if Ld["r"] != 1.0 else s
+            if np.any(Ld["c"]):
+                y += Ld["c"][:, None]
+            v = y - p
+            cyd = _dot(s, v, np.empty(n, dt))
+            if not Ld["inward"]:
+                np.negative(cyd, out=cyd)
+            return y, v, cyd
         y = np.empty((3, n), dt)
         if Ld["kind"] == "rectangle":
             for i in range(3):
@@ -397,14 +424,9 @@ class FastTracer:
                 np.multiply(c, Ld["t"][i], out=y[i])
                 y[i] += s * Ld["b"][i]
                 y[i] += Ld["c"][i]
-        return y, *self._towards(y, p, Ld["n"], Ld["area"])
-
-    def _sample_sphere_area(self, Ld, p, u1, u2):
-        s = self._unit_sphere(u1, u2)               # the outward normal at the sampled point
-        y = s * Ld["r"] if Ld["r"] != 1.0 else s     # (s is only read from here on)
-        if np.any(Ld["c"]):
-            y += Ld["c"][:, None]
-        return y, *self._towards(y, p, s, Ld["area"], flip=Ld["inward"])
+        v = y - p
+        cyd = _lin(v, -Ld["n"])
+        return y, v, cyd
 
     def _sample_sphere_cone(self, Ld, p, u1, u2):
         """Uniform in the cone a sphere light subtends from p, for p outside it (the predicate
@@ -436,34 +458,11 @@ class FastTracer:
         y = wi * dist
         y += p
         if not out.all():
-            yA, wA, dA, iA = self._sample_sphere_area(Ld, p, u1, u2)
+            yA, wA, dA, iA = self._sample_area(Ld, p, u1, u2)
             sel = out[None, :]
             y, wi = np.where(sel, y, yA), np.where(sel, wi, wA)
             dist, inv_pl = np.where(out, dist, dA), np.where(out, inv_pl, iA)
         return y, wi, dist, inv_pl
-
-    def _towards(self, y, p, ny, area, flip=False):
-        """(wi, dist, 1 / p_l) from p to light points y with normals ny (constant (3,) or (3, n);
-        ``flip``: the normals are -ny); 1 / p_l = max(cos_y, 0) A / d^2, 0 for points facing away."""
-        n = p.shape[1]
-        wi = y - p
-        tmp = np.empty(n, self.dt)
-        d2 = _dot(wi, wi, np.empty(n, self.dt), tmp)
-        dist = np.sqrt(d2)
-        inv = np.reciprocal(dist)
-        wi *= inv
-        if ny.ndim == 1:
-            cos_y = wi[0] * (-ny[0])
-            cos_y -= wi[1] * ny[1]
-            cos_y -= wi[2] * ny[2]
-        else:
-            cos_y = _dot(ny, wi, np.empty(n, self.dt), tmp)
-            if not flip:
-                np.negative(cos_y, out=cos_y)
-        np.maximum(cos_y, 0.0, out=cos_y)
-        cos_y *= area
-        cos_y /= d2
-        return wi, dist, cos_y
 
     # ------------------------------------------------------------ estimator pieces
     def _weight(self, r):
@@ -795,16 +794,32 @@ class FastTracer:
             if g is not None and g.size == 0:
                 continue
             pg, ngg = sub(p), sub(ng)
-            y, wi, dist, inv_pl = self.sample_light(self.light_data[li], pg, sub(u[0]), sub(u[1]))
+            Ld = self.light_data[li]
             scale = 1.0 / float(self.pmf[li])
             if cfg.fault == "light-pdf-x2":
                 scale *= 0.5
-            if scale != 1.0:
-                inv_pl *= scale
-            m = wi.shape[1]
-            cos_i = _dot(wi, ngg, np.empty(m, dt), np.empty(m, dt))
-            G = (np.maximum(cos_i, 0.0) if cfg.fault != "no-cos" else (cos_i > 0).astype(dt))
-            G *= inv_pl
+            if brdf and not Ld.get("cone") and cfg.fault != "no-cos":
+                # area sampling with cosine BSDF sampling, without normalising wi: with
+                # v = y - p, G = cos_i cos_y A / |v|^2 = (n.v)(n_y.v) A / |v|^4 (no square root)
+                y, v, cyd = self._area_point(Ld, pg, sub(u[0]), sub(u[1]))
+                m = v.shape[1]
+                G = _dot(v, ngg, np.empty(m, dt))
+                inv2 = _dot(v, v, np.empty(m, dt))
+                np.reciprocal(inv2, out=inv2)
+                np.maximum(G, 0.0, out=G)
+                np.maximum(cyd, 0.0, out=cyd)
+                G *= cyd
+                G *= inv2
+                G *= inv2
+                G *= Ld["area"] * scale
+            else:
+                y, wi, dist, inv_pl = self.sample_light(Ld, pg, sub(u[0]), sub(u[1]))
+                if scale != 1.0:
+                    inv_pl *= scale
+                m = wi.shape[1]
+                cos_i = _dot(wi, ngg, np.empty(m, dt), np.empty(m, dt))
+                G = (np.maximum(cos_i, 0.0) if cfg.fault != "no-cos" else (cos_i > 0).astype(dt))
+                G *= inv_pl
             if mis:
                 # r = q p_b / p_l; with p_b = cos_i / pi that is q G / pi (G = 0: weight irrelevant)
                 r = G * S.INV_PI if (brdf and cfg.fault != "no-cos") else \
