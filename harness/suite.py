@@ -125,6 +125,8 @@ def build_suite(renderer: str | None = None, *, scenes=None, estimators=None, pr
     names = list(scenes) if scenes else A.names()
     if renderer is not None and not renderer.startswith("reference:"):
         return [Case(s, renderer, ("unbiased", "pixels"), prof.size) for s in names], []
+    if renderer is not None:                    # reference:<variant>[?options]: that estimator
+        estimators = [renderer[len("reference:"):] or "mis-power"]
     if estimators:
         cases = [Case(s, f"reference:{v}", _auto_checks(s, v), prof.size) for s in names for v in estimators]
         return cases, []
@@ -248,6 +250,12 @@ def _skip_reason(case: Case, scene) -> str:
     ok, why = applicable(scene, cfg)
     if not ok:
         return why
+    if cfg.kernel == "fast":
+        from estimators.compiled import compile_scene
+        from estimators.fast import ineligible
+        why = ineligible(compile_scene(scene), cfg)
+        if why:
+            return f"kernel=fast cannot render this scene: {why}"
     ok, why = finite_variance(scene, cfg)
     if not ok and any(c in case.checks for c in ("unbiased", "pixels", "variance", "convergence")):
         return why + " (the batch-means test is not calibrated)"

@@ -64,7 +64,9 @@ def add_suite_commands(sub, positive_int):
     sp.add_argument("--renderer", default=None,
                     help="renderer spec (default: the reference tracer's own suite); e.g. reference:mis-power, "
                          "mitsuba, 'cmd:TEMPLATE', python:module:function")
-    sp.add_argument("--estimators", nargs="+", metavar="VARIANT", help="reference variants to run")
+    sp.add_argument("--estimators", nargs="+", metavar="VARIANT",
+                    help="reference variants to run, each optionally with options: "
+                         "'mis-power?dtype=float32&kernel=general'")
     _common(sp, positive_int)
     sp.set_defaults(func=cmd_suite)
     sp = sub.add_parser("runs", help="list stored runs")
@@ -87,6 +89,10 @@ def _check_names(args):
         except A.UnknownSceneError as e:
             raise FurnaceError(str(e)) from None
     for v in getattr(args, "estimators", None) or []:
+        if "?" in v:                             # variant?key=value: options checked with the variant
+            from .renderers import make_renderer
+            make_renderer(f"reference:{v}")
+            continue
         try:
             get_variant(v)
         except UnknownVariantError as e:

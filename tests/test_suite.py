@@ -48,9 +48,30 @@ def test_broken_variants_fail_the_suite(tmp_path, capsys, fault, scene):
     assert rc == 1, capsys.readouterr().out
 
 
+def test_reference_renderer_and_estimator_options_are_honoured(tmp_path, capsys):
+    j = tmp_path / "v.json"
+    # --renderer reference:<variant>?<options> runs that estimator, not the default suite
+    rc = main(["suite", "--renderer", "reference:light?kernel=fast", "--scenes", "mirror-furnace", "disk-light-plane",
+               "--store", str(tmp_path), "--no-progress", "--workers", "1", "--json", str(j)])
+    assert rc == 0, capsys.readouterr().out
+    rows = json.loads(j.read_text())["results"]
+    assert {r["case"] for r in rows} == {"mirror-furnace / light?kernel=fast", "disk-light-plane / light?kernel=fast"}
+    mirror = [r for r in rows if r["case"].startswith("mirror")]
+    assert mirror and all(r["status"] == "SKIP" and "kernel=fast cannot render" in r["message"] for r in mirror)
+    # --estimators with options; a wrong fast estimator still fails
+    rc = main(["suite", "--estimators", "light?dtype=float32&kernel=general", "broken:light-pdf-x2?kernel=fast",
+               "--scenes", "disk-light-plane", "--store", str(tmp_path), "--no-progress", "--workers", "1",
+               "--json", str(j)])
+    assert rc == 1
+    rows = json.loads(j.read_text())["results"]
+    bad = {r["case"] for r in rows if r["status"] == "FAIL"}
+    assert bad == {"disk-light-plane / broken:light-pdf-x2?kernel=fast"}, rows
+
+
 def test_bad_options_are_one_line_exit_2(tmp_path, capsys):
     for argv in (["suite", "--alpha", "2"], ["suite", "--target-bias", "-1"], ["suite", "--scenes", "nope"],
-                 ["suite", "--estimators", "mis-powr"], ["suite", "--profile", "huge"],
+                 ["suite", "--estimators", "mis-powr"], ["suite", "--estimators", "mis-power?kernel=gpu"],
+                 ["suite", "--profile", "huge"],
                  ["suite", "--renderer", "warp:drive"], ["suite", "--tolerance", "nan"],
                  ["suite", "--resume", "no-such-run", "--store", str(tmp_path)]):
         assert main(argv) == 2, argv
