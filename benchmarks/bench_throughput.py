@@ -6,8 +6,8 @@ reference variant ``mis-power`` and Mitsuba's ``path`` integrator. Box filter,
 both cores (Mitsuba's thread pool; two reference processes, each rendering
 half the samples). The machine's speed drifts by 10-20% from minute to
 minute, so the renderers are timed in interleaved rounds -- one render of
-each per round -- and the table gives the median over rounds with the
-range, and ratios of medians. Prints; asserts nothing (speed is measured
+each per round, each after half a second of quiet -- and the table gives
+the median over rounds with the range, and ratios of medians. Prints; asserts nothing (speed is measured
 here, not in unit tests).
 
     python benchmarks/bench_throughput.py [--size 256] [--spp 32] [--rounds 5]
@@ -30,6 +30,9 @@ import analytic_scenes as A  # noqa: E402
 from estimators import ReferenceRenderer  # noqa: E402
 
 SCENES = {"A: closed furnace rho 0.5": "closed-furnace-0.5", "B: plane under a sphere light": "sphere-light-plane"}
+SETTLE = 0.5
+"""Seconds of quiet before every timed render, the same for every renderer: a reference run
+started the moment a Mitsuba render returned was once 22% slower than the runs after it."""
 
 _MITSUBA = """
 import json, sys
@@ -109,10 +112,12 @@ def main():
             names: dict[str, str] = {}
             for r in range(a.rounds):
                 for v, m in mits.items():
+                    time.sleep(SETTLE)
                     x = m.rate(r)
                     rates.setdefault(v, []).append(x)
                     names[v] = f"Mitsuba {m.variant or v}"
                 for dt in ("float64", "float32"):
+                    time.sleep(SETTLE)
                     x, kernel = ours(ex, a.workers, name, a.size, a.spp, dt, 1000 * r)
                     rates.setdefault(dt, []).append(x)
                     names[dt] = f"reference mis-power {dt} ({kernel})"
