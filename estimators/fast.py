@@ -516,6 +516,7 @@ class FastTracer:
         self._live, self._n_live = None, 0
         self._from = None           # a flat object every live ray starts on, if any
         self._dmin = self._dmax = 0
+        self._fresh = False         # the pool holds camera rays (the bounce after an admission)
         nxt = 0
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             while True:
@@ -539,6 +540,7 @@ class FastTracer:
                     self._dmin = 0
                     self._n_live += k
                     self._from = None
+                    self._fresh = True
                     nxt += k
                 if self._n_live == 0:
                     break
@@ -581,9 +583,11 @@ class FastTracer:
         n = st.shape[1]
         nc = self.nc
         o, d, beta, L, pb, depth = st[0:3], st[3:6], st[6:6 + nc], st[6 + nc:6 + 2 * nc], st[6 + 2 * nc], st[7 + 2 * nc]
-        camera_rays = ~np.isfinite(pb)
-        cams = camera_rays.any()
+        # camera rays (pdf inf) are in the pool only in the bounce after an admission
+        camera_rays = ~np.isfinite(pb) if self._fresh else None
+        cams = camera_rays is not None and bool(camera_rays.any())
         only_cams = cams and bool(camera_rays.all())
+        self._fresh = False
         if only_cams:
             # a fresh pool: every ray starts at the camera, so origin terms are constants
             t, obj = self.intersect(o[:, :1], d, 0.0)
@@ -618,8 +622,9 @@ class FastTracer:
                 cos_o *= 1.0 / self.shapes[0][5]
             else:
                 cos_o = np.negative(_dot(ng, d, np.empty(n, dt), tmp))
-            self._emission(k0, o, t, cos_o, pb, beta, L, cams, only_cams)
+            all_front = self._emission(k0, o, t, cos_o, pb, beta, L, cams, only_cams)
         else:
+            all_front = None
             self._emission_some(obj, o, d, t, p, pb, beta, L, cams)
         depth += 1
         self._dmin += 1
@@ -649,6 +654,7 @@ class FastTracer:
             ng = self.normals(None if one else obj, p, k0)
             tmp = np.empty(n, dt)
             cos_o = np.negative(_dot(ng, d, np.empty(n, dt), tmp))
+            all_front = None
         if one:
             alb = self.albedo[k0].astype(dt)[:, None]
             alb_q = min(1.0, float(np.max(self.albedo[k0])))
@@ -657,10 +663,11 @@ class FastTracer:
             alb = self.albedo[obj].T.astype(dt)
             alb_q = np.minimum(np.max(self.albedo, axis=1), 1.0)[obj].astype(dt)
             amax = alb.max(axis=0)
-        # shading normal on the side of wo
-        back = cos_o < 0
-        if back.any():
-            ng[:, back] *= -1.0
+        # shading normal on the side of wo (nothing to turn where the emission test saw only fronts)
+        if not all_front:
+            back = cos_o < 0
+            if back.any():
+                ng[:, back] *= -1.0
         # ---- Russian roulette applies from vertex rr_depth on
         rr_on = None
         if cfg.rr != "none" and self._dmax >= cfg.rr_depth:
@@ -668,11 +675,15 @@ class FastTracer:
         bw = None
         if rr_on is not None and cfg.rr == "throughput" and brdf:
             bw = (beta * alb)[0] if nc == 1 else (beta * alb).max(axis=0)
+        # with cosine sampling of a Lambertian surface the weight is the albedo, so q does not
+        # depend on the direction: one q serves light sampling's MIS weight and the roulette
+        q_brdf = self._q(amax, bw, alb_q, rr_on) if brdf else None
         n_nee = (2 + self.select) if explicit else 0
         u = self.uniform(rng, 2 + (rr_on is not None) + n_nee, n)
         # ---- next-event estimation
         if explicit:
-            self._nee(p, ng, beta, L, alb, amax, alb_q, bw, rr_on, u[u.shape[0] - n_nee:], k0 if one else None)
+            self._nee(p, ng, beta, L, alb, amax, alb_q, bw, rr_on, q_brdf, u[u.shape[0] - n_nee:],
+                      k0 if one else None)
         # ---- continue: sample a direction, Russian roulette
         s = self._unit_sphere(u[0], u[1], out=st[3:6])   # the next direction, in place of d
         if brdf:
@@ -680,24 +691,25 @@ class FastTracer:
             nrm = _dot(s, s, np.empty(n, dt), tmp)
             np.sqrt(nrm, out=nrm)
             # for unit s and n, |s + n|^2 = 2 + 2 s.n, so the cosine of (s + n)/|s + n| is |s + n| / 2
-            cos_i = nrm * 0.5
+            pdf = nrm * (0.5 * S.INV_PI)
+            good = nrm > 0
+            wscal = nrm.copy() if fault == "cosine-as-uniform" else None   # weight = albedo * 2 cos
             np.maximum(nrm, 1e-30, out=nrm)
             s *= np.reciprocal(nrm, out=nrm)
-            pdf = cos_i * S.INV_PI
-            wscal = cos_i * 2.0 if fault == "cosine-as-uniform" else None   # weight = albedo * wscal
         else:
             cos_i = _dot(s, ng, np.empty(n, dt), tmp)
             s[:, cos_i < 0] *= -1.0                   # uniform on n's hemisphere
             np.abs(cos_i, out=cos_i)
             pdf = np.full(n, S.INV_TWO_PI, dt)
             wscal = cos_i * 2.0 if fault != "no-cos" else np.full(n, 2.0, dt)
-        good = cos_i > 0
+            good = cos_i > 0
         q = None
         if rr_on is not None:
-            wmax = amax if wscal is None else amax * wscal
-            if cfg.rr == "throughput" and bw is None:
-                bw = (beta * (alb * wscal)).max(axis=0)
-            q = self._q(wmax, bw, alb_q, rr_on)
+            if wscal is None:
+                q = q_brdf
+            else:
+                bww = (beta * (alb * wscal)).max(axis=0) if cfg.rr == "throughput" else None
+                q = self._q(amax * wscal, bww, alb_q, rr_on)
             good &= u[2] < q
         # the new state, in place: origin <- p, direction <- s, beta *= weight / q, pdf <- q pdf
         if p is not o:
@@ -722,9 +734,10 @@ class FastTracer:
         emission = self.cfg.emission
         li = self.obj_light[k0]
         if li < 0 or (emission == "explicit" and not cams):
-            return
+            return None
         front = cos_o > 0
-        w = None if front.all() else front.astype(self.dt)
+        all_front = bool(front.all())
+        w = None if all_front else front.astype(self.dt)
         if only_cams:
             pass                                    # camera rays count emission in full
         elif emission == "explicit":
@@ -736,11 +749,18 @@ class FastTracer:
             wm = self._weight(r)
             if w is not None:
                 wm *= w
-            w = np.fmax(wm, 0.0, out=wm)            # 0 where both densities are infinite
-        contrib = beta * self.emit[k0][:, None]
-        if w is not None:
-            contrib *= w
+            if cams or not all_front:
+                np.fmax(wm, 0.0, out=wm)            # 0 where both densities are infinite
+            w = wm
+        le = self.emit[k0][:, None]
+        if w is None:
+            contrib = beta * le
+        else:
+            contrib = beta * w
+            if self.nc > 1 or le[0, 0] != 1.0:
+                contrib *= le
         L += contrib
+        return all_front
 
     def _emission_some(self, obj, o, d, t, p, pb, beta, L, cams):
         """Emission for rays that hit several objects: only the paths that hit a light are touched."""
@@ -773,7 +793,7 @@ class FastTracer:
         contrib *= w
         L[:, sel] += contrib
 
-    def _nee(self, p, ng, beta, L, alb, amax, alb_q, bw, rr_on, u, k0):
+    def _nee(self, p, ng, beta, L, alb, amax, alb_q, bw, rr_on, q_brdf, u, k0):
         """One shadow ray per light, or to one picked light, added to L with its MIS weight.
         With G = cos_i / p_l the sample is beta fr Le G; the MIS weight against BSDF
         sampling (density q p_b: RR decides whether that direction would be continued)
@@ -826,12 +846,12 @@ class FastTracer:
                     (cos_i * S.INV_PI if brdf else np.full(m, S.INV_TWO_PI, dt)) * inv_pl
                 if cfg.mis_rr and rr_on is not None:
                     # q of continuing along wi
-                    w2 = None if brdf else 2.0 * np.maximum(cos_i, 0.0)
-                    wm = sub(amax) if brdf else sub(amax) * w2
-                    bwg = None
-                    if cfg.rr == "throughput":
-                        bwg = sub(bw) if brdf else (sub(beta) * (sub(alb) * w2)).max(axis=0)
-                    r *= self._q(wm, bwg, sub(alb_q), rr_on if rr_on is True else sub(rr_on))
+                    if brdf:
+                        r *= sub(q_brdf)
+                    else:
+                        w2 = 2.0 * np.maximum(cos_i, 0.0)
+                        bwg = (sub(beta) * (sub(alb) * w2)).max(axis=0) if cfg.rr == "throughput" else None
+                        r *= self._q(sub(amax) * w2, bwg, sub(alb_q), rr_on if rr_on is True else sub(rr_on))
                 G *= self._weight(r)
             np.fmax(G, 0.0, out=G)                  # 0 for degenerate samples (light point = p)
             shapes = [] if C.visibility_certain else self.occluders(li, k0)
