@@ -566,13 +566,15 @@ class FastTracer:
             for r in range(self.nc):
                 self._out[r][di] = self._st[6 + self.nc + r].take(k)
 
-    def _compact(self):
-        """Drops the dead paths from the pool."""
+    def _compact(self, *extra):
+        """Drops the dead paths from the pool; returns the per-path arrays ``extra`` (last axis
+        along the pool; scalars pass through) compacted alike."""
         if self._live is None:
-            return
+            return list(extra)
         keep = np.flatnonzero(self._live)
         self._st, self._idx = np.take(self._st, keep, axis=1), self._idx[keep]
         self._live = None
+        return [x if np.ndim(x) == 0 or x.shape[-1] == 1 else x[..., keep] for x in extra]
 
     def _bounce(self, rng):
         cfg, dt = self.cfg, self.dt
@@ -684,6 +686,22 @@ class FastTracer:
         if explicit:
             self._nee(p, ng, beta, L, alb, amax, alb_q, bw, rr_on, q_brdf, u[u.shape[0] - n_nee:],
                       k0 if one else None)
+        # ---- continue: Russian roulette first where q does not depend on the direction (cosine
+        # sampling of a Lambertian surface), so the paths it ends sample no direction: at
+        # rr_depth typically most of them (q = min(max beta, 0.95) after a few bounces)
+        if brdf and q_brdf is not None and fault != "cosine-as-uniform":
+            survive = u[2] < q_brdf
+            if not survive.all():
+                self._kill(~survive)
+                if self._n_live == 0:
+                    return
+                if self._n_live < n // 2:
+                    ng, alb, q_brdf, u, p_ = self._compact(ng, alb, q_brdf, u, None if p is o else p)
+                    st = self._st
+                    n = st.shape[1]
+                    o, beta, pb = st[0:3], st[6:6 + nc], st[6 + 2 * nc]
+                    p = o if p_ is None else p_
+                    tmp = np.empty(n, dt)
         # ---- continue: sample a direction, Russian roulette
         s = self._unit_sphere(u[0], u[1], out=st[3:6])   # the next direction, in place of d
         if brdf:
@@ -706,11 +724,11 @@ class FastTracer:
         q = None
         if rr_on is not None:
             if wscal is None:
-                q = q_brdf
+                q = q_brdf                            # the roulette was played above
             else:
                 bww = (beta * (alb * wscal)).max(axis=0) if cfg.rr == "throughput" else None
                 q = self._q(amax * wscal, bww, alb_q, rr_on)
-            good &= u[2] < q
+                good &= u[2] < q
         # the new state, in place: origin <- p, direction <- s, beta *= weight / q, pdf <- q pdf
         if p is not o:
             st[0:3] = p
