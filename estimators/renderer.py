@@ -112,6 +112,7 @@ def _add_moments(sums, L, a, spp):
             np.multiply(m[1], m[0], out=m[2])
             sums[:, :, p0 + s // spp: p0 + e // spp] += (m.reshape(-1, spp) @ ones).reshape(3, 3, -1)
         return
+    L = L.astype(np.float64, copy=False)    # (float32 samples: sum in float64)
     first = (-a) % spp                      # offset of the first pixel boundary
     starts = np.arange(first, n, spp)
     if first:

@@ -156,17 +156,18 @@ def test_pool_and_window_boundaries_do_not_matter_in_distribution():
     assert checks.global_mean_test(small.means, ref.value, ref.mask, ALPHA).passed
 
 
-@pytest.mark.parametrize("a,n,spp", [(0, 64, 8), (16, 48, 8), (3, 50, 7), (5, 3, 10), (0, 12, 1)])
-def test_moment_sums_by_pixel_run(a, n, spp):
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+@pytest.mark.parametrize("a,n,spp", [(0, 64, 8), (16, 48, 8), (3, 50, 7), (5, 3, 10), (0, 12, 1), (7, 40000, 50000)])
+def test_moment_sums_by_pixel_run(a, n, spp, dtype):
     rng = np.random.default_rng(a + n + spp)
-    L = rng.random((3, n))
+    L = rng.random((3, n)).astype(dtype)     # float32 samples are summed in float64 either way
     pix = np.arange(a, a + n) // spp
     npix = pix.max() + 1
     sums = np.zeros((3, 3, npix))
     _add_moments(sums, L, a, spp)
     for k in range(3):
         for ch in range(3):
-            want = np.bincount(pix, weights=L[ch] ** (k + 1), minlength=npix)
+            want = np.bincount(pix, weights=L[ch].astype(np.float64) ** (k + 1), minlength=npix)
             np.testing.assert_allclose(sums[k, ch], want, rtol=1e-13, atol=1e-15)
 
 
