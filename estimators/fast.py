@@ -77,7 +77,7 @@ def _lin(x, a):
     return out
 
 
-def _dot(a, b, out, tmp=None):
+def _dot(a, b, out):
     """out = a . b for (3, n) row blocks (either may be one column (3, 1)); ``einsum`` is one
     pass, twice as fast as five ufunc calls."""
     if a.shape[1] == 1 and b.shape[1] == 1:
@@ -224,11 +224,10 @@ class FastTracer:
         if self.enclosure:
             c, r2, at0 = self.shapes[0][2:5]
             oc = o if at0 else o - c
-            tmp = np.empty(n, dt)
-            b = _dot(oc, d, np.empty(n, dt), tmp)
-            cc = _dot(oc, oc, np.empty(n, dt), tmp)
+            b = _dot(oc, d, np.empty(n, dt))
+            cc = _dot(oc, oc, np.empty(n, dt))
             cc -= r2
-            disc = np.multiply(b, b, out=tmp)
+            disc = np.multiply(b, b)
             disc -= cc
             np.maximum(disc, 0.0, out=disc)
             np.sqrt(disc, out=disc)
@@ -253,12 +252,11 @@ class FastTracer:
         if kind == "sphere":
             c, r2, at0 = sh[2:5]
             oc = o if at0 else o - c
-            tmp = np.empty(n, self.dt)
-            b = _dot(oc, d, np.empty(n, self.dt), tmp)
+            b = _dot(oc, d, np.empty(n, self.dt))
             if oc.shape[1] == 1:
                 cc = float(oc[:, 0] @ oc[:, 0]) - r2
             else:
-                cc = _dot(oc, oc, np.empty(n, self.dt), tmp)
+                cc = _dot(oc, oc, np.empty(n, self.dt))
                 cc -= r2
             disc = np.multiply(b, b)
             disc -= cc
@@ -299,7 +297,7 @@ class FastTracer:
             q = d * tk
             q += o
             q -= sh[4][:, None]
-            s = _dot(q, q, np.empty(n, self.dt), np.empty(n, self.dt))
+            s = _dot(q, q, np.empty(n, self.dt))
             ok &= s <= sh[5]
         return tk, ok
 
@@ -616,14 +614,13 @@ class FastTracer:
         # ---- emission where rays hit the front of a light
         if one:
             ng = self.normals(None, p, k0)
-            tmp = np.empty(n, dt)
             if obj is None:
                 # inward sphere: n = -(p - c) / R and (p - c).d = (o - c).d + t
                 cos_o = self._b
                 cos_o += t
                 cos_o *= 1.0 / self.shapes[0][5]
             else:
-                cos_o = np.negative(_dot(ng, d, np.empty(n, dt), tmp))
+                cos_o = np.negative(_dot(ng, d, np.empty(n, dt)))
             all_front = self._emission(k0, o, t, cos_o, pb, beta, L, cams, only_cams)
         else:
             all_front = None
@@ -654,8 +651,7 @@ class FastTracer:
             one = bool((obj == obj[0]).all())
             k0 = int(obj[0])
             ng = self.normals(None if one else obj, p, k0)
-            tmp = np.empty(n, dt)
-            cos_o = np.negative(_dot(ng, d, np.empty(n, dt), tmp))
+            cos_o = np.negative(_dot(ng, d, np.empty(n, dt)))
             all_front = None
         if one:
             alb = self.albedo[k0].astype(dt)[:, None]
@@ -701,12 +697,11 @@ class FastTracer:
                     n = st.shape[1]
                     o, beta, pb = st[0:3], st[6:6 + nc], st[6 + 2 * nc]
                     p = o if p_ is None else p_
-                    tmp = np.empty(n, dt)
         # ---- continue: sample a direction, Russian roulette
         s = self._unit_sphere(u[0], u[1], out=st[3:6])   # the next direction, in place of d
         if brdf:
             s += ng                                   # cosine-distributed about n
-            nrm = _dot(s, s, np.empty(n, dt), tmp)
+            nrm = _dot(s, s, np.empty(n, dt))
             np.sqrt(nrm, out=nrm)
             # for unit s and n, |s + n|^2 = 2 + 2 s.n, so the cosine of (s + n)/|s + n| is |s + n| / 2
             pdf = nrm * (0.5 * S.INV_PI)
@@ -715,7 +710,7 @@ class FastTracer:
             np.maximum(nrm, 1e-30, out=nrm)
             s *= np.reciprocal(nrm, out=nrm)
         else:
-            cos_i = _dot(s, ng, np.empty(n, dt), tmp)
+            cos_i = _dot(s, ng, np.empty(n, dt))
             s[:, cos_i < 0] *= -1.0                   # uniform on n's hemisphere
             np.abs(cos_i, out=cos_i)
             pdf = np.full(n, S.INV_TWO_PI, dt)
@@ -855,7 +850,7 @@ class FastTracer:
                 if scale != 1.0:
                     inv_pl *= scale
                 m = wi.shape[1]
-                cos_i = _dot(wi, ngg, np.empty(m, dt), np.empty(m, dt))
+                cos_i = _dot(wi, ngg, np.empty(m, dt))
                 G = (np.maximum(cos_i, 0.0) if cfg.fault != "no-cos" else (cos_i > 0).astype(dt))
                 G *= inv_pl
             if mis:
