@@ -41,7 +41,7 @@ import numpy as np
 
 from .compiled import Compiled, light_selection
 from .config import EstimatorConfig
-from .tracer import HARD_MAX_DEPTH
+from .tracer import HARD_MAX_DEPTH, cone_sampled
 from . import sampling as S
 
 __all__ = ["FastTracer", "ineligible"]
@@ -123,6 +123,11 @@ class FastTracer:
                 self.albedo, self.emit = self.albedo[:, :1], k[:, None]
         self.nc = 1 if self.colour is not None else 3
         self.emit = self.emit.astype(dt)
+        # per object: albedo as a (nc, 1) column, its largest channel (the weight rule's q and
+        # the throughput bound) and the albedo rule's q; looked up every bounce
+        self.alb_col = [self.albedo[k].astype(dt)[:, None] for k in range(n_obj)]
+        self.amax = self.albedo.max(axis=1).astype(dt)
+        self.alb_q = np.minimum(self.albedo.max(axis=1), 1.0)
         # shapes for intersection: (kind, object, constants...)
         self.shapes = []
         for k in range(len(C.sph_r)):
@@ -363,7 +368,7 @@ class FastTracer:
         if Ld.get("cone"):
             c = Ld["c"]
             dc2 = (o[0] - c[0]) ** 2 + (o[1] - c[1]) ** 2 + (o[2] - c[2]) ** 2
-            out = dc2 > Ld["r"] ** 2 * (1.0 + 1e-6)      # the same predicate as sampling (tracer.cone_sampled)
+            out = cone_sampled(dc2, Ld["r"], Ld["inward"], self.cfg)     # the one predicate sampling uses
             if out.any():
                 cos_max = np.sqrt(np.maximum(0.0, 1.0 - Ld["r"] ** 2 / np.where(out, dc2, 1.0)))
                 p_cone = pick / (S.TWO_PI * np.maximum(1.0 - cos_max, 1e-300))
@@ -371,8 +376,8 @@ class FastTracer:
         return pa
 
     def sample_light(self, Ld, p, u1, u2):
-        """A point y (3, n) on light Ld seen from p, the direction wi and distance to it, and
-        1 / p_l (p_l per steradian, without the pick probability; 0 where y sends nothing to p)."""
+        """A point y (3, n) on light Ld seen from p, the unit direction wi to it, and 1 / p_l
+        (p_l per steradian, without the pick probability; 0 where y sends nothing to p)."""
         if Ld["kind"] == "sphere" and Ld["cone"]:
             return self._sample_sphere_cone(Ld, p, u1, u2)
         return self._sample_area(Ld, p, u1, u2)
@@ -382,14 +387,14 @@ class FastTracer:
         y, wi, cos_y = self._area_point(Ld, p, u1, u2)
         n = p.shape[1]
         d2 = _dot(wi, wi, np.empty(n, self.dt))
-        dist = np.sqrt(d2)
-        inv = np.reciprocal(dist)
+        inv = np.sqrt(d2)
+        np.reciprocal(inv, out=inv)
         wi *= inv
         cos_y *= inv
         np.maximum(cos_y, 0.0, out=cos_y)
         cos_y *= Ld["area"]
         cos_y /= d2
-        return y, wi, dist, cos_y
+        return y, wi, cos_y
 
     def _area_point(self, Ld, p, u1, u2):
         """A point y uniform on the area of light Ld, v = y - p and cos_y |v| (signed: > 0
@@ -433,7 +438,7 @@ class FastTracer:
         c, r = Ld["c"][:, None], Ld["r"]
         vc = c - p
         dc2 = vc[0] * vc[0] + vc[1] * vc[1] + vc[2] * vc[2]
-        out = dc2 > r * r * (1.0 + 1e-6)
+        out = cone_sampled(dc2, r, Ld["inward"], self.cfg)
         dc = np.sqrt(dc2)
         axis = vc / np.maximum(dc, 1e-30)
         cos_max = np.sqrt(np.maximum(0.0, 1.0 - (r / np.maximum(dc, r)) ** 2))
@@ -456,11 +461,10 @@ class FastTracer:
         y = wi * dist
         y += p
         if not out.all():
-            yA, wA, dA, iA = self._sample_area(Ld, p, u1, u2)
+            yA, wA, iA = self._sample_area(Ld, p, u1, u2)
             sel = out[None, :]
-            y, wi = np.where(sel, y, yA), np.where(sel, wi, wA)
-            dist, inv_pl = np.where(out, dist, dA), np.where(out, inv_pl, iA)
-        return y, wi, dist, inv_pl
+            y, wi, inv_pl = np.where(sel, y, yA), np.where(sel, wi, wA), np.where(out, inv_pl, iA)
+        return y, wi, inv_pl
 
     # ------------------------------------------------------------ estimator pieces
     def _weight(self, r):
@@ -654,13 +658,11 @@ class FastTracer:
             cos_o = np.negative(_dot(ng, d, np.empty(n, dt)))
             all_front = None
         if one:
-            alb = self.albedo[k0].astype(dt)[:, None]
-            alb_q = min(1.0, float(np.max(self.albedo[k0])))
-            amax = dt(np.max(self.albedo[k0]))
+            alb, alb_q, amax = self.alb_col[k0], float(self.alb_q[k0]), self.amax[k0]
         else:
             alb = self.albedo[obj].T.astype(dt)
-            alb_q = np.minimum(np.max(self.albedo, axis=1), 1.0)[obj].astype(dt)
-            amax = alb.max(axis=0)
+            alb_q = self.alb_q[obj].astype(dt)
+            amax = self.amax[obj]
         # shading normal on the side of wo (nothing to turn where the emission test saw only fronts)
         if not all_front:
             back = cos_o < 0
@@ -846,7 +848,7 @@ class FastTracer:
                 G *= inv2
                 G *= Ld["area"] * scale
             else:
-                y, wi, dist, inv_pl = self.sample_light(Ld, pg, sub(u[0]), sub(u[1]))
+                y, wi, inv_pl = self.sample_light(Ld, pg, sub(u[0]), sub(u[1]))
                 if scale != 1.0:
                     inv_pl *= scale
                 m = wi.shape[1]
