@@ -18,15 +18,22 @@ apply) on it at 40-100 ns per vertex. How (each step measured, after
 * no shading frames: a cosine-distributed direction about n is
   ``normalize(n + s)`` with s uniform on the unit sphere (its cosine is
   ``|n + s| / 2``), a uniform one is s turned into n's hemisphere;
-* float32 throughout on request; in float64 only sin/cos are evaluated in
-  float32 (10x cheaper) and renormalised, so directions stay unit vectors to
-  float64 precision; random numbers from SFC64, as raw 32-bit words in float32;
+* float32 throughout on request. In float64 the samples of directions and of
+  points on lights are drawn in float32 (float32 uniforms, float32 sin/cos:
+  2.5x cheaper) and made unit vectors in float64; every density, weight, hit
+  and sum is float64 and computed from the float64 vector, so the estimator is
+  consistent to float64 rounding, and only the sampled distribution is
+  resolved to ~1e-7 (the uniforms' 2^-23 steps). Decisions (roulette, light
+  pick) use float64 uniforms. Random numbers come from SFC64, float32 ones as
+  raw 32-bit words under the exponent of 1.0;
 * what the scene does not need is not computed: no shadow rays where
   visibility is certain and none against shapes that cannot block (the light
   itself, the flat surface the points lie on); no light selection with one
-  light; the enclosure's intersection as its far root and its cosine from the
-  ray parameter; with grey albedos and one light colour (``nc = 1``),
-  throughput and radiance are one row each and the colour is applied at the end.
+  light; the enclosure's intersection as its far root (from a path vertex,
+  which lies on it, the chord -2 (o - c).d) and its cosine from the ray
+  parameter; with grey albedos and one light colour (``nc = 1``),
+  throughput and radiance are one row each and the colour is applied to the
+  per-pixel sums at the end.
 
 It draws random numbers in its own order, so its images differ from the
 general loop's sample by sample; they agree in distribution, which
@@ -173,10 +180,11 @@ class FastTracer:
                     area=math.pi * float(C.disk_r[k]) ** 2)
 
     # ------------------------------------------------------------ random numbers
-    def uniform(self, rng, rows, n):
+    def uniform(self, rng, rows, n, single=False):
         """(rows, n) uniforms in [0, 1): in float32 from raw 32-bit words of the bit generator
-        (resolution 2^-23), in float64 from ``Generator.random`` (2^-53)."""
-        if self.dt is np.float32:
+        (resolution 2^-23), in float64 from ``Generator.random`` (2^-53). ``single``: float32
+        whatever the kernel's dtype (the inputs of direction and light-point sampling)."""
+        if self.dt is np.float32 or single:
             w = rng.bit_generator.random_raw((rows * n + 1) // 2).view(np.uint32)[: rows * n]
             # 23 random mantissa bits under the exponent of 1.0: a float in [1, 2), minus 1
             w >>= np.uint32(9)
@@ -204,32 +212,62 @@ class FastTracer:
         s *= k
         return c, s
 
-    def _unit_sphere(self, u1, u2, out=None):
-        """Uniform directions on the unit sphere, (3, n)."""
+    def _unit_sphere(self, u1, u2, out=None, unit=True):
+        """Uniform directions on the unit sphere, (3, n), from float32 uniforms u1, u2 (z = 1 - 2 u1,
+        azimuth 2 pi u2), computed in float32: z exactly, the radius of its circle as
+        2 sqrt(u1 (1 - u1)) (accurate near the poles, where 1 - z^2 would cancel). In float64 the
+        vectors are cast and, if ``unit``, renormalised to first order (1/sqrt(1 + e) ~ 1 - e/2,
+        |e| < 1e-6: unit to ~1e-13); without ``unit`` they are unit only to float32 precision,
+        for a caller that normalises anyway. Float32 sampling is 2.5x cheaper than float64
+        (float64 sin/cos alone cost 10x float32's); every density and weight downstream is
+        computed in float64 from the float64 vector."""
+        f = np.float32
         if out is None:
             out = np.empty((3, len(u1)), self.dt)
-        z = out[2]
-        np.multiply(u1, -2.0, out=z)
-        z += 1.0
-        r = z * z
-        np.subtract(1.0, r, out=r)         # >= 0: |z| <= 1 and z * z rounds to at most 1
+        r = np.subtract(f(1.0), u1)
+        r *= u1
         np.sqrt(r, out=r)
-        c, s = self._cos_sin(u2)
-        np.multiply(r, c, out=out[0])
-        np.multiply(r, s, out=out[1])
+        r += r
+        phi = u2 * f(S.TWO_PI)
+        c = np.cos(phi)
+        sn = np.sin(phi, out=phi)
+        c *= r
+        sn *= r
+        out[0] = c
+        out[1] = sn
+        z = out[2]
+        np.multiply(u1, f(-2.0), out=z)    # exact in float32 (u1 is a multiple of 2^-23)
+        z += f(1.0)
+        if unit and self.dt is np.float64:
+            out *= self._renorm(out)
         return out
 
+    @staticmethod
+    def _renorm(s):
+        """1 / |s| to first order, 1.5 - |s|^2 / 2, for float64 vectors s (3, n) unit to float32
+        precision (|s|^2 = 1 + e, |e| < 1e-6: the factor is right to ~1e-13)."""
+        k = _dot(s, s, np.empty(s.shape[1]))
+        k *= -0.5
+        k += 1.5
+        return k
+
     # ------------------------------------------------------------ geometry
-    def intersect(self, o, d, t_eps, skip=None):
+    def intersect(self, o, d, t_eps, skip=None, on_enclosure=False):
         """Closest hit with t > t_eps: (t, object index or -1); the enclosure gives (t, None).
         ``o`` may be one origin (3, 1) for all rays. ``skip``: a flat object every ray
-        starts on (it cannot hit it again)."""
+        starts on (it cannot hit it again). ``on_enclosure``: every origin is a point of the
+        enclosure (a path vertex, not the camera), so the hit is the chord's other end."""
         n = d.shape[1]
         dt = self.dt
         if self.enclosure:
             c, r2, at0 = self.shapes[0][2:5]
             oc = o if at0 else o - c
             b = _dot(oc, d, np.empty(n, dt))
+            self._b = b                    # (o - c).d, from which the hit's cosine follows
+            if on_enclosure:
+                # |o - c| = R: the roots are 0 and -2 (o - c).d (the quadratic's constant
+                # term |o - c|^2 - R^2 is zero up to rounding, so it is not computed)
+                return b * -2.0, None
             cc = _dot(oc, oc, np.empty(n, dt))
             cc -= r2
             disc = np.multiply(b, b)
@@ -237,7 +275,6 @@ class FastTracer:
             np.maximum(disc, 0.0, out=disc)
             np.sqrt(disc, out=disc)
             disc -= b                      # far root: every origin is inside or on the sphere
-            self._b = b                    # (o - c).d, from which the hit's cosine follows
             return disc, None
         t = np.full(n, np.inf, dt)
         obj = np.full(n, -1, np.int16)
@@ -402,12 +439,19 @@ class FastTracer:
         dt = self.dt
         n = p.shape[1]
         if Ld["kind"] == "sphere":
-            s = self._unit_sphere(u1, u2)           # the outward normal at y
-            y = s * Ld["r"] if Ld["r"] != 1.0 else s
+            s = self._unit_sphere(u1, u2, unit=False)      # the outward normal at y, times 1/k
+            # in float64 the renormalisation k enters y's radius and cos_y, not s itself
+            k = self._renorm(s) if dt is np.float64 else None
+            if k is None:
+                y = s * Ld["r"] if Ld["r"] != 1.0 else s
+            else:
+                y = s * (k * Ld["r"] if Ld["r"] != 1.0 else k)
             if np.any(Ld["c"]):
                 y += Ld["c"][:, None]
             v = y - p
             cyd = _dot(s, v, np.empty(n, dt))
+            if k is not None:
+                cyd *= k
             if not Ld["inward"]:
                 np.negative(cyd, out=cyd)
             return y, v, cyd
@@ -418,7 +462,7 @@ class FastTracer:
                 y[i] += u2 * Ld["e1"][i]
                 y[i] += Ld["c"][i]
         else:
-            rr = np.sqrt(u1)
+            rr = np.sqrt(u1, dtype=dt)            # (u1 may be float32 in a float64 kernel)
             rr *= Ld["r"]
             c, s = self._cos_sin(u2)
             c *= rr
@@ -493,7 +537,8 @@ class FastTracer:
 
     # ------------------------------------------------------------ trace
     def run(self, n_paths, camera, rng):
-        """Radiance (3, n_paths), in the kernel's dtype, of ``n_paths`` camera paths.
+        """Radiance (nc, n_paths), in the kernel's dtype, of ``n_paths`` camera paths: with
+        ``nc = 1`` (``self.colour`` set) the radiance is that one row times ``self.colour``.
 
         ``camera(a, b, rng)`` gives the unit directions (3, b - a) of paths a..b-1
         (all from the camera origin). Paths are admitted ``cfg.chunk`` at a time
@@ -550,8 +595,6 @@ class FastTracer:
                 if self._live is not None and self._idx.size - self._n_live > self._idx.size // 8:
                     self._compact()
         out, self._out, self._st, self._idx = self._out, None, None, None
-        if self.colour is not None:
-            out = out * self.colour.astype(dt)[:, None]
         return out
 
     def _kill(self, mask, unlit=None):
@@ -597,7 +640,7 @@ class FastTracer:
             t, obj = self.intersect(o[:, :1], d, 0.0)
         else:
             teps = self.eps if not cams else np.where(camera_rays, 0.0, self.eps).astype(dt)
-            t, obj = self.intersect(o, d, teps, skip=self._from)
+            t, obj = self.intersect(o, d, teps, skip=self._from, on_enclosure=not cams)
         if obj is not None:
             miss = obj < 0
             if miss.any():
@@ -613,8 +656,11 @@ class FastTracer:
             p = d * t                   # the emission pdf of a cone-sampled light needs the old origin
             p += o
         else:
-            p = o                       # the hit point overwrites the origin in place
-            p += d * t
+            p = o                       # the hit point overwrites the origin in place, a row at a
+            tmp = np.empty(n, dt)       # time (a (3, n) temporary triples the cache footprint)
+            for i in range(3):
+                np.multiply(d[i], t, out=tmp)
+                p[i] += tmp
         # ---- emission where rays hit the front of a light
         if one:
             ng = self.normals(None, p, k0)
@@ -678,39 +724,51 @@ class FastTracer:
         # with cosine sampling of a Lambertian surface the weight is the albedo, so q does not
         # depend on the direction: one q serves light sampling's MIS weight and the roulette
         q_brdf = self._q(amax, bw, alb_q, rr_on) if brdf else None
-        n_nee = (2 + self.select) if explicit else 0
-        u = self.uniform(rng, 2 + (rr_on is not None) + n_nee, n)
+        # uniforms: float32 ones for the direction (rows 0, 1) and the light point (2, 3); in the
+        # kernel's dtype for decisions, the roulette and the light pick (in float64, 2^-53 steps:
+        # a survival probability rounded to 2^-23 would bias 1/q by up to 1e-7)
+        n_dec = (rr_on is not None) + (explicit and self.select)
+        us = self.uniform(rng, 4 if explicit else 2, n, single=True)
+        ud = self.uniform(rng, n_dec, n) if n_dec else None
         # ---- next-event estimation
         if explicit:
-            self._nee(p, ng, beta, L, alb, amax, alb_q, bw, rr_on, q_brdf, u[u.shape[0] - n_nee:],
-                      k0 if one else None)
+            self._nee(p, ng, beta, L, alb, amax, alb_q, bw, rr_on, q_brdf, us[2:4],
+                      ud[n_dec - 1] if self.select else None, k0 if one else None)
         # ---- continue: Russian roulette first where q does not depend on the direction (cosine
         # sampling of a Lambertian surface), so the paths it ends sample no direction: at
         # rr_depth typically most of them (q = min(max beta, 0.95) after a few bounces)
         if brdf and q_brdf is not None and fault != "cosine-as-uniform":
-            survive = u[2] < q_brdf
+            survive = ud[0] < q_brdf
             if not survive.all():
                 self._kill(~survive)
                 if self._n_live == 0:
                     return
                 if self._n_live < n // 2:
-                    ng, alb, q_brdf, u, p_ = self._compact(ng, alb, q_brdf, u, None if p is o else p)
+                    ng, alb, q_brdf, us, ud, p_ = self._compact(ng, alb, q_brdf, us, ud, None if p is o else p)
                     st = self._st
                     n = st.shape[1]
                     o, beta, pb = st[0:3], st[6:6 + nc], st[6 + 2 * nc]
                     p = o if p_ is None else p_
         # ---- continue: sample a direction, Russian roulette
-        s = self._unit_sphere(u[0], u[1], out=st[3:6])   # the next direction, in place of d
+        # the next direction, in place of d (for cosine sampling normalised below, so not here)
+        s = self._unit_sphere(us[0], us[1], out=st[3:6], unit=not brdf)
         if brdf:
             s += ng                                   # cosine-distributed about n
             nrm = _dot(s, s, np.empty(n, dt))
             np.sqrt(nrm, out=nrm)
-            # for unit s and n, |s + n|^2 = 2 + 2 s.n, so the cosine of (s + n)/|s + n| is |s + n| / 2
-            pdf = nrm * (0.5 * S.INV_PI)
             good = nrm > 0
-            wscal = nrm.copy() if fault == "cosine-as-uniform" else None   # weight = albedo * 2 cos
+            single = dt is np.float32
+            if single:
+                # for unit s and n, |s + n|^2 = 2 + 2 s.n, so the cosine of (s + n)/|s + n| is |s + n| / 2
+                pdf = nrm * (0.5 * S.INV_PI)
+                wscal = nrm.copy() if fault == "cosine-as-uniform" else None   # weight = albedo * 2 cos
             np.maximum(nrm, 1e-30, out=nrm)
             s *= np.reciprocal(nrm, out=nrm)
+            if not single:
+                # s was unit to float32 precision only: the cosine from the float64 direction
+                pdf = _dot(s, ng, nrm)
+                wscal = pdf * 2.0 if fault == "cosine-as-uniform" else None
+                pdf *= S.INV_PI
         else:
             cos_i = _dot(s, ng, np.empty(n, dt))
             s[:, cos_i < 0] *= -1.0                   # uniform on n's hemisphere
@@ -725,7 +783,7 @@ class FastTracer:
             else:
                 bww = (beta * (alb * wscal)).max(axis=0) if cfg.rr == "throughput" else None
                 q = self._q(amax * wscal, bww, alb_q, rr_on)
-                good &= u[2] < q
+                good &= ud[0] < q
         # the new state, in place: origin <- p, direction <- s, beta *= weight / q, pdf <- q pdf
         if p is not o:
             st[0:3] = p
@@ -808,14 +866,14 @@ class FastTracer:
         contrib *= w
         L[:, sel] += contrib
 
-    def _nee(self, p, ng, beta, L, alb, amax, alb_q, bw, rr_on, q_brdf, u, k0):
+    def _nee(self, p, ng, beta, L, alb, amax, alb_q, bw, rr_on, q_brdf, u, upick, k0):
         """One shadow ray per light, or to one picked light, added to L with its MIS weight.
         With G = cos_i / p_l the sample is beta fr Le G; the MIS weight against BSDF
         sampling (density q p_b: RR decides whether that direction would be continued)
         is the heuristic of r = q p_b / p_l."""
         cfg, C, dt = self.cfg, self.C, self.dt
         if self.select:
-            pick, _ = S.sample_discrete(u[2], self.pmf)
+            pick, _ = S.sample_discrete(upick, self.pmf)
             groups = [(li, np.flatnonzero(pick == li)) for li in range(C.n_lights)]
         else:
             groups = [(li, None) for li in range(C.n_lights)]

@@ -75,27 +75,28 @@ class _FilmRays:
             x += uv[0]
             y += uv[1]
         right, up, fwd = self.basis
-        d = np.empty((3, b - a), dt)
+        n = b - a
+        d = np.empty((3, n), dt)
+        tmp = np.empty(n, dt)
         for i in range(3):
             if right[i] != 0:
                 np.multiply(x, right[i], out=d[i])
             else:
                 d[i] = 0.0
             if up[i] != 0:
-                d[i] += y * up[i]
+                np.multiply(y, up[i], out=tmp)
+                d[i] += tmp
             if fwd[i] != 0:
                 d[i] += fwd[i]
-        nrm = d[0] * d[0]
-        nrm += d[1] * d[1]
-        nrm += d[2] * d[2]
+        nrm = np.einsum("ij,ij->j", d, d, out=tmp)
         np.sqrt(nrm, out=nrm)
         d *= np.reciprocal(nrm, out=nrm)
         return d
 
 
 def _add_moments(sums, L, a, spp):
-    """Adds sums of L, L^2, L^3 (L: (3, n) samples of paths a..a+n-1) to their pixels
-    in ``sums`` (power, channel, pixel). Where the paths are whole pixels the sums
+    """Adds sums of L, L^2, L^3 (L: (c, n) samples of paths a..a+n-1) to their pixels
+    in ``sums`` (power, channel, pixel: (3, c, pixels)). Where the paths are whole pixels the sums
     are matrix-vector products over cache-sized blocks (BLAS: ~3x faster than
     ``reduceat``); otherwise runs are summed with ``reduceat``."""
     n = L.shape[1]
@@ -103,14 +104,15 @@ def _add_moments(sums, L, a, spp):
         p0 = a // spp
         block = max(spp, (1 << 14) // spp * spp)
         ones = np.ones(spp)
-        M = np.empty((3, 3, min(block, n)))
+        nch = L.shape[0]
+        M = np.empty((3, nch, min(block, n)))
         for s in range(0, n, block):
             e = min(n, s + block)
             m = M[:, :, : e - s]
             m[0] = L[:, s:e]
             np.multiply(m[0], m[0], out=m[1])
             np.multiply(m[1], m[0], out=m[2])
-            sums[:, :, p0 + s // spp: p0 + e // spp] += (m.reshape(-1, spp) @ ones).reshape(3, 3, -1)
+            sums[:, :, p0 + s // spp: p0 + e // spp] += (m.reshape(-1, spp) @ ones).reshape(3, nch, -1)
         return
     L = L.astype(np.float64, copy=False)    # (float32 samples: sum in float64)
     first = (-a) % spp                      # offset of the first pixel boundary
@@ -150,7 +152,11 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
             window -= window % spp
     n_win = -(-total // window)
     seqs = np.random.SeedSequence(seed).spawn(n_win)
-    sums = np.zeros((3, 3, npix))          # power, channel, pixel
+    # power, channel, pixel. The fast kernel traces one channel where every path's radiance is
+    # a scalar times one colour (grey albedos, one light colour): its sums are one channel, and
+    # the colour's powers scale them at the end (a third of the work of summing three channels)
+    colour = getattr(tracer, "colour", None) if fast else None
+    sums = np.zeros((3, 1 if colour is not None else 3, npix))
     bad = 0
     origin = np.asarray(cam.origin, float)
 
@@ -171,7 +177,8 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
         a, b = wi * window, min(total, (wi + 1) * window)
         if fast:
             def camera(i, j, rng, a=a):
-                return rays(a + i, a + j, lambda rows, n: tracer.uniform(rng, rows, n))
+                # (film offsets: float32 uniforms, 2^-23 of a pixel)
+                return rays(a + i, a + j, lambda rows, n: tracer.uniform(rng, rows, n, single=True))
             L = tracer.run(b - a, camera, rng)
         else:
             rows, cols, uv = film(a, b, rng)
@@ -182,6 +189,8 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
             bad += int((~finite).sum())
             L[:, ~finite] = 0.0
         _add_moments(sums, L, a, spp)
+    if colour is not None:
+        sums = sums * (colour[None, :] ** np.arange(1, 4)[:, None])[:, :, None]
     s1, s2, s3 = (sums[k].T.reshape(H, W, 3) for k in range(3))
     return s1, s2, s3, bad, tracer.truncated, "fast" if fast else "general"
 

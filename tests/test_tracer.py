@@ -109,12 +109,28 @@ def test_same_seed_same_image_different_seeds_independent(kernel):
     a, b, c = r.render(s, 8, 42), r.render(s, 8, 42), r.render(s, 8, 43)
     assert np.array_equal(a.mean, b.mean) and np.array_equal(a.second_moment, b.second_moment)
     assert not np.array_equal(a.mean, c.mean)
-    # independence: correlation of per-pixel noise between seeds is ~0
-    ref = A.get("sphere-light-plane").reference(s, "box").value
-    ms = np.stack([r.render(s, 4, k).mean - ref for k in range(40)])
-    x, y = ms[0::2].ravel(), ms[1::2].ravel()
-    corr = np.corrcoef(x, y)[0, 1]
-    assert abs(corr) < 4 / math.sqrt(x.size)
+    # independence: the noise of renders with different seeds is uncorrelated. Noise is measured
+    # from the closed form where there is one (outside the mask the reference is not exact, and
+    # its error, common to every seed, would correlate them), summed over channels (the three
+    # channels of a pixel are one random number), scaled to unit spread per pixel (so that a few
+    # noisy pixels do not make the effective sample size small) and correlated about zero.
+    ref = A.get("sphere-light-plane").reference(s, "box")
+
+    def noise(seeds):
+        return np.stack([(r.render(s, 4, k).mean - ref.value)[ref.mask].sum(axis=-1) for k in seeds])
+
+    def corr(x, y):
+        return float(x @ y) / math.sqrt(float(x @ x) * float(y @ y))
+
+    ms = noise(range(40))
+    sd = ms.std(axis=0, ddof=1)
+    z = ms[:, sd > 0] / sd[sd > 0]
+    x, y = z[0::2].ravel(), z[1::2].ravel()
+    bound = 4 / math.sqrt(x.size)                  # 4 sigma of the correlation of independent pairs
+    assert abs(corr(x, y)) < bound
+    # and the statistic sees dependent streams: the same seeds again are correlated 1
+    again = noise(range(0, 40, 2))[:, sd > 0] / sd[sd > 0]
+    assert corr(x, again.ravel()) > 1 - 1e-9
 
 
 @pytest.mark.parametrize("name", ["open-furnace-diffuse", "mirror-furnace", "dielectric-furnace", "mixture-furnace"])
