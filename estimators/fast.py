@@ -242,6 +242,25 @@ class FastTracer:
             out *= self._renorm(out)
         return out
 
+    def _cosine_direction(self, u1, u2, ng, out=None):
+        """Cosine-distributed unit directions about the unit normals ng (3, n) from float32 uniforms:
+        normalize(ng + s), s uniform on the unit sphere; returns (directions, their cosines to ng,
+        whether each is defined: s = -ng has no direction, probability ~2^-46). For unit s,
+        |s + n|^2 = 2 + 2 s.n, so the cosine is |s + n| / 2: free in float32; in float64 s is
+        unit only to float32 precision, so the cosine is taken from the float64 direction."""
+        s = self._unit_sphere(u1, u2, out=out, unit=False)
+        s += ng
+        nrm = _dot(s, s, np.empty(s.shape[1], self.dt))
+        np.sqrt(nrm, out=nrm)
+        good = nrm > 0
+        single = self.dt is np.float32
+        cos = nrm * 0.5 if single else None
+        np.maximum(nrm, 1e-30, out=nrm)
+        s *= np.reciprocal(nrm, out=nrm)
+        if not single:
+            cos = _dot(s, ng, nrm)
+        return s, cos, good
+
     @staticmethod
     def _renorm(s):
         """1 / |s| to first order, 1.5 - |s|^2 / 2, for float64 vectors s (3, n) unit to float32
@@ -750,26 +769,14 @@ class FastTracer:
                     o, beta, pb = st[0:3], st[6:6 + nc], st[6 + 2 * nc]
                     p = o if p_ is None else p_
         # ---- continue: sample a direction, Russian roulette
-        # the next direction, in place of d (for cosine sampling normalised below, so not here)
-        s = self._unit_sphere(us[0], us[1], out=st[3:6], unit=not brdf)
+        # the next direction, in place of d
         if brdf:
-            s += ng                                   # cosine-distributed about n
-            nrm = _dot(s, s, np.empty(n, dt))
-            np.sqrt(nrm, out=nrm)
-            good = nrm > 0
-            single = dt is np.float32
-            if single:
-                # for unit s and n, |s + n|^2 = 2 + 2 s.n, so the cosine of (s + n)/|s + n| is |s + n| / 2
-                pdf = nrm * (0.5 * S.INV_PI)
-                wscal = nrm.copy() if fault == "cosine-as-uniform" else None   # weight = albedo * 2 cos
-            np.maximum(nrm, 1e-30, out=nrm)
-            s *= np.reciprocal(nrm, out=nrm)
-            if not single:
-                # s was unit to float32 precision only: the cosine from the float64 direction
-                pdf = _dot(s, ng, nrm)
-                wscal = pdf * 2.0 if fault == "cosine-as-uniform" else None
-                pdf *= S.INV_PI
+            s, cos_i, good = self._cosine_direction(us[0], us[1], ng, out=st[3:6])
+            wscal = cos_i * 2.0 if fault == "cosine-as-uniform" else None   # weight = albedo * 2 cos
+            pdf = cos_i
+            pdf *= S.INV_PI                           # (in place: cos_i is not needed again)
         else:
+            s = self._unit_sphere(us[0], us[1], out=st[3:6])
             cos_i = _dot(s, ng, np.empty(n, dt))
             s[:, cos_i < 0] *= -1.0                   # uniform on n's hemisphere
             np.abs(cos_i, out=cos_i)

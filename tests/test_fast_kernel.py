@@ -195,3 +195,70 @@ def test_memory_is_bounded_by_windows():
     # a window: radiance 3 x 2^19 doubles (12 MB) plus a pool of at most 2 x 2^15 paths of
     # 14 rows, and temporaries; nothing grows with the number of windows
     assert peak < 96 * 2**20, peak
+
+
+# ---- the kernel's own samplers, drawn from float32 uniforms in both dtypes
+SAMPLER_ALPHA = 0.01 / 4          # Bonferroni over the four chi-square tests below: 1% family-wise
+
+
+def _kernel(dtype):
+    from estimators.fast import FastTracer
+    C = compile_scene(A.get("closed-furnace-0.5").scene(4, 4))
+    return FastTracer(C, get_variant("mis-power").replace(dtype=dtype))
+
+
+def _u32(kern, seed, n=200_000):
+    return kern.uniform(np.random.Generator(np.random.SFC64(seed)), 2, n, single=True)
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_unit_sphere_sampler_is_uniform_and_unit(dtype):
+    from harness.stats import gof
+    kern = _kernel(dtype)
+    u = _u32(kern, 11)
+    assert u.dtype == np.float32 and u.min() >= 0 and u.max() < 1
+    s = kern._unit_sphere(u[0], u[1])
+    assert s.dtype == np.dtype(dtype)
+    # float64: unit to ~1e-13 (first-order renormalisation of a float32 vector); float32: to its rounding
+    np.testing.assert_allclose(np.einsum("ij,ij->j", s, s), 1.0, rtol=1e-12 if dtype == "float64" else 1e-6)
+    r = gof.chi2_gof(s.T.astype(np.float64), lambda w: np.full(len(w), 1 / (4 * np.pi)), gof.SphereDomain(),
+                     SAMPLER_ALPHA, res=(40, 80))
+    assert r.passed, r.message
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_cosine_direction_sampler_matches_its_pdf_and_cosine(dtype):
+    """normalize(n + s) is cosine-distributed about n (chi-square in n's frame), and the cosine it
+    returns -- the pdf's argument in the MIS weights -- is the float64 direction's own."""
+    from harness.stats import gof
+    kern = _kernel(dtype)
+    u = _u32(kern, 12)
+    n_ = np.array([0.36, -0.48, 0.8])                      # a unit normal off the axes
+    ng = np.repeat(n_[:, None], u.shape[1], axis=1).astype(dtype)
+    d, cos, good = kern._cosine_direction(u[0], u[1], ng)
+    assert good.all() and d.dtype == np.dtype(dtype)
+    exact = n_ @ d.astype(np.float64)
+    if dtype == "float64":
+        np.testing.assert_allclose(cos, exact, rtol=1e-13)
+    else:
+        # |s + n| / 2 assumes |s| = 1; with |s|^2 = 1 + e it is off by e / (4 cos) to first order,
+        # and e, the rounding of r, sin, cos and their products, stays within ~16 float32 eps
+        assert np.max(np.abs(cos - exact) * exact) <= 4 * np.finfo(np.float32).eps
+    np.testing.assert_allclose(np.einsum("ij,ij->j", d, d), 1.0, rtol=1e-14 if dtype == "float64" else 1e-6)
+    # rotate into n's frame (n -> z) and test against cos / pi over the sphere
+    t = np.cross(n_, [1.0, 0, 0]); t /= np.linalg.norm(t)
+    b = np.cross(n_, t)
+    local = np.stack([t @ d, b @ d, n_ @ d], axis=1).astype(np.float64)
+    r = gof.chi2_gof(local, lambda w: np.maximum(w[:, 2], 0) / np.pi, gof.SphereDomain(), SAMPLER_ALPHA, res=(40, 80))
+    assert r.passed, r.message
+
+
+def test_sampler_chi_square_fails_on_a_wrong_distribution():
+    """The same chi-square check rejects the sampler's output against a wrong density (uniform
+    instead of cosine), so its passing above means something."""
+    from harness.stats import gof
+    kern = _kernel("float64")
+    u = _u32(kern, 13)
+    d, _, _ = kern._cosine_direction(u[0], u[1], np.repeat(np.array([[0.0], [0.0], [1.0]]), u.shape[1], axis=1))
+    r = gof.chi2_gof(d.T, lambda w: (w[:, 2] > 0) / (2 * np.pi), gof.SphereDomain(), SAMPLER_ALPHA, res=(40, 80))
+    assert not r.passed
