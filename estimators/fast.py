@@ -169,6 +169,7 @@ class FastTracer:
             k = int(np.nonzero(C.sph_obj == lt.obj)[0][0])
             r = float(C.sph_r[k])
             return dict(kind="sphere", c=C.sph_c[k], r=r, inward=bool(C.sph_in[k]), area=4 * math.pi * r * r,
+                        off_origin=bool(np.any(C.sph_c[k])),
                         cone=self.cfg.sphere_sampling == "solid_angle" and not C.sph_in[k])
         if lt.kind == "rectangle":
             k = int(np.nonzero(C.rect_obj == lt.obj)[0][0])
@@ -222,24 +223,26 @@ class FastTracer:
         (float64 sin/cos alone cost 10x float32's); every density and weight downstream is
         computed in float64 from the float64 vector."""
         f = np.float32
+        n = len(u1)
+        single = self.dt is np.float32
         if out is None:
-            out = np.empty((3, len(u1)), self.dt)
+            out = np.empty((3, n), self.dt)
+        s = out if single else np.empty((3, n), f)    # float32 work rows, cast once at the end
         r = np.subtract(f(1.0), u1)
         r *= u1
         np.sqrt(r, out=r)
         r += r
-        phi = u2 * f(S.TWO_PI)
-        c = np.cos(phi)
-        sn = np.sin(phi, out=phi)
-        c *= r
-        sn *= r
-        out[0] = c
-        out[1] = sn
-        z = out[2]
-        np.multiply(u1, f(-2.0), out=z)    # exact in float32 (u1 is a multiple of 2^-23)
-        z += f(1.0)
-        if unit and self.dt is np.float64:
-            out *= self._renorm(out)
+        np.multiply(u2, f(S.TWO_PI), out=s[1])
+        np.cos(s[1], out=s[0])
+        np.sin(s[1], out=s[1])
+        s[0] *= r
+        s[1] *= r
+        np.multiply(u1, f(-2.0), out=s[2])    # exact (u1 is a multiple of 2^-23)
+        s[2] += f(1.0)
+        if not single:
+            out[...] = s
+            if unit:
+                out *= self._renorm(out)
         return out
 
     def _cosine_direction(self, u1, u2, ng, out=None):
@@ -465,7 +468,7 @@ class FastTracer:
                 y = s * Ld["r"] if Ld["r"] != 1.0 else s
             else:
                 y = s * (k * Ld["r"] if Ld["r"] != 1.0 else k)
-            if np.any(Ld["c"]):
+            if Ld["off_origin"]:
                 y += Ld["c"][:, None]
             v = y - p
             cyd = _dot(s, v, np.empty(n, dt))
@@ -666,9 +669,18 @@ class FastTracer:
                 self._kill(miss, unlit=camera_rays if cams else None)
                 if self._n_live == 0:
                     return
-                # dead paths stay in the pool: give them a finite hit on some object
-                t[miss] = 0.0
-                obj[miss] = obj[np.argmin(miss)]
+                if self._n_live < n // 4:
+                    # most rays left the scene (light over a plane): the rest of the bounce
+                    # runs on the survivors only
+                    t, obj, camera_rays = self._compact(t, obj, camera_rays)
+                    st = self._st
+                    n = st.shape[1]
+                    o, d, beta, L, pb, depth = (st[0:3], st[3:6], st[6:6 + nc], st[6 + nc:6 + 2 * nc],
+                                                st[6 + 2 * nc], st[7 + 2 * nc])
+                else:
+                    # dead paths stay in the pool: give them a finite hit on some object
+                    t[miss] = 0.0
+                    obj[miss] = obj[np.argmin(miss)]
         one = obj is None or bool((obj == obj[0]).all())
         k0 = 0 if obj is None else int(obj[0])
         if self.any_cone:
