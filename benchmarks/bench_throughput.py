@@ -7,8 +7,8 @@ both cores (Mitsuba's thread pool; two reference processes, each rendering
 half the samples). The machine's speed drifts by 10-20% from minute to
 minute, so the renderers are timed in interleaved rounds -- one render of
 each per round, each after half a second of quiet -- and the table gives
-the median over rounds with the range, and ratios of medians. Prints; asserts nothing (speed is measured
-here, not in unit tests).
+the median over rounds with the range, and ratios as the median over rounds of the
+per-round ratio. Prints; asserts nothing (speed is measured here, not in unit tests).
 
     python benchmarks/bench_throughput.py [--size 256] [--spp 32] [--rounds 5]
 """
@@ -94,6 +94,12 @@ def ours(ex, workers, scene_name, size, spp, dtype, seed):
     return size * size * per * workers / (time.perf_counter() - t0), out[0][1]
 
 
+def paired(x, y):
+    """Median over rounds of x / y: renders of one round run seconds apart, so the per-round
+    ratio cancels the machine's slower drift, which a ratio of medians would not."""
+    return statistics.median(a / b for a, b in zip(x, y))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--size", type=int, default=256)
@@ -126,8 +132,8 @@ def main():
                 if med[k] is None:
                     print(f"{label:31s} {names[k]:32s} {'n/a':>9s}  {mits[k].error() if k in mits else ''}")
                     continue
-                r1 = f"{med[k] / med['llvm_ad_rgb']:.2f}x" if med.get("llvm_ad_rgb") else "-"
-                r2 = f"{med[k] / med['scalar_rgb']:.2f}x" if med.get("scalar_rgb") else "-"
+                r1 = f"{paired(v, rates.get('llvm_ad_rgb')):.2f}x" if med.get("llvm_ad_rgb") else "-"
+                r2 = f"{paired(v, rates.get('scalar_rgb')):.2f}x" if med.get("scalar_rgb") else "-"
                 rng = f"{min(v) / 1e6:.2f}-{max(v) / 1e6:.2f}"
                 print(f"{label:31s} {names[k]:32s} {med[k] / 1e6:9.3f} {rng:>13s} {r1:>8s} {r2:>9s}")
             for m in mits.values():
