@@ -7,8 +7,9 @@ both cores (Mitsuba's thread pool; two reference processes, each rendering
 half the samples). The machine's speed drifts by 10-20% from minute to
 minute, so the renderers are timed in interleaved rounds -- one render of
 each per round, each after half a second of quiet -- and the table gives
-the median over rounds with the range, and ratios as the median over rounds of the
-per-round ratio. Prints; asserts nothing (speed is measured here, not in unit tests).
+the median over rounds with the range, and ratios as the median over rounds
+of the per-round ratio. Prints; asserts nothing (speed is measured here, not
+in unit tests).
 
     python benchmarks/bench_throughput.py [--size 256] [--spp 32] [--rounds 5]
 """
