@@ -262,3 +262,28 @@ def test_sampler_chi_square_fails_on_a_wrong_distribution():
     d, _, _ = kern._cosine_direction(u[0], u[1], np.repeat(np.array([[0.0], [0.0], [1.0]]), u.shape[1], axis=1))
     r = gof.chi2_gof(d.T, lambda w: (w[:, 2] > 0) / (2 * np.pi), gof.SphereDomain(), SAMPLER_ALPHA, res=(40, 80))
     assert not r.passed
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_enclosure_chord_equals_the_general_far_root(dtype):
+    """From a path vertex on the enclosing sphere the hit is the chord -2 (o - c).d; the general
+    far root of the quadratic must give the same distance (to rounding)."""
+    kern = _kernel(dtype)
+    R = kern.shapes[0][5]
+    u = _u32(kern, 14, 10_000)
+    o = kern._unit_sphere(u[0], u[1]) * R                      # vertices on the sphere
+    w = _u32(kern, 15, 10_000)
+    d, _, good = kern._cosine_direction(w[0], w[1], -o / R)    # into the sphere, about the inward normal
+    t_chord, _ = kern.intersect(o, d, kern.eps, on_enclosure=True)
+    b = np.abs(kern._b.astype(np.float64))                     # |(o - c).d|, c = 0
+    t_root, _ = kern.intersect(o, d, kern.eps, on_enclosure=False)
+    # the two differ by the origin's radius defect: the root solves for |o|^2 - R^2 = cc (its
+    # rounding included, a few eps R^2), and dt = cc / (2 |b|) to first order; plus rounding
+    eps = np.finfo(dtype).eps
+    oo = o.astype(np.float64)
+    cc = np.abs(np.einsum("ij,ij->j", oo, oo) - R * R) + 4 * eps * R * R
+    bound = cc / np.maximum(b, 1e-300) + 4 * eps * R
+    assert good.all()
+    assert np.all(np.abs(t_chord.astype(np.float64) - t_root) <= bound)
+    # and the bound is not vacuous: most chords agree with the root to a few eps of their length
+    assert np.median(np.abs(t_chord - t_root) / t_chord) < 8 * eps
