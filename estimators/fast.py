@@ -465,7 +465,8 @@ class FastTracer:
             # in float64 the renormalisation k enters y's radius and cos_y, not s itself
             k = self._renorm(s) if dt is np.float64 else None
             if k is None:
-                y = s * Ld["r"] if Ld["r"] != 1.0 else s
+                # (a copy when r = 1: y is moved off the origin below, s must stay the normal)
+                y = s * Ld["r"] if Ld["r"] != 1.0 else (s.copy() if Ld["off_origin"] else s)
             else:
                 y = s * (k * Ld["r"] if Ld["r"] != 1.0 else k)
             if Ld["off_origin"]:

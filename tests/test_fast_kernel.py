@@ -287,3 +287,26 @@ def test_enclosure_chord_equals_the_general_far_root(dtype):
     assert np.all(np.abs(t_chord.astype(np.float64) - t_root) <= bound)
     # and the bound is not vacuous: most chords agree with the root to a few eps of their length
     assert np.median(np.abs(t_chord - t_root) / t_chord) < 8 * eps
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+@pytest.mark.parametrize("radius", [1.0, 0.4])
+def test_sphere_light_point_and_cosine(dtype, radius):
+    """A point sampled on a sphere light lies on it, and the cosine it reports is that of the
+    light's normal at the point towards the shading point (for a unit radius off the origin,
+    moving the point once moved the normal with it, in float32)."""
+    from estimators.fast import FastTracer
+    C = compile_scene(A.get("sphere-light-plane").scene(4, 4))
+    kern = FastTracer(C, get_variant("mis-power").replace(dtype=dtype))
+    c = np.array([0.3, -0.2, 3.0])
+    Ld = dict(kern.light_data[0], c=c.astype(dtype), r=radius, off_origin=True)
+    u = _u32(kern, 16, 20_000)
+    p = np.zeros((3, u.shape[1]), dtype)
+    y, v, cyd = kern._area_point(Ld, p, u[0], u[1])
+    y64 = y.astype(np.float64)
+    tol = 1e-12 if dtype == "float64" else 1e-5
+    np.testing.assert_allclose(np.linalg.norm(y64 - c[:, None], axis=0), radius, rtol=tol)
+    np.testing.assert_allclose(v, y - p, rtol=tol)
+    # outward normal (y - c) / r, facing p = 0: cos_y |v| = -(y - c) / r . v
+    want = -np.einsum("ij,ij->j", (y64 - c[:, None]) / radius, v.astype(np.float64))
+    np.testing.assert_allclose(cyd, want, rtol=tol, atol=tol)
