@@ -498,6 +498,40 @@ class FastTracer:
         cyd = _lin(v, -Ld["n"])
         return y, v, cyd
 
+    def _area_terms(self, Ld, p, n, u1, u2):
+        """For a point y sampled by area on light Ld from points p with normals n: y (None where
+        no shadow ray will need it), n.v, cos_y |v| (signed as in ``_area_point``) and 1 / |v|^2,
+        v = y - p.
+
+        In the float64 enclosure the light is the enclosing sphere (centre c, radius R) and n is
+        -(p - c) / R (``normals``), so with q = p - c and w = s.q for the unit normal s at y:
+        cos_y |v| = R - w, n.v = |q|^2 / R - w, |v|^2 = R^2 + |q|^2 - 2 R w -- two dot products
+        instead of forming y and v (float64 A: +6.5%; float32 gains nothing). The forms cancel
+        where y nears p (relative error ~ eps R^2 / |v|^2: 1e-10 at |v| = 1e-3 R, a point
+        that close has probability 2.5e-7); the general path forms v."""
+        if self.enclosure and self.dt is np.float64:
+            R = Ld["r"]
+            s = self._unit_sphere(u1, u2, unit=False)
+            m = s.shape[1]
+            q = p - Ld["c"][:, None] if Ld["off_origin"] else p
+            w = _dot(s, q, np.empty(m))
+            w *= self._renorm(s)
+            qq = _dot(q, q, np.empty(m))
+            cyd = R - w
+            nv = qq * (1.0 / R)
+            nv -= w
+            inv2 = qq + R * R
+            w *= 2.0 * R
+            inv2 -= w
+            np.reciprocal(inv2, out=inv2)
+            return None, nv, cyd, inv2
+        y, v, cyd = self._area_point(Ld, p, u1, u2)
+        m = v.shape[1]
+        nv = _dot(v, n, np.empty(m, self.dt))
+        inv2 = _dot(v, v, np.empty(m, self.dt))
+        np.reciprocal(inv2, out=inv2)
+        return y, nv, cyd, inv2
+
     def _sample_sphere_cone(self, Ld, p, u1, u2):
         """Uniform in the cone a sphere light subtends from p, for p outside it (the predicate
         of ``tracer.cone_sampled``); points on or in it sample its area."""
@@ -914,11 +948,8 @@ class FastTracer:
             if brdf and not Ld.get("cone") and cfg.fault != "no-cos":
                 # area sampling with cosine BSDF sampling, without normalising wi: with
                 # v = y - p, G = cos_i cos_y A / |v|^2 = (n.v)(n_y.v) A / |v|^4 (no square root)
-                y, v, cyd = self._area_point(Ld, pg, sub(u[0]), sub(u[1]))
-                m = v.shape[1]
-                G = _dot(v, ngg, np.empty(m, dt))
-                inv2 = _dot(v, v, np.empty(m, dt))
-                np.reciprocal(inv2, out=inv2)
+                y, G, cyd, inv2 = self._area_terms(Ld, pg, ngg, sub(u[0]), sub(u[1]))
+                m = G.shape[0]
                 np.maximum(G, 0.0, out=G)
                 np.maximum(cyd, 0.0, out=cyd)
                 G *= cyd
@@ -945,7 +976,11 @@ class FastTracer:
                         w2 = 2.0 * np.maximum(cos_i, 0.0)
                         bwg = (sub(beta) * (sub(alb) * w2)).max(axis=0) if cfg.rr == "throughput" else None
                         r *= self._q(sub(amax) * w2, bwg, sub(alb_q), rr_on if rr_on is True else sub(rr_on))
-                G *= self._weight(r)
+                # G times the weight 1 / (1 + r^2) (power) or 1 / (1 + r) (balance), as one division
+                if cfg.heuristic == "power":
+                    r *= r
+                r += 1.0
+                G /= r
             np.fmax(G, 0.0, out=G)                  # 0 for degenerate samples (light point = p)
             shapes = [] if C.visibility_certain else self.occluders(li, k0)
             if shapes:

@@ -310,3 +310,27 @@ def test_sphere_light_point_and_cosine(dtype, radius):
     # outward normal (y - c) / r, facing p = 0: cos_y |v| = -(y - c) / r . v
     want = -np.einsum("ij,ij->j", (y64 - c[:, None]) / radius, v.astype(np.float64))
     np.testing.assert_allclose(cyd, want, rtol=tol, atol=tol)
+
+
+def test_enclosure_light_terms_equal_the_explicit_ones():
+    """In the float64 enclosure, light sampling's n.v, cos_y |v| and 1/|v|^2 come from two dot
+    products instead of the vector v = y - p; they must equal the explicit ones (the same
+    uniforms) to rounding, up to the cancellation of points y near p."""
+    kern = _kernel("float64")
+    assert kern.enclosure
+    R = kern.shapes[0][5]
+    u = _u32(kern, 17, 50_000)
+    p = kern._unit_sphere(u[0], u[1]) * R
+    ng = -p / R
+    w = _u32(kern, 18, 50_000)
+    Ld = kern.light_data[0]
+    y, nv, cyd, inv2 = kern._area_terms(Ld, p, ng, w[0], w[1])
+    assert y is None                                           # no shadow rays in the enclosure
+    y2, v, cyd2 = kern._area_point(Ld, p, w[0], w[1])
+    nv2 = np.einsum("ij,ij->j", v, ng)
+    d2 = np.einsum("ij,ij->j", v, v)
+    far = d2 > (1e-3 * R) ** 2                                  # (all but ~1e-7 of the samples)
+    assert far.mean() > 0.999
+    # relative error ~ eps R^2 / |v|^2 <= 2.2e-10 for |v| > 1e-3 R; near-zero values to eps R^2
+    for got, want in ((nv, nv2), (cyd, cyd2), (1 / inv2, d2)):
+        np.testing.assert_allclose(got[far], want[far], rtol=1e-9, atol=1e-12 * R * R)
