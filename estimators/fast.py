@@ -30,8 +30,8 @@ apply) on it at 40-100 ns per vertex. How (each step measured, after
   visibility is certain and none against shapes that cannot block (the light
   itself, the flat surface the points lie on); no light selection with one
   light; the enclosure's intersection as its far root (from a path vertex,
-  which lies on it, the chord -2 (o - c).d) and its cosine from the ray
-  parameter; with grey albedos and one light colour (``nc = 1``),
+  which lies on it, the chord -2 (o - c).d), its cosine from the ray
+  parameter, and (float64) light sampling's geometry from two dot products; with grey albedos and one light colour (``nc = 1``),
   throughput and radiance are one row each and the colour is applied to the
   per-pixel sums at the end.
 
