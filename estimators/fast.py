@@ -203,15 +203,12 @@ class FastTracer:
             phi = u * np.float32(S.TWO_PI)
             return np.cos(phi), np.sin(phi)
         phi = (u * S.TWO_PI).astype(np.float32)
-        c = np.cos(phi).astype(np.float64)
-        s = np.sin(phi).astype(np.float64)
-        k = c * c
-        k += s * s
-        k *= -0.5
-        k += 1.5
-        c *= k
-        s *= k
-        return c, s
+        cs = np.empty((2, len(phi)), np.float32)
+        np.cos(phi, out=cs[0])
+        np.sin(phi, out=cs[1])
+        cs = cs.astype(np.float64)
+        cs *= self._renorm(cs)
+        return cs[0], cs[1]
 
     def _unit_sphere(self, u1, u2, out=None, unit=True):
         """Uniform directions on the unit sphere, (3, n), from float32 uniforms u1, u2 (z = 1 - 2 u1,
@@ -266,7 +263,7 @@ class FastTracer:
 
     @staticmethod
     def _renorm(s):
-        """1 / |s| to first order, 1.5 - |s|^2 / 2, for float64 vectors s (3, n) unit to float32
+        """1 / |s| to first order, 1.5 - |s|^2 / 2, for float64 vectors s (rows, n) unit to float32
         precision (|s|^2 = 1 + e, |e| < 1e-6: the factor is right to ~1e-13)."""
         k = _dot(s, s, np.empty(s.shape[1]))
         k *= -0.5
@@ -568,14 +565,18 @@ class FastTracer:
         return y, wi, inv_pl
 
     # ------------------------------------------------------------ estimator pieces
-    def _weight(self, r):
+    def _weight(self, r, x=None):
         """MIS weight 1 / (1 + r^2) (power) or 1 / (1 + r) (balance) of a technique whose density is
         1/r times the other's: the heuristic divided through by its own density, so infinite
-        or zero densities need no special case (r = 0: weight 1; r = inf: weight 0)."""
+        or zero densities need no special case (r = 0: weight 1; r = inf: weight 0). With ``x``:
+        x times the weight, in place in x (one division instead of a reciprocal and a product)."""
         if self.cfg.heuristic == "power":
             r *= r
         r += 1.0
-        return np.reciprocal(r, out=r)
+        if x is None:
+            return np.reciprocal(r, out=r)
+        x /= r
+        return x
 
     def _q(self, wmax, beta_wmax, alb_q, rr_on):
         """Russian-roulette survival probability (None: no roulette at any of these vertices), from
@@ -678,6 +679,11 @@ class FastTracer:
         self._live = None
         return [x if np.ndim(x) == 0 or x.shape[-1] == 1 else x[..., keep] for x in extra]
 
+    def _rows(self, st):
+        """Views of the state block: origin, direction, throughput, radiance, pdf, vertex count."""
+        nc = self.nc
+        return st[0:3], st[3:6], st[6:6 + nc], st[6 + nc:6 + 2 * nc], st[6 + 2 * nc], st[7 + 2 * nc]
+
     def _bounce(self, rng):
         cfg, dt = self.cfg, self.dt
         brdf = cfg.direction == "brdf"
@@ -686,7 +692,7 @@ class FastTracer:
         st = self._st
         n = st.shape[1]
         nc = self.nc
-        o, d, beta, L, pb, depth = st[0:3], st[3:6], st[6:6 + nc], st[6 + nc:6 + 2 * nc], st[6 + 2 * nc], st[7 + 2 * nc]
+        o, d, beta, L, pb, depth = self._rows(st)
         # camera rays (pdf inf) are in the pool only in the bounce after an admission
         camera_rays = ~np.isfinite(pb) if self._fresh else None
         cams = camera_rays is not None and bool(camera_rays.any())
@@ -710,8 +716,7 @@ class FastTracer:
                     t, obj, camera_rays = self._compact(t, obj, camera_rays)
                     st = self._st
                     n = st.shape[1]
-                    o, d, beta, L, pb, depth = (st[0:3], st[3:6], st[6:6 + nc], st[6 + nc:6 + 2 * nc],
-                                                st[6 + 2 * nc], st[7 + 2 * nc])
+                    o, d, beta, L, pb, depth = self._rows(st)
                 else:
                     # dead paths stay in the pool: give them a finite hit on some object
                     t[miss] = 0.0
@@ -813,7 +818,7 @@ class FastTracer:
                     ng, alb, q_brdf, us, ud, p_ = self._compact(ng, alb, q_brdf, us, ud, None if p is o else p)
                     st = self._st
                     n = st.shape[1]
-                    o, beta, pb = st[0:3], st[6:6 + nc], st[6 + 2 * nc]
+                    o, _, beta, _, pb, _ = self._rows(st)
                     p = o if p_ is None else p_
         # ---- continue: sample a direction, Russian roulette
         # the next direction, in place of d
@@ -976,11 +981,7 @@ class FastTracer:
                         w2 = 2.0 * np.maximum(cos_i, 0.0)
                         bwg = (sub(beta) * (sub(alb) * w2)).max(axis=0) if cfg.rr == "throughput" else None
                         r *= self._q(sub(amax) * w2, bwg, sub(alb_q), rr_on if rr_on is True else sub(rr_on))
-                # G times the weight 1 / (1 + r^2) (power) or 1 / (1 + r) (balance), as one division
-                if cfg.heuristic == "power":
-                    r *= r
-                r += 1.0
-                G /= r
+                self._weight(r, G)
             np.fmax(G, 0.0, out=G)                  # 0 for degenerate samples (light point = p)
             shapes = [] if C.visibility_certain else self.occluders(li, k0)
             if shapes:
