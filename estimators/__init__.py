@@ -1,13 +1,10 @@
-"""The NumPy reference path tracer."""
+"""The NumPy reference tracer: estimators, their configuration, and per-pixel sums.
+
+It ends at raw sums (:func:`estimators.render.render_sums`); the adapter that
+turns them into a harness ``Batch`` is ``harness.renderers.reference``.
+"""
 from .config import ConfigError, EstimatorConfig
 from .variants import VARIANTS, UnknownVariantError, applicable, get_variant, variant_names
 
 __all__ = ["ConfigError", "EstimatorConfig", "VARIANTS", "UnknownVariantError", "applicable",
-           "get_variant", "variant_names", "ReferenceRenderer"]
-
-
-def __getattr__(name):
-    if name == "ReferenceRenderer":
-        from .renderer import ReferenceRenderer
-        return ReferenceRenderer
-    raise AttributeError(name)
+           "get_variant", "variant_names"]

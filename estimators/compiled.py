@@ -20,12 +20,23 @@ from . import sampling as S
 from .materials import flatten
 
 
-@dataclass
+@dataclass(frozen=True)
 class Light:
+    """One light of a compiled scene.
+
+    ``obj`` is the object index of an area light (-1 otherwise), ``shape`` its
+    index in the arrays of its kind (``sph_*``, ``rect_*``, ``disk_*``);
+    ``area`` its surface area (area lights), ``position`` a point light's
+    position; ``power_factor`` the emitted power per unit radiance (or
+    intensity)."""
+
     kind: str            # environment | sphere | rectangle | disk | point
     radiance: np.ndarray  # radiance (area, env) or intensity (point), RGB
-    obj: int = -1        # object index for area lights
-    power_factor: float = 0.0   # emitted power per unit radiance (or intensity)
+    obj: int = -1
+    power_factor: float = 0.0
+    shape: int = -1
+    area: float = 0.0
+    position: np.ndarray | None = None
 
 
 @dataclass
@@ -91,6 +102,15 @@ def light_selection(C: Compiled, light_pick: str) -> tuple[np.ndarray, bool]:
     return pmf, light_pick != "all" and (n > 1 or not C.specialised)
 
 
+def _light_area(s) -> float:
+    """Surface area of an area light's shape, as both tracers' pdfs use it."""
+    if isinstance(s, Sphere):
+        return 4.0 * math.pi * s.radius * s.radius
+    if isinstance(s, Rectangle):
+        return float(np.linalg.norm(np.cross(s.edge0, s.edge1)))
+    return math.pi * s.radius ** 2
+
+
 def compile_scene(scene: Scene, *, specialise: bool = True) -> Compiled:
     objs = scene.objects
     pts = [np.asarray(scene.camera.origin)]
@@ -123,13 +143,15 @@ def compile_scene(scene: Scene, *, specialise: bool = True) -> Compiled:
     lights: list[Light] = []
     obj_light = np.full(len(objs), -1)
     obj_emit = np.zeros((len(objs), 3))
+    index_in_kind = {i: k for seq in (sph, rect, disk) for k, (i, _) in enumerate(seq)}
     for i, o in enumerate(objs):
         if o.emitter is None:
             continue
         le = np.asarray(o.emitter.radiance, float)
         obj_emit[i] = le
         obj_light[i] = len(lights)
-        lights.append(Light(o.shape.kind, le, i, math.pi * o.shape.area))
+        lights.append(Light(o.shape.kind, le, i, math.pi * o.shape.area, shape=index_in_kind[i],
+                            area=_light_area(o.shape)))
     env = None
     if scene.environment is not None:
         env = np.asarray(scene.environment.radiance, float)
@@ -137,8 +159,7 @@ def compile_scene(scene: Scene, *, specialise: bool = True) -> Compiled:
         lights.append(Light("environment", env, -1, math.pi * math.pi * scene_radius**2))
     for p in scene.point_lights:
         inten = np.asarray(p.intensity, float)
-        lights.append(Light("point", inten, -1, 4 * math.pi))
-        lights[-1].position = np.asarray(p.position, float)
+        lights.append(Light("point", inten, -1, 4 * math.pi, position=np.asarray(p.position, float)))
 
     mats = [flatten(o.material) for o in objs]
     # every object is one inward sphere: any segment between points inside it is unoccluded

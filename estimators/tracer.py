@@ -8,7 +8,6 @@ both per steradian at the shading point.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
@@ -16,6 +15,7 @@ from . import materials as M
 from . import sampling as S
 from .compiled import Compiled, light_selection
 from .config import EstimatorConfig
+from .precision import precision
 
 
 def _dot(a, b):
@@ -106,8 +106,8 @@ class PathTracer:
 
     def __init__(self, C: Compiled, cfg: EstimatorConfig):
         self.C, self.cfg = C, cfg
-        self.dt = np.float32 if cfg.dtype == "float32" else np.float64
-        self.eps = (1e-7 if cfg.dtype == "float64" else 5e-4) * C.scale
+        self.prec = precision(cfg.dtype, C.scale)
+        self.dt, self.eps = self.prec.dt, self.prec.eps
         self.pmf, self.select = light_selection(C, cfg.light_pick)
         self.truncated = 0
         self.env_li = next((i for i, lt in enumerate(C.lights) if lt.kind == "environment"), -1)
@@ -116,21 +116,15 @@ class PathTracer:
     def light_pdf_at_hit(self, li, o, p, n_hit, d, t):
         """p_l per steradian at o of light ``li`` producing the hit at p, times its pick probability."""
         C, lt = self.C, self.C.lights[li]
+        area = lt.area
         if lt.kind == "sphere":
-            k = int(np.nonzero(C.sph_obj == lt.obj)[0][0])
+            k = lt.shape
             c, r = C.sph_c[k], C.sph_r[k]
             dc2 = _dot(o - c, o - c)
             outside = cone_sampled(dc2, r, bool(C.sph_in[k]), self.cfg)
             if outside.any():
                 cos_max = np.sqrt(np.maximum(0.0, 1.0 - r * r / np.where(outside, dc2, 1.0)))
                 p_cone = 1.0 / (S.TWO_PI * np.maximum(1.0 - cos_max, 1e-300))
-            area = 4.0 * math.pi * r * r
-        elif lt.kind == "rectangle":
-            k = int(np.nonzero(C.rect_obj == lt.obj)[0][0])
-            area = float(np.linalg.norm(np.cross(C.rect_e0[k], C.rect_e1[k])))
-        else:
-            k = int(np.nonzero(C.disk_obj == lt.obj)[0][0])
-            area = math.pi * C.disk_r[k] ** 2
         cos_y = np.abs(_dot(n_hit, d))
         with np.errstate(divide="ignore"):
             pa = t * t / (cos_y * area)
@@ -151,8 +145,8 @@ class PathTracer:
             dist = np.sqrt(_dot(v, v))
             wi = v / dist[:, None]
             return wi, dist, lt.radiance[None, :] / (dist * dist)[:, None], np.full(n, pick), True
+        k = lt.shape
         if lt.kind == "sphere":
-            k = int(np.nonzero(C.sph_obj == lt.obj)[0][0])
             c, r, inward = C.sph_c[k], C.sph_r[k], C.sph_in[k]
             vc = c - p
             outside = cone_sampled(_dot(vc, vc), r, bool(inward), self.cfg)
@@ -166,17 +160,14 @@ class PathTracer:
                         np.where(sel, out[2], inn[2]), np.where(outside, out[3], inn[3]), False)
             return self._sample_sphere_area_from(lt, c, r, inward, p, u1, u2, pick)
         elif lt.kind == "rectangle":
-            k = int(np.nonzero(C.rect_obj == lt.obj)[0][0])
             y = S.sample_parallelogram_area(u1, u2, C.rect_c[k], C.rect_e0[k], C.rect_e1[k])
             ny = np.broadcast_to(C.rect_n[k], y.shape)
-            area = float(np.linalg.norm(np.cross(C.rect_e0[k], C.rect_e1[k])))
         else:
-            k = int(np.nonzero(C.disk_obj == lt.obj)[0][0])
             t, b = S.frame_from_normal(C.disk_n[k][None, :])
             xy = S.sample_disk_area(u1, u2) * C.disk_r[k]
             y = C.disk_c[k] + xy[:, :1] * t + xy[:, 1:] * b
             ny = np.broadcast_to(C.disk_n[k], y.shape)
-            area = math.pi * C.disk_r[k] ** 2
+        area = lt.area
         v = y - p
         dist = np.sqrt(_dot(v, v))
         wi = v / dist[:, None]
@@ -198,7 +189,7 @@ class PathTracer:
         cos_y = -_dot(ny, wi)
         front = (cos_y > 0) & (dist > 0)
         with np.errstate(divide="ignore", invalid="ignore"):
-            p_l = np.where(front, dist * dist / (cos_y * 4.0 * math.pi * r * r), np.inf) * pick
+            p_l = np.where(front, dist * dist / (cos_y * lt.area), np.inf) * pick
         le = np.where(front[:, None], lt.radiance[None, :], 0.0)
         return wi, dist, le, p_l, False
 
@@ -233,7 +224,7 @@ class PathTracer:
             v = y - o[finite]
             dv = np.sqrt(_dot(v, v))
             d[finite] = v / dv[:, None]
-            tmax[finite] = dv * (1.0 - (1e-6 if self.cfg.dtype == "float64" else 1e-3))
+            tmax[finite] = dv * self.prec.shrink
         _, obj = intersect(self.C, o, d, tmax)
         return obj >= 0
 

@@ -59,7 +59,8 @@ def _typed(v: str):
 def make_renderer(spec: str, **kw) -> Renderer:
     kind, body, opts = parse_spec(spec)
     if kind == "reference":
-        from estimators import ReferenceRenderer, UnknownVariantError, ConfigError
+        from estimators import UnknownVariantError, ConfigError
+        from .reference import ReferenceRenderer
         try:
             r = ReferenceRenderer(body or "mis-power", **{k: _typed(v) for k, v in opts.items()})
         except (UnknownVariantError, ConfigError) as e:

@@ -1,0 +1,102 @@
+"""The reference tracer's output: per-pixel sums of samples over windows of paths.
+
+``render_sums(scene, cfg, spp, seed)`` is where :mod:`estimators` ends: raw
+float64 sums, counts and which kernel ran. The harness turns them into a
+``Batch`` (``harness.renderers.reference``).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from analytic_scenes.model import Scene
+from .compiled import compile_scene
+from .config import ConfigError, EstimatorConfig
+from .fast import FastTracer, ineligible
+from .film import FilmRays
+from .moments import add_moments
+from .tracer import PathTracer
+
+__all__ = ["make_tracer", "render_sums", "WINDOW_CHUNKS"]
+
+
+WINDOW_CHUNKS = 16
+"""Chunks per window of the fast kernel: its pool refills from the window, so
+only the window's last paths run in a thinning pool."""
+
+
+def make_tracer(C, cfg: EstimatorConfig):
+    """The fast kernel where the scene is in its class (and ``cfg.kernel`` allows), else the general loop."""
+    why = ineligible(C, cfg)
+    if cfg.kernel == "fast" and why:
+        raise ConfigError(f"EstimatorConfig.kernel='fast' cannot render this scene: {why}")
+    if cfg.kernel == "fast" or (cfg.kernel == "auto" and C.specialised and why is None):
+        return FastTracer(C, cfg)
+    return PathTracer(C, cfg)
+
+
+def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
+    """Per-pixel sums of samples, squares and cubes (``spp`` samples, float64), the
+    count of non-finite samples and of paths stopped at the hard depth cap, and
+    which kernel ran (``fast`` or ``general``).
+
+    Paths are numbered pixel by pixel (spp consecutive paths each) and traced
+    in windows of paths, each with its own stream spawned from ``seed``, so
+    memory is bounded and the result depends on nothing but (scene, cfg, spp,
+    seed). The general loop takes a window of ``cfg.chunk`` paths at a time;
+    the fast kernel about ``WINDOW_CHUNKS`` chunks (whole pixels where spp
+    allows), admitting paths into a pool of ``cfg.chunk`` live ones as others end."""
+    C = compile_scene(scene, specialise=cfg.specialise)
+    tracer = make_tracer(C, cfg)
+    fast = isinstance(tracer, FastTracer)
+    cam = scene.camera
+    H, W = cam.height, cam.width
+    npix = H * W
+    total = npix * spp
+    window = cfg.chunk
+    if fast:
+        window *= WINDOW_CHUNKS
+        if spp <= window:
+            window -= window % spp
+    n_win = -(-total // window)
+    seqs = np.random.SeedSequence(seed).spawn(n_win)
+    # power, channel, pixel. The fast kernel traces one channel where every path's radiance is
+    # a scalar times one colour (grey albedos, one light colour): its sums are one channel, and
+    # the colour's powers scale them at the end (a third of the work of summing three channels)
+    colour = getattr(tracer, "colour", None) if fast else None
+    sums = np.zeros((3, 1 if colour is not None else 3, npix))
+    bad = 0
+    origin = np.asarray(cam.origin, float)
+
+    def film(a, b, rng):
+        """Rows, columns and film offsets of paths a..b-1."""
+        pix = np.arange(a, b) // spp
+        rows, cols = np.divmod(pix, W)
+        if cfg.pixel == "box":
+            uv = rng.random((2, b - a))
+        else:
+            uv = np.full((2, b - a), 0.5)
+        return rows, cols, uv
+
+    rays = FilmRays(cam, spp, cfg.pixel, tracer.dt) if fast else None
+    for wi in range(n_win):
+        # the fast kernel draws ~7 numbers per vertex: SFC64 is the fastest of NumPy's generators
+        rng = np.random.Generator((np.random.SFC64 if fast else np.random.PCG64)(seqs[wi]))
+        a, b = wi * window, min(total, (wi + 1) * window)
+        if fast:
+            def camera(i, j, rng, a=a):
+                # (film offsets: float32 uniforms, 2^-23 of a pixel)
+                return rays(a + i, a + j, lambda rows, n: tracer.sampler.uniform(rng, rows, n, single=True))
+            L = tracer.run(b - a, camera, rng)
+        else:
+            rows, cols, uv = film(a, b, rng)
+            d = cam.directions(rows, cols, uv[0], uv[1])
+            L = tracer.trace(np.broadcast_to(origin, d.shape), d, rng).T
+        finite = np.isfinite(L).all(axis=0)
+        if not finite.all():
+            bad += int((~finite).sum())
+            L[:, ~finite] = 0.0
+        add_moments(sums, L, a, spp)
+    if colour is not None:
+        sums = sums * (colour[None, :] ** np.arange(1, 4)[:, None])[:, :, None]
+    s1, s2, s3 = (sums[k].T.reshape(H, W, 3) for k in range(3))
+    return s1, s2, s3, bad, tracer.truncated, "fast" if fast else "general"
