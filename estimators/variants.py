@@ -10,10 +10,11 @@ shadow ray to every light; ``-solid-angle`` samples sphere lights by cone.
 from __future__ import annotations
 
 import difflib
+from typing import NamedTuple
 
 from .config import EstimatorConfig
 
-__all__ = ["BROKEN", "VARIANTS", "get_variant", "variant_names", "UnknownVariantError", "applicable", "describe"]
+__all__ = ["BROKEN", "Fault", "VARIANTS", "get_variant", "variant_names", "UnknownVariantError", "applicable", "describe"]
 
 
 class UnknownVariantError(KeyError):
@@ -59,13 +60,27 @@ for _name, (_cfg, _doc) in _BASE.items():
 # listed by ``furnace estimators``; reachable as ``broken:<fault>``.
 from .config import FAULTS  # noqa: E402
 
-BROKEN: dict[str, tuple[EstimatorConfig, str]] = {
-    "no-rr-division": (VARIANTS["brdf-rr-albedo"][0].replace(fault="no-rr-division"), FAULTS["no-rr-division"]),
-    "no-cos": (VARIANTS["uniform"][0].replace(fault="no-cos"), FAULTS["no-cos"]),
-    "light-pdf-x2": (VARIANTS["light"][0].replace(fault="light-pdf-x2"), FAULTS["light-pdf-x2"]),
-    "mis-ignores-pick": (VARIANTS["mis-balance"][0].replace(fault="mis-ignores-pick"), FAULTS["mis-ignores-pick"]),
-    "cosine-as-uniform": (VARIANTS["brdf"][0].replace(fault="cosine-as-uniform"), FAULTS["cosine-as-uniform"]),
-    "no-env-weight": (VARIANTS["mis-balance"][0].replace(fault="no-env-weight"), FAULTS["no-env-weight"]),
+
+class Fault(NamedTuple):
+    """A wrong estimator: its config, what is wrong, and the catalogue scenes on which
+    the error shows as a bias (the first that a kernel can render is the one to test)."""
+
+    config: EstimatorConfig
+    description: str
+    targets: tuple
+
+
+def _fault(base: str, fault: str, *targets: str) -> Fault:
+    return Fault(VARIANTS[base][0].replace(fault=fault), FAULTS[fault], targets)
+
+
+BROKEN: dict[str, Fault] = {
+    "no-rr-division": _fault("brdf-rr-albedo", "no-rr-division", "open-furnace-diffuse", "closed-furnace-0.5"),
+    "no-cos": _fault("uniform", "no-cos", "open-furnace-diffuse", "sphere-light-plane"),
+    "light-pdf-x2": _fault("light", "light-pdf-x2", "disk-light-plane"),
+    "mis-ignores-pick": _fault("mis-balance", "mis-ignores-pick", "rect-lights-plane"),
+    "cosine-as-uniform": _fault("brdf", "cosine-as-uniform", "open-furnace-diffuse", "closed-furnace-0.5"),
+    "no-env-weight": _fault("mis-balance", "no-env-weight", "open-furnace-diffuse"),
 }
 
 
@@ -75,7 +90,7 @@ def variant_names() -> list[str]:
 
 def get_variant(name: str) -> EstimatorConfig:
     if name.startswith("broken:") and name[7:] in BROKEN:
-        return BROKEN[name[7:]][0]
+        return BROKEN[name[7:]].config
     try:
         return VARIANTS[name][0]
     except KeyError:
@@ -86,7 +101,7 @@ def get_variant(name: str) -> EstimatorConfig:
 
 def describe(name: str) -> str:
     if name.startswith("broken:"):
-        return BROKEN[name[7:]][1]
+        return BROKEN[name[7:]].description
     return VARIANTS[name][1]
 
 

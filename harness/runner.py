@@ -1,9 +1,11 @@
 """The runner: plans seeds, renders batches (a local process pool by
-default), stores each finished batch at once, shows progress.
+default), stores each finished batch at once, and tells an observer.
 
 Batches are independent tasks: ``Task(case_id, purpose, idx, spec, scene,
-spp, seed)``. Seeds come from ``SeedSequence(run_seed).spawn`` per case and
-purpose, so any batch can be recomputed alone, in any order, on any machine.
+spp, seed)``, ``spec`` a :class:`~harness.spec.RendererSpec`. Seeds come from
+``SeedSequence(run_seed).spawn`` per case and purpose, so any batch can be
+recomputed alone, in any order, on any machine. Progress goes to an
+:class:`Observer` (the CLI shows it with rich; the API passes none).
 """
 from __future__ import annotations
 
@@ -12,15 +14,17 @@ import os
 import time
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
 from .batch import Batch
 from .errors import FurnaceError
 from .renderers import RendererError, make_renderer
+from .spec import RendererSpec
 from .store import RunStore
 
-__all__ = ["Task", "batch_seeds", "Runner", "case_key"]
+__all__ = ["Task", "batch_seeds", "Runner", "case_key", "Observer"]
 
 
 @dataclass(frozen=True)
@@ -28,10 +32,36 @@ class Task:
     case_id: str
     purpose: str
     idx: int
-    spec: str
+    spec: RendererSpec
     scene: object
     spp: int
     seed: int
+
+    @property
+    def paths(self) -> int:
+        return self.spp * self.scene.camera.width * self.scene.camera.height
+
+
+class Observer(Protocol):
+    """What the runner tells about its progress: a phase starts (with its number of
+    batches to render), a batch is done, the phase ends."""
+
+    def start(self, label: str, total: int) -> None: ...
+
+    def advance(self, task: Task) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class _Silent:
+    def start(self, label, total):
+        pass
+
+    def advance(self, task):
+        pass
+
+    def close(self):
+        pass
 
 
 def case_key(*parts) -> str:
@@ -58,18 +88,18 @@ def _render_task(task: Task):
     except (RendererError, FurnaceError) as e:
         return f"{e}"
     except MemoryError:
-        return f"{task.spec} ran out of memory at {task.spp} spp"
+        return f"{task.spec.text} ran out of memory at {task.spp} spp"
     except Exception as e:  # a renderer bug must not kill the run
-        return f"{task.spec} failed: {type(e).__name__}: {e}"
+        return f"{task.spec.text} failed: {type(e).__name__}: {e}"
 
 
 class Runner:
     """Renders tasks, storing every finished batch; reuses stored ones."""
 
-    def __init__(self, store: RunStore, run_id: str, *, workers: int | None = None, progress: bool = True):
+    def __init__(self, store: RunStore, run_id: str, *, workers: int | None = None, observer: Observer | None = None):
         self.store, self.run_id = store, run_id
         self.workers = workers if workers is not None else (os.cpu_count() or 1)
-        self.progress = progress
+        self.observer = observer or _Silent()
         self.errors: dict[str, str] = {}
         self.rendered = 0
         self.reused = 0
@@ -86,9 +116,10 @@ class Runner:
                 todo.append(t)
         if not todo:
             return out
-        prog = _Progress(label, todo, enabled=self.progress)
+        prog = self.observer
+        prog.start(label, len(todo))
         try:
-            serial = self.workers <= 1 or len(todo) == 1 or any(not _parallel_ok(t.spec) for t in todo)
+            serial = self.workers <= 1 or len(todo) == 1 or any(not t.spec.parallel for t in todo)
             if serial:
                 for t in todo:
                     if t.case_id in self.errors:      # one failure per case is enough evidence
@@ -123,34 +154,3 @@ class Runner:
             out[(t.case_id, t.purpose, t.idx)] = res
             self.rendered += 1
         prog.advance(t)
-
-
-def _parallel_ok(spec: str) -> bool:
-    # Mitsuba's LLVM backend threads by itself; external commands may too
-    return spec.startswith("reference:") or spec.startswith("python:")
-
-
-class _Progress:
-    def __init__(self, label, tasks, enabled):
-        self.enabled = enabled
-        self.done_paths = 0
-        self.t0 = time.perf_counter()
-        if enabled:
-            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-            from reports.console import console
-            self.p = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-                              TextColumn("{task.fields[rate]}"), TimeRemainingColumn(), console=console(stderr=True),
-                              transient=True)
-            self.p.start()
-            self.task = self.p.add_task(label, total=len(tasks), rate="")
-
-    def advance(self, t: Task):
-        self.done_paths += t.spp * t.scene.camera.width * t.scene.camera.height
-        if self.enabled:
-            el = time.perf_counter() - self.t0
-            rate = f"{self.done_paths / max(el, 1e-9) / 1e6:.2f} Mpaths/s"
-            self.p.update(self.task, advance=1, rate=rate)
-
-    def close(self):
-        if self.enabled:
-            self.p.stop()

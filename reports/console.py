@@ -1,7 +1,8 @@
-"""Console tables (rich)."""
+"""Console output (rich): tables and the runner's progress bar."""
 from __future__ import annotations
 
 import sys
+import time
 
 from rich.console import Console
 from rich.table import Table
@@ -18,3 +19,31 @@ def table(title: str, columns, rows, *, styles=None) -> None:
     for i, r in enumerate(rows):
         t.add_row(*[str(x) for x in r], style=(styles[i] if styles else None))
     console().print(t)
+
+
+class ProgressBar:
+    """A ``harness.runner.Observer`` that draws a transient rich progress bar on stderr,
+    with the rate in paths per second."""
+
+    def __init__(self):
+        self.p = None
+
+    def start(self, label: str, total: int) -> None:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+        self.done_paths = 0
+        self.t0 = time.perf_counter()
+        self.p = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                          TextColumn("{task.fields[rate]}"), TimeRemainingColumn(), console=console(stderr=True),
+                          transient=True)
+        self.p.start()
+        self.task = self.p.add_task(label, total=total, rate="")
+
+    def advance(self, task) -> None:
+        self.done_paths += task.paths
+        el = time.perf_counter() - self.t0
+        self.p.update(self.task, advance=1, rate=f"{self.done_paths / max(el, 1e-9) / 1e6:.2f} Mpaths/s")
+
+    def close(self) -> None:
+        if self.p is not None:
+            self.p.stop()
+            self.p = None

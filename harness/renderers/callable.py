@@ -48,10 +48,10 @@ def batch_from_image(img, scene, spp, seed, seconds, name) -> Batch:
                  meta={"renderer": name, "nonfinite_pixels": nonfinite})
 
 
-def import_callable(body: str, spec: str):
-    mod, _, fn = body.rpartition(":")
-    if not mod or not fn:
-        raise FurnaceError(f"python renderer spec must be python:<module>:<function>, got {spec!r}")
+def import_callable(spec):
+    """The callable named by a ``python:<module>:<function>`` spec."""
+    mod, _, fn = spec.name.rpartition(":")
+    spec = spec.text
     try:
         m = importlib.import_module(mod)
     except ImportError as e:

@@ -15,31 +15,22 @@ import tempfile
 import time
 from pathlib import Path
 
-from ..errors import FurnaceError
+from ..io.exr import read_exr
+from ..spec import RendererSpec
 from . import RendererError
 from .callable import batch_from_image
 
-FIELDS = ("scene", "spp", "seed", "width", "height", "output")
-
 
 class CommandRenderer:
-    def __init__(self, template: str, *, spec: str | None = None, scene_format: str | None = None,
-                 timeout: float | None = None):
-        if not template.strip():
-            raise FurnaceError("cmd: renderer needs a command template, e.g. 'cmd:myrender {scene} -o {output}'")
-        try:
-            shlex.split(template)
-            template.format(**{f: "x" for f in FIELDS})
-        except (ValueError, KeyError, IndexError) as e:
-            raise FurnaceError(f"bad cmd template {template!r}: {e} (fields: {', '.join(FIELDS)})") from None
-        if "{output}" not in template:
-            raise FurnaceError("cmd template must contain {output}: the EXR path the command writes")
-        self.template = template
-        self.name = spec or f"cmd:{template}"
-        self.scene_format = scene_format or os.environ.get("FURNACE_SCENE_FORMAT", "mitsuba-xml")
-        if self.scene_format not in ("mitsuba-xml", "json"):
-            raise FurnaceError(f"scene format must be mitsuba-xml or json, got {self.scene_format!r}")
-        self.timeout = timeout if timeout is not None else float(os.environ.get("FURNACE_CMD_TIMEOUT", "600"))
+    """Built from a ``cmd:`` spec: its template, scene format and time limit (the template
+    was checked when the spec was parsed)."""
+
+    def __init__(self, spec: RendererSpec | str):
+        spec = RendererSpec.parse(spec)
+        self.template = spec.name
+        self.name = spec.text
+        self.scene_format = spec.scene_format
+        self.timeout = spec.timeout
         self._dir = tempfile.mkdtemp(prefix="furnace-cmd-")
         self._scene_files: dict = {}
 
@@ -60,7 +51,6 @@ class CommandRenderer:
         return str(p)
 
     def render(self, scene, spp: int, seed: int):
-        from reports.exr import read_exr
         cam = scene.camera
         out = Path(self._dir) / f"out-{os.getpid()}-{seed}.exr"
         if out.exists():

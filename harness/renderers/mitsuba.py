@@ -110,6 +110,12 @@ def _mitsuba(variant: str):
     return mi, chosen, note
 
 
+def resolve_variant(request: str = "auto") -> tuple[str, str]:
+    """The Mitsuba variant that ``request`` ('auto', 'llvm_ad_rgb', 'scalar_rgb') loads, and why."""
+    _, variant, note = _mitsuba(request)
+    return variant, note
+
+
 INTEGRATORS = ("path", "direct", "ptracer")
 
 
@@ -138,11 +144,11 @@ class MitsubaRenderer:
         self.note = ""
 
     @classmethod
-    def from_spec(cls, body: str, opts: dict, spec: str):
-        from . import _typed
-        opts = dict(opts)
+    def from_spec(cls, spec):
+        """Built from a ``mitsuba[:integrator][?options]`` RendererSpec."""
+        opts = spec.typed_options()
         variant = opts.pop("variant", "auto")
-        return cls(body or "path", variant=variant, spec=spec, **{k: _typed(v) for k, v in opts.items()})
+        return cls(spec.name, variant=variant, spec=spec.text, **opts)
 
     def integrator_dict(self) -> dict:
         d = {"type": self.integrator}

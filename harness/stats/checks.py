@@ -182,7 +182,7 @@ def pixel_tests(means, reference, mask, alpha: float, *, testable=None, variance
     return res_chi, res_max
 
 
-def _per_batch_relative(means, reference, mask):
+def per_batch_relative(means, reference, mask):
     """Per batch, the relative error of the masked image total, averaged over
     the channels whose reference total is positive (absolute error where
     every channel's total is zero). Returns (g (B,), per-channel (B, 3), unit)."""
@@ -208,7 +208,7 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
     B = means.shape[0]
     if B < 2:
         raise ValueError(f"global_mean_test needs at least 2 batches, got {B}")
-    g, per, unit = _per_batch_relative(means, reference, mask)
+    g, per, unit = per_batch_relative(means, reference, mask)
     b = float(g.mean())
     se = float(g.std(ddof=1) / math.sqrt(B))
     # spread at rounding level is no spread: relative errors of exact estimators are ~1e-16

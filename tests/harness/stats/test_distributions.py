@@ -141,6 +141,6 @@ def test_quantile_arguments_are_checked():
 def test_harness_does_not_import_scipy():
     import subprocess
     import sys
-    code = "import sys, harness, harness.stats, harness.cli, estimators, analytic_scenes; print('scipy' in sys.modules)"
+    code = "import sys, harness, harness.stats, furnace.cli, estimators, analytic_scenes; print('scipy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"

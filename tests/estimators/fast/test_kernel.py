@@ -8,12 +8,15 @@ import numpy as np
 import pytest
 
 import analytic_scenes as A
-from estimators import ConfigError, ReferenceRenderer, applicable, get_variant
+from estimators import ConfigError, applicable, get_variant
 from estimators.compiled import compile_scene
 from estimators.fast import ineligible
-from estimators.renderer import _FilmRays, _add_moments
+from estimators.film import FilmRays
+from estimators.moments import add_moments
 from estimators.theory import finite_variance
+from estimators.variants import BROKEN
 from harness.batch import stack
+from harness.renderers.reference import ReferenceRenderer
 from harness.stats import checks, multiple
 from harness.suite import exact_by_theory, reference_for
 
@@ -23,15 +26,6 @@ FAST_SCENES = ["closed-furnace-0.5", "closed-furnace-0.9", "closed-furnace-0.99"
 VARIANTS = ["uniform", "brdf", "light", "mis-balance", "mis-power", "brdf-rr-albedo", "uniform-rr-weight",
             "light-uniform-pick", "light-power-pick", "mis-balance-all-lights", "mis-power-solid-angle",
             "mis-balance-no-rr-in-mis", "mis-power-rr-weight", "mis-power-nrr"]
-
-
-def _stack(variant, scene_name, kernel, B=8, spp=16, size=8, seed0=0, **kw):
-    e = A.get(scene_name)
-    s = e.scene(size, size)
-    r = ReferenceRenderer(variant, kernel=kernel, **kw)
-    batches = [r.render(s, spp, seed0 + k) for k in range(B)]
-    assert all(b.meta["kernel"] == kernel for b in batches)
-    return e, s, stack(batches)
 
 
 def test_which_scenes_the_fast_kernel_takes():
@@ -65,14 +59,14 @@ def _cases():
     return out
 
 
-def test_fast_kernel_is_unbiased_and_agrees_with_the_general_loop():
+def test_fast_kernel_is_unbiased_and_agrees_with_the_general_loop(render_stack):
     """Against the closed form (one-sample) and against the general loop (Welch), Holm at 1%
     family-wise over the whole matrix."""
     ps, labels = [], []
     for sc, v in _cases():
         kw = {"max_depth": 12} if get_variant(v).rr == "none" else {}
-        e, s, fast = _stack(v, sc, "fast", seed0=3000, **kw)
-        _, _, gen = _stack(v, sc, "general", seed0=4000, **kw)
+        e, s, fast = render_stack(v, sc, kernel="fast", B=8, seed0=3000, **kw)
+        _, _, gen = render_stack(v, sc, kernel="general", B=8, seed0=4000, **kw)
         ref = reference_for(e, s, get_variant(v).replace(**kw))
         assert fast.nonfinite == 0
         if exact_by_theory(sc, v):
@@ -92,27 +86,32 @@ def test_fast_kernel_is_unbiased_and_agrees_with_the_general_loop():
     assert len(ps) >= 80
 
 
-def test_welch_against_the_general_loop_catches_a_wrong_fast_estimator():
-    e, s, wrong = _stack("broken:light-pdf-x2", "disk-light-plane", "fast", seed0=10)
-    _, _, right = _stack("light", "disk-light-plane", "general", seed0=20)
+def test_welch_against_the_general_loop_catches_a_wrong_fast_estimator(render_stack):
+    e, s, wrong = render_stack("broken:light-pdf-x2", "disk-light-plane", kernel="fast", B=8, seed0=10)
+    _, _, right = render_stack("light", "disk-light-plane", kernel="general", B=8, seed0=20)
     mask = e.reference(s, "box").mask
     assert not checks.welch_global(wrong.means, right.means, mask, ALPHA).passed
-    _, _, fast_right = _stack("light", "disk-light-plane", "fast", seed0=30)
+    _, _, fast_right = render_stack("light", "disk-light-plane", kernel="fast", B=8, seed0=30)
     assert checks.welch_global(fast_right.means, right.means, mask, ALPHA).passed
 
 
-FAST_FAULT_TARGETS = {
-    "no-rr-division": "closed-furnace-0.5",
-    "no-cos": "sphere-light-plane",
-    "light-pdf-x2": "disk-light-plane",
-    "mis-ignores-pick": "rect-lights-plane",
-    "cosine-as-uniform": "closed-furnace-0.5",
-}
+def _fast_target(fault):
+    """The first scene a fault is known to bias that the fast kernel renders (None: no such scene)."""
+    return next((sc for sc in BROKEN[fault].targets if sc in FAST_SCENES), None)
 
 
-@pytest.mark.parametrize("fault", list(FAST_FAULT_TARGETS))
-def test_deliberate_faults_are_caught_in_the_fast_kernel(fault):
-    e, s, st = _stack(f"broken:{fault}", FAST_FAULT_TARGETS[fault], "fast", B=10, seed0=77)
+def test_every_fault_is_implemented_by_the_fast_kernel():
+    """``ineligible`` never refuses a fault: each one the fast kernel can show has a target scene of
+    its class; ``no-env-weight`` alone has nothing to act on there (no environment)."""
+    from estimators.config import FAULTS
+    C = compile_scene(A.get("closed-furnace-0.5").scene(4, 4))
+    assert all(ineligible(C, get_variant("brdf").replace(fault=f)) is None for f in FAULTS)
+    assert {f for f in FAULTS if _fast_target(f) is None} == {"no-env-weight"}
+
+
+@pytest.mark.parametrize("fault", [f for f in BROKEN if _fast_target(f)])
+def test_deliberate_faults_are_caught_in_the_fast_kernel(fault, render_stack):
+    e, s, st = render_stack(f"broken:{fault}", _fast_target(fault), kernel="fast", B=10, seed0=77)
     ref = e.reference(s, "box")
     assert not checks.global_mean_test(st.means, ref.value, ref.mask, ALPHA).passed
 
@@ -164,7 +163,7 @@ def test_moment_sums_by_pixel_run(a, n, spp, dtype):
     pix = np.arange(a, a + n) // spp
     npix = pix.max() + 1
     sums = np.zeros((3, 3, npix))
-    _add_moments(sums, L, a, spp)
+    add_moments(sums, L, a, spp)
     for k in range(3):
         for ch in range(3):
             want = np.bincount(pix, weights=L[ch].astype(np.float64) ** (k + 1), minlength=npix)
@@ -175,7 +174,7 @@ def test_moment_sums_by_pixel_run(a, n, spp, dtype):
 def test_film_rays_equal_camera_directions(pixel):
     cam = A.get("sphere-light-plane").scene(7, 5).camera
     spp = 3
-    rays = _FilmRays(cam, spp, pixel, np.float64)
+    rays = FilmRays(cam, spp, pixel, np.float64)
     uv = np.random.default_rng(1).random((2, 40))
     got = rays(4, 44, lambda rows, n: uv.copy())
     pix = np.arange(4, 44) // spp
@@ -208,7 +207,7 @@ def _kernel(dtype):
 
 
 def _u32(kern, seed, n=200_000):
-    return kern.uniform(np.random.Generator(np.random.SFC64(seed)), 2, n, single=True)
+    return kern.sampler.uniform(np.random.Generator(np.random.SFC64(seed)), 2, n, single=True)
 
 
 @pytest.mark.parametrize("dtype", ["float64", "float32"])
@@ -217,7 +216,7 @@ def test_unit_sphere_sampler_is_uniform_and_unit(dtype):
     kern = _kernel(dtype)
     u = _u32(kern, 11)
     assert u.dtype == np.float32 and u.min() >= 0 and u.max() < 1
-    s = kern._unit_sphere(u[0], u[1])
+    s = kern.sampler.unit_sphere(u[0], u[1])
     assert s.dtype == np.dtype(dtype)
     # float64: unit to ~1e-13 (first-order renormalisation of a float32 vector); float32: to its rounding
     np.testing.assert_allclose(np.einsum("ij,ij->j", s, s), 1.0, rtol=1e-12 if dtype == "float64" else 1e-6)
@@ -235,7 +234,7 @@ def test_cosine_direction_sampler_matches_its_pdf_and_cosine(dtype):
     u = _u32(kern, 12)
     n_ = np.array([0.36, -0.48, 0.8])                      # a unit normal off the axes
     ng = np.repeat(n_[:, None], u.shape[1], axis=1).astype(dtype)
-    d, cos, good = kern._cosine_direction(u[0], u[1], ng)
+    d, cos, good = kern.sampler.cosine_direction(u[0], u[1], ng)
     assert good.all() and d.dtype == np.dtype(dtype)
     exact = n_ @ d.astype(np.float64)
     if dtype == "float64":
@@ -259,7 +258,7 @@ def test_sampler_chi_square_fails_on_a_wrong_distribution():
     from harness.stats import gof
     kern = _kernel("float64")
     u = _u32(kern, 13)
-    d, _, _ = kern._cosine_direction(u[0], u[1], np.repeat(np.array([[0.0], [0.0], [1.0]]), u.shape[1], axis=1))
+    d, _, _ = kern.sampler.cosine_direction(u[0], u[1], np.repeat(np.array([[0.0], [0.0], [1.0]]), u.shape[1], axis=1))
     r = gof.chi2_gof(d.T, lambda w: (w[:, 2] > 0) / (2 * np.pi), gof.SphereDomain(), SAMPLER_ALPHA, res=(40, 80))
     assert not r.passed
 
@@ -269,14 +268,14 @@ def test_enclosure_chord_equals_the_general_far_root(dtype):
     """From a path vertex on the enclosing sphere the hit is the chord -2 (o - c).d; the general
     far root of the quadratic must give the same distance (to rounding)."""
     kern = _kernel(dtype)
-    R = kern.shapes[0][5]
+    R = kern.geometry.shapes[0].r
     u = _u32(kern, 14, 10_000)
-    o = kern._unit_sphere(u[0], u[1]) * R                      # vertices on the sphere
+    o = kern.sampler.unit_sphere(u[0], u[1]) * R                      # vertices on the sphere
     w = _u32(kern, 15, 10_000)
-    d, _, good = kern._cosine_direction(w[0], w[1], -o / R)    # into the sphere, about the inward normal
-    t_chord, _ = kern.intersect(o, d, kern.eps, on_enclosure=True)
-    b = np.abs(kern._b.astype(np.float64))                     # |(o - c).d|, c = 0
-    t_root, _ = kern.intersect(o, d, kern.eps, on_enclosure=False)
+    d, _, good = kern.sampler.cosine_direction(w[0], w[1], -o / R)    # into the sphere, about the inward normal
+    t_chord, _, b = kern.geometry.intersect(o, d, kern.eps, on_enclosure=True)
+    b = np.abs(b.astype(np.float64))                           # |(o - c).d|, c = 0
+    t_root = kern.geometry.intersect(o, d, kern.eps, on_enclosure=False).t
     # the two differ by the origin's radius defect: the root solves for |o|^2 - R^2 = cc (its
     # rounding included, a few eps R^2), and dt = cc / (2 |b|) to first order; plus rounding
     eps = np.finfo(dtype).eps
@@ -299,10 +298,10 @@ def test_sphere_light_point_and_cosine(dtype, radius):
     C = compile_scene(A.get("sphere-light-plane").scene(4, 4))
     kern = FastTracer(C, get_variant("mis-power").replace(dtype=dtype))
     c = np.array([0.3, -0.2, 3.0])
-    Ld = dict(kern.light_data[0], c=c.astype(dtype), r=radius, off_origin=True)
+    Ld = kern.lights.light_data[0]._replace(c=c.astype(dtype), r=radius, off_origin=True)
     u = _u32(kern, 16, 20_000)
     p = np.zeros((3, u.shape[1]), dtype)
-    y, v, cyd = kern._area_point(Ld, p, u[0], u[1])
+    y, v, cyd = kern.lights.area_point(Ld, p, u[0], u[1])
     y64 = y.astype(np.float64)
     tol = 1e-12 if dtype == "float64" else 1e-5
     np.testing.assert_allclose(np.linalg.norm(y64 - c[:, None], axis=0), radius, rtol=tol)
@@ -317,16 +316,16 @@ def test_enclosure_light_terms_equal_the_explicit_ones():
     products instead of the vector v = y - p; they must equal the explicit ones (the same
     uniforms) to rounding, up to the cancellation of points y near p."""
     kern = _kernel("float64")
-    assert kern.enclosure
-    R = kern.shapes[0][5]
+    assert kern.geometry.enclosure
+    R = kern.geometry.shapes[0].r
     u = _u32(kern, 17, 50_000)
-    p = kern._unit_sphere(u[0], u[1]) * R
+    p = kern.sampler.unit_sphere(u[0], u[1]) * R
     ng = -p / R
     w = _u32(kern, 18, 50_000)
-    Ld = kern.light_data[0]
-    y, nv, cyd, inv2 = kern._area_terms(Ld, p, ng, w[0], w[1])
+    Ld = kern.lights.light_data[0]
+    y, nv, cyd, inv2 = kern.lights.area_terms(Ld, p, ng, w[0], w[1])
     assert y is None                                           # no shadow rays in the enclosure
-    y2, v, cyd2 = kern._area_point(Ld, p, w[0], w[1])
+    y2, v, cyd2 = kern.lights.area_point(Ld, p, w[0], w[1])
     nv2 = np.einsum("ij,ij->j", v, ng)
     d2 = np.einsum("ij,ij->j", v, v)
     far = d2 > (1e-3 * R) ** 2                                  # (all but ~1e-7 of the samples)

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import analytic_scenes as A
-from harness.cli import main
+from furnace.cli import main
 from harness.renderers import RendererError, make_renderer
 
-TOY = Path(__file__).parent / "fixtures" / "toy_renderers.py"
+TOY = Path(__file__).parents[2] / "fixtures" / "toy_renderers.py"
 sys.path.insert(0, str(TOY.parent))
 
 

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from harness.cli import main
+from furnace.cli import main
 
 
 def test_scenes_json_lists_at_least_ten(capsys):
@@ -47,5 +47,5 @@ def test_bad_usage_exit_2(argv, capsys):
 
 
 def test_console_script_runs():
-    r = subprocess.run([sys.executable, "-m", "harness.cli", "estimators", "--json"], capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "furnace", "estimators", "--json"], capture_output=True, text=True)
     assert r.returncode == 0 and len(json.loads(r.stdout)) >= 10

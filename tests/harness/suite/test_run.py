@@ -9,10 +9,10 @@ import time
 
 import pytest
 
-from harness.cli import main
+from furnace.cli import main
 from harness.stats.distributions import ks_test
 from harness.store import RunStore
-from harness.suite import Case, run_suite
+from harness.suite import Case, Settings, run_suite
 
 SMALL = [Case("open-furnace-diffuse", "reference:mis-balance", ("unbiased", "pixels", "variance"), 8),
          Case("sphere-light-plane", "reference:light", ("unbiased", "pixels"), 8),
@@ -22,7 +22,7 @@ SMALL = [Case("open-furnace-diffuse", "reference:mis-balance", ("unbiased", "pix
 def _run(tmp_path, cases, seed=0, **kw):
     store = RunStore(tmp_path / f"store{seed}")
     run_id = store.create_run("test", {"seed": seed})
-    return run_suite(cases, alpha=0.01, store=store, run_id=run_id, run_seed=seed, workers=1, progress=False, **kw)
+    return run_suite(cases, settings=Settings(alpha=0.01, seed=seed), store=store, run_id=run_id, workers=1, **kw)
 
 
 def test_quick_suite_via_cli_passes_and_writes_reports(tmp_path, capsys):
@@ -86,26 +86,38 @@ def test_runs_lists_stored_runs(tmp_path, capsys):
     assert len(runs) == 1 and runs[0]["batches"] > 0
 
 
+class _Count:
+    """A runner observer that counts the batches it sees rendered."""
+
+    def __init__(self):
+        self.rendered = 0
+
+    def start(self, label, total):
+        pass
+
+    def advance(self, task):
+        self.rendered += 1
+
+    def close(self):
+        pass
+
+
 def test_resume_recomputes_nothing(tmp_path):
     store = RunStore(tmp_path)
     rid = store.create_run("test", {})
-    v1 = run_suite(SMALL, store=store, run_id=rid, workers=1, progress=False)
-    n1 = len(store.runs()[0:1]) and store.runs()[0]["batches"]
-    from harness import runner as R
-    calls = []
-    orig = R._render_task
-    R._render_task = lambda t: calls.append(t) or orig(t)
-    try:
-        v2 = run_suite(SMALL, store=store, run_id=rid, workers=1, progress=False)
-    finally:
-        R._render_task = orig
-    assert calls == [] and store.runs()[0]["batches"] == n1
+    first = _Count()
+    v1 = run_suite(SMALL, settings=Settings(), store=store, run_id=rid, workers=1, observer=first)
+    n1 = store.runs()[0]["batches"]
+    assert first.rendered == n1 > 0                 # (the observer sees every rendered batch)
+    again = _Count()
+    v2 = run_suite(SMALL, settings=Settings(), store=store, run_id=rid, workers=1, observer=again)
+    assert again.rendered == 0 and store.runs()[0]["batches"] == n1
     assert [r.check.p_value for r in v1.rows] == [r.check.p_value for r in v2.rows]
 
 
 def test_interrupted_run_resumes_without_loss(tmp_path):
     env = dict(os.environ, FURNACE_HOME=str(tmp_path))
-    cmd = [sys.executable, "-m", "harness.cli", "suite", "--scenes", "closed-furnace-0.9", "sphere-light-plane",
+    cmd = [sys.executable, "-m", "furnace", "suite", "--scenes", "closed-furnace-0.9", "sphere-light-plane",
            "--no-progress", "--workers", "1"]
     p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     store = RunStore(tmp_path)

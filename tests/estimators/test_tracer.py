@@ -11,21 +11,14 @@ import numpy as np
 import pytest
 
 import analytic_scenes as A
-from estimators import ReferenceRenderer, applicable, get_variant, variant_names
+from estimators import applicable, get_variant, variant_names
 from estimators.theory import finite_variance
 from estimators.variants import BROKEN
-from harness.batch import stack
 from harness.stats import checks, multiple
+from harness.renderers.reference import ReferenceRenderer
 from harness.suite import reference_for
 
 FAMILY_ALPHA = 0.01
-
-
-def _stack(variant, scene_name, B=10, spp=16, size=8, seed0=0, **kw):
-    e = A.get(scene_name)
-    s = e.scene(size, size)
-    r = ReferenceRenderer(variant, **kw)
-    return e, s, stack([r.render(s, spp, seed0 + k) for k in range(B)])
 
 
 def _cases(scenes, variants):
@@ -43,7 +36,7 @@ def _cases(scenes, variants):
     return out
 
 
-def _matrix(cases, B, spp, seed0):
+def _matrix(_stack, cases, B, spp, seed0):
     ps, labels = [], []
     for sc, v in cases:
         kw = {}
@@ -73,30 +66,21 @@ QUICK_VARIANTS = ["uniform", "brdf", "light", "mis-balance", "mis-power", "brdf-
                   "mis-power-rr-weight"]
 
 
-def test_variants_are_unbiased_quick_matrix():
-    failures = _matrix(_cases(QUICK_SCENES, QUICK_VARIANTS), B=10, spp=32, seed0=1000)
+def test_variants_are_unbiased_quick_matrix(render_stack):
+    failures = _matrix(render_stack, _cases(QUICK_SCENES, QUICK_VARIANTS), B=10, spp=32, seed0=1000)
     assert not failures, "\n".join(failures)
 
 
 @pytest.mark.slow
-def test_every_variant_unbiased_on_every_applicable_scene():
-    failures = _matrix(_cases(A.names(), variant_names()), B=16, spp=32, seed0=5000)
+def test_every_variant_unbiased_on_every_applicable_scene(render_stack):
+    failures = _matrix(render_stack, _cases(A.names(), variant_names()), B=16, spp=32, seed0=5000)
     assert not failures, "\n".join(failures)
 
 
-BROKEN_TARGETS = {
-    "no-rr-division": "open-furnace-diffuse",
-    "no-cos": "open-furnace-diffuse",
-    "light-pdf-x2": "disk-light-plane",
-    "mis-ignores-pick": "rect-lights-plane",
-    "cosine-as-uniform": "open-furnace-diffuse",
-    "no-env-weight": "open-furnace-diffuse",
-}
-
-
 @pytest.mark.parametrize("fault", list(BROKEN))
-def test_broken_variants_are_caught(fault):
-    e, s, st = _stack(f"broken:{fault}", BROKEN_TARGETS[fault], B=10, spp=16, seed0=77)
+def test_broken_variants_are_caught(fault, render_stack):
+    # each fault on the first scene it is known to bias (for these, the general loop's)
+    e, s, st = render_stack(f"broken:{fault}", BROKEN[fault].targets[0], B=10, spp=16, seed0=77)
     ref = e.reference(s, "box")
     g = checks.global_mean_test(st.means, ref.value, ref.mask, FAMILY_ALPHA)
     assert not g.passed, g.message
@@ -134,15 +118,15 @@ def test_same_seed_same_image_different_seeds_independent(kernel):
 
 
 @pytest.mark.parametrize("name", ["open-furnace-diffuse", "mirror-furnace", "dielectric-furnace", "mixture-furnace"])
-def test_cosine_sampling_has_zero_variance_without_rr(name):
-    e, s, st = _stack("brdf-nrr", name, B=4, spp=8)
+def test_cosine_sampling_has_zero_variance_without_rr(name, render_stack):
+    e, s, st = render_stack("brdf-nrr", name, B=4, spp=8)
     ref = e.reference(s, "box")
     z = checks.zero_variance(st.means, st.variances, ref.value, ref.mask)
     assert z.passed, z.message
 
 
-def test_zero_variance_check_fails_with_rr():
-    e, s, st = _stack("brdf-rr-albedo", "open-furnace-diffuse", B=4, spp=8)
+def test_zero_variance_check_fails_with_rr(render_stack):
+    e, s, st = render_stack("brdf-rr-albedo", "open-furnace-diffuse", B=4, spp=8)
     ref = e.reference(s, "box")
     assert not checks.zero_variance(st.means, st.variances, ref.value, ref.mask).passed
 
@@ -191,8 +175,8 @@ def test_bad_config_and_unknown_variant():
         ReferenceRenderer("brdf").render(A.get("mirror-furnace").scene(4, 4), 0, 1)
 
 
-def test_variance_check_on_tracer_output_passes_theory_and_fails_wrong_theory():
-    e, s, st = _stack("uniform", "open-furnace-diffuse", B=16, spp=64, size=8, seed0=900)
+def test_variance_check_on_tracer_output_passes_theory_and_fails_wrong_theory(render_stack):
+    e, s, st = render_stack("uniform", "open-furnace-diffuse", B=16, spp=64, size=8, seed0=900)
     ref = e.reference(s, "box")
     right = e.variance("uniform", s)
     assert checks.variance_test(st.variances, right, ref.mask, FAMILY_ALPHA).passed
@@ -200,9 +184,9 @@ def test_variance_check_on_tracer_output_passes_theory_and_fails_wrong_theory():
     assert not checks.variance_test(st.variances, wrong, ref.mask, FAMILY_ALPHA).passed
 
 
-def test_variance_ordering_on_tracer_output():
-    _, s, cos = _stack("brdf-rr-albedo", "open-furnace-diffuse", B=12, spp=32, seed0=950)
-    _, _, uni = _stack("uniform-rr-albedo", "open-furnace-diffuse", B=12, spp=32, seed0=970)
+def test_variance_ordering_on_tracer_output(render_stack):
+    _, s, cos = render_stack("brdf-rr-albedo", "open-furnace-diffuse", B=12, spp=32, seed0=950)
+    _, _, uni = render_stack("uniform-rr-albedo", "open-furnace-diffuse", B=12, spp=32, seed0=970)
     mask = A.get("open-furnace-diffuse").reference(s, "box").mask
     assert checks.variance_ordering(cos.variances, uni.variances, mask, FAMILY_ALPHA).passed
     assert not checks.variance_ordering(uni.variances, cos.variances, mask, FAMILY_ALPHA).passed

@@ -9,7 +9,10 @@ import argparse
 import json
 import sys
 
-from .errors import FurnaceError
+from harness.errors import FurnaceError
+
+from . import args as T
+from .run import add_commands
 
 EXIT_OK, EXIT_USAGE = 0, 2
 
@@ -85,16 +88,6 @@ def cmd_export(args) -> int:
     return EXIT_OK
 
 
-def _positive_int(s: str) -> int:
-    try:
-        v = int(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}")
-    return v
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="furnace", description="Convergence and variance tests for Monte Carlo path tracers.")
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
@@ -108,16 +101,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("scene")
     sp.add_argument("--format", choices=["mitsuba-xml", "json"], default="mitsuba-xml")
     sp.add_argument("-o", "--output", default=None, help="output path ('-' or omitted: stdout)")
-    sp.add_argument("--width", type=_positive_int, default=None)
-    sp.add_argument("--height", type=_positive_int, default=None)
-    sp.add_argument("--spp", type=_positive_int, default=16)
+    sp.add_argument("--width", type=T.positive_int, default=None)
+    sp.add_argument("--height", type=T.positive_int, default=None)
+    sp.add_argument("--spp", type=T.positive_int, default=16)
     sp.set_defaults(func=cmd_export)
-    try:
-        from .suite_cli import add_suite_commands
-    except ImportError:  # pragma: no cover - during bootstrap
-        pass
-    else:
-        add_suite_commands(sub, _positive_int)
+    add_commands(sub)
     return p
 
 

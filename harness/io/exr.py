@@ -1,4 +1,4 @@
-"""EXR images (OpenEXR): batch means, references, z-score maps."""
+"""EXR images (OpenEXR): read by the command adapter, written for batch means, references and z-score maps."""
 from __future__ import annotations
 
 from pathlib import Path

@@ -1,0 +1,1 @@
+"""The ``furnace`` command line: the top layer, wiring settings, the harness and the reports."""

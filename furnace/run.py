@@ -1,0 +1,170 @@
+"""``furnace suite``, ``furnace validate`` and ``furnace runs``.
+
+The command line is parsed here into a :class:`~harness.suite.Settings` (the
+run's input and resume key) and a :class:`~harness.spec.RendererSpec`; the
+cases come from the one builder, ``harness.suite.build_cases``.
+"""
+from __future__ import annotations
+
+import json
+import time
+
+from harness.errors import FurnaceError
+from harness.spec import RendererSpec
+
+from . import args as T
+
+
+def _common(sp):
+    sp.add_argument("--scenes", nargs="+", metavar="SCENE", help="catalogue scenes (default: all)")
+    sp.add_argument("--alpha", type=T.alpha, default=0.01, help="family-wise false-positive rate (default 0.01)")
+    sp.add_argument("--target-bias", type=T.positive_float("target-bias"), default=0.01,
+                    help="relative bias each verdict should detect with 99%% power (default 0.01)")
+    sp.add_argument("--tolerance", type=T.nonneg_float, default=0.0,
+                    help="practical tolerance: test |relative bias| > TOL instead of bias != 0 (default 0)")
+    sp.add_argument("--profile", choices=["quick", "full"], default="quick")
+    sp.add_argument("--json", metavar="PATH", help="write every CheckResult as JSON")
+    sp.add_argument("--junit", metavar="PATH", help="write JUnit XML")
+    sp.add_argument("--seed", type=int, default=0, help="run seed (default 0: reproducible)")
+    sp.add_argument("--workers", type=T.positive_int, default=None, help="processes (default: all cores)")
+    sp.add_argument("--store", metavar="DIR", default=None, help="run store (default .furnace or $FURNACE_HOME)")
+    sp.add_argument("--resume", nargs="?", const="latest", default=None, metavar="RUN_ID",
+                    help="reuse a stored run's finished batches (default: the latest with the same settings)")
+    sp.add_argument("--no-progress", action="store_true")
+    sp.add_argument("--scene-format", choices=["mitsuba-xml", "json"], default="mitsuba-xml",
+                    help="scene file handed to a cmd: renderer")
+    sp.add_argument("--timeout", type=float, default=600.0, help="seconds per cmd: render before it counts as hung")
+    sp.add_argument("--independent-pixels", action="store_true",
+                    help="the renderer guarantees independent pixels: combine per-pixel tests")
+
+
+def add_commands(sub):
+    sp = sub.add_parser("suite", help="run the suite and print a verdict")
+    sp.add_argument("--renderer", default=None,
+                    help="renderer spec (default: the reference tracer's own suite); e.g. reference:mis-power, "
+                         "mitsuba, 'cmd:TEMPLATE', python:module:function")
+    sp.add_argument("--estimators", nargs="+", metavar="VARIANT",
+                    help="reference variants to run, each optionally with options: "
+                         "'mis-power?dtype=float32&kernel=general'")
+    _common(sp)
+    sp.set_defaults(func=cmd_suite)
+    sp = sub.add_parser("runs", help="list stored runs")
+    sp.add_argument("--store", default=None)
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=cmd_runs)
+    sp = sub.add_parser("validate", help="validate another renderer against the closed forms")
+    sp.add_argument("--renderer", required=True,
+                    help="mitsuba | mitsuba:direct | 'cmd:TEMPLATE' | python:module:function | reference:VARIANT")
+    sp.add_argument("--integrator", choices=["path", "direct", "ptracer"], default=None,
+                    help="Mitsuba integrator (shorthand for --renderer mitsuba:INTEGRATOR)")
+    sp.add_argument("--emitter-samples", type=T.positive_int, default=None, help="Mitsuba direct: emitter samples")
+    sp.add_argument("--bsdf-samples", type=int, default=None, help="Mitsuba direct: BSDF samples (0 allowed)")
+    sp.add_argument("--mitsuba-variant", choices=["auto", "llvm_ad_rgb", "scalar_rgb"], default=None)
+    sp.add_argument("--against", choices=["closed-form", "reference"], default="closed-form")
+    _common(sp)
+    sp.set_defaults(func=cmd_validate)
+
+
+def renderer_spec(args) -> RendererSpec | None:
+    """The renderer spec of the command line, parsed once: Mitsuba's shorthands become
+    options of a ``mitsuba:INTEGRATOR`` spec; cmd: options travel in the spec's fields."""
+    text = getattr(args, "renderer", None)
+    if text is None:
+        return None
+    if args.timeout <= 0:
+        raise FurnaceError(f"--timeout must be > 0, got {args.timeout:g}")
+    spec = RendererSpec.parse(text, scene_format=args.scene_format, timeout=args.timeout,
+                              independent_pixels=True if args.independent_pixels else None)
+    integrator = getattr(args, "integrator", None)
+    emitter, bsdf = getattr(args, "emitter_samples", None), getattr(args, "bsdf_samples", None)
+    variant = getattr(args, "mitsuba_variant", None)
+    if spec.kind == "mitsuba":
+        if bsdf is not None and bsdf < 0:
+            raise FurnaceError(f"--bsdf-samples must be >= 0, got {bsdf}")
+        base = RendererSpec.parse(f"mitsuba:{integrator or spec.name}", independent_pixels=spec.independent_pixels)
+        spec = base.with_options(**dict(spec.options)).with_options(
+            emitter_samples=emitter, bsdf_samples=bsdf, variant=variant)
+    elif integrator or emitter is not None or bsdf is not None:
+        raise FurnaceError("--integrator, --emitter-samples and --bsdf-samples apply to Mitsuba only")
+    from harness.renderers import make_renderer
+    make_renderer(spec)                           # a bad spec or option fails here, in one line
+    return spec
+
+
+def settings_from_args(args, command: str):
+    from harness.suite import Settings
+    return Settings(command=command, renderer=renderer_spec(args), scenes=args.scenes,
+                    estimators=getattr(args, "estimators", None), against=getattr(args, "against", "closed-form"),
+                    alpha=args.alpha, target_bias=args.target_bias, tolerance=args.tolerance, profile=args.profile,
+                    seed=args.seed)
+
+
+def execute(args, settings, title: str) -> int:
+    from harness.store import RunStore
+    from harness.suite import build_cases, run_suite
+    from reports.console import ProgressBar
+    from reports.verdict import print_verdict, write_json, write_junit
+    plan = build_cases(settings)
+    if not plan:
+        raise FurnaceError("nothing to run: no case matches the chosen scenes and estimators")
+    store = RunStore(args.store)
+    config = settings.key()
+    run_id = None
+    if args.resume:
+        if args.resume == "latest":
+            run_id = store.find_resumable(settings.command, config)
+            if run_id is None:
+                raise FurnaceError("--resume: no stored run with the same settings; run without --resume first")
+        else:
+            if store.run_config(args.resume) is None:
+                raise FurnaceError(f"--resume: no stored run {args.resume!r} (see 'furnace runs')")
+            if store.run_config(args.resume) != config:
+                raise FurnaceError(f"--resume: run {args.resume!r} was made with other settings")
+            run_id = args.resume
+    if run_id is None:
+        run_id = store.create_run(settings.command, config)
+    try:
+        verdict = run_suite(plan.cases, plan.pairs, plan.comparisons, settings=settings, store=store, run_id=run_id,
+                            workers=args.workers, observer=None if args.no_progress else ProgressBar(),
+                            diagnostics_dir=store.root / "diagnostics" / run_id)
+    except KeyboardInterrupt:
+        store.finish_run(run_id, "interrupted")
+        raise FurnaceError(f"interrupted; finished batches are stored: resume with --resume {run_id}", 130) from None
+    store.finish_run(run_id, "passed" if verdict.passed else "failed", verdict.counts())
+    print_verdict(verdict, title=title)
+    try:
+        if args.json:
+            write_json(verdict, args.json)
+        if args.junit:
+            write_junit(verdict, args.junit)
+    except OSError as e:
+        raise FurnaceError(f"cannot write report: {e}") from None
+    return 0 if verdict.passed else 1
+
+
+def cmd_suite(args) -> int:
+    return execute(args, settings_from_args(args, "suite"), "furnace suite")
+
+
+def cmd_validate(args) -> int:
+    settings = settings_from_args(args, "validate")
+    spec = settings.renderer
+    rc = execute(args, settings, f"furnace validate {spec.text}")
+    if spec.kind == "mitsuba":
+        from harness.renderers.mitsuba import resolve_variant
+        variant, note = resolve_variant(spec.option("variant", "auto"))
+        print(f"Mitsuba variant that ran: {variant} ({note or 'as requested'})")
+    return rc
+
+
+def cmd_runs(args) -> int:
+    from harness.store import RunStore
+    runs = RunStore(args.store).runs()
+    if args.json:
+        print(json.dumps(runs, indent=2))
+        return 0
+    from reports.console import table
+    table("stored runs", ["run", "created", "command", "status", "batches", "render s", "verdict"],
+          [[r["run_id"], time.strftime("%Y-%m-%d %H:%M", time.localtime(r["created"])), r["command"], r["status"],
+            r["batches"], f"{r['render_seconds']:.1f}", r["verdict"] or ""] for r in runs])
+    return 0

@@ -1,0 +1,178 @@
+"""``RendererSpec``: which renderer, parsed once at the edge (CLI or API).
+
+Written forms::
+
+    reference:<variant>[?key=value&...]     the NumPy reference tracer (EstimatorConfig options)
+    mitsuba[:<integrator>][?key=value&...]  Mitsuba 3 (variant, max_depth, rr_depth, ...)
+    cmd:<template>                          an external command writing an EXR
+    python:<module>:<function>              a Python callable
+
+The spec's ``text`` is its identity: it names cases, keys their seeds and is
+stored with a run. Options of a ``cmd:`` renderer that are not part of its
+template (scene file format, time limit, display name) travel in the spec's
+fields, never through the environment. Every adapter is built from a spec
+(:func:`harness.renderers.make_renderer`).
+"""
+from __future__ import annotations
+
+import math
+import os
+import shlex
+from dataclasses import dataclass, replace
+from urllib.parse import parse_qsl
+
+from .errors import FurnaceError
+
+__all__ = ["RendererSpec", "KINDS", "SCENE_FORMATS", "typed"]
+
+KINDS = ("reference", "mitsuba", "cmd", "python")
+SCENE_FORMATS = ("mitsuba-xml", "json")
+
+
+def typed(v: str):
+    """An option value as written ('8', '0.5', 'true', 'none', 'float32') -> int, float, bool, None or str."""
+    for conv in (int, float):
+        try:
+            return conv(v)
+        except ValueError:
+            pass
+    return {"true": True, "false": False, "none": None}.get(v.lower(), v)
+
+
+@dataclass(frozen=True)
+class RendererSpec:
+    """A parsed renderer spec.
+
+    kind, name, options
+        'reference' / 'mitsuba' / 'cmd' / 'python'; the variant, integrator, command template
+        or 'module:function'; ``key=value`` options in written order (values as strings).
+    text
+        the spec as written, canonical: the identity of the renderer in case names, seeds and
+        run records.
+    display
+        a short name for tables (``--name``; derived when not given).
+    independent_pixels
+        whether the renderer guarantees that pixels are independent (box filter): the per-pixel
+        tests may be combined. True for ours and Mitsuba (exported with a box filter); a
+        ``cmd:`` or ``python:`` renderer must declare it.
+    parallel
+        whether batches may render in parallel processes (ours and Python callables; Mitsuba's
+        LLVM backend and external commands thread by themselves).
+    scene_format, timeout
+        ``cmd:`` only: the scene file handed to the command, and seconds per render before it
+        counts as hung.
+    """
+
+    kind: str
+    name: str
+    options: tuple = ()
+    text: str = ""
+    display: str = ""
+    independent_pixels: bool = False
+    parallel: bool = False
+    scene_format: str = "mitsuba-xml"
+    timeout: float = 600.0
+
+    # ------------------------------------------------------------ parsing
+    @classmethod
+    def parse(cls, text: str, *, display: str | None = None, independent_pixels: bool | None = None,
+              scene_format: str | None = None, timeout: float | None = None) -> "RendererSpec":
+        """Parses a written spec; a malformed one raises FurnaceError naming the problem."""
+        if isinstance(text, RendererSpec):
+            return text
+        if not isinstance(text, str) or not text:
+            raise FurnaceError(f"renderer spec must be a non-empty string, got {text!r}")
+        if text.startswith("cmd:"):
+            kind, name, opts = "cmd", text[4:], ()
+        else:
+            head, _, query = text.partition("?")
+            kind, _, name = head.partition(":")
+            try:
+                opts = tuple(parse_qsl(query, strict_parsing=True)) if query else ()
+            except ValueError:
+                raise FurnaceError(f"renderer options {query!r} are not key=value pairs joined by '&'") from None
+        if kind not in KINDS:
+            raise FurnaceError(f"unknown renderer kind {kind!r} in {text!r}; use reference:, mitsuba, cmd: or python:")
+        if kind == "reference":
+            name = name or "mis-power"
+        elif kind == "mitsuba":
+            name = name or "path"
+        elif kind == "cmd":
+            _check_template(name)
+        elif kind == "python":
+            mod, _, fn = name.rpartition(":")
+            if not mod or not fn:
+                raise FurnaceError(f"python renderer spec must be python:<module>:<function>, got {text!r}")
+        if scene_format is not None and scene_format not in SCENE_FORMATS:
+            raise FurnaceError(f"scene format must be one of {', '.join(SCENE_FORMATS)}, got {scene_format!r}")
+        if timeout is not None and not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
+            raise FurnaceError(f"timeout must be a number of seconds > 0, got {timeout!r}")
+        independent = kind in ("reference", "mitsuba") if independent_pixels is None else bool(independent_pixels)
+        spec = cls(kind, name, opts, text, display or "", independent, kind in ("reference", "python"),
+                   scene_format or "mitsuba-xml", float(timeout) if timeout is not None else 600.0)
+        return replace(spec, display=display or spec._derived_display())
+
+    def with_options(self, **opts) -> "RendererSpec":
+        """The same renderer with options added (in order; None values dropped); ``text`` follows."""
+        extra = tuple((k, str(v)) for k, v in opts.items() if v is not None)
+        if not extra:
+            return self
+        if self.kind == "cmd":
+            raise FurnaceError("a cmd: renderer takes no key=value options; put them in its template")
+        options = self.options + extra
+        text = f"{self.kind}:{self.name}?" + "&".join(f"{k}={v}" for k, v in options)
+        return replace(self, options=options, text=text, display=self.display)
+
+    # ------------------------------------------------------------ reading
+    def option(self, key: str, default=None):
+        """An option's typed value (the last one given), or ``default``."""
+        val = default
+        for k, v in self.options:
+            if k == key:
+                val = typed(v)
+        return val
+
+    def typed_options(self) -> dict:
+        return {k: typed(v) for k, v in self.options}
+
+    @property
+    def label(self) -> str:
+        """The spec as shown in case names: the reference tracer's variant without its prefix."""
+        return self.text.removeprefix("reference:")
+
+    def config(self):
+        """The EstimatorConfig of a reference-tracer spec (options applied), else None.
+        A bad variant or option raises FurnaceError."""
+        if self.kind != "reference":
+            return None
+        from estimators import ConfigError, UnknownVariantError, get_variant
+        try:
+            return get_variant(self.name).replace(**self.typed_options()) if self.options else get_variant(self.name)
+        except (UnknownVariantError, ConfigError) as e:
+            raise FurnaceError(str(e)) from None
+        except TypeError as e:
+            raise FurnaceError(f"bad reference renderer option in {self.text!r}: {e}") from None
+
+    def _derived_display(self) -> str:
+        if self.kind == "cmd":
+            words = shlex.split(self.name)
+            prog = next((os.path.basename(w) for w in words if not w.startswith("-")), "cmd")
+            return f"cmd:{prog}"
+        if self.kind == "python":
+            return f"python:{self.name.rpartition(':')[2]}"
+        return self.label
+
+
+FIELDS = ("scene", "spp", "seed", "width", "height", "output")
+
+
+def _check_template(template: str) -> None:
+    if not template.strip():
+        raise FurnaceError("cmd: renderer needs a command template, e.g. 'cmd:myrender {scene} -o {output}'")
+    try:
+        shlex.split(template)
+        template.format(**{f: "x" for f in FIELDS})
+    except (ValueError, KeyError, IndexError) as e:
+        raise FurnaceError(f"bad cmd template {template!r}: {e} (fields: {', '.join(FIELDS)})") from None
+    if "{output}" not in template:
+        raise FurnaceError("cmd template must contain {output}: the EXR path the command writes")

@@ -1,0 +1,114 @@
+"""What theory and the renderer make testable, decided before anything renders.
+
+Exactness (zero variance) and finite variance come from
+:mod:`estimators.theory`; this module turns them into each case's checks and
+skips, and knows which scenes a renderer cannot render or express.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import analytic_scenes as A
+from analytic_scenes import export as X
+from estimators import applicable
+from estimators.theory import exact, finite_variance, has_delta, single_bounce
+
+from ..spec import RendererSpec
+
+__all__ = ["auto_checks", "exact_by_theory", "renderer_skip", "skip_reason", "theory_config", "reference_for"]
+
+
+def _config(variant: str):
+    return RendererSpec.parse(f"reference:{variant}").config()
+
+
+def exact_by_theory(scene: str, variant: str) -> bool:
+    """Whether theory says the reference variant (options included) is exact on a catalogue
+    scene: :func:`estimators.theory.exact` on the scene's structure."""
+    return exact(A.get(scene).scene(), _config(variant))[0]
+
+
+def auto_checks(scene: str, variant: str) -> tuple:
+    """The checks of a reference-tracer case: unbiasedness and pixels, the variance against
+    its closed form where the catalogue has one, and only zero variance where theory says the
+    estimator is exact."""
+    if exact_by_theory(scene, variant):
+        return ("zero-variance",)
+    out = ["unbiased", "pixels"]
+    if variant.split("?")[0] in A.get(scene).variances and "?" not in variant:
+        out.append("variance")
+    return tuple(out)
+
+
+def renderer_skip(scene_name: str, scene, spec: RendererSpec) -> str:
+    """Why ``spec`` cannot be judged on this scene before rendering ('' if it can): a scene the
+    renderer's input format cannot express, or an answer its integrator cannot reach."""
+    exported = spec.kind == "mitsuba" or (spec.kind == "cmd" and spec.scene_format == "mitsuba-xml")
+    if exported:
+        try:
+            X.to_mitsuba_xml(scene)
+        except X.UnsupportedExport as e:
+            return f"not expressible for this renderer: {e}"
+    if spec.kind != "mitsuba":
+        return ""
+    if spec.name == "direct":
+        if not single_bounce(scene):
+            return "direct lighting only: this scene's answer needs more than one bounce"
+        if spec.option("bsdf_samples") == 0 and has_delta(scene):
+            return "emitter samples only: light sampling cannot reach light through a delta (mirror) lobe"
+    elif spec.name == "ptracer" and has_delta(scene):
+        return "a light tracer cannot connect to a pinhole camera through a delta lobe the camera sees"
+    return ""
+
+
+def theory_config(spec: RendererSpec):
+    """An EstimatorConfig with the same path-sampling and RR behaviour as the renderer, where
+    known: the reference tracer's own; Mitsuba's ``path``/``ptracer`` use BSDF sampling with the
+    throughput RR rule q = min(max beta, 0.95) from ``rr_depth`` (default 5)."""
+    cfg = spec.config()
+    if cfg is not None:
+        return cfg
+    if spec.kind == "mitsuba" and spec.name in ("path", "ptracer"):
+        return _config("mis-power").replace(rr_depth=int(spec.option("rr_depth", 5)))
+    return None
+
+
+def _closed(scene) -> bool:
+    return any(o.shape.kind == "sphere" and o.shape.inward for o in scene.objects)
+
+
+def skip_reason(case, scene) -> str:
+    """Why a case cannot be judged, from theory and the estimator ('' if it can)."""
+    cfg = case.spec.config()
+    if cfg is None:
+        tc = theory_config(case.spec)
+        if tc is not None:
+            ok, why = finite_variance(scene, tc)
+            if not ok:
+                return why + " (Mitsuba's RR rule; the batch-means test is not calibrated)"
+        return ""
+    e = A.get(case.scene)
+    if cfg.rr == "none" and _closed(scene) and e.truncated is None:
+        return "paths never escape a closed scene and no truncated closed form is known"
+    ok, why = applicable(scene, cfg)
+    if not ok:
+        return why
+    if cfg.kernel == "fast":
+        from estimators.compiled import compile_scene
+        from estimators.fast import ineligible
+        why = ineligible(compile_scene(scene), cfg)
+        if why:
+            return f"kernel=fast cannot render this scene: {why}"
+    ok, why = finite_variance(scene, cfg)
+    if not ok and any(c in case.checks for c in ("unbiased", "pixels", "variance", "convergence")):
+        return why + " (the batch-means test is not calibrated)"
+    return ""
+
+
+def reference_for(entry, scene, cfg):
+    """The closed form an estimator must match: the pixel measurement it
+    uses, truncated at max_depth for estimators without RR where known."""
+    ref = entry.reference(scene, cfg.pixel if cfg is not None else "box")
+    if cfg is not None and cfg.rr == "none" and entry.truncated is not None:
+        ref = replace(ref, value=entry.truncated(scene, cfg.max_depth))
+    return ref

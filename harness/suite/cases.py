@@ -1,0 +1,178 @@
+"""Cases and profiles, and the one builder of a run's cases.
+
+A :class:`Case` is a catalogue scene x a renderer x the checks to run; a
+:class:`Pair` compares the per-sample variances of two cases where theory
+orders them; a comparison is a two-sample test of a case against our
+tracer. ``furnace suite`` and ``furnace validate`` build all three through
+:func:`build_cases`, so their cases, skips and checks follow the same rules.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import analytic_scenes as A
+from estimators import get_variant, variant_names
+
+from ..errors import FurnaceError
+from ..runner import case_key
+from ..spec import RendererSpec
+from .applicability import auto_checks, renderer_skip
+from .settings import Settings
+
+__all__ = ["Case", "Pair", "Profile", "PROFILES", "Cases", "build_cases", "check_names"]
+
+
+@dataclass(frozen=True)
+class Case:
+    scene: str
+    spec: RendererSpec
+    checks: tuple = ("unbiased", "pixels")
+    size: int = 16
+    label: str = ""
+    skip: str = ""                     # a reason known before rendering (e.g. not expressible)
+
+    def __post_init__(self):
+        if not isinstance(self.spec, RendererSpec):
+            object.__setattr__(self, "spec", RendererSpec.parse(self.spec))
+
+    @property
+    def renderer(self) -> str:
+        return self.spec.text
+
+    @property
+    def variant(self) -> str | None:
+        return self.spec.name if self.spec.kind == "reference" else None
+
+    @property
+    def independent_pixels(self) -> bool:
+        return self.spec.independent_pixels
+
+    @property
+    def name(self) -> str:
+        return self.label or f"{self.scene} / {self.spec.label}"
+
+    @property
+    def key(self) -> str:
+        return case_key(self.scene, self.spec.text, self.size)
+
+
+@dataclass(frozen=True)
+class Pair:
+    """Theory says var(lo) <= var(hi) + margin ('veach': Veach's balance-heuristic bound)."""
+    lo: Case
+    hi: Case
+    margin: str = "zero"
+
+    @property
+    def name(self) -> str:
+        return f"{self.lo.name}  <=  {self.hi.spec.label}"
+
+
+@dataclass(frozen=True)
+class Profile:
+    name: str
+    batches: int
+    pilot_batches: int
+    pilot_spp: int
+    max_spp: int
+    min_spp: int
+    size: int
+
+
+PROFILES = {
+    "quick": Profile("quick", batches=12, pilot_batches=4, pilot_spp=8, max_spp=256, min_spp=8, size=12),
+    "full": Profile("full", batches=24, pilot_batches=4, pilot_spp=32, max_spp=8192, min_spp=32, size=24),
+}
+
+# the reference tracer's quick suite: per scene, the estimators that say the most about it
+QUICK_PLAN = {
+    "open-furnace-diffuse": ["uniform", "brdf", "light", "mis-balance", "brdf-rr-albedo",
+                             "uniform-rr-albedo", "brdf-nrr"],
+    "closed-furnace-0.5": ["brdf-rr-albedo", "light-rr-albedo", "mis-power", "light-nrr?max_depth=12"],
+    "closed-furnace-0.9": ["brdf-rr-albedo", "mis-balance-rr-weight"],
+    "closed-furnace-0.99": ["brdf-rr-albedo"],
+    "mirror-furnace": ["mis-power"],
+    "dielectric-furnace": ["brdf-nrr", "mis-power"],
+    "mixture-furnace": ["brdf-nrr", "uniform"],
+    "phong-furnace": ["mis-power"],
+    "ggx-furnace": ["mis-power", "brdf"],
+    "sphere-light-plane": ["light", "mis-balance", "mis-power-solid-angle"],
+    "rect-lights-plane": ["light-power-pick", "light-uniform-pick", "mis-balance-all-lights"],
+    "disk-light-plane": ["mis-power"],
+    "point-light-sphere": ["light"],
+}
+
+
+def _full_plan() -> dict:
+    """Every variant on every scene; variants without RR are truncated at 12 vertices in the
+    closed furnaces (and compared with the truncated closed form)."""
+    return {s: [v + ("?max_depth=12" if s.startswith("closed-furnace") and get_variant(v).rr == "none" else "")
+                for v in variant_names()] for s in A.names()}
+
+
+@dataclass(frozen=True)
+class Cases:
+    cases: list
+    pairs: list
+    comparisons: list
+
+    def __bool__(self) -> bool:
+        return bool(self.cases or self.pairs)
+
+
+def check_names(settings: Settings) -> None:
+    """Unknown scenes and estimators are refused before anything runs (FurnaceError)."""
+    for s in settings.scenes or ():
+        try:
+            A.get(s)
+        except A.UnknownSceneError as e:
+            raise FurnaceError(str(e)) from None
+    for v in settings.estimators or ():
+        RendererSpec.parse(f"reference:{v}").config()
+
+
+def build_cases(settings: Settings) -> Cases:
+    """The cases, pairs and comparisons of a run.
+
+    Without a renderer (or with ``reference:VARIANT``): the reference tracer's own suite
+    (theory's checks included: variance, zero variance, variance ordering, convergence).
+    With another renderer: its unbiasedness checks on every scene it can render, with the
+    reasons it cannot render the others decided up front (:func:`renderer_skip`)."""
+    check_names(settings)
+    prof = PROFILES[settings.profile]
+    sz = prof.size
+    names = list(settings.scenes) if settings.scenes else A.names()
+    spec = settings.renderer
+    if spec is not None and spec.kind != "reference":
+        if settings.estimators:
+            raise FurnaceError("--estimators applies to the reference tracer only; drop --renderer or --estimators")
+        cases, comparisons = [], []
+        for s in names:
+            c = Case(s, spec, ("unbiased", "pixels"), sz, skip=renderer_skip(s, A.get(s).scene(sz, sz), spec))
+            cases.append(c)
+            if settings.against == "reference":
+                comparisons.append((c, Case(s, "reference:mis-power", (), sz)))
+        return Cases(cases, [], comparisons)
+    estimators = settings.estimators
+    if spec is not None:                          # reference:<variant>[?options]: that estimator
+        estimators = [spec.text.removeprefix("reference:") or "mis-power"]
+    if estimators:
+        cases = [Case(s, f"reference:{v}", auto_checks(s, v), sz) for s in names for v in estimators]
+        comparisons = [(c, Case(c.scene, "reference:mis-power", (), sz)) for c in cases] \
+            if settings.against == "reference" else []
+        return Cases(cases, [], comparisons)
+    plan = QUICK_PLAN if settings.profile == "quick" else _full_plan()
+    cases = [Case(s, f"reference:{v}", auto_checks(s, v), sz) for s in names for v in plan.get(s, [])]
+    pairs = []
+    if "open-furnace-diffuse" in names:
+        cases.append(Case("open-furnace-diffuse", "reference:uniform", ("convergence",), sz,
+                          "open-furnace-diffuse / uniform (rate)"))
+        pairs.append(Pair(Case("open-furnace-diffuse", "reference:brdf-rr-albedo", (), sz),
+                          Case("open-furnace-diffuse", "reference:uniform-rr-albedo", (), sz)))
+    if "sphere-light-plane" in names:
+        lo = Case("sphere-light-plane", "reference:mis-balance?pixel=center", (), sz)
+        for single in ("light?pixel=center", "brdf?pixel=center"):
+            pairs.append(Pair(lo, Case("sphere-light-plane", f"reference:{single}", (), sz), "veach"))
+        cases.append(Case("sphere-light-plane", "reference:mis-power", ("convergence",), sz,
+                          "sphere-light-plane / mis-power (rate)"))
+    return Cases(cases, pairs, [])

@@ -1,0 +1,77 @@
+"""``Settings``: what a run is. The run's input, and the key under which the
+run store finds it again for ``--resume``. Options that do not change a
+result (workers, progress, where reports go) are not settings."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..errors import FurnaceError
+from ..spec import RendererSpec
+
+__all__ = ["Settings", "PROFILE_NAMES", "AGAINST"]
+
+PROFILE_NAMES = ("quick", "full")
+AGAINST = ("closed-form", "reference")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """command
+        'suite' (the reference tracer's own suite, or one renderer's unbiasedness checks) or
+        'validate' (another renderer through the checks).
+    renderer
+        the renderer under test; None: the reference tracer's suite of estimators.
+    scenes, estimators
+        catalogue scenes (None: all) and reference variants (None: the profile's plan).
+    against
+        'closed-form', or 'reference' to add two-sample tests against our tracer.
+    alpha, target_bias, tolerance, profile, seed
+        family-wise false-positive rate; relative bias each verdict plans to detect with 99%
+        power; practical tolerance of the bias tests; sample-size profile; run seed.
+    """
+
+    command: str = "suite"
+    renderer: RendererSpec | None = None
+    scenes: tuple | None = None
+    estimators: tuple | None = None
+    against: str = "closed-form"
+    alpha: float = 0.01
+    target_bias: float = 0.01
+    tolerance: float = 0.0
+    profile: str = "quick"
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.command not in ("suite", "validate"):
+            raise FurnaceError(f"Settings.command must be suite or validate, got {self.command!r}")
+        if self.renderer is not None and not isinstance(self.renderer, RendererSpec):
+            object.__setattr__(self, "renderer", RendererSpec.parse(self.renderer))
+        for name in ("scenes", "estimators"):
+            v = getattr(self, name)
+            if v is not None:
+                object.__setattr__(self, name, tuple(v))
+        if not (isinstance(self.alpha, (int, float)) and 0 < self.alpha <= 0.5):
+            raise FurnaceError(f"alpha must be in (0, 0.5], got {self.alpha!r}")
+        if not (isinstance(self.target_bias, (int, float)) and math.isfinite(self.target_bias) and self.target_bias > 0):
+            raise FurnaceError(f"target bias must be a number > 0, got {self.target_bias!r}")
+        if not (isinstance(self.tolerance, (int, float)) and math.isfinite(self.tolerance) and self.tolerance >= 0):
+            raise FurnaceError(f"tolerance must be a number >= 0, got {self.tolerance!r}")
+        if self.profile not in PROFILE_NAMES:
+            raise FurnaceError(f"profile must be one of {', '.join(PROFILE_NAMES)}, got {self.profile!r}")
+        if self.against not in AGAINST:
+            raise FurnaceError(f"against must be one of {', '.join(AGAINST)}, got {self.against!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise FurnaceError(f"seed must be an integer >= 0, got {self.seed!r}")
+
+    def key(self) -> dict:
+        """The run's identity in the store (JSON): everything that changes a result."""
+        r = self.renderer
+        return {"command": self.command,
+                # (not the cmd: time limit: a run may be resumed with a longer one)
+                "renderer": None if r is None else {"text": r.text, "scene_format": r.scene_format,
+                                                    "independent_pixels": r.independent_pixels},
+                "scenes": list(self.scenes) if self.scenes else None,
+                "estimators": list(self.estimators) if self.estimators else None,
+                "against": self.against, "alpha": self.alpha, "target_bias": self.target_bias,
+                "tolerance": self.tolerance, "profile": self.profile, "seed": self.seed}
