@@ -11,7 +11,7 @@ scene three ways --
 
 Prints seconds and speed-ups; asserts nothing. The three draw different random
 numbers, so their images differ by noise; that they agree in distribution is
-tested in ``tests/test_fast_kernel.py`` and ``tests/test_tracer.py``.
+tested in ``tests/estimators/fast/test_kernel.py`` and ``tests/estimators/test_tracer.py``.
 
     python benchmarks/bench_specialisation.py [--size 64] [--spp 16] [--variant mis-power]
 """
@@ -25,7 +25,8 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 import analytic_scenes as A  # noqa: E402
-from estimators import ReferenceRenderer, applicable, get_variant  # noqa: E402
+from estimators import applicable, get_variant  # noqa: E402
+from harness.renderers.reference import ReferenceRenderer  # noqa: E402
 
 CONFIGS = {"general, flags off": dict(specialise=False), "general": dict(kernel="general"), "auto": {}}
 

@@ -28,7 +28,7 @@ ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 sys.path.insert(0, ROOT)
 
 import analytic_scenes as A  # noqa: E402
-from estimators import ReferenceRenderer  # noqa: E402
+from harness.renderers.reference import ReferenceRenderer  # noqa: E402
 
 SCENES = {"A: closed furnace rho 0.5": "closed-furnace-0.5", "B: plane under a sphere light": "sphere-light-plane"}
 SETTLE = 0.5

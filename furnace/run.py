@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import dataclass
 
 from harness.errors import FurnaceError
 from harness.spec import RendererSpec
@@ -91,6 +92,21 @@ def renderer_spec(args) -> RendererSpec | None:
     return spec
 
 
+@dataclass(frozen=True)
+class RunOptions:
+    """How a run is carried out and where its outputs go: nothing here changes a result."""
+    store: str | None = None
+    resume: str | None = None        # a run id, or 'latest' (the newest with the same settings)
+    workers: int | None = None
+    progress: bool = True
+    json: str | None = None
+    junit: str | None = None
+
+
+def options_from_args(args) -> RunOptions:
+    return RunOptions(args.store, args.resume, args.workers, not args.no_progress, args.json, args.junit)
+
+
 def settings_from_args(args, command: str):
     from harness.suite import Settings
     return Settings(command=command, renderer=renderer_spec(args), scenes=args.scenes,
@@ -99,7 +115,7 @@ def settings_from_args(args, command: str):
                     seed=args.seed)
 
 
-def execute(args, settings, title: str) -> int:
+def execute(opts: RunOptions, settings, title: str) -> int:
     from harness.store import RunStore
     from harness.suite import build_cases, run_suite
     from reports.console import ProgressBar
@@ -107,25 +123,25 @@ def execute(args, settings, title: str) -> int:
     plan = build_cases(settings)
     if not plan:
         raise FurnaceError("nothing to run: no case matches the chosen scenes and estimators")
-    store = RunStore(args.store)
+    store = RunStore(opts.store)
     config = settings.key()
     run_id = None
-    if args.resume:
-        if args.resume == "latest":
+    if opts.resume:
+        if opts.resume == "latest":
             run_id = store.find_resumable(settings.command, config)
             if run_id is None:
                 raise FurnaceError("--resume: no stored run with the same settings; run without --resume first")
         else:
-            if store.run_config(args.resume) is None:
-                raise FurnaceError(f"--resume: no stored run {args.resume!r} (see 'furnace runs')")
-            if store.run_config(args.resume) != config:
-                raise FurnaceError(f"--resume: run {args.resume!r} was made with other settings")
-            run_id = args.resume
+            if store.run_config(opts.resume) is None:
+                raise FurnaceError(f"--resume: no stored run {opts.resume!r} (see 'furnace runs')")
+            if store.run_config(opts.resume) != config:
+                raise FurnaceError(f"--resume: run {opts.resume!r} was made with other settings")
+            run_id = opts.resume
     if run_id is None:
         run_id = store.create_run(settings.command, config)
     try:
         verdict = run_suite(plan.cases, plan.pairs, plan.comparisons, settings=settings, store=store, run_id=run_id,
-                            workers=args.workers, observer=None if args.no_progress else ProgressBar(),
+                            workers=opts.workers, observer=ProgressBar() if opts.progress else None,
                             diagnostics_dir=store.root / "diagnostics" / run_id)
     except KeyboardInterrupt:
         store.finish_run(run_id, "interrupted")
@@ -133,23 +149,23 @@ def execute(args, settings, title: str) -> int:
     store.finish_run(run_id, "passed" if verdict.passed else "failed", verdict.counts())
     print_verdict(verdict, title=title)
     try:
-        if args.json:
-            write_json(verdict, args.json)
-        if args.junit:
-            write_junit(verdict, args.junit)
+        if opts.json:
+            write_json(verdict, opts.json)
+        if opts.junit:
+            write_junit(verdict, opts.junit)
     except OSError as e:
         raise FurnaceError(f"cannot write report: {e}") from None
     return 0 if verdict.passed else 1
 
 
 def cmd_suite(args) -> int:
-    return execute(args, settings_from_args(args, "suite"), "furnace suite")
+    return execute(options_from_args(args), settings_from_args(args, "suite"), "furnace suite")
 
 
 def cmd_validate(args) -> int:
     settings = settings_from_args(args, "validate")
     spec = settings.renderer
-    rc = execute(args, settings, f"furnace validate {spec.text}")
+    rc = execute(options_from_args(args), settings, f"furnace validate {spec.text}")
     if spec.kind == "mitsuba":
         from harness.renderers.mitsuba import resolve_variant
         variant, note = resolve_variant(spec.option("variant", "auto"))

@@ -1,4 +1,6 @@
-"""A struct-of-arrays kernel for diffuse scenes lit by area lights.
+"""The fast kernel's pool of paths and its bounce (emission, next-event
+estimation, direction sampling, Russian roulette) for diffuse scenes lit by
+area lights; samplers, geometry and lights are its sibling modules.
 
 The general loop in :mod:`estimators.tracer` handles every material and light
 through arrays of shape ``(n, 3)``, masks and gathers; it costs about a
@@ -31,13 +33,14 @@ apply) on it at 40-100 ns per vertex. How (each step measured, after
   itself, the flat surface the points lie on); no light selection with one
   light; the enclosure's intersection as its far root (from a path vertex,
   which lies on it, the chord -2 (o - c).d), its cosine from the ray
-  parameter, and (float64) light sampling's geometry from two dot products; with grey albedos and one light colour (``nc = 1``),
-  throughput and radiance are one row each and the colour is applied to the
-  per-pixel sums at the end.
+  parameter, and (float64) light sampling's geometry from two dot products;
+  with grey albedos and one light colour (``nc = 1``), throughput and
+  radiance are one row each and the colour is applied to the per-pixel sums
+  at the end.
 
 It draws random numbers in its own order, so its images differ from the
 general loop's sample by sample; they agree in distribution, which
-``tests/test_fast_kernel.py`` checks (one- and two-sample tests against the
+``tests/estimators/fast/test_kernel.py`` checks (one- and two-sample tests against the
 closed forms and the general loop, and the deliberate faults caught here too).
 """
 from __future__ import annotations

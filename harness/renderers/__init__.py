@@ -6,27 +6,10 @@ Each adapter is built from a parsed :class:`~harness.spec.RendererSpec`
 """
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
-
-from ..batch import Batch
-from ..errors import FurnaceError
 from ..spec import RendererSpec
+from .base import Renderer, RendererError
 
 __all__ = ["Renderer", "make_renderer", "RendererError"]
-
-
-class RendererError(FurnaceError):
-    """A renderer failed (crashed, hung, wrote a bad image); one-line message."""
-
-    def __init__(self, message: str):
-        super().__init__(message, code=1)
-
-
-@runtime_checkable
-class Renderer(Protocol):
-    name: str
-
-    def render(self, scene, spp: int, seed: int) -> Batch: ...
 
 
 def make_renderer(spec: RendererSpec | str) -> Renderer:

@@ -5,11 +5,10 @@ from __future__ import annotations
 import importlib
 import time
 
-import numpy as np
 
 from ..batch import Batch
-from . import RendererError
 from ..errors import FurnaceError
+from .base import RendererError, batch_from_image
 
 
 class CallableRenderer:
@@ -29,23 +28,6 @@ class CallableRenderer:
         if isinstance(out, Batch):
             return out
         return batch_from_image(out, scene, spp, seed, dt, self.name)
-
-
-def batch_from_image(img, scene, spp, seed, seconds, name) -> Batch:
-    """Validate a renderer's image: shape (H, W, 3) of the scene's camera; NaN/Inf counted."""
-    cam = scene.camera
-    try:
-        arr = np.asarray(img, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise RendererError(f"{name} returned {type(img).__name__}, not an image array") from None
-    if arr.ndim == 3 and arr.shape[2] == 4:
-        arr = arr[..., :3]
-    if arr.shape != (cam.height, cam.width, 3):
-        raise RendererError(f"{name} returned an image of shape {arr.shape}; expected ({cam.height}, {cam.width}, 3)")
-    bad = ~np.isfinite(arr)
-    nonfinite = int(np.any(bad, axis=2).sum())
-    return Batch(mean=arr, spp=spp, seed=seed, seconds=seconds, nonfinite=nonfinite,
-                 meta={"renderer": name, "nonfinite_pixels": nonfinite})
 
 
 def import_callable(spec):

@@ -17,8 +17,7 @@ from pathlib import Path
 
 from ..io.exr import read_exr
 from ..spec import RendererSpec
-from . import RendererError
-from .callable import batch_from_image
+from .base import RendererError, batch_from_image
 
 
 class CommandRenderer:

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..batch import Batch
 from ..errors import FurnaceError
-from . import RendererError
+from .base import RendererError
 
 LLVM_CANDIDATES = (
     "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1",

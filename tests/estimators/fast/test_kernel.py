@@ -245,7 +245,8 @@ def test_cosine_direction_sampler_matches_its_pdf_and_cosine(dtype):
         assert np.max(np.abs(cos - exact) * exact) <= 4 * np.finfo(np.float32).eps
     np.testing.assert_allclose(np.einsum("ij,ij->j", d, d), 1.0, rtol=1e-14 if dtype == "float64" else 1e-6)
     # rotate into n's frame (n -> z) and test against cos / pi over the sphere
-    t = np.cross(n_, [1.0, 0, 0]); t /= np.linalg.norm(t)
+    t = np.cross(n_, [1.0, 0, 0])
+    t /= np.linalg.norm(t)
     b = np.cross(n_, t)
     local = np.stack([t @ d, b @ d, n_ @ d], axis=1).astype(np.float64)
     r = gof.chi2_gof(local, lambda w: np.maximum(w[:, 2], 0) / np.pi, gof.SphereDomain(), SAMPLER_ALPHA, res=(40, 80))

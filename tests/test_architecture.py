@@ -1,0 +1,133 @@
+"""The layers run one way (import-linter contracts in pyproject.toml), no module
+imports itself through others, and no import of our own is hidden behind
+``except ImportError``."""
+import ast
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("furnace", "reports", "harness", "estimators", "analytic_scenes")
+
+
+def _lint(root: Path) -> subprocess.CompletedProcess:
+    exe = shutil.which("lint-imports", path=str(Path(sys.executable).parent)) or shutil.which("lint-imports")
+    if exe is None:
+        pytest.skip("import-linter is not installed (pip install -e '.[dev]')")
+    env = {"PATH": str(Path(sys.executable).parent), "PYTHONPATH": str(root)}
+    return subprocess.run([exe, "--no-cache", str(root / "pyproject.toml")], cwd=root, env=env,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_import_contracts_are_kept():
+    r = _lint(ROOT)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "0 broken" in r.stdout
+
+
+def test_import_contracts_see_an_upward_import(tmp_path):
+    """The same contracts on a copy of the tree with one planted upward import (the tracer
+    importing the suite) must break, naming it."""
+    for p in PACKAGES:
+        shutil.copytree(ROOT / p, tmp_path / p, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
+    (tmp_path / "estimators" / "planted.py").write_text("from harness.suite import run_suite\n")
+    r = _lint(tmp_path)
+    assert r.returncode != 0
+    assert "estimators.planted" in r.stdout and "harness.suite" in r.stdout
+
+
+def _graph():
+    grimp = pytest.importorskip("grimp")
+    sys.path.insert(0, str(ROOT))
+    try:
+        return grimp.build_graph(*PACKAGES, cache_dir=None)
+    finally:
+        sys.path.remove(str(ROOT))
+
+
+def _cycles(edges: dict) -> list:
+    """Strongly connected components with more than one module (Tarjan, iterative)."""
+    index, low, on, stack, out, counter = {}, {}, set(), [], [], [0]
+    for root in edges:
+        if root in index:
+            continue
+        work = [(root, iter(sorted(edges[root])))]
+        index[root] = low[root] = counter[0]; counter[0] += 1
+        stack.append(root); on.add(root)
+        while work:
+            v, it = work[-1]
+            for w in it:
+                if w not in index:
+                    index[w] = low[w] = counter[0]; counter[0] += 1
+                    stack.append(w); on.add(w)
+                    work.append((w, iter(sorted(edges.get(w, ())))))
+                    break
+                if w in on:
+                    low[v] = min(low[v], index[w])
+            else:
+                work.pop()
+                if work:
+                    low[work[-1][0]] = min(low[work[-1][0]], low[v])
+                if low[v] == index[v]:
+                    comp = []
+                    while True:
+                        w = stack.pop(); on.discard(w); comp.append(w)
+                        if w == v:
+                            break
+                    if len(comp) > 1:
+                        out.append(sorted(comp))
+    return out
+
+
+def test_no_import_cycles():
+    g = _graph()
+    # a package's __init__ re-exporting its modules is not a cycle of the code's structure
+    edges = {m: {x for x in g.find_modules_directly_imported_by(m) if not m.startswith(x + ".")}
+             for m in g.modules}
+    assert _cycles(edges) == []
+
+
+def test_cycle_finder_sees_a_cycle():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert _cycles({"a": {"b"}, "b": set()}) == []
+
+
+def _hidden_imports(path: Path, root: Path = ROOT) -> list:
+    """Imports of our own packages inside a ``try`` whose handler catches ImportError."""
+    found = []
+    tree = ast.parse(path.read_text())
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.Try):
+            continue
+        names = set()
+        for h in node.handlers:
+            t = h.type
+            for e in (t.elts if isinstance(t, ast.Tuple) else [t]):
+                if isinstance(e, ast.Name):
+                    names.add(e.id)
+        if not names & {"ImportError", "ModuleNotFoundError", "Exception", "BaseException"}:
+            continue
+        for stmt in node.body:
+            for sub in ast.walk(stmt):
+                mods = []
+                if isinstance(sub, ast.Import):
+                    mods = [a.name for a in sub.names]
+                elif isinstance(sub, ast.ImportFrom):
+                    mods = ["." if sub.level else (sub.module or "")]
+                if any(m == "." or m.split(".")[0] in PACKAGES for m in mods):
+                    found.append(f"{path.relative_to(root)}:{sub.lineno}")
+    return found
+
+
+def test_no_import_of_our_own_is_hidden_behind_except_import_error(tmp_path):
+    hidden = [h for p in PACKAGES for f in sorted((ROOT / p).rglob("*.py")) for h in _hidden_imports(f)]
+    assert hidden == []
+    # and the scan sees one (what cli.py did before: a broken import silently removed a subcommand)
+    bad = tmp_path / "bad.py"
+    bad.write_text("try:\n    from .suite_cli import add\nexcept ImportError:\n    pass\n"
+                   "try:\n    import numpy\nexcept ImportError:\n    pass\n")
+    assert _hidden_imports(bad, tmp_path) == ["bad.py:2"]
