@@ -50,37 +50,19 @@ def _graph():
 
 
 def _cycles(edges: dict) -> list:
-    """Strongly connected components with more than one module (Tarjan, iterative)."""
-    index, low, on, stack, out, counter = {}, {}, set(), [], [], [0]
-    for root in edges:
-        if root in index:
-            continue
-        work = [(root, iter(sorted(edges[root])))]
-        index[root] = low[root] = counter[0]; counter[0] += 1
-        stack.append(root); on.add(root)
-        while work:
-            v, it = work[-1]
-            for w in it:
-                if w not in index:
-                    index[w] = low[w] = counter[0]; counter[0] += 1
-                    stack.append(w); on.add(w)
-                    work.append((w, iter(sorted(edges.get(w, ())))))
-                    break
-                if w in on:
-                    low[v] = min(low[v], index[w])
-            else:
-                work.pop()
-                if work:
-                    low[work[-1][0]] = min(low[work[-1][0]], low[v])
-                if low[v] == index[v]:
-                    comp = []
-                    while True:
-                        w = stack.pop(); on.discard(w); comp.append(w)
-                        if w == v:
-                            break
-                    if len(comp) > 1:
-                        out.append(sorted(comp))
-    return out
+    """Groups of modules that import one another, directly or through others: the modules
+    that reach themselves, grouped with every module they reach that reaches them back."""
+    def reach(src):
+        seen, todo = set(), [src]
+        while todo:
+            for w in edges.get(todo.pop(), ()):
+                if w not in seen:
+                    seen.add(w)
+                    todo.append(w)
+        return seen
+    r = {m: reach(m) for m in edges}
+    groups = {frozenset({m} | {w for w in r[m] if m in r.get(w, ())}) for m in edges if m in r[m]}
+    return sorted(sorted(g) for g in groups)
 
 
 def test_no_import_cycles():
