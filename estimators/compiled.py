@@ -102,15 +102,6 @@ def light_selection(C: Compiled, light_pick: str) -> tuple[np.ndarray, bool]:
     return pmf, light_pick != "all" and (n > 1 or not C.specialised)
 
 
-def _light_area(s) -> float:
-    """Surface area of an area light's shape, as both tracers' pdfs use it."""
-    if isinstance(s, Sphere):
-        return 4.0 * math.pi * s.radius * s.radius
-    if isinstance(s, Rectangle):
-        return float(np.linalg.norm(np.cross(s.edge0, s.edge1)))
-    return math.pi * s.radius ** 2
-
-
 def compile_scene(scene: Scene, *, specialise: bool = True) -> Compiled:
     objs = scene.objects
     pts = [np.asarray(scene.camera.origin)]
@@ -151,7 +142,7 @@ def compile_scene(scene: Scene, *, specialise: bool = True) -> Compiled:
         obj_emit[i] = le
         obj_light[i] = len(lights)
         lights.append(Light(o.shape.kind, le, i, math.pi * o.shape.area, shape=index_in_kind[i],
-                            area=_light_area(o.shape)))
+                            area=o.shape.area))
     env = None
     if scene.environment is not None:
         env = np.asarray(scene.environment.radiance, float)
