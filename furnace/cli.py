@@ -89,7 +89,10 @@ def cmd_export(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="furnace", description="Convergence and variance tests for Monte Carlo path tracers.")
+    p = _Parser(prog="furnace", description="Convergence and variance tests for Monte Carlo path tracers.",
+                epilog="exit status: 0 every check passed and could see the target bias; 1 a check failed; "
+                       "2 bad usage or input; 3 nothing failed but some check was inconclusive (it could not "
+                       "have seen the target bias: it says the samples it would need); 130 interrupted")
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
     sp = sub.add_parser("scenes", help="list the analytic scenes")
     sp.add_argument("--json", action="store_true", help="machine-readable list")

@@ -37,6 +37,9 @@ def _common(sp):
     sp.add_argument("--timeout", type=float, default=600.0, help="seconds per cmd: render before it counts as hung")
     sp.add_argument("--independent-pixels", action="store_true",
                     help="the renderer guarantees independent pixels: combine per-pixel tests")
+    sp.add_argument("--planted-gain", type=T.positive_float("planted-gain"), default=None, metavar="G",
+                    help="test aid: multiply every image of the renderer by G (a planted bias of G - 1, to "
+                         "measure what the checks detect)")
 
 
 def add_commands(sub):
@@ -75,14 +78,15 @@ def renderer_spec(args) -> RendererSpec | None:
     if args.timeout <= 0:
         raise FurnaceError(f"--timeout must be > 0, got {args.timeout:g}")
     spec = RendererSpec.parse(text, scene_format=args.scene_format, timeout=args.timeout,
-                              independent_pixels=True if args.independent_pixels else None)
+                              independent_pixels=True if args.independent_pixels else None, gain=args.planted_gain)
     integrator = getattr(args, "integrator", None)
     emitter, bsdf = getattr(args, "emitter_samples", None), getattr(args, "bsdf_samples", None)
     variant = getattr(args, "mitsuba_variant", None)
     if spec.kind == "mitsuba":
         if bsdf is not None and bsdf < 0:
             raise FurnaceError(f"--bsdf-samples must be >= 0, got {bsdf}")
-        base = RendererSpec.parse(f"mitsuba:{integrator or spec.name}", independent_pixels=spec.independent_pixels)
+        base = RendererSpec.parse(f"mitsuba:{integrator or spec.name}", independent_pixels=spec.independent_pixels,
+                                  gain=spec.gain)
         spec = base.with_options(**dict(spec.options)).with_options(
             emitter_samples=emitter, bsdf_samples=bsdf, variant=variant)
     elif integrator or emitter is not None or bsdf is not None:
@@ -146,7 +150,8 @@ def execute(opts: RunOptions, settings, title: str) -> int:
     except KeyboardInterrupt:
         store.finish_run(run_id, "interrupted")
         raise FurnaceError(f"interrupted; finished batches are stored: resume with --resume {run_id}", 130) from None
-    store.finish_run(run_id, "passed" if verdict.passed else "failed", verdict.counts())
+    status = {0: "passed", 1: "failed", 3: "inconclusive"}[verdict.exit_code]
+    store.finish_run(run_id, status, verdict.counts())
     print_verdict(verdict, title=title)
     try:
         if opts.json:
@@ -155,7 +160,7 @@ def execute(opts: RunOptions, settings, title: str) -> int:
             write_junit(verdict, opts.junit)
     except OSError as e:
         raise FurnaceError(f"cannot write report: {e}") from None
-    return 0 if verdict.passed else 1
+    return verdict.exit_code
 
 
 def cmd_suite(args) -> int:

@@ -61,6 +61,10 @@ class RendererSpec:
     scene_format, timeout
         ``cmd:`` only: the scene file handed to the command, and seconds per render before it
         counts as hung.
+    gain
+        a test aid: every image the renderer returns is multiplied by it (a planted bias of
+        gain - 1, to measure the checks' power without writing a renderer). Written as the option
+        ``gain=G`` of a ``reference:`` or ``mitsuba`` spec, or ``--planted-gain`` on the command line.
     """
 
     kind: str
@@ -72,11 +76,12 @@ class RendererSpec:
     parallel: bool = False
     scene_format: str = "mitsuba-xml"
     timeout: float = 600.0
+    gain: float = 1.0
 
     # ------------------------------------------------------------ parsing
     @classmethod
     def parse(cls, text: str, *, display: str | None = None, independent_pixels: bool | None = None,
-              scene_format: str | None = None, timeout: float | None = None) -> "RendererSpec":
+              scene_format: str | None = None, timeout: float | None = None, gain: float | None = None) -> "RendererSpec":
         """Parses a written spec; a malformed one raises FurnaceError naming the problem."""
         if isinstance(text, RendererSpec):
             return text
@@ -107,9 +112,15 @@ class RendererSpec:
             raise FurnaceError(f"scene format must be one of {', '.join(SCENE_FORMATS)}, got {scene_format!r}")
         if timeout is not None and not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
             raise FurnaceError(f"timeout must be a number of seconds > 0, got {timeout!r}")
+        planted = [v for k, v in opts if k == "gain"]
+        opts = tuple((k, v) for k, v in opts if k != "gain")
+        g = float(typed(planted[-1])) if planted and isinstance(typed(planted[-1]), (int, float)) else \
+            (math.nan if planted else (1.0 if gain is None else gain))
+        if not (isinstance(g, (int, float)) and math.isfinite(g) and g > 0):
+            raise FurnaceError(f"gain must be a number > 0, got {planted[-1] if planted else gain!r}")
         independent = kind in ("reference", "mitsuba") if independent_pixels is None else bool(independent_pixels)
         spec = cls(kind, name, opts, text, display or "", independent, kind in ("reference", "python"),
-                   scene_format or "mitsuba-xml", float(timeout) if timeout is not None else 600.0)
+                   scene_format or "mitsuba-xml", float(timeout) if timeout is not None else 600.0, float(g))
         return replace(spec, display=display or spec._derived_display())
 
     def with_options(self, **opts) -> "RendererSpec":
@@ -120,7 +131,8 @@ class RendererSpec:
         if self.kind == "cmd":
             raise FurnaceError("a cmd: renderer takes no key=value options; put them in its template")
         options = self.options + extra
-        text = f"{self.kind}:{self.name}?" + "&".join(f"{k}={v}" for k, v in options)
+        written = options + ((("gain", repr(self.gain)),) if self.gain != 1.0 else ())
+        text = f"{self.kind}:{self.name}?" + "&".join(f"{k}={v}" for k, v in written)
         return replace(self, options=options, text=text, display=self.display)
 
     # ------------------------------------------------------------ reading

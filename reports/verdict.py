@@ -37,26 +37,41 @@ def print_verdict(verdict, *, title: str = "furnace suite") -> None:
                 bias += f" [{_fmt(c.ci[0], '+.1e')}, {_fmt(c.ci[1], '+.1e')}]"
             if c.tolerance:
                 bias += f" tol {c.tolerance:g}"
-        style = "[green]PASS[/]" if r.status == "PASS" else "[bold red]FAIL[/]"
+        style = {"PASS": "[green]PASS[/]", "FAIL": "[bold red]FAIL[/]",
+                 "INCONCLUSIVE": "[bold yellow]INCONCLUSIVE[/]"}[r.status]
         msg = c.message if r.status == "FAIL" else ""
+        if r.status == "INCONCLUSIVE":
+            msg = r.reason + (f"; needs ~{r.needs_spp} spp x {r.batches} batches" if r.needs_spp else "")
         if r.diagnostics:
             msg += f" (z-map: {r.diagnostics})"
-        t.add_row(r.case, c.name, _fmt(c.statistic), _fmt(p, ".2g"), bias, _fmt(c.detectable_bias, ".2e"),
+        det = r.detectable if r.detectable is not None else c.detectable_bias
+        t.add_row(r.case, c.name, _fmt(c.statistic), _fmt(p, ".2g"), bias, _fmt(det, ".2e"),
                   style + (f" {msg}" if msg else ""))
     con = console()
     con.print(t)
     n = verdict.counts()
     for note in verdict.notes:
         con.print(f"note: {note}")
-    con.print(f"{n['PASS']} passed, {n['FAIL']} failed, {n['SKIP']} skipped in {verdict.seconds:.1f} s "
-              f"(run {verdict.run_id}); target detectable bias {verdict.target_bias:g} relative at 99% power")
+    con.print(summary_line(verdict))
+
+
+def summary_line(verdict) -> str:
+    """What the run achieved: counts, and in how many bias tests the target was reached."""
+    n = verdict.counts()
+    reached, bias = verdict.reached()
+    return (f"{n['PASS']} passed, {n['FAIL']} failed, {n['INCONCLUSIVE']} inconclusive, {n['SKIP']} skipped in "
+            f"{verdict.seconds:.1f} s (run {verdict.run_id}); detectable bias <= {verdict.target_bias:g} (relative, "
+            f"99% power, Holm threshold) in {reached} of {bias} bias tests")
 
 
 def verdict_dict(verdict) -> dict:
     return {"alpha": verdict.alpha, "target_bias": verdict.target_bias, "run_id": verdict.run_id,
             "seconds": verdict.seconds, "passed": verdict.passed, "counts": verdict.counts(), "notes": verdict.notes,
+            "reached": dict(zip(("target_reached", "bias_tests"), verdict.reached())),
             "results": [{"case": r.case, "status": r.status, "adjusted_p": r.adjusted_p,
-                         "diagnostics": r.diagnostics, **r.check.to_dict()} for r in verdict.rows]}
+                         "diagnostics": r.diagnostics, "detectable_at_threshold": r.detectable,
+                         "needs_spp": r.needs_spp, "spp": r.spp, "batches": r.batches, "reason": r.reason,
+                         **r.check.to_dict()} for r in verdict.rows]}
 
 
 def write_json(verdict, path) -> None:
@@ -67,7 +82,7 @@ def write_junit(verdict, path) -> None:
     n = verdict.counts()
     lines = ['<?xml version="1.0" encoding="utf-8"?>',
              f'<testsuite name="furnace" tests="{len(verdict.rows)}" failures="{n["FAIL"]}" '
-             f'skipped="{n["SKIP"]}" time="{verdict.seconds:.3f}">']
+             f'skipped="{n["SKIP"] + n["INCONCLUSIVE"]}" time="{verdict.seconds:.3f}">']
     for r in verdict.rows:
         c = r.check
         lines.append(f'  <testcase classname={quoteattr(r.case)} name={quoteattr(c.name)}>')
@@ -76,6 +91,8 @@ def write_junit(verdict, path) -> None:
                          f'{escape(f"p={c.p_value} adjusted={r.adjusted_p} statistic={c.statistic}")}</failure>')
         elif r.status == "SKIP":
             lines.append(f'    <skipped message={quoteattr(c.message)}/>')
+        elif r.status == "INCONCLUSIVE":      # JUnit has no such status: skipped, and says why
+            lines.append(f'    <skipped type="inconclusive" message={quoteattr("INCONCLUSIVE: " + r.reason)}/>')
         lines.append("  </testcase>")
     lines.append("</testsuite>")
     Path(path).write_text("\n".join(lines) + "\n")

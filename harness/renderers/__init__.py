@@ -13,8 +13,16 @@ __all__ = ["Renderer", "make_renderer", "RendererError"]
 
 
 def make_renderer(spec: RendererSpec | str) -> Renderer:
-    """The adapter for ``spec``; a bad spec raises FurnaceError (one line)."""
+    """The adapter for ``spec`` (with its planted gain, if any); a bad spec raises FurnaceError."""
     spec = RendererSpec.parse(spec)
+    r = _adapter(spec)
+    if spec.gain != 1.0:
+        from .base import Gained
+        r = Gained(r, spec.gain)
+    return r
+
+
+def _adapter(spec: RendererSpec) -> Renderer:
     if spec.kind == "reference":
         from .reference import ReferenceRenderer
         r = ReferenceRenderer(spec.config())

@@ -9,7 +9,7 @@ import numpy as np
 from ..batch import Batch
 from ..errors import FurnaceError
 
-__all__ = ["Renderer", "RendererError", "batch_from_image"]
+__all__ = ["Renderer", "RendererError", "batch_from_image", "Gained"]
 
 
 class RendererError(FurnaceError):
@@ -41,3 +41,21 @@ def batch_from_image(img, scene, spp, seed, seconds, name) -> Batch:
     nonfinite = int(np.any(bad, axis=2).sum())
     return Batch(mean=arr, spp=spp, seed=seed, seconds=seconds, nonfinite=nonfinite,
                  meta={"renderer": name, "nonfinite_pixels": nonfinite})
+
+
+class Gained:
+    """A renderer whose every image is multiplied by ``gain``: a planted relative bias of
+    gain - 1 (a test aid for measuring the checks' power). Moments scale as gain^k."""
+
+    def __init__(self, inner, gain: float):
+        self.inner, self.gain = inner, float(gain)
+        self.name = inner.name
+
+    def render(self, scene, spp: int, seed: int) -> Batch:
+        from dataclasses import replace
+        b = self.inner.render(scene, spp, seed)
+        g = self.gain
+        return replace(b, mean=b.mean * g,
+                       second_moment=None if b.second_moment is None else b.second_moment * g * g,
+                       third_moment=None if b.third_moment is None else b.third_moment * g ** 3,
+                       meta={**b.meta, "planted_gain": g})

@@ -19,13 +19,14 @@ from .multiple import sidak
 from .power import detectable_bias
 from .result import CheckResult
 
-__all__ = ["pixel_tests", "testable_pixels", "pixel_skew_ok", "global_mean_test", "welch_global", "welch_pixels", "variance_test",
+__all__ = ["normality", "NORMALITY_ALPHA", "pixel_tests", "testable_pixels", "pixel_skew_ok", "global_mean_test", "welch_global", "welch_pixels", "variance_test",
            "variance_test_samples", "variance_ordering", "zero_variance", "convergence_rate",
            "nonfinite_check", "seed_check", "ROUNDING"]
 
 ROUNDING = 64 * np.finfo(np.float64).eps  # "exact to rounding": relative slack for float64 sums
 MAX_REL_SPREAD = 0.3  # pixel tests need batch means whose sd is at most this fraction of their value
 MAX_MEAN_SKEW = 0.1   # ... and a tested mean whose skewness gamma / sqrt(B spp) is at most this
+NORMALITY_ALPHA = 1e-3  # batch means significantly skewed or heavy-tailed at this level: a t test is not calibrated
 
 
 def _masked(x, mask):
@@ -59,6 +60,58 @@ def _t_crit(q: float, dof: float) -> float:
 
 def _exact(a, b):
     return np.abs(a - b) <= ROUNDING * np.maximum(np.abs(a), np.abs(b)) + 1e-300
+
+
+# ----------------------------------------------------------- normality
+def _shape_stats(x):
+    """Bias-adjusted sample skewness G1 and excess kurtosis G2 along the last axis, and their
+    standard errors under normality for n values (the standard small-sample formulas)."""
+    n = x.shape[-1]
+    d = x - x.mean(-1, keepdims=True)
+    m2 = np.mean(d * d, -1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        g1 = np.mean(d**3, -1) / m2**1.5
+        g2 = np.mean(d**4, -1) / m2**2 - 3.0
+    G1 = g1 * math.sqrt(n * (n - 1)) / (n - 2)
+    G2 = ((n + 1) * g2 + 6.0) * (n - 1) / ((n - 2) * (n - 3))
+    ses = math.sqrt(6.0 * n * (n - 1) / ((n - 2) * (n + 1) * (n + 3)))
+    sek = 2.0 * ses * math.sqrt((n * n - 1.0) / ((n - 3) * (n + 5)))
+    return G1, G2, ses, sek
+
+
+@lru_cache(maxsize=64)
+def _normality_null(n: int, draws: int = 200_000) -> np.ndarray:
+    """Sorted null sample of the normality statistic max(|G1| / SES, G2 / SEK) for n normal values,
+    by simulation (seeded by n: reproducible). The z approximations of G1 and G2 are far off in
+    the tail at n = 8..64 (measured: ~10x too many rejections of normal data at a nominal 1e-3),
+    so the p-value is read from this sample instead."""
+    rng = np.random.default_rng([20261215, n])
+    out = []
+    for k in range(0, draws, 20_000):
+        G1, G2, ses, sek = _shape_stats(rng.standard_normal((20_000, n)))
+        out.append(np.maximum(np.abs(G1) / ses, G2 / sek))
+    return np.sort(np.concatenate(out))
+
+
+def normality(x) -> dict:
+    """Whether B batch values look normal enough for a t test. The statistic is the larger of the
+    standardised skewness |G1| / SES (both signs) and excess kurtosis G2 / SEK (heavy tails only:
+    light tails do not make a t test anti-conservative); its p-value comes from the statistic's
+    null distribution for n normal values, simulated (:func:`_normality_null`; resolution 5e-6).
+    ``batches``: how many batches would make the t test's error terms small, |skewness| / sqrt(B)
+    <= 0.1 and excess kurtosis / B <= 0.1 (Edgeworth: they shrink as 1/sqrt(B) and 1/B).
+    Fewer than 8 values, or no spread: not tested."""
+    x = np.asarray(x, float).ravel()
+    n = len(x)
+    if n < 8 or not np.all(np.isfinite(x)) or float(np.var(x)) <= 0:
+        return {"tested": False, "p": 1.0}
+    G1, G2, ses, sek = (float(v) for v in _shape_stats(x))
+    stat = max(abs(G1) / ses, G2 / sek)
+    null = _normality_null(n)
+    p = (1.0 + null.size - np.searchsorted(null, stat, side="left")) / (null.size + 1.0)
+    need = max(n, int(math.ceil(100.0 * G1 * G1)), int(math.ceil(10.0 * max(G2, 0.0))))
+    return {"tested": True, "skewness": G1, "skewness_se": ses, "kurtosis": G2, "kurtosis_se": sek,
+            "p": float(p), "batches": need}
 
 
 # ----------------------------------------------------------- one sample
@@ -228,8 +281,8 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
     msg = (f"bias {b:+.3g} ({unit}), CI [{ci[0]:+.3g}, {ci[1]:+.3g}], t = {t:.3g} on {B - 1} dof"
            + (f", tolerance {tolerance:g}" if tolerance else "") + extra_msg)
     return CheckResult(name, t, p, alpha, p > alpha, msg, dof=B - 1, detectable_bias=det, bias=b, ci=ci,
-                       bias_unit=unit, tolerance=tolerance, assumes_independent_pixels=False,
-                       extra={"channel_bias": per.mean(0).tolist()})
+                       bias_unit=unit, tolerance=tolerance, se=se, assumes_independent_pixels=False,
+                       extra={"channel_bias": per.mean(0).tolist(), "normality": normality(g)})
 
 
 # ----------------------------------------------------------- two sample
@@ -266,10 +319,12 @@ def welch_global(means_a, means_b, mask, alpha: float, *, tolerance: float = 0.0
     tcrit = _t_crit(alpha / 2, dof) if dof else D.norm_isf(alpha / 2)
     ci = (diff - tcrit * se, diff + tcrit * se)
     det = detectable_bias(se, dof, alpha) + tolerance
+    na, nb = normality(ga), normality(gb)
     return CheckResult(name, t, p, alpha, p > alpha,
                        f"difference {diff:+.3g} (relative), CI [{ci[0]:+.3g}, {ci[1]:+.3g}], Welch t = {t:.3g} "
                        f"on {dof if dof is None else round(dof, 1)} dof", dof=dof, detectable_bias=det, bias=diff,
-                       ci=ci, tolerance=tolerance)
+                       ci=ci, tolerance=tolerance, se=se,
+                       extra={"normality": na if na["p"] <= nb["p"] else nb})
 
 
 def welch_pixels(means_a, means_b, mask, alpha: float, *, name: str = "welch-pixels") -> CheckResult:
@@ -318,7 +373,7 @@ def variance_test(variances, sigma2, mask, alpha: float, *, name: str = "varianc
     return CheckResult(name, float(b[w] / se[w]) if se[w] > 0 else 0.0, p, alpha, p > alpha,
                        f"variance / theory - 1 = {b[w]:+.3g}, CI [{ci[0]:+.3g}, {ci[1]:+.3g}]",
                        dof=B - 1, bias=float(b[w]), ci=ci, detectable_bias=detectable_bias(float(se.max()), B - 1, alpha),
-                       extra={"ratio": (1 + b).tolist()})
+                       bias_unit="variance-ratio", extra={"ratio": (1 + b).tolist()})
 
 
 def variance_test_samples(x, sigma2: float, alpha: float, *, name: str = "variance-samples") -> CheckResult:

@@ -18,6 +18,8 @@ class CheckResult:
     ``bias`` with ``ci`` (confidence interval at 1 - alpha) is the estimated
     error, ``detectable_bias`` the smallest error the check finds with 99%
     power, both in ``bias_unit`` ("relative" or "absolute").
+    ``se`` is the standard error of ``bias`` (so a verdict can recompute the
+    detectable bias at a stricter threshold than the check's own).
     ``assumes_independent_pixels`` says whether combining pixels relied on
     independence between pixels. ``maps`` holds per-pixel arrays (z, p) for
     diagnostics; it is left out of JSON.
@@ -35,6 +37,7 @@ class CheckResult:
     ci: tuple | None = None
     bias_unit: str = "relative"
     tolerance: float = 0.0
+    se: float | None = None
     assumes_independent_pixels: bool = False
     skipped: bool = False
     maps: dict = field(default_factory=dict, compare=False, repr=False)
@@ -47,7 +50,7 @@ class CheckResult:
         def clean(v):
             if isinstance(v, (float, np.floating)):
                 v = float(v)
-                return v if math.isfinite(v) else str(v)
+                return v if math.isfinite(v) else str(v)   # (JSON has no NaN / Inf)
             if isinstance(v, (np.integer,)):
                 return int(v)
             if isinstance(v, (np.bool_,)):

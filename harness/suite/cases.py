@@ -70,18 +70,28 @@ class Pair:
 
 @dataclass(frozen=True)
 class Profile:
+    """Budgets of a run. ``batch_choices``: the numbers of main batches the planner may choose;
+    ``pilot_batches``: pilot batches of a renderer that reports per-sample moments (ours),
+    ``pilot_batches_means``: of one that reports images only (its variance comes from the spread
+    of batch means, so it needs more of them); ``max_spp``: the cap per batch."""
     name: str
-    batches: int
+    batch_choices: tuple
     pilot_batches: int
+    pilot_batches_means: int
     pilot_spp: int
     max_spp: int
     min_spp: int
     size: int
 
+    def pilots(self, spec) -> int:
+        return self.pilot_batches if spec.kind == "reference" else self.pilot_batches_means
+
 
 PROFILES = {
-    "quick": Profile("quick", batches=12, pilot_batches=4, pilot_spp=8, max_spp=256, min_spp=8, size=12),
-    "full": Profile("full", batches=24, pilot_batches=4, pilot_spp=32, max_spp=8192, min_spp=32, size=24),
+    "quick": Profile("quick", batch_choices=(12, 16, 24, 32), pilot_batches=4, pilot_batches_means=8, pilot_spp=8,
+                     max_spp=4096, min_spp=8, size=12),
+    "full": Profile("full", batch_choices=(24, 32, 48, 64), pilot_batches=4, pilot_batches_means=8, pilot_spp=32,
+                    max_spp=8192, min_spp=32, size=24),
 }
 
 # the reference tracer's quick suite: per scene, the estimators that say the most about it

@@ -1,17 +1,55 @@
-"""Sample-size planning: from a pilot's variance to each case's spp, and the
-convergence levels a rate check renders beside the main batches."""
+"""Sample-size planning: from a pilot to each case's number of batches and spp.
+
+A bias test reaches its promise when its detectable bias, recomputed from the
+*final* data at Holm's strictest threshold a = alpha / m with 99% power,
+
+    det = (t_{1-a/2, B-1} + t_{0.99, B-1}) s / sqrt(B),
+
+is within the target delta (s: standard deviation of the B per-batch errors).
+The plan makes that likely whatever the pilot's luck:
+
+* the per-sample variance sigma^2 of the tested statistic comes from the
+  pilot's per-sample moments where the renderer reports them (many degrees of
+  freedom), guarded by the pilot's batch means (a heavy tail that the moments
+  of a few samples miss shows there), and otherwise from the batch means
+  alone, through their 90% upper confidence bound (n - 1) s^2 / chi2_{0.10, n-1};
+* s itself scatters around sigma / sqrt(spp): the plan asks for det <= delta
+  at the 99% upper quantile of s^2 (chi2_{0.99, B-1} / (B - 1)), so a correct
+  renderer ends INCONCLUSIVE about 1% of the time (given the variance);
+* batches and spp are chosen together: more batches buy t degrees of freedom
+  at the threshold (t_{1-a/2, 11} is 1.5x t_{1-a/2, 47} at a = 1e-4), each
+  render call costs an overhead, measured in the pilot (a timing batch at
+  4x the pilot's spp beside the pilot's own), and the plan of least predicted
+  time among the profile's batch counts wins.
+"""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..stats import checks, power
+from ..stats import checks
+from ..stats.distributions import chi2_isf, chi2_ppf
+from ..stats.power import t_isf
 
-__all__ = ["per_sample_var_of_g", "plan_spp", "LEVELS", "level_purpose", "level_spp"]
+__all__ = ["Plan", "pilot_variance", "plan_case", "render_cost", "expected_rows", "extension_reaches", "LEVELS",
+           "level_purpose", "level_spp", "TIMING_FACTOR", "FIRST_LOOK_SHARE", "EXTEND_MAX"]
 
 LEVELS = (1, 2)
 """Convergence levels: level k renders the main batches' spp / 4^k."""
+
+TIMING_FACTOR = 4
+"""The timing batch renders this many times the pilot's spp."""
+
+FIRST_LOOK_SHARE = 0.5
+"""The share of the run's alpha spent at the first look; the rest is the second look's, where
+cases that could not see the target render more batches (Bonferroni over the two looks)."""
+
+EXTEND_MAX = 4
+"""A second look renders at most this many times the first look's batches."""
+
+POWER = 0.99
 
 
 def level_purpose(k: int) -> str:
@@ -23,36 +61,92 @@ def level_spp(spp: int, k: int) -> int:
     return max(1, spp // 4**k)
 
 
-def per_sample_var_of_g(pilot, ref):
-    """Per-sample variance of the image-mean statistic, from the pilot's
-    per-sample variances when available (pixels independent), else from the
-    spread of the pilot batch means."""
-    mask = ref.mask
-    r = ref.value[mask].sum(0)
-    rel = r > 0
-    if pilot.variances is not None:
-        v = pilot.variances[:, mask, :].mean(0).sum(0)        # (3,)
-        if rel.any():
-            return float(np.sum(v[rel] / r[rel] ** 2) / rel.sum() ** 2)
-        return float(np.sum(v) / 9)
-    g, _, _ = checks.per_batch_relative(pilot.means, ref.value, mask)
-    return float(np.var(g, ddof=1) * pilot.spp) if len(g) > 1 else math.inf
+@dataclass(frozen=True)
+class Plan:
+    """``batches`` x ``spp`` for one case; ``capped``: the profile's limits stopped it short of
+    the plan that reaches the target; ``variance``: the per-sample variance planned with;
+    ``seconds``: the predicted render time."""
+    batches: int
+    spp: int
+    capped: bool
+    variance: float
+    seconds: float
 
 
-def plan_spp(case, pilot, ref, prof, alpha_plan: float, target_bias: float) -> int:
-    """Samples per pixel per batch for a case: enough for its image-mean test to detect
-    ``target_bias`` with 99% power at ``alpha_plan`` (Holm's strictest threshold) with the
-    profile's batches; at least 64 for a convergence check; enough per pixel for near-normal
-    pixel means where the pilot's samples are skewed; capped by the profile."""
-    var_g = per_sample_var_of_g(pilot, ref)
-    if not math.isfinite(var_g):
-        spp = prof.max_spp
-    else:
-        _, spp = power.plan_samples(var_g, target_bias, alpha_plan, batches=prof.batches, min_spp=prof.min_spp)
+def expected_rows(cases, pairs, comparisons) -> int:
+    """An upper bound of the statistical rows of a run (Holm's m): the plan's threshold."""
+    per = {"unbiased": 1, "pixels": 2, "variance": 1, "convergence": 1}
+    return max(1, sum(per.get(chk, 0) for c in cases for chk in c.checks) + len(pairs) + 2 * len(comparisons))
+
+
+def _relative_scale(ref):
+    r = ref.value[ref.mask].sum(0)
+    return r, r > 0
+
+
+def pilot_variance(pilot, ref) -> float:
+    """Per-sample variance of the image-mean statistic for planning (see the module)."""
+    g, _, _ = checks.per_batch_relative(pilot.means, ref.value, ref.mask)
+    n = len(g)
+    var_means = float(np.var(g, ddof=1) * pilot.spp) if n > 1 else math.inf
+    if pilot.variances is None:
+        return var_means * (n - 1) / float(chi2_ppf(0.10, n - 1)) if n > 1 else math.inf
+    r, rel = _relative_scale(ref)
+    v = pilot.variances[:, ref.mask, :].mean(0).sum(0)        # (3,): per-sample variance of the totals
+    # the statistic averages the channels' relative errors, and the channels of a sample come from
+    # the same path: Var(sum_c a_c x_c) <= (sum_c a_c sd_c)^2 (Cauchy-Schwarz; equality for fully
+    # correlated channels). Summing variances instead, as if independent, underestimates up to 3x.
+    sd = np.sqrt(v)
+    var_m = float((np.sum(sd[rel] / r[rel]) / rel.sum()) ** 2) if rel.any() else float((np.sum(sd) / 3) ** 2)
+    # the batch means' 99% lower confidence bound: above the moments' estimate only for a heavy tail
+    lcb = var_means * (n - 1) / float(chi2_isf(0.01, n - 1)) if n > 1 else 0.0
+    return max(var_m, lcb)
+
+
+def render_cost(pilot, timing, pixels: int) -> tuple[float, float]:
+    """(seconds per render call, seconds per sample) from the pilot (median) and the timing batch."""
+    t1 = float(np.median(pilot.seconds))
+    if timing is None:
+        return 0.0, t1 / max(1, pilot.spp * pixels)
+    t4, s1, s4 = float(timing.seconds), pilot.spp * pixels, timing.spp * pixels
+    per_sample = max((t4 - t1) / (s4 - s1), 0.0) if s4 > s1 else t1 / s1
+    return max(t1 - per_sample * s1, 0.0), per_sample
+
+
+def extension_reaches(sd: float, B: int, a: float, target: float) -> bool:
+    """Whether B batches with per-batch spread ``sd`` reach ``target`` at threshold ``a`` with the
+    plan's margin for the final spread."""
+    k = t_isf(a / 2, B - 1) + t_isf(1 - POWER, B - 1)
+    q = float(chi2_isf(0.01, B - 1)) / (B - 1)
+    return k * sd * math.sqrt(q / B) <= target
+
+
+def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float) -> Plan:
+    """The plan of least predicted time among the profile's batch counts whose detectable
+    bias reaches ``target`` (see the module), within the profile's spp cap; at least 64 spp
+    for a convergence check and enough per pixel for near-normal pixel means where the pilot's
+    samples are skewed. If none reaches the target, the most batches at the cap (``capped``)."""
+    var = pilot_variance(pilot, ref)
+    pixels = int(ref.mask.size)
+    overhead, per_sample = render_cost(pilot, timing, pixels)
+    floor = prof.min_spp
     if "convergence" in case.checks:
-        spp = max(spp, 64)
-    if "pixels" in case.checks and pilot.skewness:
-        # enough samples per pixel for near-normal pixel means, if the profile allows
-        need = (pilot.skewness / checks.MAX_MEAN_SKEW) ** 2 / prof.batches
-        spp = max(spp, int(math.ceil(need)))
-    return min(spp, prof.max_spp)
+        floor = max(floor, 64)
+    best = None
+    for B in prof.batch_choices:
+        if "pixels" in case.checks and pilot.skewness:
+            floor_b = max(floor, int(math.ceil((pilot.skewness / checks.MAX_MEAN_SKEW) ** 2 / B)))
+        else:
+            floor_b = floor
+        k = t_isf(alpha_thr / 2, B - 1) + t_isf(1 - POWER, B - 1)
+        q = float(chi2_isf(0.01, B - 1)) / (B - 1)
+        need = var * k * k * q / (B * target * target) if math.isfinite(var) else math.inf
+        spp = max(floor_b, int(math.ceil(need)) if math.isfinite(need) else prof.max_spp)
+        capped = spp > prof.max_spp
+        spp = min(spp, prof.max_spp)
+        seconds = B * (overhead + spp * pixels * per_sample)
+        cand = Plan(B, spp, capped, var, seconds)
+        if best is None or (best.capped and not capped) or (best.capped == capped and
+                                                            (seconds < best.seconds if not capped else B > best.batches)):
+            best = cand
+    return best

@@ -18,7 +18,8 @@ from ..stats.result import CheckResult
 from ..store import RunStore
 from .applicability import reference_for, skip_reason
 from .cases import PROFILES
-from .plan import LEVELS, level_purpose, level_spp, plan_spp
+from .plan import (EXTEND_MAX, FIRST_LOOK_SHARE, LEVELS, TIMING_FACTOR, expected_rows, extension_reaches,
+                   level_purpose, level_spp, plan_case)
 from .settings import Settings
 from .verdict import CaseData, Row, Verdict, case_rows, comparison_rows, decide, pair_row, skip_row, write_diagnostics
 
@@ -53,56 +54,123 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
             e = A.get(c.scene)
             refs[c.key] = e, reference_for(e, scenes[c.key], c.spec.config())
     live = [c for c in all_cases if not skips[c.key]]
-    # ---- pilot
-    tasks = [Task(c.key, "pilot", i, c.spec, scenes[c.key], prof.pilot_spp, sd)
-             for c in live for i, sd in enumerate(batch_seeds(seed, c.key, "pilot", prof.pilot_batches))]
-    pil = runner.run(tasks, "pilot")
-    pilots, plan, notes = {}, {}, []
-    n_stat = max(1, sum(len(c.checks) for c in live) + len(pairs))
-    alpha_plan = alpha / n_stat                       # Holm's strictest threshold: conservative plan
+    # ---- pilot, and one timing batch at a larger spp (the render call's overhead)
+    tasks = []
     for c in live:
-        got = [pil.get((c.key, "pilot", i)) for i in range(prof.pilot_batches)]
+        n_pilot = prof.pilots(c.spec)
+        tasks += [Task(c.key, "pilot", i, c.spec, scenes[c.key], prof.pilot_spp, sd)
+                  for i, sd in enumerate(batch_seeds(seed, c.key, "pilot", n_pilot))]
+        tasks.append(Task(c.key, "timing", 0, c.spec, scenes[c.key], TIMING_FACTOR * prof.pilot_spp,
+                          batch_seeds(seed, c.key, "timing", 1)[0]))
+    pil = runner.run(tasks, "pilot")
+    pilots, plans, notes = {}, {}, []
+    # Holm's strictest threshold at the first look (the plan aims at it)
+    alpha_thr = alpha * FIRST_LOOK_SHARE / expected_rows(live, pairs, comparisons)
+    for c in live:
+        got = [pil.get((c.key, "pilot", i)) for i in range(prof.pilots(c.spec))]
         if any(b is None for b in got):
             continue
         pilots[c.key] = stack(got)
-        plan[c.key] = plan_spp(c, pilots[c.key], refs[c.key][1], prof, alpha_plan, settings.target_bias)
+        target = settings.tolerance or settings.target_bias
+        plans[c.key] = plan_case(c, pilots[c.key], pil.get((c.key, "timing", 0)), refs[c.key][1], prof,
+                                 alpha_thr, target)
+        if plans[c.key].capped:
+            notes.append(f"{c.name}: the plan that reaches the target exceeds the profile's {prof.max_spp} spp "
+                         f"per batch; {plans[c.key].batches} batches at the cap")
     # ---- main batches (and convergence levels)
     tasks = []
     for c in live:
-        if c.key not in plan:
+        if c.key not in plans:
             continue
-        spp = plan[c.key]
+        B, spp = plans[c.key].batches, plans[c.key].spp
         tasks += [Task(c.key, "main", i, c.spec, scenes[c.key], spp, sd)
-                  for i, sd in enumerate(batch_seeds(seed, c.key, "main", prof.batches))]
+                  for i, sd in enumerate(batch_seeds(seed, c.key, "main", B))]
         if "convergence" in c.checks:
             for lv in LEVELS:
                 tasks += [Task(c.key, level_purpose(lv), i, c.spec, scenes[c.key], level_spp(spp, lv), sd)
-                          for i, sd in enumerate(batch_seeds(seed, c.key, level_purpose(lv), prof.batches))]
+                          for i, sd in enumerate(batch_seeds(seed, c.key, level_purpose(lv), B))]
     res = runner.run(tasks, "batches")
-    # ---- checks
-    rows: list[Row] = []
-    stacks = {}
+    # ---- checks: first look
+    batches = {k: p.batches for k, p in plans.items()}
+    rows, stacks = [], {}
     for c in all_cases:
-        if skips[c.key]:
-            rows += [skip_row(c.name, chk, skips[c.key], alpha) for chk in c.checks]
-            continue
-        err = runner.errors.get(c.key)
-        got = [res.get((c.key, "main", i)) for i in range(prof.batches)]
-        if err or any(b is None for b in got):
-            rows.append(Row(c.name, CheckResult("render", math.nan, 0.0, alpha, False,
-                                                f"renderer failed: {err or 'missing batches'}"), status="FAIL"))
-            continue
-        st = stacks[c.key] = stack(got)
-        e, ref = refs[c.key]
-        truncated = sum(b.meta.get("truncated_paths", 0) for b in got)
-        if truncated:
-            notes.append(f"{c.name}: {truncated} paths reached the hard depth cap (reported as bias)")
-        rows += case_rows(CaseData(c, st, e, ref, scenes[c.key], pilots.get(c.key), res), prof, settings)
+        rows += _case_rows(c, batches, skips, refs, scenes, pilots, res, runner, stacks, notes, prof, settings)
     rows += [pair_row(p, stacks, skips, refs, alpha) for p in pairs]
     for a_case, b_case in comparisons:
-        rows += comparison_rows(a_case, b_case, stacks, skips, refs, settings)
-    rows = decide(rows, alpha)
+        st = stacks.get(a_case.key)
+        rows += [replace(r, spp=st.spp if st else None, batches=st.n if st else None)
+                 for r in comparison_rows(a_case, b_case, stacks, skips, refs, settings)]
+    m = sum(1 for r in rows if r.status != "SKIP" and r.check.alpha > 0)
+    look1 = alpha * FIRST_LOOK_SHARE
+    rows = decide(rows, settings, alpha=look1, m=m)
+    # ---- second look: more batches for the cases that could not see the target bias, if the
+    # budget allows; the look is paid for in alpha (Bonferroni over the two looks: FWER <= alpha)
+    extend = _extensions(rows, all_cases, batches, settings, prof, (alpha - look1) / max(m, 1))
+    if extend:
+        tasks = [Task(c.key, "main", i, c.spec, scenes[c.key], plans[c.key].spp, sd)
+                 for c in all_cases if c.key in extend
+                 for i, sd in enumerate(batch_seeds(seed, c.key, "main", extend[c.key])) if i >= batches[c.key]]
+        res.update(runner.run(tasks, "second look"))
+        new_rows = []
+        for c in all_cases:
+            if c.key in extend:
+                batches[c.key] = extend[c.key]
+                new_rows += _case_rows(c, batches, skips, refs, scenes, pilots, res, runner, stacks, [], prof,
+                                       settings)
+        new_rows = decide(new_rows, settings, alpha=alpha - look1, m=m)
+        keys = set(extend)
+        rows = [r for r in rows if r.key not in keys] + new_rows
+        notes.append(f"second look (alpha {alpha - look1:g}) for {len(extend)} cases: {len(tasks)} batches added")
     if diagnostics_dir is not None:
         rows = write_diagnostics(rows, diagnostics_dir)
     notes.append(f"{runner.rendered} batches rendered, {runner.reused} reused from the run store")
     return Verdict(rows, alpha, settings.target_bias, run_id, time.perf_counter() - t0, notes)
+
+
+def _case_rows(c, batches, skips, refs, scenes, pilots, res, runner, stacks, notes, prof, settings) -> list:
+    """The rows of one case from its main batches (the first ``batches[c.key]`` of them)."""
+    alpha = settings.alpha
+    if skips[c.key]:
+        return [replace(skip_row(c.name, chk, skips[c.key], alpha), key=c.key) for chk in c.checks]
+    err = runner.errors.get(c.key)
+    got = [res.get((c.key, "main", i)) for i in range(batches[c.key])] if c.key in batches else [None]
+    if err or any(b is None for b in got):
+        return [Row(c.name, CheckResult("render", math.nan, 0.0, alpha, False,
+                                        f"renderer failed: {err or 'missing batches'}"), status="FAIL", key=c.key)]
+    st = stacks[c.key] = stack(got)
+    e, ref = refs[c.key]
+    truncated = sum(b.meta.get("truncated_paths", 0) for b in got)
+    if truncated:
+        notes.append(f"{c.name}: {truncated} paths reached the hard depth cap (reported as bias)")
+    return [replace(r, spp=st.spp, batches=st.n, key=c.key)
+            for r in case_rows(CaseData(c, st, e, ref, scenes[c.key], pilots.get(c.key), res), prof, settings)]
+
+
+def _extensions(rows, cases, batches, settings, prof, a2: float) -> dict:
+    """Cases to render more batches for at the second look, and their new batch counts: a case
+    none of whose rows failed, with a bias row that was INCONCLUSIVE for want of samples (not for
+    non-normal batch means: those need their own, larger number of batches, which they report),
+    gets the fewest batches (at its spp, up to EXTEND_MAX times its first look's) with which its
+    current spread would reach the target at the second look's threshold ``a2`` (the same margin
+    for the final spread as the plan)."""
+    by_case: dict = {}
+    for r in rows:
+        by_case.setdefault(r.key, []).append(r)
+    target = settings.tolerance or settings.target_bias
+    out = {}
+    for c in cases:
+        rs = by_case.get(c.key, [])
+        if not rs or any(r.status == "FAIL" for r in rs) or c.key not in batches:
+            continue
+        inc = [r for r in rs if r.status == "INCONCLUSIVE" and r.promises_bias and r.needs_spp is not None]
+        if not inc:
+            continue
+        r = inc[0]
+        B1 = batches[c.key]
+        sd = float(r.check.se) * math.sqrt(B1)
+        for B in range(B1 + 1, EXTEND_MAX * B1 + 1):
+            if extension_reaches(sd, B, a2, target):
+                out[c.key] = B
+                break
+    return out
+

@@ -70,7 +70,7 @@ class Settings:
         return {"command": self.command,
                 # (not the cmd: time limit: a run may be resumed with a longer one)
                 "renderer": None if r is None else {"text": r.text, "scene_format": r.scene_format,
-                                                    "independent_pixels": r.independent_pixels},
+                                                    "independent_pixels": r.independent_pixels, "gain": r.gain},
                 "scenes": list(self.scenes) if self.scenes else None,
                 "estimators": list(self.estimators) if self.estimators else None,
                 "against": self.against, "alpha": self.alpha, "target_bias": self.target_bias,

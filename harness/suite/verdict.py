@@ -3,7 +3,12 @@ two-sample comparisons, Holm over the suite, diagnostics where a check fails.
 
 Every statistical p-value of a run is decided together (Holm-Bonferroni at the
 run's alpha); deterministic checks (finite samples, zero variance, seeds)
-decide on their own.
+decide on their own. A bias test that does not reject is a PASS only if it
+could have seen the bias the run promised: its detectable bias, recomputed
+from the final data at Holm's strictest threshold alpha / m (the level a lone
+biased case must reach) with 99% power, is within the target; with a
+practical tolerance, only if the data show the bias within it. Otherwise the
+row is INCONCLUSIVE and says how many samples it would need.
 """
 from __future__ import annotations
 
@@ -17,19 +22,43 @@ import numpy as np
 from ..batch import stack
 from ..io.exr import write_zmap
 from ..stats import checks, multiple
+from ..stats.distributions import norm_isf, t_isf
+from ..stats.power import detectable_bias
 from ..stats.result import CheckResult
 from .plan import LEVELS, level_purpose
 
-__all__ = ["Row", "Verdict", "CaseData", "case_rows", "pair_row", "comparison_rows", "decide", "write_diagnostics"]
+__all__ = ["STATUSES", "EXIT_CODES", "Row", "Verdict", "CaseData", "case_rows", "pair_row", "comparison_rows", "decide", "write_diagnostics"]
+
+
+STATUSES = ("PASS", "FAIL", "INCONCLUSIVE", "SKIP")
+EXIT_CODES = {"pass": 0, "fail": 1, "usage": 2, "inconclusive": 3, "interrupted": 130}
+"""Exit status of a run: 0 every check passed (and could have seen the target bias), 1 a check
+failed, 2 bad usage or input, 3 nothing failed but some check was inconclusive, 130 interrupted."""
 
 
 @dataclass(frozen=True)
 class Row:
+    """One verdict row. ``detectable``: for a bias test, the smallest relative bias it detects with
+    99% power at Holm's strictest threshold, from the final data; ``needs_spp``: the spp per batch
+    (at the same number of batches) with which it would reach the target; ``spp``, ``batches``:
+    what the case rendered; ``reason``: why a row is INCONCLUSIVE."""
     case: str
     check: CheckResult
     adjusted_p: float | None = None
-    status: str = "PASS"          # PASS / FAIL / SKIP
+    status: str = "PASS"          # PASS / FAIL / INCONCLUSIVE / SKIP
     diagnostics: str = ""
+    detectable: float | None = None
+    needs_spp: int | None = None
+    spp: int | None = None
+    batches: int | None = None
+    reason: str = ""
+    key: str = ""                 # the case's key (rows of one case are decided again at a second look)
+
+    @property
+    def promises_bias(self) -> bool:
+        """A test of the mean bias in relative units, which the run's target applies to."""
+        c = self.check
+        return c.bias_unit == "relative" and c.se is not None and self.status != "SKIP" and c.alpha > 0
 
 
 @dataclass
@@ -43,13 +72,24 @@ class Verdict:
 
     @property
     def passed(self) -> bool:
+        """No check failed (inconclusive rows are not failures; see ``exit_code``)."""
         return all(r.status != "FAIL" for r in self.rows)
 
+    @property
+    def exit_code(self) -> int:
+        n = self.counts()
+        return EXIT_CODES["fail"] if n["FAIL"] else EXIT_CODES["inconclusive"] if n["INCONCLUSIVE"] else 0
+
     def counts(self) -> dict:
-        out = {"PASS": 0, "FAIL": 0, "SKIP": 0}
+        out = dict.fromkeys(STATUSES, 0)
         for r in self.rows:
             out[r.status] += 1
         return out
+
+    def reached(self) -> tuple[int, int]:
+        """(bias tests whose detectable bias is within the target, bias tests)."""
+        bias = [r for r in self.rows if r.promises_bias]
+        return sum(1 for r in bias if r.detectable is not None and r.detectable <= self.target_bias), len(bias)
 
 
 class CaseData(NamedTuple):
@@ -82,12 +122,9 @@ def case_rows(d: CaseData, prof, settings) -> list:
 
 def run_check(chk: str, d: CaseData, prof, settings) -> list:
     c, st, e, ref, scene, pilot = d.case, d.st, d.entry, d.ref, d.scene, d.pilot
-    alpha, tolerance, target_bias = settings.alpha, settings.tolerance, settings.target_bias
+    alpha, tolerance = settings.alpha, settings.tolerance
     if chk == "unbiased":
-        r = checks.global_mean_test(st.means, ref.value, ref.mask, alpha, tolerance=tolerance)
-        if r.detectable_bias is not None and r.detectable_bias > target_bias + tolerance:
-            r = replace(r, message=r.message + f"; target {target_bias:g} not reached (spp capped at {st.spp})")
-        return [Row(c.name, r)]
+        return [Row(c.name, checks.global_mean_test(st.means, ref.value, ref.mask, alpha, tolerance=tolerance))]
     if chk == "pixels":
         if pilot is None:
             return [skip_row(c.name, "pixels", "no pilot", alpha)]
@@ -117,7 +154,7 @@ def run_check(chk: str, d: CaseData, prof, settings) -> list:
     if chk == "convergence":
         levels = []
         for lv in reversed(LEVELS):
-            got = [d.batches.get((c.key, level_purpose(lv), i)) for i in range(prof.batches)]
+            got = [d.batches.get((c.key, level_purpose(lv), i)) for i in range(st.n)]
             if any(b is None for b in got):
                 return [skip_row(c.name, "convergence", "missing level batches", alpha)]
             s = stack(got)
@@ -159,19 +196,67 @@ def comparison_rows(a_case, b_case, stacks, skips, refs, settings) -> list:
     return rows
 
 
-def decide(rows: list, alpha: float) -> list:
-    """Holm over every statistical p-value (a check with alpha > 0); deterministic checks
-    (alpha 0) decide on their own."""
+def decide(rows: list, settings, *, alpha: float | None = None, m: int | None = None) -> list:
+    """Holm at ``alpha`` (default the run's) over every statistical p-value (a check with alpha
+    > 0) of ``rows``, as one family of ``m`` tests (default: these; more when ``rows`` are the
+    cases decided again at a second look, the others counting as p = 1); deterministic checks
+    (alpha 0) decide on their own; then each bias test that did not reject is held to its
+    promise at Holm's strictest threshold alpha / m (:func:`_promise`)."""
+    alpha = settings.alpha if alpha is None else alpha
     rows = list(rows)
     stat_idx = [i for i, r in enumerate(rows) if r.status != "SKIP" and r.check.alpha > 0]
-    reject, adj = multiple.holm([rows[i].check.p_value if np.isfinite(rows[i].check.p_value) else 0.0
-                                 for i in stat_idx], alpha)
+    m = len(stat_idx) if m is None else max(m, len(stat_idx))
+    ps = [rows[i].check.p_value if np.isfinite(rows[i].check.p_value) else 0.0 for i in stat_idx]
+    reject, adj = multiple.holm(ps + [1.0] * (m - len(stat_idx)), alpha)
+    reject, adj = reject[:len(stat_idx)], adj[:len(stat_idx)]
     for j, i in enumerate(stat_idx):
         rows[i] = replace(rows[i], adjusted_p=float(adj[j]), status="FAIL" if reject[j] else "PASS")
     for i, r in enumerate(rows):
         if r.status != "SKIP" and r.check.alpha == 0:
             rows[i] = replace(r, status="PASS" if r.check.passed else "FAIL")
-    return rows
+    threshold = alpha / max(m, 1)
+    return [_promise(r, threshold, settings) if r.promises_bias else r for r in rows]
+
+
+def _promise(r: Row, a: float, settings) -> Row:
+    """A bias row's detectable bias at level ``a`` (two-sided, 99% power) from its final data,
+    and INCONCLUSIVE where a row that did not reject could not have seen the target bias --
+    or, with a tolerance, could not show the bias within it (the equivalence bound
+    |bias| + t_{1-a} se, both one-sided tests at ``a``)."""
+    c = r.check
+    target, tol = settings.target_bias, settings.tolerance
+    se, dof = float(c.se), c.dof
+    det = detectable_bias(se, dof, a) + tol
+    r = replace(r, detectable=det)
+    norm = c.extra.get("normality", {})
+    if r.status == "FAIL" and norm.get("p", 1.0) <= checks.NORMALITY_ALPHA:
+        # a rejection by a t test whose batch means are far from normal is not calibrated
+        return replace(r, status="INCONCLUSIVE",
+                       reason=(f"batch means not near-normal (skewness {norm['skewness']:+.2f} +- "
+                               f"{norm['skewness_se']:.2f}, excess kurtosis {norm['kurtosis']:+.2f} +- "
+                               f"{norm['kurtosis_se']:.2f}, p = {norm['p']:.1e}): the t test is not calibrated "
+                               f"with {r.batches} batches; needs ~{norm['batches']} batches"))
+    if r.status != "PASS":
+        return r
+    if tol > 0:
+        bound = abs(c.bias) + (t_isf(a, dof) if dof else norm_isf(a)) * se
+        if bound <= tol:
+            return r
+        room = tol - abs(c.bias)
+        needs = _needs(r, (bound - abs(c.bias)) / room) if room > 0 else None
+        return replace(r, status="INCONCLUSIVE", needs_spp=needs,
+                       reason=f"|bias| <= {bound:.3g} shown at the Holm threshold, not within the tolerance {tol:g}")
+    if det <= target:
+        return r
+    return replace(r, status="INCONCLUSIVE", needs_spp=_needs(r, det / target),
+                   reason=f"could detect {det:.4g} at the Holm threshold (alpha {a:.2g}), not the target {target:g}")
+
+
+def _needs(r: Row, ratio: float) -> int | None:
+    """spp per batch (same batches) that shrinks the standard error by ``ratio``."""
+    if r.spp is None or not np.isfinite(ratio):
+        return None
+    return int(math.ceil(r.spp * ratio * ratio))
 
 
 def write_diagnostics(rows, out_dir) -> list:
