@@ -49,7 +49,6 @@ def print_verdict(verdict, *, title: str = "furnace suite") -> None:
                   style + (f" {msg}" if msg else ""))
     con = console()
     con.print(t)
-    n = verdict.counts()
     for note in verdict.notes:
         con.print(f"note: {note}")
     con.print(summary_line(verdict))

@@ -19,7 +19,8 @@ from .multiple import sidak
 from .power import detectable_bias
 from .result import CheckResult
 
-__all__ = ["normality", "NORMALITY_ALPHA", "pixel_tests", "testable_pixels", "pixel_skew_ok", "global_mean_test", "welch_global", "welch_pixels", "variance_test",
+__all__ = ["normality", "NORMALITY_ALPHA", "pixel_tests",
+           "testable_pixels", "pixel_skew_ok", "global_mean_test", "welch_global", "welch_pixels", "variance_test",
            "variance_test_samples", "variance_ordering", "zero_variance", "convergence_rate",
            "nonfinite_check", "seed_check", "ROUNDING"]
 

@@ -27,7 +27,8 @@ from ..stats.power import detectable_bias
 from ..stats.result import CheckResult
 from .plan import LEVELS, level_purpose
 
-__all__ = ["STATUSES", "EXIT_CODES", "Row", "Verdict", "CaseData", "case_rows", "pair_row", "comparison_rows", "decide", "write_diagnostics"]
+__all__ = ["STATUSES", "EXIT_CODES", "Row", "Verdict", "CaseData", "case_rows", "pair_row", "comparison_rows", "decide",
+           "write_diagnostics"]
 
 
 STATUSES = ("PASS", "FAIL", "INCONCLUSIVE", "SKIP")
