@@ -1,0 +1,136 @@
+"""Verdicts keep their promise: a bias test that does not reject is PASS only if its detectable
+bias at Holm's strictest threshold is within the target; with a tolerance, only if the bias is
+shown within it; a t test on far-from-normal batch means does not FAIL but is INCONCLUSIVE; the
+planner makes a correct case reach the target."""
+import math
+
+import numpy as np
+import pytest
+
+from harness.stats import checks
+from harness.stats.power import detectable_bias
+from harness.suite import Settings
+from harness.suite.plan import extension_reaches, plan_case
+from harness.suite.cases import PROFILES, Case
+from harness.suite.verdict import EXIT_CODES, Row, Verdict, decide
+
+
+def _row(g, *, spp=16, tolerance=0.0):
+    """An image-mean row from per-batch relative errors g (reference 1 on a 1x1 image)."""
+    g = np.asarray(g, float)
+    means = (1.0 + g)[:, None, None, None] * np.ones((len(g), 1, 1, 3))
+    r = checks.global_mean_test(means, np.ones((1, 1, 3)), np.ones((1, 1), bool), 0.01, tolerance=tolerance)
+    return Row("case", r, spp=spp, batches=len(g), key="k")
+
+
+def _g(sd, n=16, mean=0.0, seed=0):
+    """n per-batch errors with exactly this mean and sample sd (normal shape)."""
+    z = np.random.default_rng(seed).normal(size=n)
+    return mean + (z - z.mean()) / z.std(ddof=1) * sd
+
+
+def _decide(rows, **kw):
+    return decide(rows, Settings(**kw))
+
+
+def test_pass_needs_a_detectable_bias_within_the_target():
+    # one row: threshold alpha = 0.01; det = (t_{0.995,15} + t_{0.99,15}) sd / 4 = 1.39 sd
+    small = _decide([_row(_g(0.005))])[0]
+    large = _decide([_row(_g(0.009))])[0]
+    assert small.status == "PASS" and small.detectable <= 0.01
+    assert large.status == "INCONCLUSIVE" and large.detectable > 0.01
+    assert "not the target" in large.reason and large.needs_spp > 16
+    # the spp it asks for does reach the target (se shrinks as 1 / sqrt(spp))
+    assert detectable_bias(large.check.se * math.sqrt(16 / large.needs_spp), 15, 0.01) <= 0.0100001
+    biased = _decide([_row(_g(0.003, mean=0.03))])[0]
+    assert biased.status == "FAIL"
+
+
+def test_the_threshold_is_holms_strictest_over_the_family():
+    # det = 1.39 sd at alpha 0.01 (alone), 1.96 sd at alpha 1e-4 (one of 100)
+    g = _g(0.006)
+    alone = _decide([_row(g)])[0]
+    among = _decide([_row(g)] + [_row(_g(0.0005, seed=k)) for k in range(99)])[0]
+    assert alone.detectable < among.detectable          # alpha / 1 against alpha / 100
+    assert alone.status == "PASS" and among.status == "INCONCLUSIVE"
+
+
+def test_tolerance_pass_needs_the_bias_shown_within_it():
+    # |bias| + t_{0.99,15} sd / 4 against the tolerance 0.01
+    inside = _decide([_row(_g(0.001, mean=0.001), tolerance=0.01)], tolerance=0.01)[0]
+    unclear = _decide([_row(_g(0.006, mean=0.008), tolerance=0.01)], tolerance=0.01)[0]
+    outside = _decide([_row(_g(0.003, mean=0.05), tolerance=0.01)], tolerance=0.01)[0]
+    assert inside.status == "PASS"
+    assert unclear.status == "INCONCLUSIVE" and "not within the tolerance" in unclear.reason
+    assert outside.status == "FAIL"
+
+
+def test_a_fail_on_far_from_normal_batch_means_is_inconclusive():
+    """Batch means whose sample shows a heavy right tail (3 of 24 far above the rest) and whose
+    mean the t test rejects: not a calibrated FAIL. The same shift with normal batch means stays
+    a FAIL. (A tail the sample does not contain cannot be seen: the guard acts on what it sees.)"""
+    g = _g(0.001, n=24, mean=0.01)
+    g[:3] += [0.05, 0.07, 0.09]
+    heavy = _decide([_row(g)])[0]
+    assert heavy.check.p_value <= 0.01                    # the t test alone would say FAIL
+    assert heavy.check.extra["normality"]["p"] <= checks.NORMALITY_ALPHA
+    assert heavy.status == "INCONCLUSIVE" and "not near-normal" in heavy.reason and "batches" in heavy.reason
+    shifted = _decide([_row(_g(0.001, n=24, mean=0.01))])[0]
+    assert shifted.status == "FAIL" and shifted.check.extra["normality"]["p"] > checks.NORMALITY_ALPHA
+
+
+def test_normality_rejects_at_its_level_on_normal_data_and_sees_heavy_tails():
+    rng = np.random.default_rng(4)
+    null = np.mean([checks.normality(rng.normal(size=16))["p"] <= 0.01 for _ in range(4000)])
+    assert 0.005 <= null <= 0.016                         # 1% +- 3 binomial sd
+    heavy = np.mean([checks.normality(rng.standard_t(2, size=32))["p"] <= 0.01 for _ in range(500)])
+    assert heavy > 0.5
+    assert not checks.normality([1.0] * 12)["tested"]
+
+
+def test_exit_codes():
+    def v(*statuses):
+        return Verdict([Row("c", checks.nonfinite_check(0, 1), status=s) for s in statuses], 0.01, 0.01, "r")
+    assert v("PASS", "SKIP").exit_code == EXIT_CODES["pass"] == 0
+    assert v("PASS", "INCONCLUSIVE").exit_code == EXIT_CODES["inconclusive"] == 3
+    assert v("FAIL", "INCONCLUSIVE").exit_code == EXIT_CODES["fail"] == 1
+
+
+class _Pilot:
+    """A pilot stack stand-in: per-sample variances of a 1-pixel image, batch means, timings."""
+
+    def __init__(self, var, spp=8, n=4, rng=None):
+        rng = rng or np.random.default_rng(0)
+        self.spp = spp
+        self.variances = np.full((n, 1, 1, 3), var)
+        self.means = 1.0 + rng.normal(0, math.sqrt(var / spp), (n, 1, 1, 1)) * np.ones((n, 1, 1, 3))
+        self.seconds = np.full(n, 0.01)
+        self.skewness = None
+
+
+class _Ref:
+    value = np.ones((1, 1, 3))
+    mask = np.ones((1, 1), bool)
+
+
+@pytest.mark.parametrize("var", [0.02, 0.5])
+def test_the_plan_reaches_the_target_on_the_final_data(var):
+    """Batches drawn with the planned B x spp and the true variance: the detectable bias at the
+    threshold is within the target in >= 98% of runs; with the variance underestimated 4x (a
+    wrong plan) it is not, and the rows say INCONCLUSIVE instead of a PASS."""
+    a, target = 0.01 / 50, 0.01
+    case = Case("open-furnace-diffuse", "reference:light", ("unbiased",), 1)
+    p = plan_case(case, _Pilot(var), None, _Ref(), PROFILES["full"], a, target)
+    assert not p.capped
+    rng = np.random.default_rng(5)
+
+    def reached(plan, true_var):
+        g = rng.normal(0, math.sqrt(true_var / plan.spp), (400, plan.batches))
+        se = g.std(1, ddof=1) / math.sqrt(plan.batches)
+        return np.mean([detectable_bias(s, plan.batches - 1, a) <= target for s in se])
+    assert reached(p, var) >= 0.98
+    wrong = plan_case(case, _Pilot(var / 4), None, _Ref(), PROFILES["full"], a, target)
+    assert reached(wrong, var) < 0.5
+    # and the second look's rule agrees with the plan's: enough batches reach, fewer do not
+    sd = math.sqrt(var / p.spp)
+    assert extension_reaches(sd, p.batches, a, target) and not extension_reaches(sd, max(2, p.batches // 4), a, target)
