@@ -28,6 +28,8 @@ ROUNDING = 64 * np.finfo(np.float64).eps  # "exact to rounding": relative slack 
 MAX_REL_SPREAD = 0.3  # pixel tests need batch means whose sd is at most this fraction of their value
 MAX_MEAN_SKEW = 0.1   # ... and a tested mean whose skewness gamma / sqrt(B spp) is at most this
 NORMALITY_ALPHA = 1e-3  # batch means significantly skewed or heavy-tailed at this level: a t test is not calibrated
+JOHNSON_MIN_BATCHES = 24  # from here on the image-mean p-value is Johnson's skewness-corrected one (below, its own
+                          # noise inflates the rate on normal data: 1.27% at alpha 1% with 12 batches, measured)
 
 
 def _masked(x, mask):
@@ -48,6 +50,38 @@ def _tol_p(b, se, dof, delta):
     (for delta = 0 this is the two-sided t test)."""
     b = abs(b)
     return float(min(1.0, D.t_sf((b - delta) / se, dof) + D.t_cdf((-b - delta) / se, dof)))
+
+
+def _johnson_p(g, delta: float) -> float:
+    """p-value of H0: |mean| <= delta from the values g by Johnson's skewness-corrected t
+    (Johnson 1978, "Modified t tests and confidence intervals for asymmetrical populations",
+    JASA 73: 536-544): at a boundary mu,
+
+        t1 = [(x - mu) + k3 / (6 s^2 n) + k3 (x - mu)^2 / (3 s^4)] / (s / sqrt(n)),
+
+    k3 the unbiased third central moment, referred to t on n - 1 dof. The two terms remove the
+    first-order effect of skewness on the t statistic: with right-skewed batch means a sample
+    that lacks the rare large values has both a low mean and a small s, and the plain t test
+    rejects it too often (a per-render random factor, lognormal sigma 0.3: measured false
+    alarms). For symmetric data k3 ~ 0 and t1 is the plain t. The p-value is the tail of t1 away
+    from the null interval, at its nearer boundary (twice that for delta = 0: two-sided)."""
+    g = np.asarray(g, float)
+    n = len(g)
+    x, s2 = float(g.mean()), float(g.var(ddof=1))
+    k3 = float(np.sum((g - x) ** 3)) * n / ((n - 1) * (n - 2))
+    se = math.sqrt(s2 / n)
+
+    def t1(mu):
+        d = x - mu
+        return (d + k3 / (6.0 * s2 * n) + k3 * d * d / (3.0 * s2 * s2)) / se
+    # the tail away from the null interval [-delta, delta], at its nearer boundary
+    up = x >= 0
+    t = t1(delta if up else -delta)
+    away = float(D.t_sf(t, n - 1) if up else D.t_cdf(t, n - 1))
+    if delta == 0:
+        return float(min(1.0, 2.0 * away))
+    # beyond the far boundary (as _tol_p; negligible unless delta is tiny next to se)
+    return float(min(1.0, away + D.t_cdf((-abs(x) - delta) / se, n - 1)))
 
 
 @lru_cache(maxsize=4096)
@@ -255,8 +289,11 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
 
     The statistic per batch is the relative error of the image total averaged
     over channels: one number per independent batch, so the t test on B - 1
-    dof is exact whatever the correlation between pixels (and between
-    channels). It has the most power for a systematic bias; per-channel and
+    dof is exact for normal batch means whatever the correlation between pixels
+    (and between channels). From JOHNSON_MIN_BATCHES batches on, the p-value is
+    Johnson's skewness-corrected one (:func:`_johnson_p`), nearer its level for
+    skewed batch means (a renderer whose whole image carries one random factor
+    per render: 1.10% against 1.41% for the plain t at alpha 1%, 32 batches). It has the most power for a systematic bias; per-channel and
     per-pixel deviations are the pixel tests' job. With ``tolerance`` delta > 0
     it tests H0: |bias| <= delta at the boundary."""
     B = means.shape[0]
@@ -274,7 +311,7 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
         extra_msg = "" if exact else f"; zero spread across batches but off by {b:.3g}"
     else:
         t = b / se
-        p = _tol_p(b, se, B - 1, tolerance)
+        p = _johnson_p(g, tolerance) if B >= JOHNSON_MIN_BATCHES else _tol_p(b, se, B - 1, tolerance)
         extra_msg = ""
     tcrit = _t_crit(alpha / 2, B - 1)
     ci = (b - tcrit * se, b + tcrit * se)

@@ -73,9 +73,12 @@ class Profile:
     """Budgets of a run. ``batch_choices``: the numbers of main batches the planner may choose;
     ``pilot_batches``: pilot batches of a renderer that reports per-sample moments (ours),
     ``pilot_batches_means``: of one that reports images only (its variance comes from the spread
-    of batch means, so it needs more of them); ``max_spp``: the cap per batch."""
+    of batch means, so it needs more of them), and ``batch_choices_means`` its batch counts (at
+    least ``checks.JOHNSON_MIN_BATCHES``: its batch means' shape is unknown, and the skewness-
+    corrected test needs that many); ``max_spp``: the cap per batch."""
     name: str
     batch_choices: tuple
+    batch_choices_means: tuple
     pilot_batches: int
     pilot_batches_means: int
     pilot_spp: int
@@ -86,12 +89,15 @@ class Profile:
     def pilots(self, spec) -> int:
         return self.pilot_batches if spec.kind == "reference" else self.pilot_batches_means
 
+    def choices(self, spec) -> tuple:
+        return self.batch_choices if spec.kind == "reference" else self.batch_choices_means
+
 
 PROFILES = {
-    "quick": Profile("quick", batch_choices=(12, 16, 24, 32), pilot_batches=4, pilot_batches_means=8, pilot_spp=8,
-                     max_spp=4096, min_spp=8, size=12),
-    "full": Profile("full", batch_choices=(24, 32, 48, 64), pilot_batches=4, pilot_batches_means=8, pilot_spp=32,
-                    max_spp=8192, min_spp=32, size=24),
+    "quick": Profile("quick", batch_choices=(12, 16, 24, 32), batch_choices_means=(24, 32, 48), pilot_batches=4,
+                     pilot_batches_means=8, pilot_spp=8, max_spp=4096, min_spp=8, size=12),
+    "full": Profile("full", batch_choices=(24, 32, 48, 64), batch_choices_means=(32, 48, 64), pilot_batches=4,
+                    pilot_batches_means=8, pilot_spp=32, max_spp=8192, min_spp=32, size=24),
 }
 
 # the reference tracer's quick suite: per scene, the estimators that say the most about it
@@ -163,9 +169,13 @@ def build_cases(settings: Settings) -> Cases:
             if settings.against == "reference":
                 comparisons.append((c, Case(s, "reference:mis-power", (), sz)))
         return Cases(cases, [], comparisons)
+    if spec is not None:                          # reference:<variant>[?options]: that estimator, this spec
+        v = spec.text.removeprefix("reference:") or "mis-power"
+        cases = [Case(s, spec, auto_checks(s, v), sz) for s in names]
+        comparisons = [(c, Case(c.scene, "reference:mis-power", (), sz)) for c in cases] \
+            if settings.against == "reference" else []
+        return Cases(cases, [], comparisons)
     estimators = settings.estimators
-    if spec is not None:                          # reference:<variant>[?options]: that estimator
-        estimators = [spec.text.removeprefix("reference:") or "mis-power"]
     if estimators:
         cases = [Case(s, f"reference:{v}", auto_checks(s, v), sz) for s in names for v in estimators]
         comparisons = [(c, Case(c.scene, "reference:mis-power", (), sz)) for c in cases] \

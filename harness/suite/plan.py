@@ -133,7 +133,7 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float) -
     if "convergence" in case.checks:
         floor = max(floor, 64)
     best = None
-    for B in prof.batch_choices:
+    for B in prof.choices(case.spec):
         if "pixels" in case.checks and pilot.skewness:
             floor_b = max(floor, int(math.ceil((pilot.skewness / checks.MAX_MEAN_SKEW) ** 2 / B)))
         else:

@@ -68,3 +68,13 @@ def test_settings_key_is_what_changes_a_result():
     assert Settings(seed=1).key() != Settings(seed=2).key()
     with pytest.raises(FurnaceError, match="--estimators applies to the reference tracer only"):
         build_cases(Settings(renderer="mitsuba", estimators=("light",)))
+
+
+def test_the_renderers_spec_reaches_its_cases_whole():
+    """A case keeps the spec it was built from (its planted gain, declared independence), not a
+    spec re-read from the text."""
+    spec = RendererSpec.parse("reference:light", gain=1.01)
+    cs = _cases(renderer=spec, scenes=("disk-light-plane",))
+    assert [c.spec.gain for c in cs] == [1.01]
+    spec = RendererSpec.parse("cmd:r {scene} {output}", gain=1.02, independent_pixels=True)
+    assert all(c.spec == spec for c in _cases(renderer=spec))

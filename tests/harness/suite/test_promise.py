@@ -66,16 +66,17 @@ def test_tolerance_pass_needs_the_bias_shown_within_it():
 
 
 def test_a_fail_on_far_from_normal_batch_means_is_inconclusive():
-    """Batch means whose sample shows a heavy right tail (3 of 24 far above the rest) and whose
-    mean the t test rejects: not a calibrated FAIL. The same shift with normal batch means stays
-    a FAIL. (A tail the sample does not contain cannot be seen: the guard acts on what it sees.)"""
-    g = _g(0.001, n=24, mean=0.01)
-    g[:3] += [0.05, 0.07, 0.09]
+    """Batch means whose sample shows a heavy right tail (2 of 20 far above the rest) and whose
+    mean the plain t test (fewer than JOHNSON_MIN_BATCHES) rejects: not a calibrated FAIL. The
+    same shift with normal batch means stays a FAIL. (A tail the sample does not contain cannot
+    be seen: the guard acts on what it sees.)"""
+    g = _g(0.001, n=20, mean=0.01)
+    g[:2] += [0.04, 0.1]
     heavy = _decide([_row(g)])[0]
     assert heavy.check.p_value <= 0.01                    # the t test alone would say FAIL
     assert heavy.check.extra["normality"]["p"] <= checks.NORMALITY_ALPHA
     assert heavy.status == "INCONCLUSIVE" and "not near-normal" in heavy.reason and "batches" in heavy.reason
-    shifted = _decide([_row(_g(0.001, n=24, mean=0.01))])[0]
+    shifted = _decide([_row(_g(0.001, n=20, mean=0.01))])[0]
     assert shifted.status == "FAIL" and shifted.check.extra["normality"]["p"] > checks.NORMALITY_ALPHA
 
 
