@@ -18,9 +18,13 @@ The plan makes that likely whatever the pilot's luck:
   renderer ends INCONCLUSIVE about 1% of the time (given the variance);
 * batches and spp are chosen together: more batches buy t degrees of freedom
   at the threshold (t_{1-a/2, 11} is 1.5x t_{1-a/2, 47} at a = 1e-4), each
-  render call costs an overhead, measured in the pilot (a timing batch at
-  4x the pilot's spp beside the pilot's own), and the plan of least predicted
-  time among the profile's batch counts wins.
+  render call costs an overhead, and the plan of least predicted cost among
+  the profile's batch counts wins. For another renderer the overhead is
+  measured in the pilot (a timing batch at 4x the pilot's spp beside the
+  pilot's own; a resumed run reads the same stored seconds and plans the
+  same, a fresh repeat may not); our tracer's is negligible (milliseconds
+  against its samples), and its plan counts samples only, so that a seed
+  gives the same plan, batches and verdict on every run.
 """
 from __future__ import annotations
 
@@ -104,10 +108,11 @@ def pilot_variance(pilot, ref) -> float:
 
 
 def render_cost(pilot, timing, pixels: int) -> tuple[float, float]:
-    """(seconds per render call, seconds per sample) from the pilot (median) and the timing batch."""
-    t1 = float(np.median(pilot.seconds))
+    """(seconds per render call, seconds per sample) from the pilot (median) and the timing batch;
+    without a timing batch, a cost in samples: (0, 1)."""
     if timing is None:
-        return 0.0, t1 / max(1, pilot.spp * pixels)
+        return 0.0, 1.0
+    t1 = float(np.median(pilot.seconds))
     t4, s1, s4 = float(timing.seconds), pilot.spp * pixels, timing.spp * pixels
     per_sample = max((t4 - t1) / (s4 - s1), 0.0) if s4 > s1 else t1 / s1
     return max(t1 - per_sample * s1, 0.0), per_sample

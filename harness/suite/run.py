@@ -54,14 +54,15 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
             e = A.get(c.scene)
             refs[c.key] = e, reference_for(e, scenes[c.key], c.spec.config())
     live = [c for c in all_cases if not skips[c.key]]
-    # ---- pilot, and one timing batch at a larger spp (the render call's overhead)
+    # ---- pilot, and for another renderer one timing batch at a larger spp (its render call's overhead)
     tasks = []
     for c in live:
         n_pilot = prof.pilots(c.spec)
         tasks += [Task(c.key, "pilot", i, c.spec, scenes[c.key], prof.pilot_spp, sd)
                   for i, sd in enumerate(batch_seeds(seed, c.key, "pilot", n_pilot))]
-        tasks.append(Task(c.key, "timing", 0, c.spec, scenes[c.key], TIMING_FACTOR * prof.pilot_spp,
-                          batch_seeds(seed, c.key, "timing", 1)[0]))
+        if c.spec.kind != "reference":             # (our tracer plans from samples: see plan.py)
+            tasks.append(Task(c.key, "timing", 0, c.spec, scenes[c.key], TIMING_FACTOR * prof.pilot_spp,
+                              batch_seeds(seed, c.key, "timing", 1)[0]))
     pil = runner.run(tasks, "pilot")
     pilots, plans, notes = {}, {}, []
     # Holm's strictest threshold at the first look (the plan aims at it)
