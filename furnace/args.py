@@ -15,33 +15,23 @@ def positive_int(s: str) -> int:
     return v
 
 
-def alpha(s):
-    try:
-        v = float(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"alpha must be a number in (0, 0.5], got {s!r}") from None
-    if not (0 < v <= 0.5):
-        raise argparse.ArgumentTypeError(f"alpha must be in (0, 0.5], got {s!r}")
-    return v
-
-
-def positive_float(name):
+def number(name: str, ok, need: str):
+    """A float converter for ``name`` that accepts finite values with ``ok(v)``; ``need`` says what
+    is accepted ("a number > 0")."""
     def conv(s):
         try:
             v = float(s)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number > 0, got {s!r}") from None
-        if not (v > 0 and math.isfinite(v)):
-            raise argparse.ArgumentTypeError(f"{name} must be a number > 0, got {s!r}")
+            raise argparse.ArgumentTypeError(f"{name} must be {need}, got {s!r}") from None
+        if not (math.isfinite(v) and ok(v)):
+            raise argparse.ArgumentTypeError(f"{name} must be {need}, got {s!r}")
         return v
     return conv
 
 
-def nonneg_float(s):
-    try:
-        v = float(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"tolerance must be a number >= 0, got {s!r}") from None
-    if not (v >= 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"tolerance must be a number >= 0, got {s!r}")
-    return v
+def positive_float(name: str):
+    return number(name, lambda v: v > 0, "a number > 0")
+
+
+alpha = number("alpha", lambda v: 0 < v <= 0.5, "a number in (0, 0.5]")
+nonneg_float = number("tolerance", lambda v: v >= 0, "a number >= 0")
