@@ -38,7 +38,8 @@ from ..stats.distributions import chi2_isf, chi2_ppf
 from ..stats.power import t_isf
 
 __all__ = ["Plan", "pilot_variance", "plan_case", "render_cost", "expected_rows", "extension_reaches", "LEVELS",
-           "level_purpose", "level_spp", "TIMING_FACTOR", "FIRST_LOOK_SHARE", "EXTEND_MAX"]
+           "level_purpose", "level_spp", "TIMING_FACTOR", "FIRST_LOOK_SHARE", "EXTEND_MAX", "LOOK_FRACTIONS",
+           "obf_spending", "look_batches"]
 
 LEVELS = (1, 2)
 """Convergence levels: level k renders the main batches' spp / 4^k."""
@@ -52,6 +53,35 @@ cases that could not see the target render more batches (Bonferroni over the two
 
 EXTEND_MAX = 4
 """A second look renders at most this many times the first look's batches."""
+
+LOOK_FRACTIONS = (0.25, 0.5, 1.0)
+"""The main batches render in stages; after each but the last, an interim look stops the cases
+that have failed (with a tolerance, also those shown within it)."""
+
+
+def obf_spending(a: float, fractions=LOOK_FRACTIONS) -> list:
+    """Alpha spent at each look: increments of the O'Brien-Fleming-type spending function
+    alpha(t) = 2 - 2 Phi(z_{1-a/2} / sqrt(t)) (Lan & DeMets 1983), alpha(1) = a. Each increment is
+    used as its look's own level (Bonferroni over the looks, valid whatever their correlation),
+    so the family-wise rate over all looks stays at a. Early looks spend almost nothing
+    (a = 0.005: 2e-8 at a quarter of the batches, 7e-5 at half): they stop only clear failures,
+    and the last look keeps nearly all of a."""
+    from ..stats.distributions import norm_isf, norm_sf
+    z = norm_isf(a / 2)
+    spent = [min(a, 2.0 * float(norm_sf(z / math.sqrt(t)))) for t in fractions]
+    spent[-1] = a
+    return [spent[0]] + [max(0.0, spent[k] - spent[k - 1]) for k in range(1, len(spent))]
+
+
+def look_batches(B: int, fractions=LOOK_FRACTIONS) -> list:
+    """Batches at each look for B planned batches (at least 8 at an interim look: the
+    normality guard and the t test need a few; never more than B)."""
+    out = []
+    for t in fractions:
+        n = B if t >= 1 else min(B, max(8, int(math.ceil(B * t))))
+        if not out or n > out[-1]:
+            out.append(n)
+    return out
 
 POWER = 0.99
 

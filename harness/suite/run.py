@@ -19,7 +19,7 @@ from ..store import RunStore
 from .applicability import reference_for, skip_reason
 from .cases import PROFILES
 from .plan import (EXTEND_MAX, FIRST_LOOK_SHARE, LEVELS, TIMING_FACTOR, expected_rows, extension_reaches,
-                   level_purpose, level_spp, plan_case)
+                   level_purpose, level_spp, look_batches, obf_spending, plan_case)
 from .settings import Settings
 from .verdict import CaseData, Row, Verdict, case_rows, comparison_rows, decide, pair_row, skip_row, write_diagnostics
 
@@ -78,35 +78,64 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
         if plans[c.key].capped:
             notes.append(f"{c.name}: the plan that reaches the target exceeds the profile's {prof.max_spp} spp "
                          f"per batch; {plans[c.key].batches} batches at the cap")
-    # ---- main batches (and convergence levels)
-    tasks = []
-    for c in live:
-        if c.key not in plans:
-            continue
-        B, spp = plans[c.key].batches, plans[c.key].spp
-        tasks += [Task(c.key, "main", i, c.spec, scenes[c.key], spp, sd)
-                  for i, sd in enumerate(batch_seeds(seed, c.key, "main", B))]
-        if "convergence" in c.checks:
-            for lv in LEVELS:
-                tasks += [Task(c.key, level_purpose(lv), i, c.spec, scenes[c.key], level_spp(spp, lv), sd)
-                          for i, sd in enumerate(batch_seeds(seed, c.key, level_purpose(lv), B))]
-    res = runner.run(tasks, "batches")
-    # ---- checks: first look
-    batches = {k: p.batches for k, p in plans.items()}
-    rows, stacks = [], {}
-    for c in all_cases:
-        rows += _case_rows(c, batches, skips, refs, scenes, pilots, res, runner, stacks, notes, prof, settings)
-    rows += [pair_row(p, stacks, skips, refs, alpha) for p in pairs]
-    for a_case, b_case in comparisons:
-        st = stacks.get(a_case.key)
-        rows += [replace(r, spp=st.spp if st else None, batches=st.n if st else None)
-                 for r in comparison_rows(a_case, b_case, stacks, skips, refs, settings)]
-    m = sum(1 for r in rows if r.status != "SKIP" and r.check.alpha > 0)
+    # ---- main batches in stages, with interim looks (sequential stopping), then the first look's
+    # final decision; O'Brien-Fleming spending of the first look's alpha over its stages
     look1 = alpha * FIRST_LOOK_SHARE
-    rows = decide(rows, settings, alpha=look1, m=m)
+    m = expected_rows(live, pairs, comparisons)
+    spend = obf_spending(look1)
+    stages = {c.key: look_batches(plans[c.key].batches) for c in live if c.key in plans}
+    running = set(stages)
+    res, batches, final, stacks = {}, {}, {}, {}
+    saved = 0
+    for k, a_k in enumerate(spend):
+        last = k == len(spend) - 1
+        tasks = []
+        for c in live:
+            if c.key not in running:
+                continue
+            st_k = stages[c.key]
+            lo = batches.get(c.key, 0)
+            hi = st_k[min(k, len(st_k) - 1)] if not last else st_k[-1]
+            B, spp = plans[c.key].batches, plans[c.key].spp
+            seeds = batch_seeds(seed, c.key, "main", B)
+            tasks += [Task(c.key, "main", i, c.spec, scenes[c.key], spp, seeds[i]) for i in range(lo, hi)]
+            batches[c.key] = hi
+            if last and "convergence" in c.checks:
+                for lv in LEVELS:
+                    tasks += [Task(c.key, level_purpose(lv), i, c.spec, scenes[c.key], level_spp(spp, lv), sd)
+                              for i, sd in enumerate(batch_seeds(seed, c.key, level_purpose(lv), B))]
+        res.update(runner.run(tasks, "batches" if last else f"batches (look {k + 1})"))
+        look = [c for c in all_cases if c.key in running or (last and c.key not in final)]
+        rows_k = []
+        for c in look:
+            rows_k += _case_rows(c, batches, skips, refs, scenes, pilots, res, runner, stacks,
+                                 notes if last else [], prof, settings)
+        if last:
+            rows_k += [pair_row(p, stacks, skips, refs, alpha) for p in pairs]
+            for a_case, b_case in comparisons:
+                st = stacks.get(a_case.key)
+                rows_k += [replace(r, spp=st.spp if st else None, batches=st.n if st else None)
+                           for r in comparison_rows(a_case, b_case, stacks, skips, refs, settings)]
+        rows_k = decide(rows_k, settings, alpha=a_k, m=m)
+        if last:
+            final["rest"] = rows_k
+            break
+        for key in list(running):
+            rs = [r for r in rows_k if r.key == key]
+            if _stops(rs, settings):
+                running.discard(key)
+                final[key] = rs
+                saved += plans[key].batches - batches[key]
+    rows = [r for key, rs in final.items() if key != "rest" for r in rs] + final["rest"]
+    order = {c.name: i for i, c in enumerate(all_cases)}
+    rows.sort(key=lambda r: order.get(r.case, len(order)))
+    if saved:
+        stopped = [k for k in final if k != "rest"]
+        notes.append(f"sequential looks stopped {len(stopped)} cases early: {saved} planned batches not rendered")
     # ---- second look: more batches for the cases that could not see the target bias, if the
     # budget allows; the look is paid for in alpha (Bonferroni over the two looks: FWER <= alpha)
     extend = _extensions(rows, all_cases, batches, settings, prof, (alpha - look1) / max(m, 1))
+    extend = {k: v for k, v in extend.items() if k in running}
     if extend:
         tasks = [Task(c.key, "main", i, c.spec, scenes[c.key], plans[c.key].spp, sd)
                  for c in all_cases if c.key in extend
@@ -145,6 +174,16 @@ def _case_rows(c, batches, skips, refs, scenes, pilots, res, runner, stacks, not
         notes.append(f"{c.name}: {truncated} paths reached the hard depth cap (reported as bias)")
     return [replace(r, spp=st.spp, batches=st.n, key=c.key)
             for r in case_rows(CaseData(c, st, e, ref, scenes[c.key], pilots.get(c.key), res), prof, settings)]
+
+
+def _stops(rows, settings) -> bool:
+    """Whether an interim look ends a case: one of its rows failed; or, with a tolerance, every
+    statistical row passed and every bias test showed its bias within the tolerance."""
+    if any(r.status == "FAIL" for r in rows):
+        return True
+    stat = [r for r in rows if r.status != "SKIP" and r.check.alpha > 0]
+    return settings.tolerance > 0 and bool(stat) and all(r.status == "PASS" for r in stat) \
+        and any(r.promises_bias for r in stat)
 
 
 def _extensions(rows, cases, batches, settings, prof, a2: float) -> dict:

@@ -135,3 +135,26 @@ def test_the_plan_reaches_the_target_on_the_final_data(var):
     # and the second look's rule agrees with the plan's: enough batches reach, fewer do not
     sd = math.sqrt(var / p.spp)
     assert extension_reaches(sd, p.batches, a, target) and not extension_reaches(sd, max(2, p.batches // 4), a, target)
+
+
+def test_spending_sums_to_the_looks_alpha_and_early_looks_spend_little():
+    from harness.suite.plan import look_batches, obf_spending
+    s = obf_spending(0.005)
+    assert abs(sum(s) - 0.005) < 1e-15 and s[0] < 1e-7 and s[1] < 1e-4 and s[-1] > 0.0049
+    assert look_batches(32) == [8, 16, 32] and look_batches(12) == [8, 12] and look_batches(6) == [6]
+
+
+def test_a_failing_case_stops_at_an_interim_look(tmp_path):
+    """A wrong estimator (light pdf off by 2: a 50% bias) fails at the first interim look and renders
+    a quarter of its planned batches; a correct one renders them all."""
+    from harness.store import RunStore
+    from harness.suite import Case, run_suite
+    store = RunStore(tmp_path)
+    cases = [Case("disk-light-plane", "reference:broken:light-pdf-x2", ("unbiased",), 8),
+             Case("disk-light-plane", "reference:light", ("unbiased",), 8)]
+    v = run_suite(cases, settings=Settings(), store=store, run_id=store.create_run("t", {}), workers=1)
+    rows = {r.case: r for r in v.rows if r.check.name == "image-mean"}
+    bad, good = rows["disk-light-plane / broken:light-pdf-x2"], rows["disk-light-plane / light"]
+    assert bad.status == "FAIL" and good.status == "PASS"
+    assert bad.batches == 8 < good.batches
+    assert any("stopped 1 cases early" in n for n in v.notes)
