@@ -1,7 +1,7 @@
 """Do the verdicts keep their promise? Over many seeds, per renderer configuration: how often a
-planted bias equal to the target is caught (FAIL), how often a correct renderer fails (the
-family-wise false-positive rate), and how often a row is INCONCLUSIVE -- a PASS with a bias at
-the target would be the broken promise. Prints a table; asserts nothing.
+planted bias equal to the target is caught (the case FAILs), how often a correct renderer fails
+(the family-wise false-positive rate), and how often a case is INCONCLUSIVE -- a PASS with a
+bias at the target would be the broken promise. Prints a table; asserts nothing.
 
     python benchmarks/calibrate_verdicts.py [--seeds 20] [--configs ours,cmd,mitsuba,heavy] [--workers 2]
 
@@ -46,9 +46,16 @@ def run(config, gain, seed, target):
         if not os.path.exists(j):
             return {"error": (p.stderr.strip().splitlines() or ["?"])[-1], "seconds": dt}
         v = json.load(open(j))
-    mean_rows = [r for r in v["results"] if r["name"] == "image-mean"]
+    # a case's verdict: FAIL if any of its rows failed (a case stops at the look where one does),
+    # else INCONCLUSIVE if any was, else PASS
+    cases: dict = {}
+    for r in v["results"]:
+        if r["status"] != "SKIP":
+            cases.setdefault(r["case"].split(" / ")[0], set()).add(r["status"])
+    verdict = {c: "FAIL" if "FAIL" in st else "INCONCLUSIVE" if "INCONCLUSIVE" in st else "PASS"
+               for c, st in cases.items()}
     return {"rc": p.returncode, "seconds": dt, "fail_any": v["counts"]["FAIL"] > 0,
-            "rows": [(r["case"].split(" / ")[0], r["status"]) for r in mean_rows]}
+            "rows": sorted(verdict.items()), "notes": v["notes"]}
 
 
 def main():
@@ -63,7 +70,7 @@ def main():
     out = {}
     print(f"quick profile, scenes {', '.join(SCENES)}, target {a.target:g}, seeds "
           f"{a.first_seed}..{a.first_seed + a.seeds - 1}")
-    print(f"{'config':16s} {'gain':>6s} {'image-mean rows':>16s} {'FAIL':>6s} {'INCONCL':>8s} {'PASS':>6s} "
+    print(f"{'config':16s} {'gain':>6s} {'cases':>16s} {'FAIL':>6s} {'INCONCL':>8s} {'PASS':>6s} "
           f"{'runs w/ any FAIL':>17s} {'s/run':>6s}")
     for config in a.configs.split(","):
         gains = [1.0] if config.startswith("heavy") else [1.0, 1.0 + a.target]
