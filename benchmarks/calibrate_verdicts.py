@@ -25,6 +25,8 @@ CONFIGS = {
     "ours": (["--renderer", "reference:mis-power"], SCENES),
     "cmd": (["--renderer", f"cmd:{sys.executable} {ROOT}/benchmarks/exr_renderer.py {{scene}} {{spp}} {{seed}} {{output}}",
              "--scene-format", "json"], SCENES),
+    "cmd-one-scene": (["--renderer", f"cmd:{sys.executable} {ROOT}/benchmarks/exr_renderer.py {{scene}} {{spp}} {{seed}} "
+                       "{output}", "--scene-format", "json"], ["sphere-light-plane"]),
     "mitsuba": (["--renderer", "mitsuba", "--mitsuba-variant", "llvm_ad_rgb"], SCENES),
     "heavy": (["--renderer", "python:benchmarks.heavy_tails:random_factor"], SCENES),
     "heavy-few-paths": (["--renderer", "python:benchmarks.heavy_tails:few_light_paths"], SCENES),
@@ -68,7 +70,7 @@ def main():
     ap.add_argument("--json", default=None, help="write every run's outcome")
     a = ap.parse_args()
     out = {}
-    print(f"quick profile, scenes {', '.join(SCENES)}, target {a.target:g}, seeds "
+    print(f"quick profile, scenes {', '.join(SCENES)} (cmd-one-scene: the second), target {a.target:g}, seeds "
           f"{a.first_seed}..{a.first_seed + a.seeds - 1}")
     print(f"{'config':16s} {'gain':>6s} {'cases':>16s} {'FAIL':>6s} {'INCONCL':>8s} {'PASS':>6s} "
           f"{'runs w/ any FAIL':>17s} {'s/run':>6s}")
