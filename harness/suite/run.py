@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 
 import analytic_scenes as A
 
@@ -85,7 +85,8 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
     spend = obf_spending(look1)
     stages = {c.key: look_batches(plans[c.key].batches) for c in live if c.key in plans}
     running = set(stages)
-    res, batches, final, stacks = {}, {}, {}, {}
+    run = _Run(settings, prof, runner, skips, refs, scenes, pilots)
+    res, batches, stacks, final = run.res, run.batches, run.stacks, {}
     saved = 0
     for k, a_k in enumerate(spend):
         last = k == len(spend) - 1
@@ -108,8 +109,7 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
         look = [c for c in all_cases if c.key in running or (last and c.key not in final)]
         rows_k = []
         for c in look:
-            rows_k += _case_rows(c, batches, skips, refs, scenes, pilots, res, runner, stacks,
-                                 notes if last else [], prof, settings)
+            rows_k += _case_rows(c, run, notes if last else [])
         if last:
             rows_k += [pair_row(p, stacks, skips, refs, alpha) for p in pairs]
             for a_case, b_case in comparisons:
@@ -145,8 +145,7 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
         for c in all_cases:
             if c.key in extend:
                 batches[c.key] = extend[c.key]
-                new_rows += _case_rows(c, batches, skips, refs, scenes, pilots, res, runner, stacks, [], prof,
-                                       settings)
+                new_rows += _case_rows(c, run, [])
         new_rows = decide(new_rows, settings, alpha=alpha - look1, m=m)
         keys = set(extend)
         rows = [r for r in rows if r.key not in keys] + new_rows
@@ -157,8 +156,28 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
     return Verdict(rows, alpha, settings.target_bias, run_id, time.perf_counter() - t0, notes)
 
 
-def _case_rows(c, batches, skips, refs, scenes, pilots, res, runner, stacks, notes, prof, settings) -> list:
-    """The rows of one case from its main batches (the first ``batches[c.key]`` of them)."""
+@dataclass
+class _Run:
+    """What a run knows about its cases as it goes, keyed by case key: skip reasons, (entry,
+    reference), scenes, pilot stacks, the main batches counted so far, every rendered batch,
+    and the stacks the checks used."""
+    settings: Settings
+    prof: object
+    runner: Runner
+    skips: dict
+    refs: dict
+    scenes: dict
+    pilots: dict
+    batches: dict = field(default_factory=dict)
+    res: dict = field(default_factory=dict)
+    stacks: dict = field(default_factory=dict)
+
+
+def _case_rows(c, run: _Run, notes: list) -> list:
+    """The rows of one case from its main batches (the first ``run.batches[c.key]`` of them)."""
+    settings, prof, runner, skips, refs, scenes, pilots, res, stacks, batches = (
+        run.settings, run.prof, run.runner, run.skips, run.refs, run.scenes, run.pilots, run.res, run.stacks,
+        run.batches)
     alpha = settings.alpha
     if skips[c.key]:
         return [replace(skip_row(c.name, chk, skips[c.key], alpha), key=c.key) for chk in c.checks]
