@@ -67,6 +67,7 @@ def main():
     ap.add_argument("--configs", default="ours,cmd,mitsuba,heavy")
     ap.add_argument("--target", type=float, default=0.01)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--gains", default=None, help="planted gains, comma-separated (default: 1 and 1 + target)")
     ap.add_argument("--json", default=None, help="write every run's outcome")
     a = ap.parse_args()
     out = {}
@@ -76,6 +77,8 @@ def main():
           f"{'runs w/ any FAIL':>17s} {'s/run':>6s}")
     for config in a.configs.split(","):
         gains = [1.0] if config.startswith("heavy") else [1.0, 1.0 + a.target]
+        if a.gains:
+            gains = [float(g) for g in a.gains.split(",")]
         for gain in gains:
             seeds = range(a.first_seed, a.first_seed + a.seeds)
             with ThreadPoolExecutor(a.workers) as ex:
