@@ -158,3 +158,35 @@ def test_a_failing_case_stops_at_an_interim_look(tmp_path):
     assert bad.status == "FAIL" and good.status == "PASS"
     assert bad.batches == 8 < good.batches
     assert any("stopped 1 cases early" in n for n in v.notes)
+
+
+@pytest.mark.slow
+def test_a_planted_bias_at_the_target_is_caught_and_a_correct_renderer_is_not_flagged(tmp_path):
+    """Our tracer through the renderer path of a run (the cases of ``furnace validate``), 20 seeds
+    (held out: 101-120): with a planted gain of 1 + target every case FAILs, never PASSes; with
+    gain 1 no run has a FAIL. Measured this way by benchmarks/calibrate_verdicts.py over seeds
+    1-20 too (README, "Calibration")."""
+    from harness.spec import RendererSpec
+    from harness.store import RunStore
+    from harness.suite import build_cases, run_suite
+    outcomes = {1.01: [], 1.0: []}
+    for gain in outcomes:
+        spec = RendererSpec.parse("reference:mis-power", gain=gain)
+        for seed in range(101, 121):
+            st = Settings(command="validate", renderer=spec, scenes=("sphere-light-plane", "rect-lights-plane"),
+                          seed=seed)
+            plan = build_cases(st)
+            store = RunStore(tmp_path / f"{gain}-{seed}")
+            v = run_suite(plan.cases, settings=st, store=store, run_id=store.create_run("t", {}), workers=1)
+            per_case = {}
+            for r in v.rows:
+                per_case.setdefault(r.case, set()).add(r.status)
+            outcomes[gain].append(per_case)
+    caught = [("FAIL" in s) for run in outcomes[1.01] for s in run.values()]
+    print(f"\nplanted bias at the target: {sum(caught)} of {len(caught)} cases FAIL")
+    assert all(caught)
+    flagged = sum(any("FAIL" in s for s in run.values()) for run in outcomes[1.0])
+    print(f"correct: {flagged} of 20 runs with a FAIL (alpha 0.01)")
+    # binomial: P(X >= flagged | p = 0.01, n = 20) must not be tiny
+    from harness.stats.distributions import betainc
+    assert (float(betainc(flagged, 20 - flagged + 1, 0.01)[0]) if flagged else 1.0) > 1e-3
