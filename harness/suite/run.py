@@ -85,7 +85,7 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
     spend = obf_spending(look1)
     stages = {c.key: look_batches(plans[c.key].batches) for c in live if c.key in plans}
     running = set(stages)
-    run = _Run(settings, prof, runner, skips, refs, scenes, pilots)
+    run = _Run(settings, runner, skips, refs, scenes, pilots)
     res, batches, stacks, final = run.res, run.batches, run.stacks, {}
     saved = 0
     for k, a_k in enumerate(spend):
@@ -162,7 +162,6 @@ class _Run:
     reference), scenes, pilot stacks, the main batches counted so far, every rendered batch,
     and the stacks the checks used."""
     settings: Settings
-    prof: object
     runner: Runner
     skips: dict
     refs: dict
@@ -175,9 +174,8 @@ class _Run:
 
 def _case_rows(c, run: _Run, notes: list) -> list:
     """The rows of one case from its main batches (the first ``run.batches[c.key]`` of them)."""
-    settings, prof, runner, skips, refs, scenes, pilots, res, stacks, batches = (
-        run.settings, run.prof, run.runner, run.skips, run.refs, run.scenes, run.pilots, run.res, run.stacks,
-        run.batches)
+    settings, runner, skips, refs, scenes, pilots, res, stacks, batches = (
+        run.settings, run.runner, run.skips, run.refs, run.scenes, run.pilots, run.res, run.stacks, run.batches)
     alpha = settings.alpha
     if skips[c.key]:
         return [replace(skip_row(c.name, chk, skips[c.key], alpha), key=c.key) for chk in c.checks]
@@ -192,7 +190,7 @@ def _case_rows(c, run: _Run, notes: list) -> list:
     if truncated:
         notes.append(f"{c.name}: {truncated} paths reached the hard depth cap (reported as bias)")
     return [replace(r, spp=st.spp, batches=st.n, key=c.key)
-            for r in case_rows(CaseData(c, st, e, ref, scenes[c.key], pilots.get(c.key), res), prof, settings)]
+            for r in case_rows(CaseData(c, st, e, ref, scenes[c.key], pilots.get(c.key), res), settings)]
 
 
 def _stops(rows, settings) -> bool:

@@ -110,18 +110,18 @@ def skip_row(name: str, check: str, reason: str, alpha: float) -> Row:
     return Row(name, CheckResult.skip(check, reason, alpha), status="SKIP")
 
 
-def case_rows(d: CaseData, prof, settings) -> list:
+def case_rows(d: CaseData, settings) -> list:
     """The rows of one rendered case: finite samples, seeds (other renderers), then its checks."""
     c, st, ref = d.case, d.st, d.ref
     rows = [Row(c.name, checks.nonfinite_check(st.nonfinite, st.n * st.spp * ref.mask.size))]
     if c.spec.kind != "reference":
         rows.append(Row(c.name, checks.seed_check(st.means, st.seeds, ref.value, ref.mask)))
     for chk in c.checks:
-        rows += run_check(chk, d, prof, settings)
+        rows += run_check(chk, d, settings)
     return rows
 
 
-def run_check(chk: str, d: CaseData, prof, settings) -> list:
+def run_check(chk: str, d: CaseData, settings) -> list:
     c, st, e, ref, scene, pilot = d.case, d.st, d.entry, d.ref, d.scene, d.pilot
     alpha, tolerance = settings.alpha, settings.tolerance
     if chk == "unbiased":
