@@ -278,3 +278,25 @@ def test_pixel_skew_rule():
     ok, why = checks.pixel_skew_ok(10.0, 400)                 # 10 / 20 = 0.5
     assert not ok and "needs ~10000 samples" in why
     assert checks.pixel_skew_ok(None, 1)[0]                   # no third moments: no verdict here
+
+
+def test_johnson_p_holds_its_level_and_rejects_a_shift():
+    """Johnson's skewness-corrected t (the image-mean p-value from 24 batches on): at its level on
+    normal data, nearer it than the plain t on right-skewed batch means (a lognormal factor per
+    render, sigma 0.3: the plain t's lower tail is anti-conservative), and it rejects a shift.
+    Binomial bounds are 4 sd over 4000 sets."""
+    from harness.stats.checks import _johnson_p, _tol_p
+    rng = np.random.default_rng(12)
+    n, B, a = 4000, 32, 0.01
+    bound = 4 * math.sqrt(a * (1 - a) / n)
+    normal = np.mean([_johnson_p(rng.normal(0, 1, B), 0.0) <= a for _ in range(n)])
+    assert abs(normal - a) <= bound
+    skewed = [rng.lognormal(-0.045, 0.3, B) - 1 for _ in range(n)]
+    j = np.mean([_johnson_p(g, 0.0) <= a for g in skewed])
+    plain = np.mean([_tol_p(g.mean(), g.std(ddof=1) / math.sqrt(B), B - 1, 0.0) <= a for g in skewed])
+    assert abs(j - a) <= bound and j < plain
+    shifted = np.mean([_johnson_p(rng.normal(0.8, 1, B), 0.0) <= a for _ in range(200)])
+    assert shifted > 0.9
+    # with a tolerance: inside it is not rejected, well outside it is
+    assert _johnson_p(rng.normal(0.0, 0.01, B), 0.05) > 0.5
+    assert _johnson_p(rng.normal(0.2, 0.01, B), 0.05) < 1e-6
