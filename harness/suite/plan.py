@@ -148,12 +148,18 @@ def render_cost(pilot, timing, pixels: int) -> tuple[float, float]:
     return max(t1 - per_sample * s1, 0.0), per_sample
 
 
+def _factor(B: int, a: float) -> float:
+    """k^2 q for B batches at threshold a: k = t_{1-a/2, B-1} + t_{power, B-1} (the detectable
+    bias per standard error) and q = chi2_{0.99, B-1} / (B - 1) (the 99% upper quantile of the
+    final s^2 / sigma^2). The plan and the second look both ask det <= target with it."""
+    k = t_isf(a / 2, B - 1) + t_isf(1 - POWER, B - 1)
+    return k * k * float(chi2_isf(0.01, B - 1)) / (B - 1)
+
+
 def extension_reaches(sd: float, B: int, a: float, target: float) -> bool:
     """Whether B batches with per-batch spread ``sd`` reach ``target`` at threshold ``a`` with the
     plan's margin for the final spread."""
-    k = t_isf(a / 2, B - 1) + t_isf(1 - POWER, B - 1)
-    q = float(chi2_isf(0.01, B - 1)) / (B - 1)
-    return k * sd * math.sqrt(q / B) <= target
+    return sd * math.sqrt(_factor(B, a) / B) <= target
 
 
 def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float) -> Plan:
@@ -167,21 +173,17 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float) -
     floor = prof.min_spp
     if "convergence" in case.checks:
         floor = max(floor, 64)
-    best = None
+    plans = []
     for B in prof.choices(case.spec):
         if "pixels" in case.checks and pilot.skewness:
             floor_b = max(floor, int(math.ceil((pilot.skewness / checks.MAX_MEAN_SKEW) ** 2 / B)))
         else:
             floor_b = floor
-        k = t_isf(alpha_thr / 2, B - 1) + t_isf(1 - POWER, B - 1)
-        q = float(chi2_isf(0.01, B - 1)) / (B - 1)
-        need = var * k * k * q / (B * target * target) if math.isfinite(var) else math.inf
+        need = var * _factor(B, alpha_thr) / (B * target * target) if math.isfinite(var) else math.inf
         spp = max(floor_b, int(math.ceil(need)) if math.isfinite(need) else prof.max_spp)
         capped = spp > prof.max_spp
         spp = min(spp, prof.max_spp)
         seconds = B * (overhead + spp * pixels * per_sample)
-        cand = Plan(B, spp, capped, var, seconds)
-        if best is None or (best.capped and not capped) or (best.capped == capped and
-                                                            (seconds < best.seconds if not capped else B > best.batches)):
-            best = cand
-    return best
+        plans.append(Plan(B, spp, capped, var, seconds))
+    # a plan that reaches the target before one that does not; the quickest of those; else most batches
+    return min(plans, key=lambda p: (p.capped, -p.batches if p.capped else p.seconds))
