@@ -35,3 +35,15 @@ def positive_float(name: str):
 
 alpha = number("alpha", lambda v: 0 < v <= 0.5, "a number in (0, 0.5]")
 nonneg_float = number("tolerance", lambda v: v >= 0, "a number >= 0")
+
+
+def int_at_least(name: str, lo: int):
+    def conv(s):
+        try:
+            v = int(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer >= {lo}, got {s!r}") from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer >= {lo}, got {s!r}")
+        return v
+    return conv

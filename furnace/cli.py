@@ -12,6 +12,7 @@ import sys
 from harness.errors import FurnaceError
 
 from . import args as T
+from .bench import add_commands as add_bench_commands
 from .run import add_commands
 
 EXIT_OK, EXIT_USAGE = 0, 2
@@ -109,6 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--spp", type=T.positive_int, default=16)
     sp.set_defaults(func=cmd_export)
     add_commands(sub)
+    add_bench_commands(sub)
     return p
 
 

@@ -32,6 +32,11 @@ def _common(sp):
     sp.add_argument("--resume", nargs="?", const="latest", default=None, metavar="RUN_ID",
                     help="reuse a stored run's finished batches (default: the latest with the same settings)")
     sp.add_argument("--no-progress", action="store_true")
+    sp.add_argument("--verbose", action="store_true", help="print every row (default: one line per case, then "
+                                                           "every row that did not pass)")
+    sp.add_argument("--name", default=None, help="the renderer's short name in case names (default: derived from "
+                                                 "the spec; a cmd: renderer shows as cmd:PROGRAM)")
+    sp.add_argument("--report", metavar="DIR", default=None, help="also write the HTML report of this run to DIR")
     sp.add_argument("--scene-format", choices=["mitsuba-xml", "json"], default="mitsuba-xml",
                     help="scene file handed to a cmd: renderer")
     sp.add_argument("--timeout", type=float, default=600.0, help="seconds per cmd: render before it counts as hung")
@@ -77,7 +82,8 @@ def renderer_spec(args) -> RendererSpec | None:
         return None
     if args.timeout <= 0:
         raise FurnaceError(f"--timeout must be > 0, got {args.timeout:g}")
-    spec = RendererSpec.parse(text, scene_format=args.scene_format, timeout=args.timeout,
+    spec = RendererSpec.parse(text, display=getattr(args, "name", None), scene_format=args.scene_format,
+                              timeout=args.timeout,
                               independent_pixels=True if args.independent_pixels else None, gain=args.planted_gain)
     integrator = getattr(args, "integrator", None)
     emitter, bsdf = getattr(args, "emitter_samples", None), getattr(args, "bsdf_samples", None)
@@ -86,7 +92,7 @@ def renderer_spec(args) -> RendererSpec | None:
         if bsdf is not None and bsdf < 0:
             raise FurnaceError(f"--bsdf-samples must be >= 0, got {bsdf}")
         base = RendererSpec.parse(f"mitsuba:{integrator or spec.name}", independent_pixels=spec.independent_pixels,
-                                  gain=spec.gain)
+                                  gain=spec.gain, display=getattr(args, "name", None))
         spec = base.with_options(**dict(spec.options)).with_options(
             emitter_samples=emitter, bsdf_samples=bsdf, variant=variant)
     elif integrator or emitter is not None or bsdf is not None:
@@ -105,10 +111,13 @@ class RunOptions:
     progress: bool = True
     json: str | None = None
     junit: str | None = None
+    verbose: bool = False
+    report: str | None = None
 
 
 def options_from_args(args) -> RunOptions:
-    return RunOptions(args.store, args.resume, args.workers, not args.no_progress, args.json, args.junit)
+    return RunOptions(args.store, args.resume, args.workers, not args.no_progress, args.json, args.junit,
+                      args.verbose, args.report)
 
 
 def settings_from_args(args, command: str):
@@ -151,8 +160,9 @@ def execute(opts: RunOptions, settings, title: str) -> int:
         store.finish_run(run_id, "interrupted")
         raise FurnaceError(f"interrupted; finished batches are stored: resume with --resume {run_id}", 130) from None
     status = {0: "passed", 1: "failed", 3: "inconclusive"}[verdict.exit_code]
+    store.save_result(run_id, stored_result(verdict, settings, plan, title))
     store.finish_run(run_id, status, verdict.counts())
-    print_verdict(verdict, title=title)
+    print_verdict(verdict, title=title, verbose=opts.verbose)
     try:
         if opts.json:
             write_json(verdict, opts.json)
@@ -160,7 +170,22 @@ def execute(opts: RunOptions, settings, title: str) -> int:
             write_junit(verdict, opts.junit)
     except OSError as e:
         raise FurnaceError(f"cannot write report: {e}") from None
+    if opts.report:
+        from .bench import write_report_of
+        write_report_of(store, [run_id], opts.report)
     return verdict.exit_code
+
+
+def stored_result(verdict, settings, plan, title: str) -> dict:
+    """What ``furnace report`` reads of a suite or validate run: the verdict, each case's scene and
+    renderer, the settings, the machine."""
+    from harness.bench import machine
+    from reports.verdict import verdict_dict
+    cases = {c.name: {"scene": c.scene, "renderer": c.spec.text, "name": c.spec.display or c.spec.label}
+             for c in list(plan.cases) + [x for p in plan.pairs for x in (p.lo, p.hi)]
+             + [x for ab in plan.comparisons for x in ab]}
+    return {"format": "furnace-verdict/1", "command": settings.command, "title": title, "created": time.time(),
+            "settings": settings.key(), "machine": machine(), "cases": cases, **verdict_dict(verdict)}
 
 
 def cmd_suite(args) -> int:

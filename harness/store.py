@@ -34,6 +34,14 @@ CREATE TABLE IF NOT EXISTS batches (
 """
 
 
+def _jsonable(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return str(x)
+
+
 def default_root() -> Path:
     return Path(os.environ.get("FURNACE_HOME", ".furnace"))
 
@@ -93,6 +101,45 @@ class RunStore:
         return [{"run_id": r[0], "created": r[1], "command": r[2], "status": r[3],
                  "verdict": json.loads(r[4]) if r[4] else None, "batches": r[5], "render_seconds": r[6]}
                 for r in rows]
+
+    def latest(self, commands) -> str | None:
+        """The newest run of one of ``commands`` that stored a result."""
+        for r in self.runs():
+            if r["command"] in commands and self.result_path(r["run_id"]).exists():
+                return r["run_id"]
+        return None
+
+    # --------------------------------------------------------- results
+    def result_path(self, run_id: str) -> Path:
+        return self.root / "results" / f"{run_id}.json"
+
+    def save_result(self, run_id: str, result: dict) -> Path:
+        """A finished run's result (the verdict or the bench's numbers) as JSON, written atomically."""
+        path = self.result_path(run_id)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w") as f:
+                json.dump(result, f, indent=1, default=_jsonable)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        return path
+
+    def load_result(self, run_id: str) -> dict:
+        path = self.result_path(run_id)
+        try:
+            return json.loads(path.read_text())
+        except FileNotFoundError:
+            known = self.run_config(run_id) is not None
+            raise FurnaceError(f"run {run_id!r} has no stored result" + ("" if known else " (no such run: see "
+                               "'furnace runs')")) from None
+        except (OSError, ValueError) as e:
+            raise FurnaceError(f"stored result {path} is unreadable: {e}") from None
 
     # --------------------------------------------------------- batches
     def has(self, run_id, case_id, purpose, idx) -> bool:

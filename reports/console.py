@@ -1,6 +1,7 @@
 """Console output (rich): tables and the runner's progress bar."""
 from __future__ import annotations
 
+import os
 import sys
 import time
 
@@ -8,8 +9,20 @@ from rich.console import Console
 from rich.table import Table
 
 
+PIPE_WIDTH = 160
+"""Columns of piped output when $COLUMNS does not say."""
+
+
+def width() -> int | None:
+    """A terminal's own width; piped, $COLUMNS if it is a number, else ``PIPE_WIDTH``."""
+    if sys.stdout.isatty():
+        return None
+    cols = os.environ.get("COLUMNS", "")
+    return int(cols) if cols.isdigit() and int(cols) > 0 else PIPE_WIDTH
+
+
 def console(stderr: bool = False) -> Console:
-    return Console(stderr=stderr, soft_wrap=False, width=None if sys.stdout.isatty() else 160)
+    return Console(stderr=stderr, soft_wrap=False, width=width())
 
 
 def table(title: str, columns, rows, *, styles=None) -> None:

@@ -49,7 +49,7 @@ class Case:
 
     @property
     def name(self) -> str:
-        return self.label or f"{self.scene} / {self.spec.label}"
+        return self.label or f"{self.scene} / {self.spec.display or self.spec.label}"
 
     @property
     def key(self) -> str:
@@ -65,7 +65,7 @@ class Pair:
 
     @property
     def name(self) -> str:
-        return f"{self.lo.name}  <=  {self.hi.spec.label}"
+        return f"{self.lo.name}  <=  {self.hi.spec.display or self.hi.spec.label}"
 
 
 @dataclass(frozen=True)

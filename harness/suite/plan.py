@@ -39,7 +39,7 @@ from ..stats.power import t_isf
 
 __all__ = ["Plan", "pilot_variance", "plan_case", "render_cost", "expected_rows", "extension_reaches", "LEVELS",
            "level_purpose", "level_spp", "TIMING_FACTOR", "FIRST_LOOK_SHARE", "EXTEND_MAX", "LOOK_FRACTIONS",
-           "obf_spending", "look_batches"]
+           "obf_spending", "look_batches", "needed_spp"]
 
 LEVELS = (1, 2)
 """Convergence levels: level k renders the main batches' spp / 4^k."""
@@ -156,6 +156,13 @@ def _factor(B: int, a: float) -> float:
     return k * k * float(chi2_isf(0.01, B - 1)) / (B - 1)
 
 
+def needed_spp(var: float, B: int, a: float, target: float) -> float:
+    """Samples per pixel per batch at which B batches of a statistic with per-sample variance
+    ``var`` reach ``target`` at threshold ``a`` with 99% power and the plan's margin for the
+    final spread (the plan's rule; ``furnace bench`` predicts a verdict's cost with it too)."""
+    return var * _factor(B, a) / (B * target * target) if math.isfinite(var) else math.inf
+
+
 def extension_reaches(sd: float, B: int, a: float, target: float) -> bool:
     """Whether B batches with per-batch spread ``sd`` reach ``target`` at threshold ``a`` with the
     plan's margin for the final spread."""
@@ -179,7 +186,7 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float) -
             floor_b = max(floor, int(math.ceil((pilot.skewness / checks.MAX_MEAN_SKEW) ** 2 / B)))
         else:
             floor_b = floor
-        need = var * _factor(B, alpha_thr) / (B * target * target) if math.isfinite(var) else math.inf
+        need = needed_spp(var, B, alpha_thr, target)
         spp = max(floor_b, int(math.ceil(need)) if math.isfinite(need) else prof.max_spp)
         capped = spp > prof.max_spp
         spp = min(spp, prof.max_spp)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 from dataclasses import dataclass, field, replace
 
 import analytic_scenes as A
@@ -18,6 +19,7 @@ from ..stats.result import CheckResult
 from ..store import RunStore
 from .applicability import reference_for, skip_reason
 from .cases import PROFILES
+from .images import write_case_images
 from .plan import (EXTEND_MAX, FIRST_LOOK_SHARE, LEVELS, TIMING_FACTOR, expected_rows, extension_reaches,
                    level_purpose, level_spp, look_batches, obf_spending, plan_case)
 from .settings import Settings
@@ -150,10 +152,12 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
         keys = set(extend)
         rows = [r for r in rows if r.key not in keys] + new_rows
         notes.append(f"second look (alpha {alpha - look1:g}) for {len(extend)} cases: {len(tasks)} batches added")
+    images = {}
     if diagnostics_dir is not None:
         rows = write_diagnostics(rows, diagnostics_dir)
+        images = write_case_images(all_cases, run.stacks, refs, Path(diagnostics_dir) / "cases")
     notes.append(f"{runner.rendered} batches rendered, {runner.reused} reused from the run store")
-    return Verdict(rows, alpha, settings.target_bias, run_id, time.perf_counter() - t0, notes)
+    return Verdict(rows, alpha, settings.target_bias, run_id, time.perf_counter() - t0, notes, images)
 
 
 @dataclass

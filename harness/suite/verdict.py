@@ -70,6 +70,7 @@ class Verdict:
     run_id: str
     seconds: float = 0.0
     notes: list = field(default_factory=list)
+    images: dict = field(default_factory=dict)     # case name -> its multi-layer EXR (harness.suite.images)
 
     @property
     def passed(self) -> bool:

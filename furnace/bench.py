@@ -1,0 +1,116 @@
+"""``furnace bench`` (run time against error) and ``furnace report`` (the HTML report)."""
+from __future__ import annotations
+
+from harness.errors import FurnaceError
+from harness.spec import RendererSpec
+
+from . import args as T
+
+
+def add_commands(sub):
+    sp = sub.add_parser("bench", help="run time against error: efficiency, time to 1%% and 0.1%%, ranking",
+                        description="Times every estimator (ours and Mitsuba's, or the renderers given) on the "
+                                    "catalogue scenes in interleaved rounds and says which reaches a given error "
+                                    "soonest. Definitions: harness/bench/analysis.py and the README.")
+    sp.add_argument("--renderer", action="append", default=None, metavar="SPEC",
+                    help="a contestant (repeatable): reference:VARIANT, mitsuba:path, 'cmd:TEMPLATE', "
+                         "python:module:function (default: our five classic estimators and Mitsuba's path and "
+                         "direct)")
+    sp.add_argument("--estimators", nargs="+", metavar="VARIANT", help="our estimators to add as contestants")
+    sp.add_argument("--scenes", nargs="+", metavar="SCENE", help="catalogue scenes (default: all)")
+    sp.add_argument("--budget", type=T.positive_float("budget"), default=90.0,
+                    help="seconds of timed rendering shared by all contestants (default 90: about two minutes "
+                         "in all on 2 cores)")
+    sp.add_argument("--rounds", type=T.int_at_least("rounds", 3), default=8,
+                    help="interleaved rounds (default 8; at least 3)")
+    sp.add_argument("--size", type=T.int_at_least("size", 4), default=32, help="image width and height (default 32)")
+    sp.add_argument("--alpha", type=T.alpha, default=0.01, help="significance of the ranking and bias tests")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--workers", type=T.positive_int, default=None, help="processes for our tracer (default: all cores)")
+    sp.add_argument("--no-mitsuba", action="store_true", help="leave Mitsuba out of the default contestants")
+    sp.add_argument("--json", metavar="PATH", help="write the numbers as JSON")
+    sp.add_argument("--report", metavar="DIR", help="write the HTML report (with this bench) to DIR")
+    sp.add_argument("--store", metavar="DIR", default=None, help="run store (default .furnace or $FURNACE_HOME)")
+    sp.add_argument("--no-progress", action="store_true")
+    sp.set_defaults(func=cmd_bench)
+    sp = sub.add_parser("report", help="write the HTML report of stored runs",
+                        description="One self-contained HTML file (images embedded) and the PNG plots beside it, "
+                                    "from stored suite, validate and bench runs.")
+    sp.add_argument("runs", nargs="*", metavar="RUN_ID",
+                    help="stored runs (default: the latest suite or validate run and the latest bench)")
+    sp.add_argument("-o", "--output", required=True, metavar="DIR")
+    sp.add_argument("--store", metavar="DIR", default=None)
+    sp.add_argument("--cases", nargs="+", metavar="PATTERN", default=None,
+                    help="cases whose images to show besides the failing ones (substring match; default: "
+                         "the first case of each scene)")
+    sp.set_defaults(func=cmd_report)
+
+
+def _specs(args):
+    out = []
+    for text in args.renderer or []:
+        spec = RendererSpec.parse(text)
+        from harness.renderers import make_renderer
+        make_renderer(spec)                         # a bad spec fails here, in one line
+        out.append(spec)
+    for v in args.estimators or []:
+        spec = RendererSpec.parse(v if v.startswith("reference:") else f"reference:{v}")
+        spec.config()
+        out.append(spec)
+    return tuple(out) or None
+
+
+def cmd_bench(args) -> int:
+    from harness.bench import BenchSettings, run_bench
+    from harness.store import RunStore
+    from reports.bench import print_bench, write_bench_json
+    from reports.console import ProgressBar
+    settings = BenchSettings(scenes=tuple(args.scenes) if args.scenes else None, specs=_specs(args),
+                             budget=args.budget, rounds=args.rounds, size=args.size, seed=args.seed,
+                             alpha=args.alpha, mitsuba=not args.no_mitsuba, workers=args.workers)
+    store = RunStore(args.store)
+    run_id = store.create_run("bench", settings.to_dict())
+    try:
+        result = run_bench(settings, observer=None if args.no_progress else ProgressBar())
+    except KeyboardInterrupt:
+        store.finish_run(run_id, "interrupted")
+        raise FurnaceError("interrupted: the bench stores its result only when it finishes", 130) from None
+    result["run_id"] = run_id
+    failed = [r for s in result["scenes"] for r in s["contestants"] if r.get("error")]
+    store.save_result(run_id, result)
+    store.finish_run(run_id, "failed" if failed else "passed",
+                     {"contestants": sum(len(s["contestants"]) for s in result["scenes"]), "failed": len(failed)})
+    print_bench(result)
+    try:
+        if args.json:
+            write_bench_json(result, args.json)
+    except OSError as e:
+        raise FurnaceError(f"cannot write {args.json}: {e.strerror}") from None
+    if args.report:
+        write_report_of(store, [run_id] + _latest(store, ("suite", "validate")), args.report, None)
+    return 1 if failed else 0
+
+
+def _latest(store, commands) -> list:
+    rid = store.latest(commands)
+    return [rid] if rid else []
+
+
+def write_report_of(store, run_ids, out, cases=None) -> None:
+    from reports.html import write_report
+    results = [store.load_result(r) for r in run_ids]
+    try:
+        path = write_report(results, out, store=store, cases=cases)
+    except OSError as e:
+        raise FurnaceError(f"cannot write the report to {out}: {e.strerror}") from None
+    print(f"report: {path}")
+
+
+def cmd_report(args) -> int:
+    from harness.store import RunStore
+    store = RunStore(args.store)
+    ids = list(args.runs) or (_latest(store, ("suite", "validate")) + _latest(store, ("bench",)))
+    if not ids:
+        raise FurnaceError("no stored run with a result: run 'furnace suite' or 'furnace bench' first")
+    write_report_of(store, ids, args.output, args.cases)
+    return 0

@@ -1,0 +1,64 @@
+"""``furnace bench``: run time against error, efficiency with confidence intervals, and
+which estimator reaches a given error soonest on each scene.
+
+``contestants`` decides who runs where, ``measure`` renders the interleaved
+rounds, ``analysis`` turns them into the answers. :func:`run_bench` returns one
+JSON-ready dict (the report and the console read it; see ``analysis`` for every
+definition).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+from .analysis import BUDGETS, ERRORS, finish, rank, summarise, theory_checks
+from .contestants import BASE_ESTIMATORS, Contestant, contestants, mitsuba_available
+from .machine import machine
+from .measure import measure
+
+__all__ = ["BenchSettings", "run_bench", "contestants", "Contestant", "BASE_ESTIMATORS", "machine",
+           "mitsuba_available"]
+
+FORMAT = "furnace-bench/1"
+
+
+@dataclass(frozen=True)
+class BenchSettings:
+    scenes: tuple | None = None
+    specs: tuple | None = None          # RendererSpecs; None: the default contestants
+    budget: float = 90.0                # seconds of timed rendering, shared by the live contestants
+    rounds: int = 8
+    size: int = 16
+    seed: int = 0
+    alpha: float = 0.01
+    mitsuba: bool = True
+    workers: int | None = None
+
+    def to_dict(self) -> dict:
+        return {"scenes": list(self.scenes) if self.scenes else None,
+                "renderers": [s.text for s in self.specs] if self.specs else None, "budget": self.budget,
+                "rounds": self.rounds, "size": self.size, "seed": self.seed, "alpha": self.alpha,
+                "mitsuba": self.mitsuba, "workers": self.workers, "errors": list(ERRORS), "budgets": list(BUDGETS)}
+
+
+def run_bench(settings: BenchSettings, observer=None) -> dict:
+    t0 = time.perf_counter()
+    cs = contestants(settings.scenes, settings.specs, size=settings.size, mitsuba=settings.mitsuba)
+    traces = measure(cs, size=settings.size, rounds=settings.rounds, budget=settings.budget, seed=settings.seed,
+                     workers=settings.workers, observer=observer)
+    rows = [summarise(tr, alpha=settings.alpha, size=settings.size) for tr in traces]
+    finish(rows, alpha=settings.alpha)
+    scenes = []
+    for name in dict.fromkeys(c.scene for c in cs):
+        rs = [r for r in rows if r["scene"] == name]
+        scenes.append({"scene": name, "contestants": rs, "ranking": rank(rs, alpha=settings.alpha),
+                       "skipped": [{"name": c.name, "renderer": c.spec.text, "reason": c.skip}
+                                   for c in cs if c.scene == name and c.skip]})
+    mits = None
+    if any(c.spec.kind == "mitsuba" and not c.skip for c in cs):
+        from harness.renderers.mitsuba import resolve_variant
+        variant, note = resolve_variant("auto")
+        mits = {"variant": variant, "note": note or "as requested"}
+    return {"format": FORMAT, "created": time.time(), "settings": settings.to_dict(), "machine": machine(),
+            "mitsuba": mits, "scenes": scenes, "theory": theory_checks(rows, alpha=settings.alpha),
+            "seconds": time.perf_counter() - t0}

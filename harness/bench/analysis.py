@@ -1,0 +1,343 @@
+"""From timed renders to the bench's answers: error against time, efficiency, ranking.
+
+Definitions (every error is relative to the closed form, over the reference's
+exact pixels and non-zero channels):
+
+* **relative RMSE** at a rung: sqrt of the mean over rounds of the image's mean
+  squared relative error; its band is the t interval of that mean over rounds.
+* **per-sample variance** v: the mean over pixels of Var[sample] / reference^2.
+  From the renderer's per-pixel moments where it reports them; otherwise N x MSE
+  at the top rung (N spp), which is the same quantity for an unbiased renderer
+  and also counts a bias. One estimate per round; the interval is the t interval
+  over rounds, so its width is the estimate's own scatter (its fourth moment),
+  measured rather than assumed normal.
+* **seconds per sample** tau: the top rung's wall time / its spp (per-call overhead
+  included, amortised over the top rung's samples); median and range over rounds.
+* **efficiency** 1 / (v tau), in 1/s: the inverse of the time to relative RMSE 1
+  (so the time to RMSE e is 1 / (efficiency e^2)). Per round, log efficiency =
+  -log v_r - log tau_r; the estimate is the geometric mean over rounds and the
+  interval the t interval of the log, so it carries the variance's and the
+  timing's uncertainty together. Estimators whose every per-sample variance is
+  below ``EXACT`` are exact (zero variance up to rounding): infinitely efficient.
+* **ranking**: per scene, every pair's log efficiency ratio, paired by round
+  (renders of one round run seconds apart, so the machine's drift cancels), by a
+  two-sided t test with Holm's correction over the scene's pairs at alpha.
+* **time to error e**: interpolated (log-log) on the measured curve of relative
+  RMSE against median wall time; past the top rung, extrapolated along N^-1/2 and
+  flagged; never, where a significant bias (Holm over the bench) exceeds e.
+* **time to verdict**: the wall time the suite's planner would predict for one
+  case of this renderer on this scene (quick profile's batch counts, threshold
+  alpha x first-look share / the case's checks) to detect a relative bias delta at
+  99% power, from the measured variance of the suite's statistic and a fit of
+  the measured wall time to overhead + spp x seconds per spp.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+import analytic_scenes as A
+from estimators.theory import single_bounce
+
+from ..batch import stack
+from ..stats.distributions import t_sf
+from ..stats.multiple import holm
+from ..stats.power import t_isf
+from ..suite.applicability import auto_checks
+from ..suite.cases import PROFILES, Case
+from ..suite.plan import FIRST_LOOK_SHARE, expected_rows, needed_spp, pilot_variance
+from .contestants import theory_variant
+
+__all__ = ["summarise", "rank", "theory_checks", "EXACT", "BUDGETS", "ERRORS"]
+
+EXACT = 1e-9
+"""Per-sample relative variance below which an estimator counts as exact (rounding noise)."""
+
+ERRORS = (0.01, 0.001)
+BUDGETS = (0.01, 0.1, 1.0, 10.0)
+
+
+def _t_interval(x, level: float):
+    x = np.asarray(x, float)
+    n = len(x)
+    m = float(np.mean(x))
+    if n < 2:
+        return m, None, None
+    h = float(t_isf((1 - level) / 2, n - 1)) * float(np.std(x, ddof=1)) / math.sqrt(n)
+    return m, m - h, m + h
+
+
+def _t_p(x) -> float:
+    """Two-sided p of a one-sample t test of mean 0."""
+    x = np.asarray(x, float)
+    n = len(x)
+    if n < 2:
+        return 1.0
+    sd = float(np.std(x, ddof=1))
+    m = float(np.mean(x))
+    if sd == 0:
+        return 0.0 if m != 0 else 1.0
+    return float(min(1.0, 2 * t_sf(abs(m) / (sd / math.sqrt(n)), n - 1)))
+
+
+def _loglog(x0, y0, x1, y1, y):
+    """x where the line through (x0, y0), (x1, y1) in log-log space reaches y."""
+    if y1 == y0:
+        return x1
+    return math.exp(math.log(x0) + (math.log(y) - math.log(y0)) * (math.log(x1) - math.log(x0))
+                    / (math.log(y1) - math.log(y0)))
+
+
+def _time_to(curve, e, floor_bias):
+    """(seconds, how) to reach relative RMSE e on curve [(seconds, rrmse)]."""
+    if floor_bias is not None and abs(floor_bias) >= e:
+        return None, "never: bias floor"
+    t0, r0 = curve[0]
+    if r0 <= e:
+        return t0, "at most (reached at the lowest rung)"
+    for (ta, ra), (tb, rb) in zip(curve, curve[1:]):
+        if rb <= e:
+            return _loglog(ta, ra, tb, rb, e), "interpolated"
+    tt, rt = curve[-1]
+    if rt <= 0:
+        return tt, "interpolated"
+    return tt * (rt / e) ** 2, "extrapolated along N^-1/2"
+
+
+def _at_budget(curve, budget):
+    """(relative RMSE, how) at a wall-clock budget."""
+    t0, r0 = curve[0]
+    if budget < t0:
+        return None, f"one call at the lowest rung takes {t0:.3g} s"
+    for (ta, ra), (tb, rb) in zip(curve, curve[1:]):
+        if ta <= budget <= tb and ra > 0 and rb > 0:
+            return _loglog(ra, ta, rb, tb, budget), "interpolated"
+    tt, rt = curve[-1]
+    if budget <= tt:
+        return rt, "interpolated"
+    return rt * math.sqrt(tt / budget), "extrapolated along N^-1/2"
+
+
+def _fit_cost(spp, seconds):
+    """(overhead s per call, s per spp): least squares of wall time on spp, overhead >= 0."""
+    x, y = np.asarray(spp, float), np.asarray(seconds, float)
+    if len(x) < 2:
+        return 0.0, float(y[0] / x[0])
+    b, a = np.polyfit(x, y, 1)
+    if a < 0 or b <= 0:
+        return 0.0, float(np.sum(x * y) / np.sum(x * x))
+    return float(a), float(b)
+
+
+def summarise(tr, *, alpha: float, size: int) -> dict:
+    """One contestant's bench numbers (see the module)."""
+    level = 1 - alpha
+    pixels = size * size
+    out = {"scene": tr.scene, "renderer": tr.spec.text, "name": tr.spec.display or tr.spec.label,
+           "error": tr.error or None, "meta": tr.meta}
+    if tr.error and not tr.seconds:
+        return out
+    S = np.asarray(tr.seconds, float)                 # (R, K)
+    M = np.asarray(tr.mse, float)
+    Bs = np.asarray(tr.bias, float)
+    R = S.shape[0]
+    spp = list(tr.rungs)
+    rungs = []
+    for k, n in enumerate(spp):
+        m, lo, hi = _t_interval(M[:, k], level)
+        rungs.append({"spp": n, "seconds": float(np.median(S[:, k])), "seconds_min": float(S[:, k].min()),
+                      "seconds_max": float(S[:, k].max()), "rrmse": math.sqrt(max(m, 0.0)),
+                      "rrmse_ci": None if lo is None else [math.sqrt(max(lo, 0.0)), math.sqrt(max(hi, 0.0))]})
+    top = spp[-1]
+    if all(v is not None for v in tr.moment_var):
+        v_r, source = np.asarray(tr.moment_var, float), "moments"
+    else:
+        v_r, source = top * M[:, -1], "error (N x MSE against the closed form)"
+    v, vlo, vhi = _t_interval(v_r, level)
+    tau_r = S[:, -1] / top
+    exact = bool(np.all(v_r < EXACT))
+    out.update(rounds=R, rungs=rungs, variance={"value": v, "ci": None if vlo is None else [max(vlo, 0.0), vhi],
+                                                "source": source, "exact": exact})
+    out["variance_rounds"] = v_r.tolist()
+    out["tau_rounds"] = tau_r.tolist()
+    out["seconds_per_spp"] = {"median": float(np.median(tau_r)), "min": float(tau_r.min()), "max": float(tau_r.max())}
+    out["paths_per_second"] = float(np.median(top * pixels / S[:, -1]))
+    overhead, per_spp = _fit_cost(spp, np.median(S, axis=0))
+    out["cost_fit"] = {"overhead_s": overhead, "seconds_per_spp": per_spp}
+    if exact:
+        out["efficiency"] = {"value": math.inf, "ci": None, "log_rounds": None}
+    else:
+        le = -np.log(np.maximum(v_r, 1e-300)) - np.log(tau_r)
+        m, lo, hi = _t_interval(le, level)
+        out["efficiency"] = {"value": math.exp(m), "ci": None if lo is None else [math.exp(lo), math.exp(hi)],
+                             "log_rounds": le.tolist()}
+    b, blo, bhi = _t_interval(Bs[:, -1], level)
+    # an exact estimator's error is rounding, not a bias a user could see: not tested
+    out["bias"] = {"value": b, "ci": None if blo is None else [blo, bhi], "p": 1.0 if exact else _t_p(Bs[:, -1]),
+                   "significant": False}
+    out["curve"] = [(r["seconds"], r["rrmse"]) for r in rungs]
+    # theory's per-sample variance where the catalogue has it
+    e = A.get(tr.scene)
+    tv = theory_variant(tr.spec)
+    out["theory_variance"] = None
+    if tv and tr.ref is not None:
+        cfg = tr.spec.config()
+        img = e.variance(tv, e.scene(size, size), cfg.pixel if cfg is not None else "box")
+        if img is not None:
+            w = tr.ref.mask[..., None] & (tr.ref.value > 0)
+            out["theory_variance"] = float(np.mean(img[w] / tr.ref.value[w] ** 2))
+    out["_verdict_inputs"] = (tr, overhead, per_spp)
+    return out
+
+
+def finish(rows, *, alpha: float, errors=ERRORS, budgets=BUDGETS) -> None:
+    """Bias significance (Holm over the bench), then time to error, RMSE at budgets and time
+    to verdict, in place."""
+    live = [r for r in rows if "bias" in r]
+    ps = [r["bias"]["p"] for r in live]
+    if ps:
+        rej = holm(ps, alpha)
+        rej = rej[0] if isinstance(rej, tuple) else rej
+        for r, sig in zip(live, rej):
+            r["bias"]["significant"] = bool(sig)
+    for r in live:
+        floor = r["bias"]["value"] if r["bias"]["significant"] else None
+        r["bias_floor"] = floor
+        curve = r.pop("curve")
+        r["time_to_error"] = {}
+        for e in errors:
+            if r["variance"]["exact"] and floor is None:
+                sec, how = curve[0][0], "exact: any sample count"
+            else:
+                sec, how = _time_to(curve, e, floor)
+            r["time_to_error"][f"{e:g}"] = {"seconds": sec, "how": how}
+        r["rrmse_at_budget"] = {}
+        for b in budgets:
+            val, how = _at_budget(curve, b)
+            r["rrmse_at_budget"][f"{b:g}"] = {"rrmse": val, "how": how}
+        tr, overhead, per_spp = r.pop("_verdict_inputs")
+        r["time_to_verdict"] = _time_to_verdict(tr, overhead, per_spp, alpha, errors, r["variance"]["exact"])
+    for r in rows:
+        r.pop("_verdict_inputs", None)
+        r.pop("curve", None)
+
+
+def _time_to_verdict(tr, overhead, per_spp, alpha, deltas, exact) -> dict:
+    out = {}
+    if len(tr.top) < 2 or tr.ref is None:
+        return {f"{d:g}": None for d in deltas}
+    if exact:
+        return {f"{d:g}": {"seconds": None, "how": "exact: judged by the zero-variance check"} for d in deltas}
+    pil = stack(tr.top)
+    var = pilot_variance(pil, tr.ref)
+    checks = auto_checks(tr.scene, tr.spec.name) if tr.spec.kind == "reference" else ("unbiased", "pixels")
+    m = expected_rows([Case(tr.scene, tr.spec, checks)], (), ())
+    a = alpha * FIRST_LOOK_SHARE / m
+    prof = PROFILES["quick"]
+    for d in deltas:
+        best = None
+        for B in prof.choices(tr.spec):
+            n = max(1, int(math.ceil(needed_spp(var, B, a, d))))
+            sec = B * (overhead + n * per_spp)
+            if best is None or sec < best["seconds"]:
+                best = {"seconds": sec, "batches": B, "spp": n, "how": "predicted by the suite's plan"}
+        out[f"{d:g}"] = best
+    return out
+
+
+def rank(rows, *, alpha: float) -> dict:
+    """Ranking of one scene's contestants by efficiency, with each pair's paired test."""
+    live = [r for r in rows if r.get("efficiency") and r.get("rounds", 0) >= 2]
+    live.sort(key=lambda r: -r["efficiency"]["value"])
+    pairs, ps = [], []
+    for i, a in enumerate(live):
+        for b in live[i + 1:]:
+            ea, eb = a["efficiency"], b["efficiency"]
+            if math.isinf(ea["value"]) or math.isinf(eb["value"]):
+                both = math.isinf(ea["value"]) and math.isinf(eb["value"])
+                p, ratio, ci = (1.0 if both else 0.0), (1.0 if both else math.inf), None
+            else:
+                n = min(len(ea["log_rounds"]), len(eb["log_rounds"]))
+                d = np.asarray(ea["log_rounds"][:n]) - np.asarray(eb["log_rounds"][:n])
+                m, lo, hi = _t_interval(d, 1 - alpha)
+                p, ratio, ci = _t_p(d), math.exp(m), (None if lo is None else [math.exp(lo), math.exp(hi)])
+            pairs.append({"better": a["name"], "worse": b["name"], "ratio": ratio, "ci": ci, "p": p})
+            ps.append(p)
+    if ps:
+        rej = holm(ps, alpha)
+        rej = rej[0] if isinstance(rej, tuple) else rej
+        for pr, sig in zip(pairs, rej):
+            pr["significant"] = bool(sig)
+    order = [r["name"] for r in live]
+    steps = []
+    for a, b in zip(order, order[1:]):
+        pr = next(p for p in pairs if p["better"] == a and p["worse"] == b)
+        steps.append(">" if pr["significant"] else "~")
+    text = order[0] if order else ""
+    for s, n in zip(steps, order[1:]):
+        text += f" {s} {n}"
+    return {"order": order, "steps": steps, "text": text, "pairs": pairs}
+
+
+def _paired_log_ratio(a, b, alpha):
+    n = min(len(a["variance_rounds"]), len(b["variance_rounds"]))
+    d = np.log(np.maximum(a["variance_rounds"][:n], 1e-300)) - np.log(np.maximum(b["variance_rounds"][:n], 1e-300))
+    return d
+
+
+def theory_checks(rows, *, alpha: float) -> list:
+    """Where theory orders the estimators' per-sample variances, whether the measurement agrees:
+    'agrees' (significant in the predicted direction, one-sided at alpha), 'contradicts'
+    (significant the other way) or 'undecided'. Also each closed-form variance against its CI."""
+    by = {(r["scene"], r["renderer"]): r for r in rows if "variance" in r}
+    out = []
+
+    def get(scene, v):
+        return by.get((scene, f"reference:{v}"))
+
+    def ordered(scene, better, worse, why):
+        a, b = get(scene, better), get(scene, worse)
+        if a is None or b is None:
+            return
+        va, vb = a["variance"], b["variance"]
+        if va["exact"] and vb["exact"]:
+            res = "undecided"
+        elif va["exact"]:
+            res = "agrees"
+        elif vb["exact"]:
+            res = "contradicts"
+        else:
+            d = _paired_log_ratio(a, b, alpha)          # log v_better - log v_worse: theory says < 0
+            m, lo, hi = _t_interval(d, 1 - 2 * alpha)    # one-sided at alpha each way
+            res = "agrees" if hi is not None and hi < 0 else "contradicts" if lo is not None and lo > 0 else "undecided"
+        out.append({"scene": scene, "claim": f"variance {better} < {worse}", "why": why, "result": res,
+                    "values": [va["value"], vb["value"]]})
+
+    scenes = sorted({r["scene"] for r in rows})
+    for s in scenes:
+        e = A.get(s)
+        sc = e.scene()
+        if "furnace" in e.tags and "lambertian" in e.tags:
+            ordered(s, "brdf", "uniform", "cosine sampling matches fr cos on a diffuse surface under uniform light")
+        if "direct" in e.tags and "area-light" in e.tags:
+            ordered(s, "light", "brdf", "a small light: sampling it beats finding it by BSDF samples")
+        bal, li, br = get(s, "mis-balance"), get(s, "light"), get(s, "brdf")
+        if single_bounce(sc) and bal and li and br:
+            best = min((li, br), key=lambda r: r["variance"]["value"])
+            n = min(len(bal["variance_rounds"]), len(best["variance_rounds"]))
+            d = np.asarray(bal["variance_rounds"][:n]) - np.asarray(best["variance_rounds"][:n]) - 0.5
+            m, lo, hi = _t_interval(d, 1 - 2 * alpha)
+            res = "agrees" if hi is not None and hi < 0 else "contradicts" if lo is not None and lo > 0 else "undecided"
+            out.append({"scene": s, "claim": f"variance mis-balance <= {best['name']} + 1/2 (Veach's bound)",
+                        "why": "balance heuristic, one sample per technique: V <= V_best + (1 - 1/2) mu^2",
+                        "result": res, "values": [bal["variance"]["value"], best["variance"]["value"] + 0.5]})
+    for r in rows:
+        tv = r.get("theory_variance")
+        if tv is None:
+            continue
+        ci = r["variance"]["ci"]
+        res = "undecided" if ci is None else ("agrees" if ci[0] <= tv <= ci[1] else "contradicts")
+        out.append({"scene": r["scene"], "claim": f"{r['name']}: per-sample variance = closed form {tv:.4g}",
+                    "why": "the catalogue's closed-form variance", "result": res, "values": [r["variance"]["value"], tv]})
+    return out

@@ -1,0 +1,140 @@
+"""``furnace bench`` on the console and as JSON."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+__all__ = ["print_bench", "write_bench_json", "clean", "fmt_seconds", "efficiency"]
+
+
+def clean(x):
+    """The result as strict JSON: non-finite numbers become null (an exact estimator's
+    infinite efficiency is its ``variance.exact``)."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [clean(v) for v in x]
+    return x
+
+
+def write_bench_json(result: dict, path) -> None:
+    Path(path).write_text(json.dumps(clean(result), indent=1, allow_nan=False))
+
+
+def fmt_seconds(s) -> str:
+    if s is None:
+        return "-"
+    if s < 1e-3:
+        return f"{s * 1e6:.0f} us"
+    if s < 1:
+        return f"{s * 1e3:.3g} ms"
+    if s < 120:
+        return f"{s:.3g} s"
+    if s < 7200:
+        return f"{s / 60:.3g} min"
+    if s < 2 * 86400:
+        return f"{s / 3600:.3g} h"
+    return f"{s / 86400:.3g} d"
+
+
+def efficiency(r) -> float | None:
+    """A contestant's efficiency (inf for an exact one), whether read back from JSON or not."""
+    if "variance" not in r:
+        return None
+    if r["variance"].get("exact"):
+        return math.inf
+    return r["efficiency"]["value"]
+
+
+def _eff_text(r) -> str:
+    e = efficiency(r)
+    if e is None:
+        return "-"
+    if math.isinf(e):
+        return "exact"
+    ci = r["efficiency"].get("ci")
+    return f"{_short(e)} [{_short(ci[0])}, {_short(ci[1])}]" if ci else _short(e)
+
+
+def _short(x: float) -> str:
+    """3 significant digits, exponent without padding: 5.78e3."""
+    if x == 0 or 1e-2 <= abs(x) < 1e3:
+        return f"{x:.3g}"
+    m, e = f"{x:.2e}".split("e")
+    return f"{float(m):.3g}e{int(e)}"
+
+
+def _tte(r, key) -> str:
+    t = r.get("time_to_error", {}).get(key)
+    if not t:
+        return "-"
+    if t["seconds"] is None:
+        return "never (bias)" if "bias" in t["how"] else "-"
+    mark = {"extrapolated along N^-1/2": "*", "at most (reached at the lowest rung)": "<="}.get(t["how"], "")
+    if t["how"].startswith("exact"):
+        return "any"
+    return (mark + " " if mark == "<=" else "") + fmt_seconds(t["seconds"]) + ("*" if mark == "*" else "")
+
+
+def _ttv(r, key) -> str:
+    t = (r.get("time_to_verdict") or {}).get(key)
+    if not t:
+        return "-"
+    if t.get("seconds") is None:
+        return "exact"
+    return fmt_seconds(t["seconds"])
+
+
+def print_bench(result: dict) -> None:
+    from rich.table import Table
+    from reports.console import console
+    con = console()
+    s = result["settings"]
+    t = Table(title=f"furnace bench: {s['size']}x{s['size']} px, {s['rounds']} interleaved rounds, "
+                    f"CIs at {1 - s['alpha']:.0%}", show_lines=False)
+    for col, kw in (("scene", {"no_wrap": True}), ("renderer", {"no_wrap": True}),
+                    ("variance/sample", {}), ("Mpaths/s", {"justify": "right"}),
+                    ("efficiency 1/s [CI]", {}), ("to 1%", {"justify": "right"}), ("to 0.1%", {"justify": "right"}),
+                    ("verdict 1%", {"justify": "right"}), ("bias", {})):
+        t.add_column(col, overflow="fold", **kw)
+    for sc in result["scenes"]:
+        first = True
+        for r in sorted(sc["contestants"], key=lambda r: -(efficiency(r) or -1)):
+            name = sc["scene"] if first else ""
+            first = False
+            if r.get("error") and "variance" not in r:
+                t.add_row(name, r["name"], "", "", "", "", "", "", f"[bold red]failed[/] {r['error']}")
+                continue
+            v = r["variance"]
+            var = "0 (exact)" if v["exact"] else f"{v['value']:.3g}"
+            b = r["bias"]
+            bias = f"[bold red]{b['value']:+.2%}[/] floor" if b.get("significant") and not v["exact"] else ""
+            if r.get("error"):
+                bias += f" [bold red]failed[/] {r['error']}"
+            t.add_row(name, r["name"], var, f"{r['paths_per_second'] / 1e6:.2f}", _eff_text(r), _tte(r, "0.01"),
+                      _tte(r, "0.001"), _ttv(r, "0.01"), bias)
+    con.print(t)
+    skipped = [(sc["scene"], sk) for sc in result["scenes"] for sk in sc["skipped"]]
+    if skipped:
+        con.print(f"skipped ({len(skipped)}):")
+        for scene, sk in skipped:
+            con.print(f"  {scene} / {sk['name']}: {sk['reason']}")
+    con.print("* extrapolated along N^-1/2 past the top rung; 'verdict 1%': the wall time the suite needs to "
+              "detect a 1% bias at 99% power (its planner, from these measurements)")
+    con.print("cheapest per unit error (> significant at alpha, Holm over the scene's pairs; ~ within noise):")
+    for sc in result["scenes"]:
+        if sc["ranking"]["text"]:
+            con.print(f"  {sc['scene']}: {sc['ranking']['text']}")
+    if result.get("theory"):
+        con.print("where theory orders the variances:")
+        for th in result["theory"]:
+            style = {"agrees": "green", "contradicts": "bold red"}.get(th["result"], "yellow")
+            con.print(f"  [{style}]{th['result']}[/] {th['scene']}: {th['claim']}")
+    m = result["machine"]
+    mits = result.get("mitsuba")
+    con.print(f"machine: {m['cpu']}, {m['usable_cores']} of {m['cores']} cores; numpy {m['versions']['numpy']}"
+              + (f"; Mitsuba {m['versions']['mitsuba']} variant {mits['variant']}" if mits else "")
+              + f"; seed {s['seed']}; {result['seconds']:.0f} s; run {result.get('run_id', '-')}")

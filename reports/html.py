@@ -1,0 +1,303 @@
+"""``furnace report``: one self-contained HTML file (every image embedded, no network, no
+script from elsewhere) plus the PNG plots beside it, from stored suite, validate and bench
+results.
+
+Read top to bottom: the answers first (is each renderer unbiased, which estimator
+wins each scene), then the failing and skipped rows with their reasons, the
+per-pixel images of failing and chosen cases, the bench's convergence and
+efficiency plots and tables, and last what reproduces the report (settings,
+seeds, versions, machine).
+"""
+from __future__ import annotations
+
+import base64
+import html
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .bench import efficiency, fmt_seconds
+from .plots import case_figure, convergence_figure, efficiency_figure
+
+__all__ = ["write_report"]
+
+CSS = """
+body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;margin:24px auto;max-width:1280px;color:#222;
+line-height:1.4;padding:0 16px}
+h1{font-size:1.6em;margin-bottom:0}h2{border-bottom:2px solid #ddd;padding-bottom:4px;margin-top:2em}
+h3{margin-bottom:.3em}
+table{border-collapse:collapse;margin:8px 0;font-size:13px}th,td{border:1px solid #ddd;padding:3px 7px;
+text-align:left;vertical-align:top}th{background:#f3f3f3}td.num{text-align:right;font-variant-numeric:tabular-nums}
+.PASS{color:#1a7f37;font-weight:600}.FAIL{color:#cf222e;font-weight:700}.INCONCLUSIVE{color:#9a6700;
+font-weight:700}.SKIP{color:#777}.agrees{color:#1a7f37}.contradicts{color:#cf222e;font-weight:700}
+.undecided{color:#9a6700}.box{display:flex;gap:24px;flex-wrap:wrap}.card{border:1px solid #ddd;border-radius:6px;
+padding:10px 14px;background:#fafafa}.big{font-size:1.15em}img{max-width:100%}.muted{color:#666;font-size:12px}
+details summary{cursor:pointer;font-weight:600;margin:6px 0}code{background:#f3f3f3;padding:1px 4px}
+"""
+
+
+def _e(x) -> str:
+    return html.escape(str(x))
+
+
+def _img(path: Path, alt: str) -> str:
+    data = base64.b64encode(path.read_bytes()).decode("ascii")
+    return f'<img src="data:image/png;base64,{data}" alt="{_e(alt)}">'
+
+
+def _slug(text: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in text)[:80]
+
+
+def _pct(x) -> str:
+    return "" if x is None else f"{x:.2e}"
+
+
+# ------------------------------------------------------------------ verdicts
+def _by_renderer(res: dict) -> dict:
+    cases = res.get("cases", {})
+    out: dict = {}
+    for r in res["results"]:
+        info = cases.get(r["case"])
+        who = info["renderer"].split("?")[0] if info else "variance orderings and comparisons"
+        if info and info["renderer"].startswith("reference:"):
+            who = "reference tracer"
+        out.setdefault(who, []).append(r)
+    return out
+
+
+def _verdict_answer(res: dict) -> str:
+    rows = []
+    for who, rs in _by_renderer(res).items():
+        n = {s: sum(1 for r in rs if r["status"] == s) for s in ("PASS", "FAIL", "INCONCLUSIVE", "SKIP")}
+        fails = sorted({r["case"] for r in rs if r["status"] == "FAIL"})
+        if n["FAIL"]:
+            word = f'<span class="FAIL">biased or wrong: {n["FAIL"]} failing checks</span> in ' + ", ".join(
+                _e(c) for c in fails[:6]) + (" ..." if len(fails) > 6 else "")
+        elif n["INCONCLUSIVE"]:
+            word = f'<span class="INCONCLUSIVE">no failure, but {n["INCONCLUSIVE"]} checks could not see the target</span>'
+        else:
+            word = f'<span class="PASS">unbiased within the target on every judged case</span>'
+        rows.append(f"<tr><td>{_e(who)}</td><td>{word}</td><td class=num>{n['PASS']}</td><td class=num>{n['FAIL']}"
+                    f"</td><td class=num>{n['INCONCLUSIVE']}</td><td class=num>{n['SKIP']}</td></tr>")
+    reached = res.get("reached", {})
+    return (f"<h3>{_e(res.get('title', res.get('command', 'verdict')))}</h3>"
+            f"<p class=muted>run {_e(res['run_id'])}: Holm-Bonferroni at alpha = {res['alpha']:g}, target bias "
+            f"{res['target_bias']:g} (relative, 99% power), reached in {reached.get('target_reached')} of "
+            f"{reached.get('bias_tests')} bias tests; {res['seconds']:.1f} s</p>"
+            "<table><tr><th>renderer</th><th>answer</th><th>PASS</th><th>FAIL</th><th>INCONCLUSIVE</th>"
+            "<th>SKIP</th></tr>" + "".join(rows) + "</table>")
+
+
+def _row_html(r) -> str:
+    bias = "" if r.get("bias") is None else f"{r['bias']:+.2e}"
+    if r.get("ci"):
+        bias += f" [{r['ci'][0]:+.1e}, {r['ci'][1]:+.1e}]"
+    det = r.get("detectable_at_threshold") if r.get("detectable_at_threshold") is not None else r.get("detectable_bias")
+    why = r.get("reason") or (r.get("message") if r["status"] in ("FAIL", "SKIP") else "")
+    p = r.get("adjusted_p") if r.get("adjusted_p") is not None else r.get("p_value")
+    return (f"<tr><td>{_e(r['case'])}</td><td>{_e(r.get('name', ''))}</td><td class='{r['status']}'>{r['status']}"
+            f"</td><td class=num>{'' if p is None else f'{p:.2g}'}</td><td class=num>{_e(bias)}</td>"
+            f"<td class=num>{_pct(det)}</td><td>{_e(why)}</td></tr>")
+
+
+_HEAD = ("<tr><th>case</th><th>check</th><th>verdict</th><th>p (Holm)</th><th>bias [CI]</th><th>detectable</th>"
+         "<th>reason</th></tr>")
+
+
+def _verdict_rows(res: dict) -> str:
+    bad = [r for r in res["results"] if r["status"] != "PASS"]
+    ok = [r for r in res["results"] if r["status"] == "PASS"]
+    out = [f"<h3>Failing, inconclusive and skipped rows ({len(bad)})</h3>"]
+    out.append("<table>" + _HEAD + "".join(_row_html(r) for r in bad) + "</table>" if bad else "<p>none</p>")
+    out.append(f"<details><summary>the {len(ok)} passing rows</summary><table>{_HEAD}"
+               + "".join(_row_html(r) for r in ok) + "</table></details>")
+    if res.get("notes"):
+        out.append("<details><summary>notes</summary><ul>" + "".join(f"<li>{_e(n)}</li>" for n in res["notes"])
+                   + "</ul></details>")
+    return "".join(out)
+
+
+def _chosen_cases(res: dict, patterns) -> list:
+    images = res.get("images", {})
+    failing = {r["case"] for r in res["results"] if r["status"] == "FAIL"}
+    if patterns:
+        chosen = [c for c in images if any(p in c for p in patterns)]
+    else:
+        seen, chosen = set(), []
+        for c in images:
+            scene = res.get("cases", {}).get(c, {}).get("scene", c)
+            if scene not in seen:
+                seen.add(scene)
+                chosen.append(c)
+    return [c for c in images if c in failing] + [c for c in chosen if c not in failing]
+
+
+def _flip(layers):
+    import flip_evaluator as flip
+    ref = layers["reference"]
+    mean = np.nan_to_num(layers["mean"], nan=0.0)
+    r = np.where(np.isfinite(ref), ref, mean)                   # untested pixels: no error
+    out = flip.evaluate(np.maximum(r, 0).astype(np.float32), np.maximum(mean, 0).astype(np.float32), "HDR",
+                        applyMagma=False)
+    m = np.asarray(out[0], float)
+    return (m[..., 0] if m.ndim == 3 else m), float(out[1])
+
+
+def _case_images(res: dict, out: Path, patterns) -> str:
+    from harness.io.exr import read_layers
+    parts = []
+    failing = {r["case"] for r in res["results"] if r["status"] == "FAIL"}
+    for c in _chosen_cases(res, patterns):
+        path = Path(res["images"][c])
+        if not path.exists():
+            parts.append(f"<p class=muted>{_e(c)}: image file {_e(path)} is gone</p>")
+            continue
+        layers = read_layers(path)
+        fmap, fmean = _flip(layers)
+        png = case_figure(c + (" (FAIL)" if c in failing else ""), layers,
+                          out / f"case-{_slug(res['run_id'])}-{_slug(c)}.png", fmap, fmean)
+        parts.append(f"<h3>{_e(c)}{' <span class=FAIL>FAIL</span>' if c in failing else ''}</h3>"
+                     f"{_img(Path(png), c)}<p class=muted>layers: {_e(path)}</p>")
+    if not parts:
+        return ""
+    return ("<h2>Per-pixel images</h2><p class=muted>Every failing case and the chosen ones (default: the first "
+            "case of each scene). Relative error and z-score use a diverging map with symmetric limits; the "
+            "z-score is each pixel's error (channel sum) over its standard error from the batch means; FLIP is "
+            "NVIDIA's perceptual difference (HDR) of the mean against the closed form.</p>" + "".join(parts))
+
+
+# ------------------------------------------------------------------ bench
+def _winners(bench: dict) -> str:
+    rows = []
+    for sc in bench["scenes"]:
+        rk = sc["ranking"]
+        if not rk["order"]:
+            continue
+        order, steps = rk["order"], rk["steps"]
+        k = next((i for i, st in enumerate(steps) if st == ">"), len(steps))
+        win = _e(order[0]) if k == 0 else "tie: " + ", ".join(_e(t) for t in order[:k + 1])
+        rows.append(f"<tr><td>{_e(sc['scene'])}</td><td class=big><b>{win}</b></td><td>{_e(rk['text'])}</td></tr>")
+    return ("<table><tr><th>scene</th><th>cheapest per unit error</th><th>full ranking (&gt; significant, "
+            "~ within noise)</th></tr>" + "".join(rows) + "</table>")
+
+
+def _tte(r, key):
+    t = r.get("time_to_error", {}).get(key)
+    if not t:
+        return "-"
+    if t["seconds"] is None:
+        return "never (bias floor)" if "bias" in t["how"] else "-"
+    if t["how"].startswith("exact"):
+        return "any (exact)"
+    s = fmt_seconds(t["seconds"])
+    return ("&le; " + s) if t["how"].startswith("at most") else (s + "*" if "extrapolated" in t["how"] else s)
+
+
+def _bench_table(sc: dict) -> str:
+    rows = []
+    for r in sorted(sc["contestants"], key=lambda r: -(efficiency(r) or -1)):
+        if "variance" not in r:
+            rows.append(f"<tr><td>{_e(r['name'])}</td><td colspan=8 class=FAIL>failed: {_e(r.get('error'))}</td></tr>")
+            continue
+        v = r["variance"]
+        e = efficiency(r)
+        ci = r["efficiency"].get("ci")
+        eff = "exact" if math.isinf(e) else f"{e:.3g}" + (f" [{ci[0]:.3g}, {ci[1]:.3g}]" if ci else "")
+        vci = v.get("ci")
+        var = "0 (exact)" if v["exact"] else f"{v['value']:.3g}" + (f" [{vci[0]:.3g}, {vci[1]:.3g}]" if vci else "")
+        th = r.get("theory_variance")
+        tv = (r.get("time_to_verdict") or {}).get("0.01")
+        ttv = "-" if not tv else ("exact" if tv.get("seconds") is None else fmt_seconds(tv["seconds"]))
+        b = r["bias"]
+        bias = (f"<span class=FAIL>{b['value']:+.2%}</span>" if b.get("significant")
+                else f"{b['value']:+.1e}")
+        sps = r["seconds_per_spp"]
+        rows.append(f"<tr><td>{_e(r['name'])}</td><td class=num>{var}</td><td class=num>"
+                    f"{'' if th is None else f'{th:.4g}'}</td><td class=num>{fmt_seconds(sps['median'])} "
+                    f"({fmt_seconds(sps['min'])}-{fmt_seconds(sps['max'])})</td><td class=num>{eff}</td>"
+                    f"<td class=num>{_tte(r, '0.01')}</td><td class=num>{_tte(r, '0.001')}</td><td class=num>{ttv}"
+                    f"</td><td class=num>{bias}</td></tr>")
+    skipped = "".join(f"<li>{_e(s['name'])}: {_e(s['reason'])}</li>" for s in sc["skipped"])
+    return ("<table><tr><th>renderer</th><th>variance / sample [CI]</th><th>closed form</th><th>s per spp "
+            "(range)</th><th>efficiency 1/s [CI]</th><th>to 1%</th><th>to 0.1%</th><th>verdict at 1%</th>"
+            "<th>bias</th></tr>" + "".join(rows) + "</table>"
+            + (f"<details><summary>skipped ({len(sc['skipped'])})</summary><ul>{skipped}</ul></details>"
+               if skipped else ""))
+
+
+def _bench(bench: dict, out: Path) -> str:
+    s = bench["settings"]
+    parts = [f"<h2>Bench: error against run time</h2><p class=muted>run {_e(bench.get('run_id', '-'))}: "
+             f"{s['size']}x{s['size']} px, {s['rounds']} interleaved rounds per contestant, CIs at "
+             f"{1 - s['alpha']:.0%}. Variance per sample: mean over exact pixels of Var/reference^2. Efficiency = "
+             "1 / (variance x seconds per spp); the time to relative RMSE e is 1 / (efficiency e^2). * extrapolated "
+             "along N^-1/2 past the top rung. 'verdict at 1%': wall time the suite's planner predicts to detect a "
+             "1% bias at 99% power.</p>"]
+    th = bench.get("theory") or []
+    if th:
+        parts.append("<h3>Where theory orders the estimators</h3><table><tr><th>scene</th><th>claim</th>"
+                     "<th>measured</th><th>why</th></tr>" + "".join(
+                         f"<tr><td>{_e(t['scene'])}</td><td>{_e(t['claim'])}</td><td class='{t['result']}'>"
+                         f"{t['result']}</td><td class=muted>{_e(t['why'])}</td></tr>" for t in th) + "</table>")
+    for sc in bench["scenes"]:
+        if not any("variance" in r for r in sc["contestants"]):
+            continue
+        slug = _slug(sc["scene"])
+        conv = convergence_figure(sc, out / f"convergence-{slug}.png")
+        eff = efficiency_figure(sc, out / f"efficiency-{slug}.png")
+        parts.append(f"<h3 id='bench-{slug}'>{_e(sc['scene'])}</h3><p><b>{_e(sc['ranking']['text'])}</b></p>"
+                     + _bench_table(sc) + _img(Path(eff), f"efficiency {sc['scene']}")
+                     + _img(Path(conv), f"convergence {sc['scene']}"))
+    return "".join(parts)
+
+
+# ------------------------------------------------------------------ reproduce
+def _reproduce(results) -> str:
+    parts = ["<h2>Reproduce</h2>"]
+    for res in results:
+        m = res.get("machine", {})
+        vers = ", ".join(f"{k} {v}" for k, v in m.get("versions", {}).items() if v)
+        cmd = res.get("command", "bench" if res.get("format", "").startswith("furnace-bench") else "?")
+        parts.append(f"<h3>{_e(cmd)} run {_e(res.get('run_id', '-'))}</h3><p>machine: {_e(m.get('cpu'))}, "
+                     f"{_e(m.get('usable_cores'))} of {_e(m.get('cores'))} cores, {_e(m.get('platform'))}, "
+                     f"Python {_e(m.get('python'))}; {_e(vers)}"
+                     + (f"; Mitsuba variant {_e(res['mitsuba']['variant'])}" if res.get("mitsuba") else "")
+                     + f"</p><details><summary>settings and seeds</summary><pre>{_e(_settings_text(res))}</pre>"
+                       "</details>")
+    return "".join(parts)
+
+
+def _settings_text(res) -> str:
+    import json
+    return json.dumps(res.get("settings", {}), indent=1, sort_keys=True, default=str)
+
+
+def write_report(results: list, out_dir, *, store=None, cases=None) -> Path:
+    """Writes ``index.html`` and the PNGs into ``out_dir``; returns the HTML's path."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    verdicts = [r for r in results if r.get("format", "").startswith("furnace-verdict")]
+    benches = [r for r in results if r.get("format", "").startswith("furnace-bench")]
+    body = ["<h1>furnace report</h1>",
+            f"<p class=muted>written {time.strftime('%Y-%m-%d %H:%M:%S')} from runs "
+            + ", ".join(_e(r.get("run_id", "-")) for r in results) + "</p>", "<h2>Answers</h2><div class=box>"]
+    if verdicts:
+        body.append("<div class=card><b>Is every renderer unbiased?</b>"
+                    + "".join(_verdict_answer(v) for v in verdicts) + "</div>")
+    if benches:
+        body.append("<div class=card><b>Which estimator is cheapest per unit error?</b>"
+                    + "".join(_winners(b) for b in benches) + "</div>")
+    body.append("</div>")
+    for v in verdicts:
+        body.append(f"<h2>Verdict: {_e(v.get('title', ''))}</h2>" + _verdict_rows(v) + _case_images(v, out, cases))
+    for b in benches:
+        body.append(_bench(b, out))
+    body.append(_reproduce(results))
+    page = ("<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>furnace report</title>"
+            f"<style>{CSS}</style></head><body>" + "".join(body) + "</body></html>\n")
+    path = out / "index.html"
+    path.write_text(page, encoding="utf-8")
+    return path

@@ -1,0 +1,174 @@
+"""The report's figures (matplotlib, written as PNG): convergence, efficiency, per-pixel images.
+
+Every figure has a title, axis labels with units and a legend; axes are
+logarithmic where the data span decades. Colour maps: sRGB previews are
+tone-mapped with colour-science's sRGB encoding (after one exposure for mean
+and reference alike); relative error and z-scores use a diverging map with
+symmetric limits; per-pixel variance a sequential map with a colour bar.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["convergence_figure", "efficiency_figure", "case_figure", "srgb_preview"]
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def srgb_preview(img, exposure_from=None) -> np.ndarray:
+    """An (H, W, 3) linear image as 8-bit-ready sRGB in [0, 1]: scaled so that the 99th
+    percentile of ``exposure_from`` (default the image) maps to 1, clipped, then sRGB-encoded
+    by colour-science. NaN (untested pixels) shows as mid grey."""
+    import colour
+    src = np.asarray(img if exposure_from is None else exposure_from, float)
+    finite = src[np.isfinite(src)]
+    top = float(np.percentile(finite, 99)) if finite.size else 1.0
+    k = 1.0 / top if top > 0 else 1.0
+    x = np.asarray(img, float) * k
+    bad = ~np.isfinite(x)
+    x = np.clip(np.where(bad, 0.0, x), 0.0, 1.0)
+    out = np.asarray(colour.cctf_encoding(x, function="sRGB"), float)
+    out[np.any(bad, axis=-1)] = 0.5
+    return out
+
+
+def _save(fig, path):
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    _plt().close(fig)
+    return path
+
+
+def convergence_figure(scene: dict, path) -> str:
+    """Relative RMSE against spp and against seconds, one line per contestant with its band,
+    the N^-1/2 guide and any bias floor."""
+    plt = _plt()
+    from matplotlib.ticker import NullFormatter
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    exact = []
+    guide_at = None
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    live = [r for r in scene["contestants"] if r.get("rungs")]
+    for i, r in enumerate(live):
+        col = colours[i % len(colours)]
+        if r["variance"]["exact"]:
+            exact.append(r["name"])
+            continue
+        spp = np.array([x["spp"] for x in r["rungs"]], float)
+        sec = np.array([x["seconds"] for x in r["rungs"]], float)
+        rm = np.array([x["rrmse"] for x in r["rungs"]], float)
+        ok = rm > 0
+        for ax, xs in zip(axes, (spp, sec)):
+            ax.plot(xs[ok], rm[ok], "o-", color=col, label=r["name"], lw=1.4, ms=3)
+            ci = [x.get("rrmse_ci") for x in r["rungs"]]
+            if all(c is not None for c in ci):
+                lo = np.array([max(c[0], 1e-12) for c in ci])
+                hi = np.array([c[1] for c in ci])
+                ax.fill_between(xs[ok], lo[ok], hi[ok], color=col, alpha=0.18, lw=0)
+            if r.get("bias_floor") is not None:
+                ax.axhline(abs(r["bias_floor"]), color=col, ls=":", lw=1.2,
+                           label=f"bias floor {r['name']} ({r['bias_floor']:+.2%})")
+        if ok.any() and (guide_at is None or rm[ok][0] > guide_at[1]):
+            guide_at = (spp[ok][0], rm[ok][0])
+    if guide_at is not None:
+        n0, r0 = guide_at
+        xs = np.array([n0, max(x["spp"] for r in live for x in r["rungs"])], float)
+        axes[0].plot(xs, 1.5 * r0 * np.sqrt(n0 / xs), "--", color="0.4", lw=1, label="N^-1/2 guide")
+    for ax, xl in zip(axes, ("samples per pixel", "wall time per render (s)")):
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(xl)
+        ax.set_ylabel("relative RMSE")
+        ax.grid(True, which="both", alpha=0.25)
+        ax.xaxis.set_minor_formatter(NullFormatter())
+    axes[0].set_title(f"{scene['scene']}: error against samples")
+    axes[1].set_title(f"{scene['scene']}: error against time")
+    handles, labels = axes[0].get_legend_handles_labels()
+    if exact:
+        labels.append("exact (zero variance, not drawn): " + ", ".join(exact))
+        handles.append(plt.Line2D([], [], color="none"))
+    if handles:
+        fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=4, fontsize=8, frameon=False)
+    return _save(fig, path)
+
+
+def efficiency_figure(scene: dict, path) -> str:
+    """Efficiency (1 / (variance x seconds per sample)) per contestant with its CI, log axis."""
+    plt = _plt()
+    from reports.bench import efficiency
+    rows = [r for r in scene["contestants"] if efficiency(r) is not None]
+    rows.sort(key=lambda r: efficiency(r))
+    finite = [efficiency(r) for r in rows if math.isfinite(efficiency(r))]
+    fig, ax = plt.subplots(figsize=(6.5, 0.38 * max(len(rows), 2) + 1.1))
+    top = max(finite) * 30 if finite else 1.0
+    for i, r in enumerate(rows):
+        e = efficiency(r)
+        if math.isinf(e):
+            ax.barh(i, top, color="#9ecae1", hatch="//", edgecolor="#3182bd")
+            ax.text(top, i, " exact", va="center", fontsize=8)
+            continue
+        ci = r["efficiency"].get("ci")
+        err = None if not ci else [[e - ci[0]], [ci[1] - e]]
+        colour = "#de2d26" if r.get("bias", {}).get("significant") else "#3182bd"
+        ax.barh(i, e, color=colour, alpha=0.8, xerr=err, capsize=3, ecolor="black")
+    ax.set_yticks(range(len(rows)), [r["name"] for r in rows], fontsize=8)
+    ax.set_xscale("log")
+    ax.set_xlabel("efficiency = 1 / (variance per sample x seconds per spp)  [1/s]")
+    ax.set_title(f"{scene['scene']}: efficiency, CI at 1 - alpha (red: significant bias)", fontsize=9)
+    ax.grid(True, axis="x", which="both", alpha=0.25)
+    from matplotlib.ticker import NullFormatter
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    return _save(fig, path)
+
+
+def case_figure(name: str, layers: dict, path, flip_map=None, flip_mean=None) -> str:
+    """Mean and reference (sRGB previews), relative error, per-pixel variance, z-score map and,
+    where given, the FLIP error map of the mean against the reference."""
+    plt = _plt()
+    from matplotlib.colors import LogNorm
+    panels = 6 if flip_map is not None else 5
+    fig, axes = plt.subplots(1, panels, figsize=(2.9 * panels, 3.3))
+    ref = layers["reference"]
+    axes[0].imshow(srgb_preview(layers["mean"], ref), interpolation="nearest")
+    axes[0].set_title("mean (sRGB preview)", fontsize=9)
+    axes[1].imshow(srgb_preview(ref, ref), interpolation="nearest")
+    axes[1].set_title("reference (grey: not exact)", fontsize=9)
+    rel = layers["relative_error"]
+    if rel.ndim == 3:
+        with np.errstate(invalid="ignore"):
+            ok = np.isfinite(rel)
+            rel = np.where(ok.any(-1), np.where(ok, rel, 0).sum(-1) / np.maximum(ok.sum(-1), 1), np.nan)
+    lim = float(np.nanmax(np.abs(rel))) if np.isfinite(rel).any() else 1.0
+    lim = lim if lim > 0 else 1.0
+    im = axes[2].imshow(rel, cmap="RdBu_r", vmin=-lim, vmax=lim, interpolation="nearest")
+    axes[2].set_title("relative error (channel mean)", fontsize=9)
+    fig.colorbar(im, ax=axes[2], fraction=0.046, pad=0.04)
+    var = np.nanmean(layers["variance"], axis=-1)
+    pos = var[np.isfinite(var) & (var > 0)]
+    if pos.size and pos.max() / pos.min() > 100:
+        im = axes[3].imshow(np.where(var > 0, var, np.nan), cmap="viridis", norm=LogNorm(pos.min(), pos.max()),
+                            interpolation="nearest")
+    else:
+        im = axes[3].imshow(var, cmap="viridis", interpolation="nearest")
+    axes[3].set_title("variance per sample", fontsize=9)
+    fig.colorbar(im, ax=axes[3], fraction=0.046, pad=0.04)
+    z = layers["z"]
+    zl = max(4.0, float(np.nanmax(np.abs(z)))) if np.isfinite(z).any() else 4.0
+    im = axes[4].imshow(z, cmap="RdBu_r", vmin=-zl, vmax=zl, interpolation="nearest")
+    axes[4].set_title("z-score (t, B-1 df)", fontsize=9)
+    fig.colorbar(im, ax=axes[4], fraction=0.046, pad=0.04)
+    if flip_map is not None:
+        im = axes[5].imshow(flip_map, cmap="magma", vmin=0, vmax=1, interpolation="nearest")
+        axes[5].set_title(f"FLIP vs reference (mean {flip_mean:.3g})", fontsize=9)
+        fig.colorbar(im, ax=axes[5], fraction=0.046, pad=0.04)
+    for ax in axes:
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.suptitle(name, fontsize=10)
+    return _save(fig, path)
