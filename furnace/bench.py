@@ -23,6 +23,9 @@ def add_commands(sub):
                          "in all on 2 cores)")
     sp.add_argument("--rounds", type=T.int_at_least("rounds", 3), default=8,
                     help="interleaved rounds (default 8; at least 3)")
+    sp.add_argument("--spp", type=T.int_at_least("spp", 4), default=None,
+                    help="a fixed top rung of the spp ladder instead of one sized from the budget (the renders "
+                         "then depend on the seed alone: reproducible numbers but timing)")
     sp.add_argument("--size", type=T.int_at_least("size", 4), default=32, help="image width and height (default 32)")
     sp.add_argument("--alpha", type=T.alpha, default=0.01, help="significance of the ranking and bias tests")
     sp.add_argument("--seed", type=int, default=0)
@@ -67,7 +70,8 @@ def cmd_bench(args) -> int:
     from reports.console import ProgressBar
     settings = BenchSettings(scenes=tuple(args.scenes) if args.scenes else None, specs=_specs(args),
                              budget=args.budget, rounds=args.rounds, size=args.size, seed=args.seed,
-                             alpha=args.alpha, mitsuba=not args.no_mitsuba, workers=args.workers)
+                             alpha=args.alpha, mitsuba=not args.no_mitsuba, workers=args.workers,
+                             spp=args.spp)
     store = RunStore(args.store)
     run_id = store.create_run("bench", settings.to_dict())
     try:

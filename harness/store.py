@@ -70,8 +70,15 @@ class RunStore:
 
     # ------------------------------------------------------------ runs
     def create_run(self, command: str, config: dict, run_id: str | None = None) -> str:
-        run_id = run_id or time.strftime("%Y%m%d-%H%M%S") + f"-{os.getpid() % 10000:04d}"
+        """A new run's id: the given one (kept if it exists), else time and process id, with a
+        suffix when a run of the same second and process exists (two runs never share an id)."""
         with self._db() as db:
+            if run_id is None:
+                base = time.strftime("%Y%m%d-%H%M%S") + f"-{os.getpid() % 10000:04d}"
+                run_id, k = base, 1
+                while db.execute("SELECT 1 FROM runs WHERE run_id = ?", (run_id,)).fetchone():
+                    k += 1
+                    run_id = f"{base}-{k}"
             db.execute("INSERT OR IGNORE INTO runs VALUES (?, ?, ?, ?, ?, ?)",
                        (run_id, time.time(), command, json.dumps(config, sort_keys=True), "running", None))
         return run_id

@@ -51,10 +51,6 @@ def _slug(text: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in text)[:80]
 
 
-def _pct(x) -> str:
-    return "" if x is None else f"{x:.2e}"
-
-
 # ------------------------------------------------------------------ verdicts
 def _by_renderer(res: dict) -> dict:
     cases = res.get("cases", {})
@@ -91,16 +87,29 @@ def _verdict_answer(res: dict) -> str:
             "<th>SKIP</th></tr>" + "".join(rows) + "</table>")
 
 
+def _num(x, spec: str) -> str:
+    """A stored number (JSON keeps NaN and inf as strings) formatted, or '' / its text."""
+    if x is None:
+        return ""
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return str(x)
+    return format(v, spec) if math.isfinite(v) else str(x)
+
+
 def _row_html(r) -> str:
-    bias = "" if r.get("bias") is None else f"{r['bias']:+.2e}"
+    bias = _num(r.get("bias"), "+.2e")
     if r.get("ci"):
-        bias += f" [{r['ci'][0]:+.1e}, {r['ci'][1]:+.1e}]"
+        bias += f" [{_num(r['ci'][0], '+.1e')}, {_num(r['ci'][1], '+.1e')}]"
     det = r.get("detectable_at_threshold") if r.get("detectable_at_threshold") is not None else r.get("detectable_bias")
     why = r.get("reason") or (r.get("message") if r["status"] in ("FAIL", "SKIP") else "")
     p = r.get("adjusted_p") if r.get("adjusted_p") is not None else r.get("p_value")
+    if r["status"] == "SKIP":
+        p = None
     return (f"<tr><td>{_e(r['case'])}</td><td>{_e(r.get('name', ''))}</td><td class='{r['status']}'>{r['status']}"
-            f"</td><td class=num>{'' if p is None else f'{p:.2g}'}</td><td class=num>{_e(bias)}</td>"
-            f"<td class=num>{_pct(det)}</td><td>{_e(why)}</td></tr>")
+            f"</td><td class=num>{_num(p, '.2g')}</td><td class=num>{_e(bias)}</td>"
+            f"<td class=num>{_num(det, '.2e')}</td><td>{_e(why)}</td></tr>")
 
 
 _HEAD = ("<tr><th>case</th><th>check</th><th>verdict</th><th>p (Holm)</th><th>bias [CI]</th><th>detectable</th>"

@@ -23,38 +23,46 @@ STYLE = {"PASS": "[green]PASS[/]", "FAIL": "[bold red]FAIL[/]", "INCONCLUSIVE": 
 WORST = ("FAIL", "INCONCLUSIVE", "PASS", "SKIP")
 
 
-def _rows_table(title, rows):
-    """Every given row in full: case, check, statistic, p, bias with CI, detectable bias, verdict.
-    The case column never wraps (``grep`` finds a case on its line); the message column folds."""
-    from rich.table import Table
-    t = Table(title=title)
-    t.add_column("case", no_wrap=True)
-    t.add_column("check", no_wrap=True)
-    for col in ("statistic", "p (Holm)", "bias [CI]", "detectable"):
-        t.add_column(col, overflow="fold")
-    t.add_column("verdict", overflow="fold", ratio=1)
-    for r in rows:
-        c = r.check
-        if r.status == "SKIP":
-            t.add_row(r.case, c.name, "", "", "", "", f"{STYLE['SKIP']} {c.message.removeprefix('skipped: ')}")
-            continue
-        p = r.adjusted_p if r.adjusted_p is not None else c.p_value
-        bias = ""
-        if c.bias is not None:
-            bias = _fmt(c.bias, "+.2e")
-            if c.ci:
-                bias += f" [{_fmt(c.ci[0], '+.1e')}, {_fmt(c.ci[1], '+.1e')}]"
-            if c.tolerance:
-                bias += f" tol {c.tolerance:g}"
-        msg = c.message if r.status == "FAIL" else ""
-        if r.status == "INCONCLUSIVE":
-            msg = r.reason + (f"; needs ~{r.needs_spp} spp x {r.batches} batches" if r.needs_spp else "")
-        if r.diagnostics:
-            msg += f" (z-map: {r.diagnostics})"
-        det = r.detectable if r.detectable is not None else c.detectable_bias
-        t.add_row(r.case, c.name, _fmt(c.statistic), _fmt(p, ".2g"), bias, _fmt(det, ".2e"),
-                  STYLE[r.status] + (f" {msg}" if msg else ""))
-    return t
+def _row_text(r) -> str:
+    """One row as text: the check, p, bias with CI, detectable bias and, for a row that did not
+    pass, why."""
+    c = r.check
+    if r.status == "SKIP":
+        return f"{c.name}: {c.message.removeprefix('skipped: ')}"
+    p = r.adjusted_p if r.adjusted_p is not None else c.p_value
+    parts = [f"{c.name}: statistic {_fmt(c.statistic)}", f"p (Holm) {_fmt(p, '.2g')}"]
+    if c.bias is not None:
+        bias = f"bias {_fmt(c.bias, '+.2e')}"
+        if c.ci:
+            bias += f" [{_fmt(c.ci[0], '+.1e')}, {_fmt(c.ci[1], '+.1e')}]"
+        if c.tolerance:
+            bias += f" tol {c.tolerance:g}"
+        parts.append(bias)
+    det = r.detectable if r.detectable is not None else c.detectable_bias
+    if det is not None:
+        parts.append(f"detectable {_fmt(det, '.2e')}")
+    msg = c.message if r.status == "FAIL" else ""
+    if r.status == "INCONCLUSIVE":
+        msg = r.reason + (f"; needs ~{r.needs_spp} spp x {r.batches} batches" if r.needs_spp else "")
+    if r.diagnostics:
+        msg += f" (z-map: {r.diagnostics})"
+    return ", ".join(parts) + (f"; {msg}" if msg else "")
+
+
+def _line(con, status: str, case: str, text: str, cols: int) -> None:
+    """``STATUS  case  text``: the status and the whole case name first, on one line (``grep``
+    finds the case with its status); the text wraps at word boundaries, indented."""
+    import textwrap
+    from rich.markup import escape as esc
+    head = f"{status:<12} {case}"
+    body = textwrap.wrap(text, width=max(cols - 6, 30), break_long_words=False, break_on_hyphens=False)
+    first, rest = (body[0], body[1:]) if body else ("", [])
+    if len(head) + 2 + len(first) > cols:
+        rest, first = [first] + rest, ""
+    styled = STYLE[status] + " " * (12 - len(status)) + " " + esc(case)
+    con.print(styled + (f"  {esc(first)}" if first else ""), soft_wrap=True, highlight=False)
+    for ln in rest:
+        con.print("      " + esc(ln), soft_wrap=True, highlight=False)
 
 
 def case_summaries(verdict) -> list:
@@ -77,32 +85,30 @@ def case_summaries(verdict) -> list:
 
 
 def print_verdict(verdict, *, title: str = "furnace suite", verbose: bool = False) -> None:
-    """By default one line per case, then every row that is not a PASS in full; ``verbose``:
-    every row in full."""
-    from rich.table import Table
-    from reports.console import console
+    """One line per case (its worst status, checks passed, worst p, largest detectable bias),
+    then every row that did not pass in full; ``verbose``: every row in full. Lines, not a
+    table: a case name is never split, whatever the width ($COLUMNS when piped)."""
+    from reports.console import console, width
+    import shutil
     con = console()
-    head = f"{title}: Holm-Bonferroni over the suite at alpha = {verdict.alpha:g}"
-    if verbose:
-        con.print(_rows_table(head, verdict.rows))
-    else:
-        t = Table(title=head)
-        t.add_column("case", no_wrap=True)
-        t.add_column("verdict", no_wrap=True)
-        t.add_column("checks passed", justify="right", no_wrap=True)
-        t.add_column("worst p (Holm)", justify="right", no_wrap=True)
-        t.add_column("detectable bias", justify="right", no_wrap=True)
-        for case, status, ok, n, skipped, p, det in case_summaries(verdict):
-            t.add_row(case, STYLE[status], f"{ok}/{n}" + (f" ({skipped} skipped)" if skipped else ""),
-                      _fmt(p, ".2g"), _fmt(det, ".2e"))
-        con.print(t)
-        attention = [r for r in verdict.rows if r.status != "PASS"]
-        if attention:
-            con.print(_rows_table(f"rows that did not pass ({len(attention)}; --verbose prints every row)",
-                                  attention))
+    cols = width() or shutil.get_terminal_size((100, 24)).columns
+    con.print(f"[bold]{title}[/]: Holm-Bonferroni over the suite at alpha = {verdict.alpha:g}", highlight=False)
+    for case, status, ok, n, skipped, p, det in case_summaries(verdict):
+        text = f"{ok}/{n} checks passed" + (f", {skipped} skipped" if skipped else "")
+        if p is not None:
+            text += f"; worst p (Holm) {_fmt(p, '.2g')}"
+        if det is not None:
+            text += f"; detectable bias {_fmt(det, '.2e')}"
+        _line(con, status, case, text, cols)
+    shown = verdict.rows if verbose else [r for r in verdict.rows if r.status != "PASS"]
+    if shown:
+        con.print(f"[bold]{'every row' if verbose else 'rows that did not pass'}[/] ({len(shown)}"
+                  + ("" if verbose else "; --verbose prints every row") + "):", highlight=False)
+        for r in shown:
+            _line(con, r.status, r.case, _row_text(r), cols)
     for note in verdict.notes:
-        con.print(f"note: {note}")
-    con.print(summary_line(verdict))
+        con.print(f"note: {note}", highlight=False)
+    con.print(summary_line(verdict), highlight=False)
 
 
 def summary_line(verdict) -> str:

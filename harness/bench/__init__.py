@@ -33,19 +33,20 @@ class BenchSettings:
     alpha: float = 0.01
     mitsuba: bool = True
     workers: int | None = None
+    spp: int | None = None              # a fixed top rung (renders then depend on the seed alone)
 
     def to_dict(self) -> dict:
         return {"scenes": list(self.scenes) if self.scenes else None,
                 "renderers": [s.text for s in self.specs] if self.specs else None, "budget": self.budget,
                 "rounds": self.rounds, "size": self.size, "seed": self.seed, "alpha": self.alpha,
-                "mitsuba": self.mitsuba, "workers": self.workers, "errors": list(ERRORS), "budgets": list(BUDGETS)}
+                "mitsuba": self.mitsuba, "workers": self.workers, "spp": self.spp, "errors": list(ERRORS), "budgets": list(BUDGETS)}
 
 
 def run_bench(settings: BenchSettings, observer=None) -> dict:
     t0 = time.perf_counter()
     cs = contestants(settings.scenes, settings.specs, size=settings.size, mitsuba=settings.mitsuba)
     traces = measure(cs, size=settings.size, rounds=settings.rounds, budget=settings.budget, seed=settings.seed,
-                     workers=settings.workers, observer=observer)
+                     workers=settings.workers, observer=observer, top_spp=settings.spp)
     rows = [summarise(tr, alpha=settings.alpha, size=settings.size) for tr in traces]
     finish(rows, alpha=settings.alpha)
     scenes = []

@@ -280,18 +280,25 @@ def rank(rows, *, alpha: float) -> dict:
     return {"order": order, "steps": steps, "text": text, "pairs": pairs}
 
 
-def _paired_log_ratio(a, b, alpha):
+def _paired_log_ratio(a, b):
     n = min(len(a["variance_rounds"]), len(b["variance_rounds"]))
-    d = np.log(np.maximum(a["variance_rounds"][:n], 1e-300)) - np.log(np.maximum(b["variance_rounds"][:n], 1e-300))
-    return d
+    return np.log(np.maximum(a["variance_rounds"][:n], 1e-300)) - np.log(np.maximum(b["variance_rounds"][:n], 1e-300))
+
+
+def _sign_test(d, a: float) -> str:
+    """'agrees' if the mean of d is shown < 0, 'contradicts' if shown > 0 (each one-sided at a)."""
+    m, lo, hi = _t_interval(d, 1 - 2 * a)
+    return "agrees" if hi is not None and hi < 0 else "contradicts" if lo is not None and lo > 0 else "undecided"
 
 
 def theory_checks(rows, *, alpha: float) -> list:
-    """Where theory orders the estimators' per-sample variances, whether the measurement agrees:
-    'agrees' (significant in the predicted direction, one-sided at alpha), 'contradicts'
-    (significant the other way) or 'undecided'. Also each closed-form variance against its CI."""
+    """Where theory orders the estimators' per-sample variances, or gives them in closed form,
+    whether the measurement agrees: 'agrees' (shown in the predicted direction, or the closed
+    form inside the interval), 'contradicts' (shown the other way, or outside), 'undecided'.
+    Bonferroni over the bench's claims: a correct tracer contradicts none of them with
+    probability at least 1 - alpha."""
     by = {(r["scene"], r["renderer"]): r for r in rows if "variance" in r}
-    out = []
+    claims = []                                  # (scene, claim, why, values, test: level a -> result)
 
     def get(scene, v):
         return by.get((scene, f"reference:{v}"))
@@ -301,43 +308,38 @@ def theory_checks(rows, *, alpha: float) -> list:
         if a is None or b is None:
             return
         va, vb = a["variance"], b["variance"]
-        if va["exact"] and vb["exact"]:
-            res = "undecided"
-        elif va["exact"]:
-            res = "agrees"
-        elif vb["exact"]:
-            res = "contradicts"
+        if va["exact"] or vb["exact"]:
+            fixed = "undecided" if va["exact"] and vb["exact"] else "agrees" if va["exact"] else "contradicts"
+            test = (lambda f: lambda level: f)(fixed)
         else:
-            d = _paired_log_ratio(a, b, alpha)          # log v_better - log v_worse: theory says < 0
-            m, lo, hi = _t_interval(d, 1 - 2 * alpha)    # one-sided at alpha each way
-            res = "agrees" if hi is not None and hi < 0 else "contradicts" if lo is not None and lo > 0 else "undecided"
-        out.append({"scene": scene, "claim": f"variance {better} < {worse}", "why": why, "result": res,
-                    "values": [va["value"], vb["value"]]})
+            test = (lambda d: lambda level: _sign_test(d, level))(_paired_log_ratio(a, b))   # theory: d < 0
+        claims.append((scene, f"variance {better} < {worse}", why, [va["value"], vb["value"]], test))
 
-    scenes = sorted({r["scene"] for r in rows})
-    for s in scenes:
+    for s in sorted({r["scene"] for r in rows}):
         e = A.get(s)
-        sc = e.scene()
         if "furnace" in e.tags and "lambertian" in e.tags:
             ordered(s, "brdf", "uniform", "cosine sampling matches fr cos on a diffuse surface under uniform light")
         if "direct" in e.tags and "area-light" in e.tags:
             ordered(s, "light", "brdf", "a small light: sampling it beats finding it by BSDF samples")
         bal, li, br = get(s, "mis-balance"), get(s, "light"), get(s, "brdf")
-        if single_bounce(sc) and bal and li and br:
+        if single_bounce(e.scene()) and bal and li and br:
             best = min((li, br), key=lambda r: r["variance"]["value"])
             n = min(len(bal["variance_rounds"]), len(best["variance_rounds"]))
             d = np.asarray(bal["variance_rounds"][:n]) - np.asarray(best["variance_rounds"][:n]) - 0.5
-            m, lo, hi = _t_interval(d, 1 - 2 * alpha)
-            res = "agrees" if hi is not None and hi < 0 else "contradicts" if lo is not None and lo > 0 else "undecided"
-            out.append({"scene": s, "claim": f"variance mis-balance <= {best['name']} + 1/2 (Veach's bound)",
-                        "why": "balance heuristic, one sample per technique: V <= V_best + (1 - 1/2) mu^2",
-                        "result": res, "values": [bal["variance"]["value"], best["variance"]["value"] + 0.5]})
+            claims.append((s, f"variance mis-balance <= {best['name']} + 1/2 (Veach's bound)",
+                           "balance heuristic, one sample per technique: V <= V_best + (1 - 1/2) mu^2",
+                           [bal["variance"]["value"], best["variance"]["value"] + 0.5],
+                           (lambda d: lambda level: _sign_test(d, level))(d)))
     for r in rows:
         tv = r.get("theory_variance")
-        if tv is None:
+        if tv is None or "variance_rounds" not in r:
             continue
-        ci = r["variance"]["ci"]
-        res = "undecided" if ci is None else ("agrees" if ci[0] <= tv <= ci[1] else "contradicts")
-        out.append({"scene": r["scene"], "claim": f"{r['name']}: per-sample variance = closed form {tv:.4g}",
-                    "why": "the catalogue's closed-form variance", "result": res, "values": [r["variance"]["value"], tv]})
-    return out
+
+        def closed(level, v=np.asarray(r["variance_rounds"], float), tv=tv):
+            m, lo, hi = _t_interval(v, 1 - level)
+            return "undecided" if lo is None else ("agrees" if lo <= tv <= hi else "contradicts")
+        claims.append((r["scene"], f"{r['name']}: per-sample variance = closed form {tv:.4g}",
+                       "the catalogue's closed-form variance", [r["variance"]["value"], tv], closed))
+    a = alpha / max(len(claims), 1)
+    return [{"scene": sc, "claim": cl, "why": why, "values": vals, "result": test(a), "level": a}
+            for sc, cl, why, vals, test in claims]

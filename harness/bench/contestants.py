@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import analytic_scenes as A
 from estimators.variants import VARIANTS, applicable
 
+from ..errors import FurnaceError
 from ..spec import RendererSpec
 from ..suite.applicability import renderer_skip, skip_reason
 from ..suite.cases import Case
@@ -50,7 +51,10 @@ def contestants(scenes, specs=None, *, size: int, mitsuba: bool = True) -> list[
     """Every (scene, renderer) of a bench, in scene order, each with its skip reason ('' runs)."""
     names = list(scenes) if scenes else A.names()
     for n in names:
-        A.get(n)                                          # an unknown name fails here, in one line
+        try:
+            A.get(n)
+        except A.UnknownSceneError as e:
+            raise FurnaceError(str(e)) from None
     default = not specs
     specs = list(specs) if specs else _default_specs(mitsuba)
     out = []

@@ -119,11 +119,11 @@ def _ladder(top: int) -> list[int]:
 
 
 def measure(contestants, *, size: int, rounds: int, budget: float, seed: int, workers: int | None = None,
-            observer=None) -> list[Trace]:
+            observer=None, top_spp: int | None = None) -> list[Trace]:
     """Render every live contestant: a warm-up, a pilot that sizes its ladder so that its
-    rounds take about ``budget`` / (live contestants) seconds, then ``rounds`` interleaved
-    rounds of the ladder. A renderer that fails is recorded with its one-line error and the
-    others go on."""
+    rounds take about ``budget`` / (live contestants) seconds (or the ladder up to ``top_spp``,
+    which makes the renders depend on the seed alone), then ``rounds`` interleaved rounds of
+    the ladder. A renderer that fails is recorded with its one-line error and the others go on."""
     if workers is None:
         workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     live = [c for c in contestants if not c.skip]
@@ -151,8 +151,8 @@ def measure(contestants, *, size: int, rounds: int, budget: float, seed: int, wo
                     tr.error = str(e)
                     continue
                 per = max(wall / PILOT_SPP, 1e-9)
-                top = 4 ** int(math.floor(math.log(max(0.75 * share / rounds / per, 1.0), 4)))
-                tr.rungs = _ladder(int(min(max(top, MIN_TOP), MAX_TOP)))
+                top = top_spp or 4 ** int(math.floor(math.log(max(0.75 * share / rounds / per, 1.0), 4)))
+                tr.rungs = _ladder(int(top) if top_spp else int(min(max(top, MIN_TOP), MAX_TOP)))
                 tr.ref = reference_for(entry, r.scene, c.spec.config())
                 runs.append((tr, r))
             plan.append((entry, runs))

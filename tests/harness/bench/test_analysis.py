@@ -1,0 +1,103 @@
+"""The bench's arithmetic: time to error, error at a budget, the cost fit, the ranking's
+paired test (false positives measured, a real difference found), theory's orderings."""
+import math
+
+import numpy as np
+import pytest
+
+from harness.bench.analysis import _at_budget, _fit_cost, _time_to, rank, theory_checks
+
+
+def _curve(v, c, spps):
+    """Points (seconds, relative RMSE) of an unbiased estimator with per-sample variance v and
+    c seconds per spp: RMSE = sqrt(v / N), t = c N."""
+    return [(c * n, math.sqrt(v / n)) for n in spps]
+
+
+def test_time_to_error_interpolates_and_extrapolates_along_the_closed_form():
+    v, c = 0.5, 1e-3
+    curve = _curve(v, c, [4, 16, 64, 256])
+    # the exact answer: N = v / e^2 samples, t = c v / e^2 = 1 / (efficiency e^2)
+    for e, how in ((0.1, "interpolated"), (0.01, "extrapolated along N^-1/2")):
+        t, got = _time_to(curve, e, None)
+        assert got == how
+        assert t == pytest.approx(c * v / e**2, rel=1e-9)
+    t, how = _time_to(curve, 0.9, None)
+    assert how.startswith("at most") and t == curve[0][0]
+    assert _time_to(curve, 0.01, 0.02) == (None, "never: bias floor")
+    assert _time_to(curve, 0.01, -0.005)[1] == "extrapolated along N^-1/2"   # a floor below e does not stop it
+
+
+def test_error_at_a_budget():
+    v, c = 0.5, 1e-3
+    curve = _curve(v, c, [4, 16, 64, 256])
+    for b in (0.01, 0.1, 1.0):
+        r, how = _at_budget(curve, b)
+        assert r == pytest.approx(math.sqrt(v * c / b), rel=1e-9)
+    assert _at_budget(curve, 1.0)[1] == "extrapolated along N^-1/2"
+    assert _at_budget(curve, 1e-4)[0] is None
+
+
+def test_cost_fit_recovers_overhead_and_cost_per_spp():
+    spp = [4, 16, 64, 256]
+    a, b = _fit_cost(spp, [0.02 + 3e-4 * n for n in spp])
+    assert a == pytest.approx(0.02) and b == pytest.approx(3e-4)
+    a, b = _fit_cost(spp, [1e-4 * n for n in spp])
+    assert a == pytest.approx(0.0, abs=1e-12) and b == pytest.approx(1e-4)
+
+
+def _row(name, log_rounds, v=1.0):
+    le = np.asarray(log_rounds, float)
+    return {"name": name, "renderer": f"reference:{name}", "scene": "s", "rounds": len(le),
+            "variance": {"value": v, "exact": False},
+            "efficiency": {"value": float(np.exp(le.mean())), "log_rounds": le.tolist()}}
+
+
+def test_ranking_false_positive_rate_is_at_most_alpha_and_a_real_difference_is_found():
+    """Two estimators with the same efficiency: the paired test calls them different in at most
+    alpha of 400 simulated benches (binomial tail: P(X > 10 | p = 0.01) < 0.003). A 2x difference
+    with the same noise is called in every one."""
+    rng = np.random.default_rng(1)
+    alpha, trials, R = 0.01, 400, 8
+    false = 0
+    found = 0
+    for _ in range(trials):
+        drift = rng.normal(0, 0.3, R)                     # the machine's speed: shared within a round
+        a = 10 + drift + rng.normal(0, 0.1, R)
+        b = 10 + drift + rng.normal(0, 0.1, R)
+        c = 10 + math.log(2) + drift + rng.normal(0, 0.1, R)
+        rk = rank([_row("a", a), _row("b", b)], alpha=alpha)
+        false += rk["pairs"][0]["significant"]
+        rk = rank([_row("a", a), _row("c", c)], alpha=alpha)
+        found += rk["pairs"][0]["significant"] and rk["order"][0] == "c"
+    assert false <= 10, false
+    assert found == trials
+
+
+def test_ranking_text_and_exact_estimators():
+    rows = [_row("slow", [1.0] * 3 + [1.1] * 3), _row("fast", [5.0, 5.1, 5.0, 5.1, 5.0, 5.1])]
+    ex = {"name": "exact", "renderer": "reference:exact", "scene": "s", "rounds": 6,
+          "variance": {"value": 0.0, "exact": True}, "efficiency": {"value": math.inf, "log_rounds": None}}
+    rk = rank(rows + [ex], alpha=0.01)
+    assert rk["order"] == ["exact", "fast", "slow"]
+    assert rk["text"] == "exact > fast > slow"
+
+
+def _vrow(name, v_rounds, scene="open-furnace-diffuse"):
+    v = np.asarray(v_rounds, float)
+    return {"name": name, "renderer": f"reference:{name}", "scene": scene,
+            "variance": {"value": float(v.mean()), "exact": bool(np.all(v < 1e-9)), "ci": None},
+            "variance_rounds": v.tolist(), "theory_variance": None}
+
+
+def test_theory_orderings_agree_contradict_or_stay_undecided():
+    good = [_vrow("brdf", [0.0] * 6), _vrow("uniform", [0.13, 0.14, 0.135, 0.13, 0.14, 0.134])]
+    res = {t["claim"]: t["result"] for t in theory_checks(good, alpha=0.01)}
+    assert res["variance brdf < uniform"] == "agrees"
+    # a deliberately wrong "cosine" sampler with more variance than uniform is caught
+    bad = [_vrow("brdf", [0.30, 0.31, 0.29, 0.30, 0.31, 0.30]), good[1]]
+    res = {t["claim"]: t["result"] for t in theory_checks(bad, alpha=0.01)}
+    assert res["variance brdf < uniform"] == "contradicts"
+    same = [_vrow("brdf", [0.13, 0.14, 0.135, 0.13, 0.14, 0.134]), good[1]]
+    res = {t["claim"]: t["result"] for t in theory_checks(same, alpha=0.01)}
+    assert res["variance brdf < uniform"] == "undecided"

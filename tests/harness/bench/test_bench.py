@@ -1,0 +1,112 @@
+"""``furnace bench`` end to end: the closed forms it must reproduce, a handicap it must see,
+a cost it must measure, and its command line."""
+import json
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+from furnace.cli import main
+from harness.bench import BenchSettings, run_bench
+from harness.spec import RendererSpec
+
+sys.path.insert(0, str(Path(__file__).parents[2] / "fixtures"))
+
+
+@pytest.fixture(scope="module")
+def bench():
+    specs = tuple(RendererSpec.parse(s) for s in (
+        "reference:uniform", "reference:brdf", "reference:light", "reference:mis-balance", "reference:mis-power",
+        "python:bench_renderers:slow_mis_power", "reference:mis-power?gain=1.05"))
+    return run_bench(BenchSettings(scenes=("open-furnace-diffuse",), specs=specs, budget=8, rounds=6, size=16,
+                                   mitsuba=False, workers=1, spp=512))    # one process: the python: twin renders in-process
+
+
+def _by(res, name):
+    return next(r for r in res["scenes"][0]["contestants"] if r["renderer"] == name)
+
+
+def test_measured_variances_agree_with_the_closed_forms(bench):
+    th = {t["claim"]: t["result"] for t in bench["theory"] if "closed form" in t["claim"]}
+    for v in ("uniform", "brdf", "light", "mis-balance", "mis-power"):
+        claim = next(c for c in th if c.startswith(f"{v}: "))
+        assert th[claim] == "agrees", (claim, th)
+    assert _by(bench, "reference:brdf")["variance"]["exact"]
+    # the planted gain scales the variance by 1.05^2: the check sees it
+    assert th["mis-power?gain=1.05: per-sample variance = closed form 0.02425"] == "contradicts", th
+
+
+def test_ranking_follows_the_closed_form_variances_and_sees_a_slower_twin(bench):
+    rk = bench["scenes"][0]["ranking"]
+    order = rk["order"]
+    assert order[0] == "brdf"                                     # exact
+    # closed form: mis-power 0.026 < mis-balance 0.049 < uniform 0.13 < light 0.67 (equal cost)
+    for a, b in (("mis-power", "mis-balance"), ("mis-balance", "uniform"), ("uniform", "light")):
+        pr = next(p for p in rk["pairs"] if {p["better"], p["worse"]} == {a, b})
+        assert pr["better"] == a and pr["significant"], pr
+    # the same estimator idling 3x as long: about a quarter of the efficiency, significantly
+    pr = next(p for p in rk["pairs"] if {p["better"], p["worse"]} == {"mis-power", "python:slow_mis_power"})
+    assert pr["better"] == "mis-power" and pr["significant"] and 2.5 < pr["ratio"] < 6, pr
+    slow = _by(bench, "python:bench_renderers:slow_mis_power")
+    assert slow["variance"]["source"] == "moments"                # it returned our Batch with moments
+
+
+def test_a_planted_bias_is_a_floor_that_no_budget_gets_below(bench):
+    g = _by(bench, "reference:mis-power?gain=1.05")
+    assert g["bias"]["significant"] and g["bias"]["value"] == pytest.approx(0.05, abs=0.01)
+    assert g["time_to_error"]["0.01"]["how"] == "never: bias floor"
+    ok = _by(bench, "reference:mis-power")
+    assert not ok["bias"]["significant"]
+    assert ok["time_to_error"]["0.01"]["seconds"] > 0
+    tv = ok["time_to_verdict"]
+    assert tv["0.001"]["seconds"] > tv["0.01"]["seconds"] > 0     # 10x smaller bias: ~100x the samples
+
+
+def test_the_result_is_strict_json_with_machine_and_seeds(bench, tmp_path):
+    from reports.bench import write_bench_json
+    p = tmp_path / "b.json"
+    write_bench_json(bench, p)
+    d = json.loads(p.read_text())
+    assert d["machine"]["cores"] >= 1 and d["machine"]["versions"]["numpy"]
+    assert d["settings"]["seed"] == 0 and d["format"] == "furnace-bench/1"
+    assert d["scenes"][0]["contestants"][1]["efficiency"]["value"] is None     # brdf: exact, inf -> null
+
+
+def test_the_cost_fit_recovers_a_known_cost():
+    """A renderer that sleeps 20 ms per call + 0.2 ms per spp: the fit finds both (a sleep is
+    never shorter than asked; the upper margin allows for a busy machine)."""
+    res = run_bench(BenchSettings(scenes=("open-furnace-diffuse",), specs=(
+        RendererSpec.parse("python:bench_renderers:sleepy"),), budget=3, rounds=3, size=8, mitsuba=False))
+    r = res["scenes"][0]["contestants"][0]
+    fit = r["cost_fit"]
+    assert 0.018 <= fit["overhead_s"] <= 0.05, fit
+    assert 1.9e-4 <= fit["seconds_per_spp"] <= 4e-4, fit
+    top = r["rungs"][-1]
+    assert top["seconds"] >= 0.020 + 2e-4 * top["spp"]
+
+
+def test_command_line_errors_are_one_line(capsys, tmp_path):
+    for argv, msg in ((["bench", "--scenes", "no-such-scene"], "no-such-scene"),
+                      (["bench", "--budget", "0"], "budget must be a number > 0"),
+                      (["bench", "--rounds", "2"], "rounds must be an integer >= 3"),
+                      (["bench", "--renderer", "nope:x"], "unknown renderer kind"),
+                      (["report", "-o", str(tmp_path / "r"), "--store", str(tmp_path / "s")], "no stored run"),
+                      (["report", "nosuchrun", "-o", str(tmp_path / "r"), "--store", str(tmp_path / "s")],
+                       "no such run")):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and msg in err[0], (argv, err)
+
+
+def test_a_crashing_contestant_is_reported_and_the_others_finish(tmp_path, capsys):
+    rc = main(["bench", "--scenes", "mirror-furnace", "--renderer", "python:toy_renderers:crash",
+               "--renderer", "reference:brdf", "--budget", "1", "--rounds", "3", "--size", "8",
+               "--store", str(tmp_path), "--no-progress", "--json", str(tmp_path / "b.json")])
+    out = capsys.readouterr().out
+    assert rc == 1
+    d = json.loads((tmp_path / "b.json").read_text())
+    rows = {r["renderer"]: r for r in d["scenes"][0]["contestants"]}
+    assert "segfault simulated" in rows["python:toy_renderers:crash"]["error"]
+    assert rows["reference:brdf"]["variance"]["exact"]
+    assert "failed" in out and math.isfinite(d["seconds"])
