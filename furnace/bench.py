@@ -84,14 +84,14 @@ def cmd_bench(args) -> int:
     store.save_result(run_id, result)
     store.finish_run(run_id, "failed" if failed else "passed",
                      {"contestants": sum(len(s["contestants"]) for s in result["scenes"]), "failed": len(failed)})
-    print_bench(result)
-    try:
+    try:                                 # files first: a closed pipe on stdout loses nothing
         if args.json:
             write_bench_json(result, args.json)
     except OSError as e:
         raise FurnaceError(f"cannot write {args.json}: {e.strerror}") from None
     if args.report:
         write_report_of(store, [run_id] + _latest(store, ("suite", "validate")), args.report, None)
+    print_bench(result)
     return 1 if failed else 0
 
 

@@ -128,6 +128,10 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("furnace: interrupted (finished batches are stored; resume with --resume)", file=sys.stderr)
         return 130
+    except BrokenPipeError:              # `furnace suite | head`: the reader left; results are written
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -162,8 +162,7 @@ def execute(opts: RunOptions, settings, title: str) -> int:
     status = {0: "passed", 1: "failed", 3: "inconclusive"}[verdict.exit_code]
     store.save_result(run_id, stored_result(verdict, settings, plan, title))
     store.finish_run(run_id, status, verdict.counts())
-    print_verdict(verdict, title=title, verbose=opts.verbose)
-    try:
+    try:                                 # files first: a closed pipe on stdout loses nothing
         if opts.json:
             write_json(verdict, opts.json)
         if opts.junit:
@@ -173,6 +172,7 @@ def execute(opts: RunOptions, settings, title: str) -> int:
     if opts.report:
         from .bench import write_report_of
         write_report_of(store, [run_id], opts.report)
+    print_verdict(verdict, title=title, verbose=opts.verbose)
     return verdict.exit_code
 
 

@@ -72,7 +72,7 @@ def _tte(r, key) -> str:
     if not t:
         return "-"
     if t["seconds"] is None:
-        return "never (bias)" if "bias" in t["how"] else "-"
+        return "never (floor)" if "floor" in t["how"] else "-"
     mark = {"extrapolated along N^-1/2": "*", "at most (reached at the lowest rung)": "<="}.get(t["how"], "")
     if t["how"].startswith("exact"):
         return "any"
@@ -111,7 +111,10 @@ def print_bench(result: dict) -> None:
             v = r["variance"]
             var = "0 (exact)" if v["exact"] else f"{v['value']:.3g}"
             b = r["bias"]
-            bias = f"[bold red]{b['value']:+.2%}[/] floor" if b.get("significant") and not v["exact"] else ""
+            bias = f"[bold red]{b['value']:+.2%}[/] mean" if b.get("significant") and not v["exact"] else ""
+            fl = r.get("floor") or {}
+            if fl.get("significant"):
+                bias += f" [bold red]RMSE floor {fl['value']:.2g}[/]"
             if r.get("error"):
                 bias += f" [bold red]failed[/] {r['error']}"
             t.add_row(name, r["name"], var, f"{r['paths_per_second'] / 1e6:.2f}", _eff_text(r), _tte(r, "0.01"),

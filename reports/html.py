@@ -75,7 +75,7 @@ def _verdict_answer(res: dict) -> str:
         elif n["INCONCLUSIVE"]:
             word = f'<span class="INCONCLUSIVE">no failure, but {n["INCONCLUSIVE"]} checks could not see the target</span>'
         else:
-            word = f'<span class="PASS">unbiased within the target on every judged case</span>'
+            word = '<span class="PASS">unbiased within the target on every judged case</span>'
         rows.append(f"<tr><td>{_e(who)}</td><td>{word}</td><td class=num>{n['PASS']}</td><td class=num>{n['FAIL']}"
                     f"</td><td class=num>{n['INCONCLUSIVE']}</td><td class=num>{n['SKIP']}</td></tr>")
     reached = res.get("reached", {})
@@ -198,7 +198,7 @@ def _tte(r, key):
     if not t:
         return "-"
     if t["seconds"] is None:
-        return "never (bias floor)" if "bias" in t["how"] else "-"
+        return "never (error floor)" if "floor" in t["how"] else "-"
     if t["how"].startswith("exact"):
         return "any (exact)"
     s = fmt_seconds(t["seconds"])
@@ -223,6 +223,9 @@ def _bench_table(sc: dict) -> str:
         b = r["bias"]
         bias = (f"<span class=FAIL>{b['value']:+.2%}</span>" if b.get("significant")
                 else f"{b['value']:+.1e}")
+        fl = r.get("floor") or {}
+        if fl.get("significant"):
+            bias += f"<br><span class=FAIL>RMSE floor {fl['value']:.2g}</span>"
         sps = r["seconds_per_spp"]
         rows.append(f"<tr><td>{_e(r['name'])}</td><td class=num>{var}</td><td class=num>"
                     f"{'' if th is None else f'{th:.4g}'}</td><td class=num>{fmt_seconds(sps['median'])} "

@@ -47,7 +47,7 @@ def _save(fig, path):
 
 def convergence_figure(scene: dict, path) -> str:
     """Relative RMSE against spp and against seconds, one line per contestant with its band,
-    the N^-1/2 guide and any bias floor."""
+    the N^-1/2 guide and any error floor the tests found (mean bias; RMSE floor of the fit)."""
     plt = _plt()
     from matplotlib.ticker import NullFormatter
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
@@ -73,7 +73,10 @@ def convergence_figure(scene: dict, path) -> str:
                 ax.fill_between(xs[ok], lo[ok], hi[ok], color=col, alpha=0.18, lw=0)
             if r.get("bias_floor") is not None:
                 ax.axhline(abs(r["bias_floor"]), color=col, ls=":", lw=1.2,
-                           label=f"bias floor {r['name']} ({r['bias_floor']:+.2%})")
+                           label=f"mean bias {r['name']} ({r['bias_floor']:+.2%})")
+            if r.get("rmse_floor") is not None:
+                ax.axhline(r["rmse_floor"], color=col, ls="-.", lw=1.0,
+                           label=f"RMSE floor {r['name']} ({r['rmse_floor']:.2g}, convergence fit)")
         if ok.any() and (guide_at is None or rm[ok][0] > guide_at[1]):
             guide_at = (spp[ok][0], rm[ok][0])
     if guide_at is not None:

@@ -22,9 +22,14 @@ exact pixels and non-zero channels):
 * **ranking**: per scene, every pair's log efficiency ratio, paired by round
   (renders of one round run seconds apart, so the machine's drift cancels), by a
   two-sided t test with Holm's correction over the scene's pairs at alpha.
+* **error floors**: the mean relative error at the top rung (two-sided t over
+  rounds), and the RMSE floor f of the fit MSE(N) = f^2 + v / N over the rungs
+  (per round, weighted least squares; one-sided t over rounds that f^2 > 0): an
+  error that does not fall as N^-1/2, whatever its sign pattern over the pixels.
+  Holm over both tests of every contestant of the bench.
 * **time to error e**: interpolated (log-log) on the measured curve of relative
   RMSE against median wall time; past the top rung, extrapolated along N^-1/2 and
-  flagged; never, where a significant bias (Holm over the bench) exceeds e.
+  flagged; never, where a significant floor (mean bias or RMSE floor) exceeds e.
 * **time to verdict**: the wall time the suite's planner would predict for one
   case of this renderer on this scene (quick profile's batch counts, threshold
   alpha x first-look share / the case's checks) to detect a relative bias delta at
@@ -92,7 +97,7 @@ def _loglog(x0, y0, x1, y1, y):
 def _time_to(curve, e, floor_bias):
     """(seconds, how) to reach relative RMSE e on curve [(seconds, rrmse)]."""
     if floor_bias is not None and abs(floor_bias) >= e:
-        return None, "never: bias floor"
+        return None, "never: error floor"
     t0, r0 = curve[0]
     if r0 <= e:
         return t0, "at most (reached at the lowest rung)"
@@ -176,6 +181,13 @@ def summarise(tr, *, alpha: float, size: int) -> dict:
     # an exact estimator's error is rounding, not a bias a user could see: not tested
     out["bias"] = {"value": b, "ci": None if blo is None else [blo, bhi], "p": 1.0 if exact else _t_p(Bs[:, -1]),
                    "significant": False}
+    f2 = _floor_rounds(spp, M)
+    if f2 is None or exact:
+        out["floor"] = {"value": None, "f2": None, "ci": None, "p": 1.0, "significant": False}
+    else:
+        m, lo, hi = _t_interval(f2, level)
+        out["floor"] = {"value": math.sqrt(max(m, 0.0)), "f2": m, "ci": [lo, hi], "p": _t_p_greater(f2),
+                        "significant": False}
     out["curve"] = [(r["seconds"], r["rrmse"]) for r in rungs]
     # theory's per-sample variance where the catalogue has it
     e = A.get(tr.scene)
@@ -191,19 +203,50 @@ def summarise(tr, *, alpha: float, size: int) -> dict:
     return out
 
 
+def _floor_rounds(spp, M):
+    """Per round, the squared error floor f^2 of the model MSE(N) = f^2 + v / N, fitted by
+    weighted least squares over the rungs (weights N^2: the MSE at N scatters in proportion to
+    v / N). An unbiased estimator has f^2 = 0; a bias of any sign pattern over the pixels, or
+    an error that does not fall with N, makes it positive. None with fewer than 3 rungs."""
+    n = np.asarray(spp, float)
+    if len(n) < 3:
+        return None
+    X = np.stack([np.ones_like(n), 1.0 / n], axis=1) * n[:, None]
+    out = []
+    for row in np.asarray(M, float):
+        coef, *_ = np.linalg.lstsq(X, row * n, rcond=None)
+        out.append(coef[0])
+    return np.asarray(out)
+
+
+def _t_p_greater(x) -> float:
+    """One-sided p of a t test of mean > 0."""
+    x = np.asarray(x, float)
+    n = len(x)
+    sd = float(np.std(x, ddof=1)) if n > 1 else 0.0
+    m = float(np.mean(x))
+    if n < 2 or sd == 0:
+        return 0.0 if m > 0 and n >= 2 else 1.0
+    return float(t_sf(m / (sd / math.sqrt(n)), n - 1))
+
+
 def finish(rows, *, alpha: float, errors=ERRORS, budgets=BUDGETS) -> None:
-    """Bias significance (Holm over the bench), then time to error, RMSE at budgets and time
-    to verdict, in place."""
+    """The error-floor tests (the mean bias, two-sided; the RMSE floor of the convergence fit,
+    one-sided), Holm over both for the whole bench; then time to error, RMSE at budgets and
+    time to verdict, in place."""
     live = [r for r in rows if "bias" in r]
-    ps = [r["bias"]["p"] for r in live]
+    tests = [(r, "bias") for r in live] + [(r, "floor") for r in live]
+    ps = [r[k]["p"] for r, k in tests]
     if ps:
-        rej = holm(ps, alpha)
-        rej = rej[0] if isinstance(rej, tuple) else rej
-        for r, sig in zip(live, rej):
-            r["bias"]["significant"] = bool(sig)
+        rej = holm(ps, alpha)[0]
+        for (r, k), sig in zip(tests, rej):
+            r[k]["significant"] = bool(sig)
     for r in live:
-        floor = r["bias"]["value"] if r["bias"]["significant"] else None
-        r["bias_floor"] = floor
+        bias = r["bias"]["value"] if r["bias"]["significant"] else None
+        rfloor = r["floor"]["value"] if r["floor"]["significant"] else None
+        r["bias_floor"] = bias
+        r["rmse_floor"] = rfloor
+        floor = max((abs(x) for x in (bias, rfloor) if x is not None), default=None)
         curve = r.pop("curve")
         r["time_to_error"] = {}
         for e in errors:

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import os
 import shlex
+import shutil
 import subprocess
 import tempfile
 import time
+import weakref
 from pathlib import Path
 
 from ..io.exr import read_exr
@@ -32,6 +34,8 @@ class CommandRenderer:
         self.timeout = spec.timeout
         self._dir = tempfile.mkdtemp(prefix="furnace-cmd-")
         self._scene_files: dict = {}
+        # the scene files go with the adapter (they were left behind in the system's temp dir)
+        weakref.finalize(self, shutil.rmtree, self._dir, ignore_errors=True)
 
     def _scene_file(self, scene, spp, seed) -> str:
         from analytic_scenes import export as X

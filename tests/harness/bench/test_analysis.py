@@ -24,7 +24,7 @@ def test_time_to_error_interpolates_and_extrapolates_along_the_closed_form():
         assert t == pytest.approx(c * v / e**2, rel=1e-9)
     t, how = _time_to(curve, 0.9, None)
     assert how.startswith("at most") and t == curve[0][0]
-    assert _time_to(curve, 0.01, 0.02) == (None, "never: bias floor")
+    assert _time_to(curve, 0.01, 0.02) == (None, "never: error floor")
     assert _time_to(curve, 0.01, -0.005)[1] == "extrapolated along N^-1/2"   # a floor below e does not stop it
 
 

@@ -19,7 +19,7 @@ def bench():
     specs = tuple(RendererSpec.parse(s) for s in (
         "reference:uniform", "reference:brdf", "reference:light", "reference:mis-balance", "reference:mis-power",
         "python:bench_renderers:slow_mis_power", "reference:mis-power?gain=1.05"))
-    return run_bench(BenchSettings(scenes=("open-furnace-diffuse",), specs=specs, budget=8, rounds=6, size=16,
+    return run_bench(BenchSettings(scenes=("open-furnace-diffuse",), specs=specs, budget=8, rounds=8, size=16,
                                    mitsuba=False, workers=1, spp=512))    # one process: the python: twin renders in-process
 
 
@@ -55,7 +55,7 @@ def test_ranking_follows_the_closed_form_variances_and_sees_a_slower_twin(bench)
 def test_a_planted_bias_is_a_floor_that_no_budget_gets_below(bench):
     g = _by(bench, "reference:mis-power?gain=1.05")
     assert g["bias"]["significant"] and g["bias"]["value"] == pytest.approx(0.05, abs=0.01)
-    assert g["time_to_error"]["0.01"]["how"] == "never: bias floor"
+    assert g["time_to_error"]["0.01"]["how"] == "never: error floor"
     ok = _by(bench, "reference:mis-power")
     assert not ok["bias"]["significant"]
     assert ok["time_to_error"]["0.01"]["seconds"] > 0
@@ -110,3 +110,14 @@ def test_a_crashing_contestant_is_reported_and_the_others_finish(tmp_path, capsy
     assert "segfault simulated" in rows["python:toy_renderers:crash"]["error"]
     assert rows["reference:brdf"]["variance"]["exact"]
     assert "failed" in out and math.isfinite(d["seconds"])
+
+
+def test_an_error_that_does_not_fall_with_n_is_an_rmse_floor_even_without_a_mean_bias():
+    specs = (RendererSpec.parse("reference:mis-power"), RendererSpec.parse("python:bench_renderers:checker_bias"))
+    res = run_bench(BenchSettings(scenes=("closed-furnace-0.5",), specs=specs, budget=2, rounds=6, size=16,
+                                  spp=1024, mitsuba=False, workers=1))
+    ok, bad = res["scenes"][0]["contestants"]
+    assert not ok["floor"]["significant"] and not ok["bias"]["significant"]
+    assert bad["floor"]["significant"] and bad["floor"]["value"] == pytest.approx(0.02, rel=0.25)
+    assert not bad["bias"]["significant"]                      # the checkerboard averages out
+    assert bad["time_to_error"]["0.01"]["how"] == "never: error floor"
