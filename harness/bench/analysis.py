@@ -23,9 +23,9 @@ exact pixels and non-zero channels):
   (renders of one round run seconds apart, so the machine's drift cancels), by a
   two-sided t test with Holm's correction over the scene's pairs at alpha.
 * **error floors**: the mean relative error at the top rung (two-sided t over
-  rounds), and the RMSE floor f of the fit MSE(N) = f^2 + v / N over the rungs
-  (per round, weighted least squares; one-sided t over rounds that f^2 > 0): an
-  error that does not fall as N^-1/2, whatever its sign pattern over the pixels.
+  rounds), and the RMSE floor f of MSE(N) = f^2 + v / N solved from the top two
+  rungs (per round; one-sided t over rounds that f^2 > 0): an error that does
+  not fall as N^-1/2, whatever its sign pattern over the pixels.
   Holm over both tests of every contestant of the bench.
 * **time to error e**: interpolated (log-log) on the measured curve of relative
   RMSE against median wall time; past the top rung, extrapolated along N^-1/2 and
@@ -204,19 +204,18 @@ def summarise(tr, *, alpha: float, size: int) -> dict:
 
 
 def _floor_rounds(spp, M):
-    """Per round, the squared error floor f^2 of the model MSE(N) = f^2 + v / N, fitted by
-    weighted least squares over the rungs (weights N^2: the MSE at N scatters in proportion to
-    v / N). An unbiased estimator has f^2 = 0; a bias of any sign pattern over the pixels, or
-    an error that does not fall with N, makes it positive. None with fewer than 3 rungs."""
-    n = np.asarray(spp, float)
-    if len(n) < 3:
+    """Per round, the squared error floor f^2 of the model MSE(N) = f^2 + v / N, solved from the
+    top two rungs N1 < N2: f^2 = (N2 MSE2 - N1 MSE1) / (N2 - N1). An unbiased estimator with
+    finite variance has E f^2 = 0; a bias of any sign pattern over the pixels, or an error that
+    does not fall with N, makes it positive. Only the top two rungs: the lower ones under-sample
+    a heavy tail, and a fit over every rung took the top rung's tail for a floor (Mitsuba on the
+    dielectric furnace: RMSE 4e-4, 3e-4, 4e-4 at 4, 16, 64 spp, then 2.9e-4 and 1.4e-4 at 256
+    and 1024, which fall as N^-1/2). None with fewer than 2 rungs."""
+    if len(spp) < 2:
         return None
-    X = np.stack([np.ones_like(n), 1.0 / n], axis=1) * n[:, None]
-    out = []
-    for row in np.asarray(M, float):
-        coef, *_ = np.linalg.lstsq(X, row * n, rcond=None)
-        out.append(coef[0])
-    return np.asarray(out)
+    n1, n2 = float(spp[-2]), float(spp[-1])
+    M = np.asarray(M, float)
+    return (n2 * M[:, -1] - n1 * M[:, -2]) / (n2 - n1)
 
 
 def _t_p_greater(x) -> float:
