@@ -185,9 +185,11 @@ def _winners(bench: dict) -> str:
         rk = sc["ranking"]
         if not rk["order"]:
             continue
-        order, steps = rk["order"], rk["steps"]
-        k = next((i for i, st in enumerate(steps) if st == ">"), len(steps))
-        win = _e(order[0]) if k == 0 else "tie: " + ", ".join(_e(t) for t in order[:k + 1])
+        order = rk["order"]
+        # those the best is not shown to beat (each pair's own test, not the chain of neighbours)
+        beaten = {p["worse"] for p in rk["pairs"] if p["better"] == order[0] and p.get("significant")}
+        level = [order[0]] + [n for n in order[1:] if n not in beaten]
+        win = _e(order[0]) if len(level) == 1 else "within noise: " + ", ".join(_e(t) for t in level)
         rows.append(f"<tr><td>{_e(sc['scene'])}</td><td class=big><b>{win}</b></td><td>{_e(rk['text'])}</td></tr>")
     return ("<table><tr><th>scene</th><th>cheapest per unit error</th><th>full ranking (&gt; significant, "
             "~ within noise)</th></tr>" + "".join(rows) + "</table>")

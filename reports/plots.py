@@ -24,13 +24,13 @@ def _plt():
 
 def srgb_preview(img, exposure_from=None) -> np.ndarray:
     """An (H, W, 3) linear image as 8-bit-ready sRGB in [0, 1]: scaled so that the 99th
-    percentile of ``exposure_from`` (default the image) maps to 1, clipped, then sRGB-encoded
+    percentile of ``exposure_from`` (default the image) maps to 0.8, clipped, then sRGB-encoded
     by colour-science. NaN (untested pixels) shows as mid grey."""
     import colour
     src = np.asarray(img if exposure_from is None else exposure_from, float)
     finite = src[np.isfinite(src)]
     top = float(np.percentile(finite, 99)) if finite.size else 1.0
-    k = 1.0 / top if top > 0 else 1.0
+    k = 0.8 / top if top > 0 else 1.0      # the 99th percentile a little below white: a flat image stays legible
     x = np.asarray(img, float) * k
     bad = ~np.isfinite(x)
     x = np.clip(np.where(bad, 0.0, x), 0.0, 1.0)
@@ -148,7 +148,7 @@ def case_figure(name: str, layers: dict, path, flip_map=None, flip_mean=None) ->
             ok = np.isfinite(rel)
             rel = np.where(ok.any(-1), np.where(ok, rel, 0).sum(-1) / np.maximum(ok.sum(-1), 1), np.nan)
     lim = float(np.nanmax(np.abs(rel))) if np.isfinite(rel).any() else 1.0
-    lim = lim if lim > 0 else 1.0
+    lim = max(lim, 1e-6)              # an exact estimator's rounding (1e-16) stays white, not saturated
     im = axes[2].imshow(rel, cmap="RdBu_r", vmin=-lim, vmax=lim, interpolation="nearest")
     axes[2].set_title("relative error (channel mean)", fontsize=9)
     fig.colorbar(im, ax=axes[2], fraction=0.046, pad=0.04)
