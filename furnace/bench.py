@@ -1,7 +1,7 @@
 """``furnace bench`` (run time against error) and ``furnace report`` (the HTML report)."""
 from __future__ import annotations
 
-from harness.errors import FurnaceError
+from harness.errors import FurnaceError, Terminated
 from harness.spec import RendererSpec
 
 from . import args as T
@@ -28,7 +28,7 @@ def add_commands(sub):
                          "then depend on the seed alone: reproducible numbers but timing)")
     sp.add_argument("--size", type=T.int_at_least("size", 4), default=32, help="image width and height (default 32)")
     sp.add_argument("--alpha", type=T.alpha, default=0.01, help="significance of the ranking and bias tests")
-    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--seed", type=T.seed, default=0, help="an integer >= 0 (default 0)")
     sp.add_argument("--workers", type=T.positive_int, default=None, help="processes for our tracer (default: all cores)")
     sp.add_argument("--no-mitsuba", action="store_true", help="leave Mitsuba out of the default contestants")
     sp.add_argument("--json", metavar="PATH", help="write the numbers as JSON")
@@ -72,16 +72,19 @@ def cmd_bench(args) -> int:
                              budget=args.budget, rounds=args.rounds, size=args.size, seed=args.seed,
                              alpha=args.alpha, mitsuba=not args.no_mitsuba, workers=args.workers,
                              spp=args.spp)
+    T.check_outputs(files=(("--json", args.json),), dirs=(("--report", args.report),))
     store = RunStore(args.store)
     run_id = store.create_run("bench", settings.to_dict())
     try:
         result = run_bench(settings, observer=None if args.no_progress else ProgressBar())
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
         store.finish_run(run_id, "interrupted")
-        raise FurnaceError("interrupted: the bench stores its result only when it finishes", 130) from None
+        what, code = ("terminated", 143) if isinstance(e, Terminated) else ("interrupted", 130)
+        raise FurnaceError(f"{what}: the bench stores its result only when it finishes", code) from None
     result["run_id"] = run_id
     failed = [r for s in result["scenes"] for r in s["contestants"] if r.get("error")]
-    store.save_result(run_id, result)
+    from reports.verdict import clean
+    store.save_result(run_id, clean(result))
     store.finish_run(run_id, "failed" if failed else "passed",
                      {"contestants": sum(len(s["contestants"]) for s in result["scenes"]), "failed": len(failed)})
     try:                                 # files first: a closed pipe on stdout loses nothing
@@ -112,6 +115,7 @@ def write_report_of(store, run_ids, out, cases=None) -> None:
 
 def cmd_report(args) -> int:
     from harness.store import RunStore
+    T.check_outputs(dirs=(("-o", args.output),))
     store = RunStore(args.store)
     ids = list(args.runs) or (_latest(store, ("suite", "validate")) + _latest(store, ("bench",)))
     if not ids:

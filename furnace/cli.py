@@ -9,7 +9,7 @@ import argparse
 import json
 import sys
 
-from harness.errors import FurnaceError
+from harness.errors import FurnaceError, Terminated
 
 from . import args as T
 from .bench import add_commands as add_bench_commands
@@ -93,7 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="furnace", description="Convergence and variance tests for Monte Carlo path tracers.",
                 epilog="exit status: 0 every check passed and could see the target bias; 1 a check failed; "
                        "2 bad usage or input; 3 nothing failed but some check was inconclusive (it could not "
-                       "have seen the target bias: it says the samples it would need); 130 interrupted")
+                       "have seen the target bias: it says the samples it would need), or every check was "
+                       "skipped (nothing was verified); 130 interrupted (Ctrl-C); 143 terminated (SIGTERM)")
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
     sp = sub.add_parser("scenes", help="list the analytic scenes")
     sp.add_argument("--json", action="store_true", help="machine-readable list")
@@ -114,7 +115,25 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _terminate(signum, frame):
+    raise Terminated()
+
+
 def main(argv=None) -> int:
+    import signal
+    import threading
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _terminate)
+    else:                                           # pragma: no cover - an embedding program's thread
+        previous = None
+    try:
+        return _main(argv)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
@@ -125,9 +144,10 @@ def main(argv=None) -> int:
     except FurnaceError as e:
         print(f"furnace: error: {e}", file=sys.stderr)
         return e.code
-    except KeyboardInterrupt:
-        print("furnace: interrupted (finished batches are stored; resume with --resume)", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:
+        what = "terminated" if isinstance(e, Terminated) else "interrupted"
+        print(f"furnace: {what} (finished batches are stored; resume with --resume)", file=sys.stderr)
+        return 143 if isinstance(e, Terminated) else 130
     except BrokenPipeError:              # `furnace suite | head`: the reader left; results are written
         import os
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

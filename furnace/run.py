@@ -10,7 +10,7 @@ import json
 import time
 from dataclasses import dataclass
 
-from harness.errors import FurnaceError
+from harness.errors import FurnaceError, Terminated
 from harness.spec import RendererSpec
 
 from . import args as T
@@ -26,7 +26,7 @@ def _common(sp):
     sp.add_argument("--profile", choices=["quick", "full"], default="quick")
     sp.add_argument("--json", metavar="PATH", help="write every CheckResult as JSON")
     sp.add_argument("--junit", metavar="PATH", help="write JUnit XML")
-    sp.add_argument("--seed", type=int, default=0, help="run seed (default 0: reproducible)")
+    sp.add_argument("--seed", type=T.seed, default=0, help="run seed, an integer >= 0 (default 0: reproducible)")
     sp.add_argument("--workers", type=T.positive_int, default=None, help="processes (default: all cores)")
     sp.add_argument("--store", metavar="DIR", default=None, help="run store (default .furnace or $FURNACE_HOME)")
     sp.add_argument("--resume", nargs="?", const="latest", default=None, metavar="RUN_ID",
@@ -133,6 +133,7 @@ def execute(opts: RunOptions, settings, title: str) -> int:
     from harness.suite import build_cases, run_suite
     from reports.console import ProgressBar
     from reports.verdict import print_verdict, write_json, write_junit
+    T.check_outputs(files=(("--json", opts.json), ("--junit", opts.junit)), dirs=(("--report", opts.report),))
     plan = build_cases(settings)
     if not plan:
         raise FurnaceError("nothing to run: no case matches the chosen scenes and estimators")
@@ -150,17 +151,35 @@ def execute(opts: RunOptions, settings, title: str) -> int:
             if store.run_config(opts.resume) != config:
                 raise FurnaceError(f"--resume: run {opts.resume!r} was made with other settings")
             run_id = opts.resume
+    repro = None
+    if settings.renderer is not None and settings.renderer.kind != "reference":
+        from harness.runner import probe_reproducibility
+        import analytic_scenes as A
+        c = next((c for c in plan.cases if not c.skip), None)
+        if c is not None:
+            try:
+                repro = probe_reproducibility(settings.renderer, A.get(c.scene).scene(c.size, c.size))
+            except FurnaceError:
+                repro = None                    # the run itself will report the renderer's failure
     if run_id is None:
         run_id = store.create_run(settings.command, config)
     try:
         verdict = run_suite(plan.cases, plan.pairs, plan.comparisons, settings=settings, store=store, run_id=run_id,
                             workers=opts.workers, observer=ProgressBar() if opts.progress else None,
                             diagnostics_dir=store.root / "diagnostics" / run_id)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
         store.finish_run(run_id, "interrupted")
-        raise FurnaceError(f"interrupted; finished batches are stored: resume with --resume {run_id}", 130) from None
+        what, code = ("terminated", 143) if isinstance(e, Terminated) else ("interrupted", 130)
+        raise FurnaceError(f"{what}; finished batches are stored: resume with --resume {run_id}", code) from None
+    if repro is not None:
+        verdict.notes.append(
+            f"{settings.renderer.display}: " + (f"{repro['renders']} renders of one seed at {repro['spp']} spp agreed bit for bit (a probe, not a "
+                                       "proof: thread scheduling can still differ)" if repro["bit_identical"] else
+            f"NOT bit-for-bit reproducible for a seed ({repro['renders']} renders at {repro['spp']} spp: up to "
+            f"{repro['pixels_differing']} pixels differ, by up to {repro['max_relative_difference']:.2g} of the image "
+            "mean): a repeated or resumed run may not reproduce its verdict bit for bit") + " (probe)")
     status = {0: "passed", 1: "failed", 3: "inconclusive"}[verdict.exit_code]
-    store.save_result(run_id, stored_result(verdict, settings, plan, title))
+    store.save_result(run_id, {**stored_result(verdict, settings, plan, title), "reproducibility": repro})
     store.finish_run(run_id, status, verdict.counts())
     try:                                 # files first: a closed pipe on stdout loses nothing
         if opts.json:

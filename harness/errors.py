@@ -7,3 +7,10 @@ class FurnaceError(Exception):
     def __init__(self, message: str, code: int = 2):
         super().__init__(message)
         self.code = code
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``timeout``, CI cancellation, a container stop), raised in the main process so that
+    a run ends as it does on Ctrl-C: workers stopped, the run marked interrupted, exit 143."""
+
+    code = 143

@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import os
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -92,6 +93,35 @@ def _render_task(task: Task):
         return f"{task.spec.text} failed: {type(e).__name__}: {e}"
 
 
+def default_signals() -> None:
+    """A worker's initializer: SIGTERM back to its default (a worker forked from the CLI would
+    inherit the handler that turns SIGTERM into an exception, and live on)."""
+    import signal
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def kill_pool(ex: ProcessPoolExecutor) -> None:
+    """Stop a pool now: queued tasks cancelled, its worker processes killed (a worker forked
+    from a process that handles SIGTERM would only raise in its task and go on)."""
+    procs = list(getattr(ex, "_processes", {}).values())   # the pool keeps its processes here
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.kill()
+    for p in procs:
+        p.join(timeout=5)
+
+
+@contextmanager
+def stop_on_interrupt(ex: ProcessPoolExecutor):
+    """Kill the pool's workers when an interrupt (Ctrl-C, SIGTERM) or an error leaves the block."""
+    try:
+        yield ex
+    except BaseException:
+        kill_pool(ex)
+        raise
+
+
 class Runner:
     """Renders tasks, storing every finished batch; reuses stored ones."""
 
@@ -126,7 +156,8 @@ class Runner:
                         continue
                     self._finish(t, _render_task(t), out, prog)
             else:
-                with ProcessPoolExecutor(max_workers=self.workers) as ex:
+                with ProcessPoolExecutor(max_workers=self.workers, initializer=default_signals) as ex, \
+                        stop_on_interrupt(ex):
                     pending: dict[Future, Task] = {}
                     it = iter(todo)
                     for t in it:
@@ -153,3 +184,23 @@ class Runner:
             out[(t.case_id, t.purpose, t.idx)] = res
             self.rendered += 1
         prog.advance(t)
+
+
+def probe_reproducibility(spec: RendererSpec, scene, spp: int = 256, seed: int = 20261216,
+                          renders: int = 3) -> dict:
+    """Whether a renderer gives the same image for the same seed: ``renders`` renders of one
+    scene, each by a fresh adapter, compared bit for bit. Our tracer is reproducible by
+    construction; another renderer may not be (threads, JIT), and then a repeated or resumed run
+    cannot reproduce its verdict bit for bit. Returns {bit_identical, pixels_differing,
+    max_relative_difference (largest pixel difference over the image's mean), renders, spp, seed}."""
+    imgs = [make_renderer(spec).render(scene, spp, seed).mean for _ in range(renders)]
+    same = all(np.array_equal(imgs[0], x, equal_nan=True) for x in imgs[1:])
+    fin = np.isfinite(imgs[0])
+    scale = float(np.mean(np.abs(imgs[0][fin]))) if fin.any() else 1.0
+    diffs = [np.abs(x - imgs[0])[fin & np.isfinite(x)] for x in imgs[1:]]
+    diff = max((float(d.max()) for d in diffs if d.size), default=0.0)
+    scale = scale or 1.0
+    npix = max((int(np.any((x != imgs[0]) & ~(np.isnan(x) & np.isnan(imgs[0])), axis=-1).sum()) for x in imgs[1:]),
+               default=0)
+    return {"bit_identical": bool(same), "pixels_differing": npix, "max_relative_difference": diff / scale,
+            "renders": renders, "spp": spp, "seed": seed}

@@ -189,11 +189,11 @@ class RunStore:
             return None
         path = self.root / "batches" / row[4]
         try:
-            with np.load(path) as z:
+            with open(path, "rb") as fh, np.load(fh) as z:   # (np.load(path) leaks the file when it fails)
                 mean = z["mean"]
                 sm = z["second_moment"] if "second_moment" in z.files else None
                 tm = z["third_moment"] if "third_moment" in z.files else None
-        except (OSError, ValueError, KeyError):
+        except Exception:  # noqa: BLE001 - truncated (EOFError), not a zip (BadZipFile), garbled: all damaged
             return None  # a damaged file is recomputed, never trusted
         return Batch(mean=mean, spp=row[1], seed=row[0], seconds=row[2], second_moment=sm, third_moment=tm,
                      nonfinite=row[3], meta=json.loads(row[5]))

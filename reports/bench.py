@@ -5,22 +5,13 @@ import json
 import math
 from pathlib import Path
 
-__all__ = ["print_bench", "write_bench_json", "clean", "fmt_seconds", "efficiency"]
+from .verdict import clean
 
-
-def clean(x):
-    """The result as strict JSON: non-finite numbers become null (an exact estimator's
-    infinite efficiency is its ``variance.exact``)."""
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [clean(v) for v in x]
-    return x
+__all__ = ["print_bench", "write_bench_json", "fmt_seconds", "efficiency"]
 
 
 def write_bench_json(result: dict, path) -> None:
+    # strict JSON: an exact estimator's infinite efficiency is null, with its variance.exact
     Path(path).write_text(json.dumps(clean(result), indent=1, allow_nan=False))
 
 

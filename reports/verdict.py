@@ -115,23 +115,38 @@ def summary_line(verdict) -> str:
     """What the run achieved: counts, and in how many bias tests the target was reached."""
     n = verdict.counts()
     reached, bias = verdict.reached()
+    if not verdict.verified:
+        return (f"nothing was verified: all {n['SKIP']} checks were skipped (run {verdict.run_id}; exit 3); "
+                "see each row's reason")
     return (f"{n['PASS']} passed, {n['FAIL']} failed, {n['INCONCLUSIVE']} inconclusive, {n['SKIP']} skipped in "
             f"{verdict.seconds:.1f} s (run {verdict.run_id}); detectable bias <= {verdict.target_bias:g} (relative, "
             f"99% power, Holm threshold) in {reached} of {bias} bias tests")
 
 
+def clean(x):
+    """Strict JSON: non-finite numbers become null (JSON has no NaN; a check's own non-finite
+    fields are named in its ``nonfinite``)."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [clean(v) for v in x]
+    return x
+
+
 def verdict_dict(verdict) -> dict:
-    return {"alpha": verdict.alpha, "target_bias": verdict.target_bias, "run_id": verdict.run_id,
+    return clean({"alpha": verdict.alpha, "target_bias": verdict.target_bias, "run_id": verdict.run_id,
             "seconds": verdict.seconds, "passed": verdict.passed, "counts": verdict.counts(), "notes": verdict.notes,
             "reached": dict(zip(("target_reached", "bias_tests"), verdict.reached())), "images": verdict.images,
             "results": [{"case": r.case, "status": r.status, "adjusted_p": r.adjusted_p,
                          "diagnostics": r.diagnostics, "detectable_at_threshold": r.detectable,
                          "needs_spp": r.needs_spp, "spp": r.spp, "batches": r.batches, "reason": r.reason,
-                         **r.check.to_dict()} for r in verdict.rows]}
+                         **r.check.to_dict()} for r in verdict.rows]})
 
 
 def write_json(verdict, path) -> None:
-    Path(path).write_text(json.dumps(verdict_dict(verdict), indent=2))
+    Path(path).write_text(json.dumps(verdict_dict(verdict), indent=2, allow_nan=False))
 
 
 def write_junit(verdict, path) -> None:

@@ -27,7 +27,7 @@ import analytic_scenes as A
 from ..batch import Batch
 from ..errors import FurnaceError
 from ..renderers import make_renderer
-from ..runner import batch_seeds, case_key
+from ..runner import batch_seeds, case_key, default_signals, kill_pool
 from ..spec import RendererSpec
 from ..suite.applicability import reference_for
 
@@ -131,7 +131,8 @@ def measure(contestants, *, size: int, rounds: int, budget: float, seed: int, wo
         raise FurnaceError("nothing to bench: every (scene, renderer) pair is skipped")
     share = budget / len(live)
     traces: list[Trace] = []
-    pool = ProcessPoolExecutor(workers) if workers > 1 and any(c.spec.kind == "reference" for c in live) else None
+    pool = (ProcessPoolExecutor(workers, initializer=default_signals)
+            if workers > 1 and any(c.spec.kind == "reference" for c in live) else None)
     try:
         by_scene: dict[str, list] = {}
         for c in live:
@@ -193,7 +194,7 @@ def measure(contestants, *, size: int, rounds: int, budget: float, seed: int, wo
         if observer is not None:
             observer.close()
         if pool is not None:
-            pool.shutdown(cancel_futures=True)
+            kill_pool(pool)
     return traces
 
 

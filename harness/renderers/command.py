@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import shlex
+import signal
 import shutil
 import subprocess
 import tempfile
@@ -20,6 +21,18 @@ from pathlib import Path
 from ..io.exr import read_exr
 from ..spec import RendererSpec
 from .base import RendererError, batch_from_image
+
+
+def _kill_group(p: subprocess.Popen) -> None:
+    """SIGKILL to the command's whole process group, then reap it."""
+    try:
+        os.killpg(p.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+    try:
+        p.communicate(timeout=10)
+    except (subprocess.TimeoutExpired, ValueError):
+        pass
 
 
 class CommandRenderer:
@@ -62,17 +75,26 @@ class CommandRenderer:
                          height=cam.height, output=str(out)) for a in shlex.split(self.template)]
         t0 = time.perf_counter()
         try:
-            r = subprocess.run(args, capture_output=True, text=True, timeout=self.timeout, stdin=subprocess.DEVNULL)
+            # its own process group: a timeout or an interrupt ends what the command started too
+            # (a wrapper script's renderer), not only the command
+            p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                 stdin=subprocess.DEVNULL, start_new_session=True)
         except FileNotFoundError:
             raise RendererError(f"{self.name}: command not found: {args[0]}") from None
         except PermissionError:
             raise RendererError(f"{self.name}: not executable: {args[0]}") from None
+        try:
+            _, stderr = p.communicate(timeout=self.timeout)
         except subprocess.TimeoutExpired:
+            _kill_group(p)
             raise RendererError(f"{self.name}: timed out after {self.timeout:g} s (spp {spp}, seed {seed})") from None
+        except BaseException:
+            _kill_group(p)
+            raise
         dt = time.perf_counter() - t0
-        if r.returncode != 0:
-            tail = (r.stderr.strip().splitlines() or [""])[-1][:200]
-            raise RendererError(f"{self.name}: exit status {r.returncode}" + (f": {tail}" if tail else ""))
+        if p.returncode != 0:
+            tail = (stderr.strip().splitlines() or [""])[-1][:200]
+            raise RendererError(f"{self.name}: exit status {p.returncode}" + (f": {tail}" if tail else ""))
         if not out.exists():
             raise RendererError(f"{self.name}: exited 0 but wrote no EXR at {{output}}")
         try:

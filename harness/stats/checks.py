@@ -521,6 +521,9 @@ def seed_check(means, seeds, reference=None, mask=None, *, name: str = "seeds") 
     noisy* image whatever the seed makes every batch-means test meaningless."""
     distinct_seeds = len(set(seeds))
     x = means.reshape(means.shape[0], -1)
+    if not np.all(np.isfinite(x)):
+        return CheckResult.skip(name, "cannot compare the seeds' images: they hold NaN or infinite values "
+                                      "(the finite check fails)", 0.0)
     same = distinct_seeds > 1 and all(np.array_equal(x[0], x[i]) for i in range(1, len(x)))
     exact = False
     if same and reference is not None:
@@ -537,7 +540,9 @@ def seed_check(means, seeds, reference=None, mask=None, *, name: str = "seeds") 
     return CheckResult(name, float(same), 1.0 if ok else 0.0, 0.0, ok, msg)
 
 
-def nonfinite_check(count: int, total: int, *, name: str = "finite") -> CheckResult:
+def nonfinite_check(count: int, total: int, *, name: str = "finite", unit: str = "samples") -> CheckResult:
+    """Deterministic: every sample (for a renderer that counts them) or pixel value (for one that
+    returns images: ``unit='pixel values'``) finite."""
     ok = count == 0
     return CheckResult(name, float(count), 1.0 if ok else 0.0, 0.0, ok,
-                       f"{count} of {total} samples were NaN or infinite" if count else f"all {total} samples finite")
+                       f"{count} of {total} {unit} were NaN or infinite" if count else f"all {total} {unit} finite")

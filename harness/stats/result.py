@@ -44,25 +44,34 @@ class CheckResult:
     extra: dict = field(default_factory=dict, compare=False)
 
     def to_dict(self) -> dict:
+        """JSON-ready: numbers stay numbers; a NaN or infinite one becomes null (JSON has no NaN),
+        and ``nonfinite`` names each such field with what it was ("nan", "inf", "-inf")."""
         d = asdict(self)
         d.pop("maps")
+        nonfinite = {}
 
-        def clean(v):
+        def clean(v, path=""):
             if isinstance(v, (float, np.floating)):
                 v = float(v)
-                return v if math.isfinite(v) else str(v)   # (JSON has no NaN / Inf)
+                if math.isfinite(v):
+                    return v
+                nonfinite[path] = str(v)
+                return None
             if isinstance(v, (np.integer,)):
                 return int(v)
             if isinstance(v, (np.bool_,)):
                 return bool(v)
             if isinstance(v, (list, tuple)):
-                return [clean(x) for x in v]
+                return [clean(x, f"{path}[{i}]") for i, x in enumerate(v)]
             if isinstance(v, dict):
-                return {k: clean(x) for k, x in v.items()}
+                return {k: clean(x, f"{path}.{k}" if path else k) for k, x in v.items()}
             if isinstance(v, np.ndarray):
-                return clean(v.tolist())
+                return clean(v.tolist(), path)
             return v
-        return {k: clean(v) for k, v in d.items()}
+        out = {k: clean(v, k) for k, v in d.items()}
+        if nonfinite:
+            out["nonfinite"] = nonfinite
+        return out
 
     @staticmethod
     def skip(name: str, reason: str, alpha: float = 0.01) -> "CheckResult":

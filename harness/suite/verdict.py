@@ -80,7 +80,16 @@ class Verdict:
     @property
     def exit_code(self) -> int:
         n = self.counts()
-        return EXIT_CODES["fail"] if n["FAIL"] else EXIT_CODES["inconclusive"] if n["INCONCLUSIVE"] else 0
+        if n["FAIL"]:
+            return EXIT_CODES["fail"]
+        if n["INCONCLUSIVE"] or not self.verified:
+            return EXIT_CODES["inconclusive"]
+        return 0
+
+    @property
+    def verified(self) -> bool:
+        """Whether any check was judged (a run whose every check was skipped verified nothing)."""
+        return any(r.status != "SKIP" for r in self.rows)
 
     def counts(self) -> dict:
         out = dict.fromkeys(STATUSES, 0)
@@ -114,9 +123,14 @@ def skip_row(name: str, check: str, reason: str, alpha: float) -> Row:
 def case_rows(d: CaseData, settings) -> list:
     """The rows of one rendered case: finite samples, seeds (other renderers), then its checks."""
     c, st, ref = d.case, d.st, d.ref
-    rows = [Row(c.name, checks.nonfinite_check(st.nonfinite, st.n * st.spp * ref.mask.size))]
+    if c.spec.kind == "reference":              # our tracer counts non-finite samples, others pixels
+        fin = checks.nonfinite_check(st.nonfinite, st.n * st.spp * ref.mask.size)
+    else:
+        fin = checks.nonfinite_check(st.nonfinite, st.n * ref.mask.size, unit="pixel values (of batch means)")
+    rows = [Row(c.name, fin)]
     if c.spec.kind != "reference":
-        rows.append(Row(c.name, checks.seed_check(st.means, st.seeds, ref.value, ref.mask)))
+        sc = checks.seed_check(st.means, st.seeds, ref.value, ref.mask)
+        rows.append(Row(c.name, sc, status="SKIP" if sc.skipped else "PASS"))
     for chk in c.checks:
         rows += run_check(chk, d, settings)
     return rows
@@ -208,7 +222,9 @@ def decide(rows: list, settings, *, alpha: float | None = None, m: int | None = 
     rows = list(rows)
     stat_idx = [i for i, r in enumerate(rows) if r.status != "SKIP" and r.check.alpha > 0]
     m = len(stat_idx) if m is None else max(m, len(stat_idx))
-    ps = [rows[i].check.p_value if np.isfinite(rows[i].check.p_value) else 0.0 for i in stat_idx]
+    # a NaN p-value or statistic (NaN in the images) rejects: a check that could not compute is never a PASS
+    ps = [rows[i].check.p_value if np.isfinite(rows[i].check.p_value) and not np.isnan(rows[i].check.statistic)
+          else 0.0 for i in stat_idx]
     reject, adj = multiple.holm(ps + [1.0] * (m - len(stat_idx)), alpha)
     reject, adj = reject[:len(stat_idx)], adj[:len(stat_idx)]
     for j, i in enumerate(stat_idx):

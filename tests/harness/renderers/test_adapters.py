@@ -20,6 +20,7 @@ def _cmd(kind):
 
 
 def _validate(tmp_path, renderer, *extra, scenes=("open-furnace-diffuse", "disk-light-plane")):
+    tmp_path.mkdir(parents=True, exist_ok=True)
     j = tmp_path / "v.json"
     rc = main(["validate", "--renderer", renderer, "--scenes", *scenes, "--store", str(tmp_path / "s"),
                "--no-progress", "--json", str(j), *extra])

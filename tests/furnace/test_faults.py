@@ -1,0 +1,145 @@
+"""Faults a new user meets, each with the test that failed before its fix: damaged store files,
+SIGTERM, a cmd: wrapper's orphans, NaN images, bad arguments found only after a run, a run that
+verified nothing, NaN in JSON."""
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+from furnace.cli import main
+from harness.store import RunStore
+
+FIX = Path(__file__).parents[1] / "fixtures"
+sys.path.insert(0, str(FIX))
+ROOT = Path(__file__).parents[2]
+
+
+def _alive_with(marker: str) -> list:
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if marker in (d / "cmdline").read_bytes().decode(errors="replace"):
+                    out.append(int(d.name))
+            except OSError:
+                pass
+    return out
+
+
+def test_damaged_batch_files_are_recomputed_on_resume(tmp_path, capsys):
+    s = str(tmp_path / "s")
+    argv = ["suite", "--scenes", "closed-furnace-0.5", "--estimators", "brdf-rr-albedo", "--store", s,
+            "--no-progress", "--json", str(tmp_path / "a.json")]
+    assert main(argv) == 0
+    files = sorted((tmp_path / "s" / "batches").rglob("*.npz"))
+    files[0].write_bytes(b"")                                    # empty: EOFError
+    files[1].write_bytes(files[1].read_bytes()[:50])             # truncated: BadZipFile
+    files[2].write_bytes(b"PK\x03\x04 garbage")
+    capsys.readouterr()
+    assert main(argv[:-1] + [str(tmp_path / "b.json"), "--resume"]) == 0
+    out = capsys.readouterr().out
+    assert "3 batches rendered" in out                           # the three damaged ones, again
+    a, b = (json.loads((tmp_path / f).read_text())["results"] for f in ("a.json", "b.json"))
+    assert [r["p_value"] for r in a] == [r["p_value"] for r in b]
+
+
+def test_sigterm_ends_a_run_like_ctrl_c(tmp_path):
+    store = tmp_path / f"store-{uuid.uuid4().hex[:8]}"
+    p = subprocess.Popen([sys.executable, "-m", "furnace", "suite", "--scenes", "closed-furnace-0.9",
+                          "--estimators", "mis-power", "light", "brdf", "--profile", "full", "--store", str(store),
+                          "--no-progress", "--workers", "2"], cwd=ROOT, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while time.time() - t0 < 120:                                # until the first batch is stored
+        try:
+            with sqlite3.connect(store / "index.sqlite") as db:
+                if db.execute("SELECT COUNT(*) FROM batches").fetchone()[0]:
+                    break
+        except sqlite3.Error:
+            pass
+        time.sleep(0.2)
+    assert len(_alive_with(str(store))) >= 2                     # the CLI and its workers
+    p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 143, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "terminated" in lines[0] and "--resume" in lines[0], err
+    time.sleep(0.5)
+    assert _alive_with(str(store)) == []                         # no worker left behind
+    assert RunStore(store).runs()[0]["status"] == "interrupted"
+
+
+def test_a_timed_out_command_takes_what_it_started_with_it(tmp_path, capsys):
+    marker = f"furnace-orphan-{uuid.uuid4().hex}"
+    spec = f"cmd:{sys.executable} {FIX / 'wrapper_sleeper.py'} {marker} {{output}}"
+    rc = main(["validate", "--renderer", spec, "--scenes", "mirror-furnace", "--timeout", "1", "--store",
+               str(tmp_path / "s"), "--no-progress", "--scene-format", "json"])
+    assert rc == 1
+    assert "timed out after 1 s" in capsys.readouterr().out
+    time.sleep(0.5)
+    assert _alive_with(marker) == []
+
+
+def test_a_nan_image_is_never_a_pass(tmp_path):
+    j = tmp_path / "v.json"
+    rc = main(["validate", "--renderer", "python:toy_renderers:all_nan", "--scenes", "open-furnace-diffuse",
+               "--store", str(tmp_path / "s"), "--no-progress", "--json", str(j)])
+    assert rc == 1
+    rows = json.loads(j.read_text())["results"]
+    assert not [r for r in rows if r["status"] == "PASS"], [(r["name"], r["status"]) for r in rows]
+    fin = next(r for r in rows if r["name"] == "finite")
+    assert "pixel values" in fin["message"] and "samples" not in fin["message"]
+    # NaN is null in JSON, and the row says which field was what
+    json.loads(j.read_text(), parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))   # strict JSON
+    for r in rows:
+        for k in ("statistic", "p_value", "bias", "adjusted_p", "detectable_bias", "se"):
+            assert r.get(k) is None or isinstance(r[k], (int, float)), (r["name"], k, r.get(k))
+    im = next(r for r in rows if r["name"] == "image-mean")
+    assert im["statistic"] is None and im["nonfinite"]["statistic"] == "nan"
+
+
+@pytest.mark.parametrize("argv,msg", [
+    (["suite", "--seed", "-5"], "seed must be an integer >= 0"),
+    (["suite", "--json", "/nonexistent/x.json"], "folder /nonexistent does not exist"),
+    (["suite", "--junit", "/nonexistent/x.xml"], "folder /nonexistent does not exist"),
+    (["validate", "--renderer", "reference:brdf", "--json", "/nonexistent/x.json"], "does not exist"),
+    (["bench", "--json", "/nonexistent/x.json"], "does not exist"),
+    (["bench", "--seed", "-1"], "seed must be an integer >= 0"),
+])
+def test_bad_arguments_are_refused_before_a_run_starts(tmp_path, capsys, argv, msg):
+    s = tmp_path / "s"
+    assert main(argv + ["--store", str(s), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and msg in err[0], err
+    assert not s.exists() or RunStore(s).runs() == []            # no empty 'running' run left
+
+
+def test_a_run_that_verified_nothing_says_so_and_does_not_exit_0(tmp_path, capsys):
+    rc = main(["suite", "--scenes", "point-light-sphere", "--estimators", "brdf", "--store", str(tmp_path / "s"),
+               "--no-progress"])
+    out = capsys.readouterr().out
+    assert rc == 3
+    assert "nothing was verified" in out
+
+
+def test_reproducibility_is_probed_and_recorded_with_the_run(tmp_path, capsys):
+    """Another renderer's reproducibility is measured, not assumed: a renderer that draws from
+    the clock is found out, and the stored result says so."""
+    s = tmp_path / "s"
+    rc = main(["validate", "--renderer", "python:toy_renderers:unseeded", "--scenes", "open-furnace-diffuse",
+               "--store", str(s), "--no-progress"])
+    out = capsys.readouterr().out
+    assert rc in (0, 1, 3)
+    assert "NOT bit-for-bit reproducible for a seed" in out
+    res = RunStore(s).load_result(RunStore(s).runs()[0]["run_id"])
+    assert res["reproducibility"]["bit_identical"] is False and res["reproducibility"]["pixels_differing"] > 0
+    assert main(["validate", "--renderer", "python:toy_renderers:good", "--scenes", "open-furnace-diffuse",
+                 "--store", str(s), "--no-progress"]) == 0
+    assert "agreed bit for bit" in capsys.readouterr().out
