@@ -172,12 +172,7 @@ def execute(opts: RunOptions, settings, title: str) -> int:
         what, code = ("terminated", 143) if isinstance(e, Terminated) else ("interrupted", 130)
         raise FurnaceError(f"{what}; finished batches are stored: resume with --resume {run_id}", code) from None
     if repro is not None:
-        verdict.notes.append(
-            f"{settings.renderer.display}: " + (f"{repro['renders']} renders of one seed at {repro['spp']} spp agreed bit for bit (a probe, not a "
-                                       "proof: thread scheduling can still differ)" if repro["bit_identical"] else
-            f"NOT bit-for-bit reproducible for a seed ({repro['renders']} renders at {repro['spp']} spp: up to "
-            f"{repro['pixels_differing']} pixels differ, by up to {repro['max_relative_difference']:.2g} of the image "
-            "mean): a repeated or resumed run may not reproduce its verdict bit for bit") + " (probe)")
+        verdict.notes.append(f"{settings.renderer.display}: {_repro_text(repro)} (probe)")
     status = {0: "passed", 1: "failed", 3: "inconclusive"}[verdict.exit_code]
     store.save_result(run_id, {**stored_result(verdict, settings, plan, title), "reproducibility": repro})
     store.finish_run(run_id, status, verdict.counts())
@@ -205,6 +200,15 @@ def stored_result(verdict, settings, plan, title: str) -> dict:
              + [x for ab in plan.comparisons for x in ab]}
     return {"format": "furnace-verdict/1", "command": settings.command, "title": title, "created": time.time(),
             "settings": settings.key(), "machine": machine(), "cases": cases, **verdict_dict(verdict)}
+
+
+def _repro_text(repro: dict) -> str:
+    if repro["bit_identical"]:
+        return (f"{repro['renders']} renders of one seed at {repro['spp']} spp agreed bit for bit (a probe, not a "
+                "proof: thread scheduling can still differ)")
+    return (f"NOT bit-for-bit reproducible for a seed ({repro['renders']} renders at {repro['spp']} spp: up to "
+            f"{repro['pixels_differing']} pixels differ, by up to {repro['max_relative_difference']:.2g} of the image "
+            "mean): a repeated or resumed run may not reproduce its verdict bit for bit")
 
 
 def cmd_suite(args) -> int:

@@ -2,7 +2,6 @@
 SIGTERM, a cmd: wrapper's orphans, NaN images, bad arguments found only after a run, a run that
 verified nothing, NaN in JSON."""
 import json
-import os
 import signal
 import sqlite3
 import subprocess
