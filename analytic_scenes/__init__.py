@@ -1,8 +1,17 @@
 """Analytic scenes: the scene model, the catalogue of closed-form scenes, exporters."""
 from .model import *  # noqa: F401,F403
 from .model import __all__ as _model_all
-from .catalogue import AnalyticScene, CATALOGUE, UnknownSceneError, get, names
+from .catalogue import AnalyticScene, CATALOGUE, UnknownSceneError, names
+from .catalogue import get as _catalogue_get
 from .reference import Reference, pixel_reference
+from .stress import member as _stress_member
+
+
+def get(name: str) -> AnalyticScene:
+    """A catalogue scene, or a member ``stress:FAMILY@VALUE`` of a stress family
+    (``analytic_scenes.stress``: generated from the scene model, not listed in the catalogue)."""
+    return _stress_member(name) if name.startswith("stress:") else _catalogue_get(name)
+
 
 __all__ = list(_model_all) + ["AnalyticScene", "CATALOGUE", "UnknownSceneError", "get", "names",
                               "Reference", "pixel_reference"]

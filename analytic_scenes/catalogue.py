@@ -128,6 +128,7 @@ def names() -> list[str]:
 
 
 def get(name: str) -> AnalyticScene:
+    """A catalogue scene by name (``analytic_scenes.get`` also finds stress members)."""
     try:
         return _REG[name]
     except KeyError:

@@ -95,10 +95,15 @@ def _mis(p_a, p_b, power: bool):
     return np.where(np.isfinite(p_a) & (p_a > 0), np.where(np.isfinite(w), w, 1.0), 0.0)
 
 
-HARD_MAX_DEPTH = 4096
+HARD_MAX_DEPTH = 1 << 17
 """Paths still alive after this many vertices are stopped and *counted*
 (``PathTracer.truncated``): a ray caught by total internal reflection at the
-critical angle, under a survival rule that keeps q = 1, would never end."""
+critical angle, under a survival rule that keeps q = 1, would never end. It was
+4096 until ``furnace stress`` showed what that costs a correct estimator: in a
+closed furnace of albedo rho a path outlives N vertices with probability rho^N,
+so 4096 biased rho = 0.999 by -1.6% and rho = 0.9999 by -66%; at 2^17 the loss
+is rho^N = 2e-6 at 0.9999. (A q = 1 trap now costs 2^17 bounces before it is
+cut: seconds, for a path that should not exist.)"""
 
 
 class PathTracer:

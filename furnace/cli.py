@@ -13,6 +13,7 @@ from harness.errors import FurnaceError, Terminated
 
 from . import args as T
 from .bench import add_commands as add_bench_commands
+from .stress import add_commands as add_stress_commands
 from .run import add_commands
 
 EXIT_OK, EXIT_USAGE = 0, 2
@@ -112,6 +113,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=cmd_export)
     add_commands(sub)
     add_bench_commands(sub)
+    add_stress_commands(sub)
     return p
 
 

@@ -17,13 +17,19 @@ from . import args as T
 
 
 def _common(sp):
-    sp.add_argument("--scenes", nargs="+", metavar="SCENE", help="catalogue scenes (default: all)")
+    _common_run_args(sp)
+
+
+def _common_run_args(sp, scenes: bool = True):
+    """The arguments of every command that runs cases through the suite."""
+    if scenes:
+        sp.add_argument("--scenes", nargs="+", metavar="SCENE", help="catalogue scenes (default: all)")
     sp.add_argument("--alpha", type=T.alpha, default=0.01, help="family-wise false-positive rate (default 0.01)")
     sp.add_argument("--target-bias", type=T.positive_float("target-bias"), default=0.01,
                     help="relative bias each verdict should detect with 99%% power (default 0.01)")
     sp.add_argument("--tolerance", type=T.nonneg_float, default=0.0,
                     help="practical tolerance: test |relative bias| > TOL instead of bias != 0 (default 0)")
-    sp.add_argument("--profile", choices=["quick", "full"], default="quick")
+    sp.add_argument("--profile", choices=["quick", "full", "stress"], default="quick")
     sp.add_argument("--json", metavar="PATH", help="write every CheckResult as JSON")
     sp.add_argument("--junit", metavar="PATH", help="write JUnit XML")
     sp.add_argument("--seed", type=T.seed, default=0, help="run seed, an integer >= 0 (default 0: reproducible)")
@@ -128,13 +134,16 @@ def settings_from_args(args, command: str):
                     seed=args.seed)
 
 
-def execute(opts: RunOptions, settings, title: str) -> int:
+def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> int:
+    """Run ``plan`` (default: the cases ``build_cases`` makes of ``settings``), store, print and
+    write the verdict. ``extra(verdict) -> (key, data, printer)`` adds a command's own summary
+    (stored under ``key``, printed by ``printer(data)`` after the verdict)."""
     from harness.store import RunStore
     from harness.suite import build_cases, run_suite
     from reports.console import ProgressBar
     from reports.verdict import print_verdict, write_json, write_junit
     T.check_outputs(files=(("--json", opts.json), ("--junit", opts.junit)), dirs=(("--report", opts.report),))
-    plan = build_cases(settings)
+    plan = plan if plan is not None else build_cases(settings)
     if not plan:
         raise FurnaceError("nothing to run: no case matches the chosen scenes and estimators")
     store = RunStore(opts.store)
@@ -174,7 +183,13 @@ def execute(opts: RunOptions, settings, title: str) -> int:
     if repro is not None:
         verdict.notes.append(f"{settings.renderer.display}: {_repro_text(repro)} (probe)")
     status = {0: "passed", 1: "failed", 3: "inconclusive"}[verdict.exit_code]
-    store.save_result(run_id, {**stored_result(verdict, settings, plan, title), "reproducibility": repro})
+    result = {**stored_result(verdict, settings, plan, title), "reproducibility": repro}
+    printer = None
+    if extra is not None:
+        key, data, printer = extra(verdict)
+        result[key] = data
+    from reports.verdict import clean
+    store.save_result(run_id, clean(result))
     store.finish_run(run_id, status, verdict.counts())
     try:                                 # files first: a closed pipe on stdout loses nothing
         if opts.json:
@@ -187,6 +202,8 @@ def execute(opts: RunOptions, settings, title: str) -> int:
         from .bench import write_report_of
         write_report_of(store, [run_id], opts.report)
     print_verdict(verdict, title=title, verbose=opts.verbose)
+    if printer is not None:
+        printer(result[key])
     return verdict.exit_code
 
 

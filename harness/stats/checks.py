@@ -203,7 +203,17 @@ def pixel_tests(means, reference, mask, alpha: float, *, testable=None, variance
     ``testable`` (H, W) marks pixels whose batch means are near-normal; it must
     come from data independent of ``means`` (see :func:`testable_pixels`). If
     omitted, the first quarter of the batches decides it and the rest are tested.
-    Returns (chi2 result, max-z result)."""
+    Returns (chi2 result, max-z result); both SKIP, with the reason, where the batch means are not
+    finite (the finite check judges those) or no pixel is exact."""
+    if not np.any(mask) or not np.all(np.isfinite(means[:, mask, :])) or not np.all(np.isfinite(reference[mask])):
+        why = ("no pixel where the reference is exact" if not np.any(mask) else
+               "non-finite batch means (NaN or Inf in the images): the finite check judges the renderer")
+        return CheckResult.skip(f"{name}-chi2", why, alpha), CheckResult.skip(f"{name}-max-z", why, alpha)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
+        return _pixel_tests(means, reference, mask, alpha, testable, variances, spp, name)
+
+
+def _pixel_tests(means, reference, mask, alpha, testable, variances, spp, name):
     B = means.shape[0]
     if testable is None:
         if B < 8:
@@ -299,19 +309,36 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
     B = means.shape[0]
     if B < 2:
         raise ValueError(f"global_mean_test needs at least 2 batches, got {B}")
-    g, per, unit = per_batch_relative(means, reference, mask)
-    b = float(g.mean())
-    se = float(g.std(ddof=1) / math.sqrt(B))
+    if not np.any(mask):
+        return CheckResult.skip(name, "no pixel where the reference is exact", alpha)
+    with np.errstate(all="ignore"):
+        g, per, unit = per_batch_relative(means, reference, mask)
+    if not np.all(np.isfinite(g)) or not np.all(np.isfinite(reference[mask])):
+        return CheckResult.skip(name, "non-finite batch means (NaN or Inf in the images, or an image total beyond "
+                                      "float64): the finite check judges the renderer", alpha)
+    s0 = float(np.max(np.abs(g)))                  # scaled: errors near 1e300 must not overflow their square
+    b = float(s0 * np.mean(g / s0)) if s0 > 0 else 0.0
+    se = float(s0 * np.std(g / s0, ddof=1) / math.sqrt(B)) if s0 > 0 else 0.0
     # spread at rounding level is no spread: relative errors of exact estimators are ~1e-16
     scale = 1.0 if unit == "relative" else max(1.0, float(np.abs(_masked(means, mask)).sum(1).mean()))
+    black = False
     if se <= ROUNDING * scale:
         exact = abs(b) <= ROUNDING * scale
         p = 1.0 if (exact or abs(b) <= tolerance) else 0.0
         t = 0.0
         extra_msg = "" if exact else f"; zero spread across batches but off by {b:.3g}"
+        # every sample zero where the answer is positive: a renderer that renders black, or one whose
+        # contributions are rarer than the samples drawn (BSDF sampling of a tiny light). A
+        # non-negative estimator can be all zero with any probability, so the data cannot tell
+        black = not exact and bool(np.all(_masked(means, mask) == 0)) and bool(np.any(_masked(reference[None], mask) > 0))
+        if black:
+            extra_msg = ("; every batch is zero where the answer is positive: the renderer renders black, or no "
+                         "sample reached a contribution (rarer than the samples drawn)")
     else:
         t = b / se
-        p = _johnson_p(g, tolerance) if B >= JOHNSON_MIN_BATCHES else _tol_p(b, se, B - 1, tolerance)
+        # (scale-free: computed on g / s0, so that errors near 1e300 do not overflow their powers)
+        p = (_johnson_p(g / s0, tolerance / s0) if B >= JOHNSON_MIN_BATCHES
+             else _tol_p(b / s0, se / s0, B - 1, tolerance / s0))
         extra_msg = ""
     tcrit = _t_crit(alpha / 2, B - 1)
     ci = (b - tcrit * se, b + tcrit * se)
@@ -320,7 +347,8 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
            + (f", tolerance {tolerance:g}" if tolerance else "") + extra_msg)
     return CheckResult(name, t, p, alpha, p > alpha, msg, dof=B - 1, detectable_bias=det, bias=b, ci=ci,
                        bias_unit=unit, tolerance=tolerance, se=se, assumes_independent_pixels=False,
-                       extra={"channel_bias": per.mean(0).tolist(), "normality": normality(g)})
+                       extra={"channel_bias": per.mean(0).tolist(), "normality": normality(g / s0 if s0 > 0 else g),
+                              "all_zero": black})
 
 
 # ----------------------------------------------------------- two sample

@@ -11,7 +11,7 @@ from ..spec import RendererSpec
 
 __all__ = ["Settings", "PROFILE_NAMES", "AGAINST"]
 
-PROFILE_NAMES = ("quick", "full")
+PROFILE_NAMES = ("quick", "full", "stress")
 AGAINST = ("closed-form", "reference")
 
 
@@ -43,8 +43,8 @@ class Settings:
     seed: int = 0
 
     def __post_init__(self):
-        if self.command not in ("suite", "validate"):
-            raise FurnaceError(f"Settings.command must be suite or validate, got {self.command!r}")
+        if self.command not in ("suite", "validate", "stress"):
+            raise FurnaceError(f"Settings.command must be suite, validate or stress, got {self.command!r}")
         if self.renderer is not None and not isinstance(self.renderer, RendererSpec):
             object.__setattr__(self, "renderer", RendererSpec.parse(self.renderer))
         for name in ("scenes", "estimators"):

@@ -247,6 +247,11 @@ def _promise(r: Row, a: float, settings) -> Row:
     det = detectable_bias(se, dof, a) + tol
     r = replace(r, detectable=det)
     norm = c.extra.get("normality", {})
+    if r.status == "FAIL" and c.extra.get("all_zero"):
+        return replace(r, status="INCONCLUSIVE",
+                       reason=("every sample was zero where the answer is positive: the renderer renders black, or "
+                               f"its contributions are rarer than the {r.spp} x {r.batches} samples per pixel drawn "
+                               "(the data cannot tell; more samples or another technique can)"))
     if r.status == "FAIL" and norm.get("p", 1.0) <= checks.NORMALITY_ALPHA:
         # a rejection by a t test whose batch means are far from normal is not calibrated
         return replace(r, status="INCONCLUSIVE",

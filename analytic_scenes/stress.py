@@ -1,0 +1,219 @@
+"""Stress families: parameter sweeps to the numerical edges, each with its closed form.
+
+A family is generated from the scene model (one builder, one parameter), and
+its closed form is read off the built scene, not typed in per value: the
+light-over-plane answers evaluate the irradiance formulas at the scene's own
+light geometry, the closed furnace's at its own albedo. A member is named
+``stress:FAMILY@VALUE`` and is found by ``analytic_scenes.get`` like a
+catalogue scene (it is not listed in the catalogue).
+
+Why each family breaks renderers is in its ``why``; ``furnace stress --list``
+prints them.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Callable
+
+import numpy as np
+
+from . import closed_forms as cf
+from .catalogue import CLOSED_LE, DISK_LIGHT, SPHERE_LIGHT, AnalyticScene, UnknownSceneError
+from .catalogue import _emitted, _plane, _plane_camera
+from .model import AreaEmitter, Black, Camera, Disk, Lambertian, Object, Rectangle, Scene, Sphere
+
+__all__ = ["Family", "FAMILIES", "member", "family_names", "transform"]
+
+
+@dataclass(frozen=True)
+class Family:
+    name: str
+    parameter: str                   # what is swept, with its unit
+    values: tuple
+    why: str                         # why it breaks renderers
+    build: Callable                  # (value, w, h) -> Scene
+    radiance: Callable               # the scene-driven closed form (see AnalyticScene.radiance)
+    estimators: tuple                # our default estimators for it
+    expect: str = ""                 # what theory says about the variance along the sweep
+    tags: tuple = ()
+    size: int = 12                   # image width and height of its cases
+
+    def member_name(self, value) -> str:
+        return f"stress:{self.name}@{value:g}"
+
+    def entry(self, value) -> AnalyticScene:
+        return AnalyticScene(name=self.member_name(value), summary=f"{self.name}: {self.parameter} = {value:g}",
+                             derivation=self.why, build=lambda w, h, v=value: self.build(v, w, h),
+                             radiance=self.radiance, default_size=(12, 12), tags=("stress",) + self.tags)
+
+
+# ------------------------------------------------------------- geometry moves
+def _mv(p, s, t):
+    return tuple(float(x) for x in np.asarray(p, float) * s + np.asarray(t, float))
+
+
+def _sv(v, s):
+    return tuple(float(x) for x in np.asarray(v, float) * s)
+
+
+def transform(scene: Scene, scale: float = 1.0, offset=(0.0, 0.0, 0.0)) -> Scene:
+    """The scene with every position mapped p -> scale p + offset (camera, shapes); radiances
+    unchanged, so every pixel's closed form is unchanged (irradiance from an area light depends
+    on angles only). Point lights are refused (their intensity would have to scale)."""
+    if scene.point_lights:
+        raise ValueError("transform: point lights do not scale with the scene")
+    cam = scene.camera
+    cam2 = replace(cam, origin=_mv(cam.origin, scale, offset), target=_mv(cam.target, scale, offset))
+    objs = []
+    for o in scene.objects:
+        sh = o.shape
+        if isinstance(sh, Sphere):
+            sh2 = Sphere(_mv(sh.center, scale, offset), sh.radius * scale, sh.inward)
+        elif isinstance(sh, Rectangle):
+            sh2 = Rectangle(_mv(sh.corner, scale, offset), _sv(sh.edge0, scale), _sv(sh.edge1, scale))
+        else:
+            sh2 = Disk(_mv(sh.center, scale, offset), sh.normal, sh.radius * scale)
+        objs.append(Object(sh2, o.material, o.emitter))
+    return Scene(cam2, tuple(objs), scene.environment, ())
+
+
+# ------------------------------------------------------------- closed forms
+def _plane_lights_radiance(scene, p, n, wo, k):
+    """L on the Lambertian plane (object 0) under black area lights wholly above it, from the
+    scene's own lights: rho / pi times the sum of their irradiances (spheres: pi Le sin^2 alpha
+    cos theta; disks parallel to the plane: the view factor; rectangles: Lambert's polygon
+    formula); an emitter's own radiance where a ray sees it."""
+    obj = scene.objects[k]
+    if k > 0:
+        return _emitted(obj, n, wo)
+    e = np.zeros((len(p), 3))
+    for o in scene.objects[1:]:
+        sh, le = o.shape, np.asarray(o.emitter.radiance)
+        if isinstance(sh, Sphere):
+            e += cf.sphere_light_irradiance(p, n, sh.center, sh.radius, le)
+        elif isinstance(sh, Disk):
+            c = np.asarray(sh.center)
+            h = c[2] - p[:, 2]
+            s = np.hypot(p[:, 0] - c[0], p[:, 1] - c[1])
+            e += math.pi * cf.parallel_disk_view_factor(h, s, sh.radius)[:, None] * le[None, :]
+        else:
+            e += cf.polygon_irradiance(p, n, sh.vertices(), le)
+    return np.asarray(scene.objects[0].material.albedo)[None, :] / math.pi * e
+
+
+def _closed_radiance(scene, p, n, wo, k):
+    """Inside an emitting diffuse sphere of albedo rho: L = Le / (1 - rho) everywhere."""
+    o = scene.objects[0]
+    return np.broadcast_to(np.asarray(o.emitter.radiance) / (1.0 - np.asarray(o.material.albedo)), (len(p), 3))
+
+
+# ------------------------------------------------------------- builders
+def _sphere_light(radius, center=SPHERE_LIGHT["center"], power_radius=SPHERE_LIGHT["radius"]):
+    """A sphere light of the catalogue's power (radiance scaled by (r0 / r)^2)."""
+    le = tuple(x * (power_radius / radius) ** 2 for x in SPHERE_LIGHT["radiance"])
+    return Object(Sphere(center, radius), Black(), AreaEmitter(le))
+
+
+def _shrinking_sphere(r, w, h):
+    return Scene(_plane_camera(w, h), (_plane(), _sphere_light(r)))
+
+
+def _shrinking_disk(r, w, h):
+    le = tuple(x * (DISK_LIGHT["radius"] / r) ** 2 for x in DISK_LIGHT["radiance"])
+    light = Object(Disk(DISK_LIGHT["center"], (0.0, 0.0, -1.0), r), Black(), AreaEmitter(le))
+    return Scene(_plane_camera(w, h), (_plane(), light))
+
+
+GRAZING_RADIUS = 0.05
+
+
+def _touching(gap, w, h):
+    """A small sphere light (radius 0.05, the catalogue's power) whose lowest point is ``gap``
+    above the plane's centre."""
+    r = GRAZING_RADIUS
+    return Scene(_plane_camera(w, h), (_plane(), _sphere_light(r, (0.0, 0.0, r + gap))))
+
+
+def _horizon(height, w, h):
+    """The catalogue's sphere light moved to the plane's far edge and lowered: most of the plane
+    sees it at grazing angles (cos theta -> 0) as ``height`` falls to just above its radius."""
+    r = 0.1
+    return Scene(_plane_camera(w, h), (_plane(), _sphere_light(r, (0.0, 1.9, height))))
+
+
+def _closed(rho, w, h):
+    cam = Camera(origin=(0.0, 0.0, 0.0), target=(0.0, 0.0, -1.0), up=(0.0, 1.0, 0.0), fov=60.0, width=w, height=h)
+    return Scene(cam, (Object(Sphere((0, 0, 0), 1.0, inward=True), Lambertian((rho,) * 3), AreaEmitter(CLOSED_LE)),))
+
+
+def _sphere_plane(w, h):
+    light = Object(Sphere(SPHERE_LIGHT["center"], SPHERE_LIGHT["radius"]), Black(), AreaEmitter(SPHERE_LIGHT["radiance"]))
+    return Scene(_plane_camera(w, h), (_plane(), light))
+
+
+def _translated(d, w, h):
+    return transform(_sphere_plane(w, h), 1.0, tuple(np.full(3, d / math.sqrt(3.0))))
+
+
+def _scaled(s, w, h):
+    return transform(_sphere_plane(w, h), s)
+
+
+_LIGHTS = ("brdf", "light", "mis-power", "mis-power-solid-angle")
+FAMILIES = {f.name: f for f in (
+    Family("sphere-light-shrink", "sphere light radius (constant power)", (1e-1, 1e-2, 1e-3, 1e-4, 1e-5),
+           "a light of fixed power shrinking to a point: BSDF sampling finds it ever more rarely (variance ~ "
+           "r^-2), area sampling of a sphere wastes the far half, and the pdf of a light sample (~ 1 / r^2) "
+           "and its radiance (~ 1 / r^2) grow towards float32's range",
+           _shrinking_sphere, _plane_lights_radiance, _LIGHTS,
+           "BSDF sampling: variance ~ r^-2; light sampling: bounded", ("sphere-light",)),
+    Family("disk-light-shrink", "disk light radius (constant power)", (1e-1, 1e-2, 1e-3, 1e-4, 1e-5),
+           "a disk light shrinking at constant power: as the sphere, and a one-sided emitter whose area pdf "
+           "1 / (pi r^2) overflows float32 at r ~ 1e-19 and loses digits far sooner",
+           _shrinking_disk, _plane_lights_radiance, ("brdf", "light", "mis-power"),
+           "BSDF sampling: variance ~ r^-2; light sampling: bounded", ("disk-light",)),
+    Family("light-touching", "gap between a small sphere light and the plane", (1e-1, 1e-2, 1e-3, 1e-4),
+           "a light almost touching the surface: shadow rays of length ~ gap, where a ray offset of fixed size "
+           "skips the light or hits the surface again; 1 / d^2 in the light pdf near the contact point",
+           _touching, _plane_lights_radiance, ("light", "mis-power", "mis-power-solid-angle"),
+           "light sampling: bounded away from the contact; the pixel under the light grows like 1 / gap", ()),
+    Family("light-to-horizon", "height of a sphere light of radius 0.1 at the plane's far edge", (1.0, 0.3, 0.15, 0.11),
+           "a light sliding down to the horizon: cos theta -> 0 at the shading points, grazing shadow rays along "
+           "the surface, cosine sampling that almost never goes there",
+           _horizon, _plane_lights_radiance, ("brdf", "light", "mis-power"), "", ()),
+    Family("closed-furnace-albedo", "albedo of the emitting sphere around the camera", (0.99, 0.999, 0.9999),
+           "albedo near one: 1 / (1 - rho) bounces on average (10 000 at 0.9999), where Russian roulette decides "
+           "the variance (finite only for q >= rho^2-ish rules), hard depth caps bias the answer, and float32 "
+           "throughput sums lose digits",
+           _closed, _closed_radiance, ("brdf-rr-albedo", "light-rr-albedo"),
+           "rr-albedo: variance ~ rho / (1 - rho)^2 (Geometric path length)", ("closed",), size=1),
+    Family("translated", "distance of the whole sphere-light-plane scene from the origin", (0.0, 1e3, 1e5, 1e7),
+           "far from the origin a float32 coordinate keeps ~7 digits: at 1e7 its step is 1, larger than the "
+           "scene; ray offsets that do not scale with the coordinates self-intersect or leak",
+           _translated, _plane_lights_radiance, ("brdf", "light", "mis-power"),
+           "unchanged by the move (same image)", ()),
+    Family("scaled", "scale of the whole sphere-light-plane scene about the origin", (1e-4, 1.0, 1e4),
+           "scaled by 1e-4 or 1e4: a fixed ray epsilon is larger than the scene or below its rounding, so "
+           "shadow rays self-intersect or miss; the image must not change",
+           _scaled, _plane_lights_radiance, ("brdf", "light", "mis-power"),
+           "unchanged by the scale (same image)", ()),
+)}
+
+
+def family_names() -> list:
+    return list(FAMILIES)
+
+
+def member(name: str) -> AnalyticScene:
+    """``stress:FAMILY@VALUE`` as a scene with its closed form."""
+    body = name.removeprefix("stress:")
+    fam, _, val = body.partition("@")
+    f = FAMILIES.get(fam)
+    if f is None or not val:
+        raise UnknownSceneError(f"unknown stress scene {name!r}; families: {', '.join(FAMILIES)}")
+    try:
+        v = float(val)
+    except ValueError:
+        raise UnknownSceneError(f"stress scene {name!r}: {val!r} is not a number") from None
+    return f.entry(v)

@@ -1,0 +1,31 @@
+"""``furnace stress`` on the console: per family, each value and renderer, then the growth of
+the variance along the sweep and the first failing value."""
+from __future__ import annotations
+
+__all__ = ["print_stress"]
+
+
+def _v(x, spec=".3g"):
+    return "-" if x is None else format(x, spec)
+
+
+def print_stress(families: list) -> None:
+    from rich.markup import escape
+    from reports.console import console
+    con = console()
+    for f in families:
+        con.print(f"\n[bold]{f['family']}[/]: {escape(f['parameter'])}  ({escape(f['expect'] or 'no ordering claimed')})",
+                  highlight=False)
+        for r in f["renderers"]:
+            ms = [m for m in f["members"] if m["renderer"] == r["renderer"]]
+            cells = []
+            for m in ms:
+                st = {"PASS": "ok", "FAIL": "[bold red]FAIL[/]", "INCONCLUSIVE": "[yellow]inc[/]",
+                      "SKIP": "[dim]skip[/]"}[m["status"]]
+                bias = "" if m["bias"] is None else f" {m['bias']:+.1e}"
+                cells.append(f"{m['value']:g}: {st}{bias} v={_v(m['variance'], '.2g')}")
+            exp = r["variance_exponent"]
+            tail = (f"; variance ~ p^{exp:+.2f}" if exp is not None else "") + \
+                   (f"; first FAIL at {r['first_failure']:g}" if r["first_failure"] is not None else "") + \
+                   (f"; [bold red]{r['nonfinite']} non-finite samples[/]" if r["nonfinite"] else "")
+            con.print(f"  {escape(r['name'])}: " + " | ".join(cells) + tail, highlight=False, soft_wrap=True)

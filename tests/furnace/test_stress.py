@@ -1,0 +1,51 @@
+"""``furnace stress``: listed families, a run that reads back per family, and the cases it
+caught in our tracer kept as tests."""
+import json
+
+import pytest
+
+import analytic_scenes as A
+from estimators import get_variant
+from estimators.render import render_sums
+from furnace.cli import main
+
+
+def test_list_names_every_family_with_why(capsys):
+    assert main(["stress", "--list"]) == 0
+    out = capsys.readouterr().out
+    from analytic_scenes.stress import FAMILIES
+    for f in FAMILIES:
+        assert f in out
+
+
+def test_a_stress_run_reports_per_family(tmp_path, capsys):
+    j = tmp_path / "s.json"
+    rc = main(["stress", "--families", "translated", "--store", str(tmp_path / "s"), "--no-progress",
+               "--json", str(j)])
+    out = capsys.readouterr().out
+    assert rc in (0, 3), out
+    assert "translated:" in out and "1e+07" in out
+    from harness.store import RunStore
+    st = RunStore(tmp_path / "s")
+    res = st.load_result(st.runs()[0]["run_id"])
+    fam = res["stress"][0]
+    assert fam["family"] == "translated" and len(fam["members"]) == 4 * 3
+    # the tracer's ray epsilon follows the scene's scale: the moved scene gives the same verdicts
+    assert all(m["status"] in ("PASS", "INCONCLUSIVE") for m in fam["members"]), fam["members"]
+    assert all(m["nonfinite"] == 0 for m in fam["members"])
+    assert json.loads(j.read_text())["counts"]["FAIL"] == 0
+
+
+def test_unknown_family_is_one_line(capsys):
+    assert main(["stress", "--families", "nope"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown stress family" in err[0]
+
+
+@pytest.mark.parametrize("kernel", ["auto", "general"])
+def test_no_hard_depth_cap_bias_at_albedo_0999(kernel):
+    """Found by the closed-furnace-albedo family: the hard depth cap of 4096 vertices stopped
+    1.7% of the paths at albedo 0.999 (-1.6% bias) and 66% at 0.9999. Now no path is cut."""
+    e = A.get("stress:closed-furnace-albedo@0.999")
+    *_, truncated, k = render_sums(e.scene(2, 2), get_variant("brdf-rr-albedo").replace(kernel=kernel), 128, 7)
+    assert truncated == 0
