@@ -38,6 +38,8 @@ class Family:
     expect: str = ""                 # what theory says about the variance along the sweep
     tags: tuple = ()
     size: int = 12                   # image width and height of its cases
+    axis: Callable = lambda v: v     # the variable the variance exponent is fitted against
+    axis_name: str = "p"
 
     def member_name(self, value) -> str:
         return f"stress:{self.name}@{value:g}"
@@ -187,7 +189,9 @@ FAMILIES = {f.name: f for f in (
            "the variance (finite only for q >= rho^2-ish rules), hard depth caps bias the answer, and float32 "
            "throughput sums lose digits",
            _closed, _closed_radiance, ("brdf-rr-albedo", "light-rr-albedo"),
-           "rr-albedo: variance ~ rho / (1 - rho)^2 (Geometric path length)", ("closed",), size=1),
+           "rr-albedo: relative variance ~ rho (bounded: Var = Le^2 rho / (1 - rho)^2 against L^2 = "
+           "Le^2 / (1 - rho)^2); the work per path grows as 1 / (1 - rho)", ("closed",), size=1,
+           axis=lambda rho: 1.0 - rho, axis_name="1 - rho"),
     Family("translated", "distance of the whole sphere-light-plane scene from the origin", (0.0, 1e3, 1e5, 1e7),
            "far from the origin a float32 coordinate keeps ~7 digits: at 1e7 its step is 1, larger than the "
            "scene; ray offsets that do not scale with the coordinates self-intersect or leak",

@@ -95,15 +95,35 @@ def _mis(p_a, p_b, power: bool):
     return np.where(np.isfinite(p_a) & (p_a > 0), np.where(np.isfinite(w), w, 1.0), 0.0)
 
 
-HARD_MAX_DEPTH = 1 << 17
+HARD_MAX_DEPTH = 4096
 """Paths still alive after this many vertices are stopped and *counted*
 (``PathTracer.truncated``): a ray caught by total internal reflection at the
-critical angle, under a survival rule that keeps q = 1, would never end. It was
-4096 until ``furnace stress`` showed what that costs a correct estimator: in a
-closed furnace of albedo rho a path outlives N vertices with probability rho^N,
-so 4096 biased rho = 0.999 by -1.6% and rho = 0.9999 by -66%; at 2^17 the loss
-is rho^N = 2e-6 at 0.9999. (A q = 1 trap now costs 2^17 bounces before it is
-cut: seconds, for a path that should not exist.)"""
+critical angle, under a survival rule that keeps q = 1, would never end."""
+
+LOSSY_MAX_DEPTH = 1 << 17
+"""The cap where every path ends by itself (:func:`hard_depth`). ``furnace stress``
+showed what 4096 costs a correct estimator there: in a closed furnace of albedo
+rho a path outlives N vertices with probability rho^N, so 4096 biased rho = 0.999
+by -1.6% and rho = 0.9999 by -66%; at 2^17 the loss is 2e-6 at 0.9999."""
+
+
+def _lossy(scene) -> bool:
+    """Every scattering surface is Lambertian (or black) with albedo < 1 in every channel."""
+    for o in scene.objects:
+        m = o.material
+        if m.kind == "black":
+            continue
+        if m.kind != "lambertian" or max(m.albedo) >= 1.0:
+            return False
+    return True
+
+
+def hard_depth(C, cfg) -> int:
+    """The hard vertex cap for ``cfg`` on a compiled scene: ``LOSSY_MAX_DEPTH`` where every path
+    ends by itself (Mitsuba's throughput rule keeps q <= 0.95; the albedo and weight rules have
+    q <= the albedo, < 1 on a lossy Lambertian scene), else ``HARD_MAX_DEPTH`` (a q = 1 trap would
+    otherwise cost 2^17 bounces)."""
+    return LOSSY_MAX_DEPTH if cfg.rr == "throughput" or _lossy(C.scene) else HARD_MAX_DEPTH
 
 
 class PathTracer:
@@ -115,6 +135,7 @@ class PathTracer:
         self.dt, self.eps = self.prec.dt, self.prec.eps
         self.pmf, self.select = light_selection(C, cfg.light_pick)
         self.truncated = 0
+        self.hard_depth = hard_depth(C, cfg)
         self.env_li = next((i for i, lt in enumerate(C.lights) if lt.kind == "environment"), -1)
 
     # ------------------------------------------------------------ lights
@@ -312,7 +333,7 @@ class PathTracer:
                     Ltot[idx[lit]] += beta[lit] * C.obj_emit[obj[lit]] * w[:, None]
             if cfg.max_depth is not None and depth >= cfg.max_depth:
                 break
-            if depth >= HARD_MAX_DEPTH:
+            if depth >= self.hard_depth:
                 self.truncated += int(idx.size)
                 break
             # ---- scatter, object by object (each has one material)

@@ -95,7 +95,9 @@ def summarise(verdict, plan: Cases, fams) -> list:
         for spec_text, ms in per.items():
             fails = [m["value"] for m in ms if m["status"] == "FAIL"]
             summary.append({"renderer": spec_text, "name": ms[0]["name"],
-                            "variance_exponent": _fit_exponent([m["value"] for m in ms], [m["variance"] for m in ms]),
+                            "variance_exponent": _fit_exponent([f.axis(m["value"]) for m in ms],
+                                                               [m["variance"] for m in ms]),
+                            "exponent_of": f.axis_name,
                             "first_failure": fails[0] if fails else None,
                             "nonfinite": sum(m["nonfinite"] or 0 for m in ms)})
         out.append({"family": f.name, "parameter": f.parameter, "why": f.why, "expect": f.expect,

@@ -25,7 +25,7 @@ def print_stress(families: list) -> None:
                 bias = "" if m["bias"] is None else f" {m['bias']:+.1e}"
                 cells.append(f"{m['value']:g}: {st}{bias} v={_v(m['variance'], '.2g')}")
             exp = r["variance_exponent"]
-            tail = (f"; variance ~ p^{exp:+.2f}" if exp is not None else "") + \
+            tail = (f"; variance ~ ({r.get('exponent_of', 'p')})^{exp:+.2f}" if exp is not None else "") + \
                    (f"; first FAIL at {r['first_failure']:g}" if r["first_failure"] is not None else "") + \
                    (f"; [bold red]{r['nonfinite']} non-finite samples[/]" if r["nonfinite"] else "")
             con.print(f"  {escape(r['name'])}: " + " | ".join(cells) + tail, highlight=False, soft_wrap=True)

@@ -51,7 +51,7 @@ from .. import sampling as S
 from ..compiled import Compiled, light_selection
 from ..config import EstimatorConfig
 from ..precision import precision
-from ..tracer import HARD_MAX_DEPTH
+from ..tracer import hard_depth
 from .geometry import Geometry
 from .lights import LightSampler
 from .rows import dot
@@ -87,6 +87,7 @@ class FastTracer:
         dt = self.dt = prec.dt
         self.eps = prec.eps
         self.truncated = 0
+        self.hard_depth = hard_depth(C, cfg)
         n_obj = len(C.obj_material)
         self.albedo = np.zeros((n_obj, 3))
         for k, comps in enumerate(C.obj_material):
@@ -306,11 +307,11 @@ class FastTracer:
         self._dmin += 1
         self._dmax += 1
         # ---- paths at the depth limit, and paths on black surfaces, end here
-        limit = HARD_MAX_DEPTH if cfg.max_depth is None else min(cfg.max_depth, HARD_MAX_DEPTH)
+        limit = self.hard_depth if cfg.max_depth is None else min(cfg.max_depth, self.hard_depth)
         at_limit = None
         if self._dmax >= limit:                  # (the pool's depth bounds skip the test otherwise)
             at_limit = depth >= limit
-            if cfg.max_depth is None or cfg.max_depth > HARD_MAX_DEPTH:
+            if cfg.max_depth is None or cfg.max_depth > self.hard_depth:
                 self.truncated += int((at_limit if self._live is None else at_limit & self._live).sum())
         if one and self.black[k0]:
             self._kill(np.ones(n, bool))
