@@ -187,13 +187,34 @@ def _shape(obj: m.Object) -> dict:
     return d
 
 
+def _clip_range(scene: m.Scene) -> tuple[float, float]:
+    """Mitsuba's near and far clip (defaults 1e-2 and 1e4) widened to the scene: a scene scaled by
+    1e-4 lies wholly inside the default near clip, one scaled by 1e4 beyond the far clip, and
+    both rendered black (found by ``furnace stress``'s scaled family). Written only where they
+    differ from the defaults (a scene within a unit and 1e3 of the camera exports as before)."""
+    o = np.asarray(scene.camera.origin, float)
+    reach = 0.0
+    for obj in scene.objects:
+        s = obj.shape
+        if isinstance(s, m.Sphere):
+            reach = max(reach, float(np.linalg.norm(np.asarray(s.center) - o)) + s.radius)
+        elif isinstance(s, m.Rectangle):
+            reach = max(reach, max(float(np.linalg.norm(v - o)) for v in s.vertices()))
+        else:
+            reach = max(reach, float(np.linalg.norm(np.asarray(s.center) - o)) + s.radius)
+    reach = reach or 1.0
+    return (1e-3 * reach if reach < 1.0 else 1e-2), max(1e4, 10.0 * reach)
+
+
 def mitsuba_tree(scene: m.Scene, *, integrator: dict | None = None, spp: int = 16, seed: int = 0) -> dict:
     """Neutral plugin tree for Mitsuba 3 (box filter, fov along y)."""
     cam = scene.camera
     tree: dict = {"type": "scene"}
     tree["integrator"] = integrator or {"type": "path", "max_depth": -1}
+    near, far = _clip_range(scene)
+    clip = {k: v for k, v, default in (("near_clip", near, 1e-2), ("far_clip", far, 1e4)) if v != default}
     tree["sensor"] = {
-        "type": "perspective", "fov": float(cam.fov), "fov_axis": "y",
+        "type": "perspective", "fov": float(cam.fov), "fov_axis": "y", **clip,
         "to_world": ("lookat", list(cam.origin), list(cam.target), list(cam.up)),
         "film": {"type": "hdrfilm", "width": cam.width, "height": cam.height,
                  "pixel_format": "rgb", "component_format": "float32", "rfilter": {"type": "box"}},

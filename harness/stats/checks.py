@@ -563,6 +563,9 @@ def seed_check(means, seeds, reference=None, mask=None, *, name: str = "seeds") 
         msg = f"{len(x)} batches with {distinct_seeds} seeds differ"
     elif exact:
         msg = f"{len(x)} batches identical across seeds, and exact: a zero-variance estimator"
+    elif not np.any(x):
+        msg = (f"{len(x)} batches with {distinct_seeds} seeds are all zero where the answer is not: the renderer "
+               "renders black whatever the seed")
     else:
         msg = f"{len(x)} batches with {distinct_seeds} seeds are bit-identical: the renderer ignores its seed"
     return CheckResult(name, float(same), 1.0 if ok else 0.0, 0.0, ok, msg)

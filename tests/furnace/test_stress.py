@@ -49,3 +49,16 @@ def test_no_hard_depth_cap_bias_at_albedo_0999(kernel):
     e = A.get("stress:closed-furnace-albedo@0.999")
     *_, truncated, k = render_sums(e.scene(2, 2), get_variant("brdf-rr-albedo").replace(kernel=kernel), 128, 7)
     assert truncated == 0
+
+
+def test_mitsuba_export_widens_its_clip_range_to_the_scene_and_only_then():
+    """Found by the scaled family: at scale 1e-4 the scene lay inside Mitsuba's default near clip
+    (1e-2) and at 1e4 beyond its far clip (1e4); both rendered black."""
+    from analytic_scenes.export import mitsuba_tree
+    small = mitsuba_tree(A.get("stress:scaled@0.0001").scene(4, 4))["sensor"]
+    big = mitsuba_tree(A.get("stress:scaled@10000").scene(4, 4))["sensor"]
+    assert small["near_clip"] < 1e-5 and "far_clip" not in small
+    assert big["far_clip"] > 1e5 and "near_clip" not in big
+    for name in A.names():
+        s = mitsuba_tree(A.get(name).scene(4, 4)) if name != "phong-furnace" else {"sensor": {}}
+        assert "near_clip" not in s["sensor"] and "far_clip" not in s["sensor"], name   # as before
