@@ -55,18 +55,27 @@ def test_sigterm_ends_a_run_like_ctrl_c(tmp_path):
                           "--estimators", "mis-power", "light", "brdf", "--profile", "full", "--store", str(store),
                           "--no-progress", "--workers", "2"], cwd=ROOT, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
-    t0 = time.time()
-    while time.time() - t0 < 120:                                # until the first batch is stored
-        try:
-            with sqlite3.connect(store / "index.sqlite") as db:
-                if db.execute("SELECT COUNT(*) FROM batches").fetchone()[0]:
-                    break
-        except sqlite3.Error:
-            pass
-        time.sleep(0.2)
-    assert len(_alive_with(str(store))) >= 2                     # the CLI and its workers
-    p.send_signal(signal.SIGTERM)
-    out, err = p.communicate(timeout=60)
+    try:
+        # until a batch is stored and the pool's workers are up (between the pilot's pool and the
+        # main batches' one there is a moment with none)
+        t0 = time.time()
+        stored = False
+        while time.time() - t0 < 120 and p.poll() is None:
+            try:
+                with sqlite3.connect(store / "index.sqlite") as db:
+                    stored = stored or db.execute("SELECT COUNT(*) FROM batches").fetchone()[0] > 0
+            except sqlite3.Error:
+                pass
+            if stored and len(_alive_with(str(store))) >= 3:       # the CLI and its two workers
+                break
+            time.sleep(0.05)
+        assert len(_alive_with(str(store))) >= 3
+        p.send_signal(signal.SIGTERM)
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+        p.communicate()
     assert p.returncode == 143, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "terminated" in lines[0] and "--resume" in lines[0], err
