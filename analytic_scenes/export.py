@@ -59,9 +59,22 @@ def scene_to_data(scene: m.Scene) -> dict:
 
 
 def _decode(data, where: str):
+    try:
+        return _decode_unchecked(data, where)
+    except m.SceneError:
+        raise
+    except (TypeError, ValueError, AttributeError, KeyError) as e:   # a value of the wrong type or shape
+        raise m.SceneError(f"{where}: {_one_line(e)}") from None
+
+
+def _one_line(e: Exception) -> str:
+    return " ".join(str(e).split()) or type(e).__name__
+
+
+def _decode_unchecked(data, where: str):
     if not isinstance(data, dict) or "kind" not in data:
         raise m.SceneError(f"{where}: expected an object with a 'kind', got {data!r}")
-    cls = _KINDS.get(data["kind"])
+    cls = _KINDS.get(data["kind"]) if isinstance(data["kind"], str) else None
     if cls is None:
         raise m.SceneError(f"{where}: unknown kind {data['kind']!r}")
     kw = {k: v for k, v in data.items() if k != "kind"}
@@ -76,6 +89,16 @@ def _decode(data, where: str):
 
 
 def scene_from_data(data: dict) -> m.Scene:
+    """A Scene from decoded JSON; anything malformed is a one-line SceneError naming where."""
+    try:
+        return _scene_from_data(data)
+    except m.SceneError as e:
+        raise m.SceneError(_one_line(e)) from None
+    except (TypeError, ValueError, AttributeError, KeyError) as e:
+        raise m.SceneError(f"scene: {_one_line(e)}") from None
+
+
+def _scene_from_data(data: dict) -> m.Scene:
     if not isinstance(data, dict) or data.get("format") != "furnace-scene":
         raise m.SceneError("not a furnace scene: missing \"format\": \"furnace-scene\"")
     if data.get("version") != FORMAT_VERSION:
@@ -83,9 +106,14 @@ def scene_from_data(data: dict) -> m.Scene:
     try:
         cam = data["camera"]
         camera = m.Camera(**{k: v for k, v in cam.items() if k != "kind"})
-    except (KeyError, TypeError) as e:
-        raise m.SceneError(f"camera: {e}") from None
+    except m.SceneError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise m.SceneError(f"camera: {_one_line(e)}") from None
     objs = []
+    for key in ("objects", "point_lights"):
+        if not isinstance(data.get(key, []), list):
+            raise m.SceneError(f"{key}: expected a list, got {type(data[key]).__name__}")
     for i, o in enumerate(data.get("objects", [])):
         if not isinstance(o, dict) or "shape" not in o:
             raise m.SceneError(f"objects[{i}]: expected an object with a 'shape'")

@@ -35,7 +35,13 @@ def _vec3(owner: str, name: str, value) -> Vec3:
         raise SceneError(f"{owner}.{name} must be 3 numbers, got {value!r}")
     if not np.all(np.isfinite(arr)):
         raise SceneError(f"{owner}.{name} must be finite, got {value!r}")
+    if np.any(np.abs(arr) > MAX_COORD):
+        raise SceneError(f"{owner}.{name} must be within +-{MAX_COORD:g} (its square would overflow), got {value!r}")
     return (float(arr[0]), float(arr[1]), float(arr[2]))
+
+
+MAX_COORD = 1e150
+"""Largest coordinate or vector component: beyond it a dot product overflows float64."""
 
 
 def _rgb(owner: str, name: str, value, *, lo=0.0, hi=math.inf) -> Vec3:
