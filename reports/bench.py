@@ -7,7 +7,7 @@ from pathlib import Path
 
 from .verdict import clean
 
-__all__ = ["print_bench", "write_bench_json", "fmt_seconds", "efficiency"]
+__all__ = ["print_bench", "write_bench_json", "fmt_seconds", "efficiency", "tte_text", "ttv_text"]
 
 
 def write_bench_json(result: dict, path) -> None:
@@ -58,19 +58,22 @@ def _short(x: float) -> str:
     return f"{float(m):.3g}e{int(e)}"
 
 
-def _tte(r, key) -> str:
+def tte_text(r, key) -> str:
+    """A contestant's time to relative RMSE ``key`` as text (console and report): '<= t' when
+    reached at the lowest rung, 't*' when extrapolated, 'never (error floor)', 'any (exact)'."""
     t = r.get("time_to_error", {}).get(key)
     if not t:
         return "-"
     if t["seconds"] is None:
-        return "never (floor)" if "floor" in t["how"] else "-"
-    mark = {"extrapolated along N^-1/2": "*", "at most (reached at the lowest rung)": "<="}.get(t["how"], "")
+        return "never (error floor)" if "floor" in t["how"] else "-"
     if t["how"].startswith("exact"):
-        return "any"
-    return (mark + " " if mark == "<=" else "") + fmt_seconds(t["seconds"]) + ("*" if mark == "*" else "")
+        return "any (exact)"
+    s = fmt_seconds(t["seconds"])
+    return ("<= " + s) if t["how"].startswith("at most") else (s + "*" if "extrapolated" in t["how"] else s)
 
 
-def _ttv(r, key) -> str:
+def ttv_text(r, key) -> str:
+    """The suite's predicted time to detect a relative bias ``key``, as text."""
     t = (r.get("time_to_verdict") or {}).get(key)
     if not t:
         return "-"
@@ -108,8 +111,8 @@ def print_bench(result: dict) -> None:
                 bias += f" [bold red]RMSE floor {fl['value']:.2g}[/]"
             if r.get("error"):
                 bias += f" [bold red]failed[/] {r['error']}"
-            t.add_row(name, r["name"], var, f"{r['paths_per_second'] / 1e6:.2f}", _eff_text(r), _tte(r, "0.01"),
-                      _tte(r, "0.001"), _ttv(r, "0.01"), bias)
+            t.add_row(name, r["name"], var, f"{r['paths_per_second'] / 1e6:.2f}", _eff_text(r), tte_text(r, "0.01"),
+                      tte_text(r, "0.001"), ttv_text(r, "0.01"), bias)
     con.print(t)
     skipped = [(sc["scene"], sk) for sc in result["scenes"] for sk in sc["skipped"]]
     if skipped:

@@ -18,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .bench import efficiency, fmt_seconds
+from .bench import efficiency, fmt_seconds, tte_text, ttv_text
 from .plots import case_figure, convergence_figure, efficiency_figure
+from .verdict import fmt_number
 
 __all__ = ["write_report"]
 
@@ -87,29 +88,18 @@ def _verdict_answer(res: dict) -> str:
             "<th>SKIP</th></tr>" + "".join(rows) + "</table>")
 
 
-def _num(x, spec: str) -> str:
-    """A stored number (JSON keeps NaN and inf as strings) formatted, or '' / its text."""
-    if x is None:
-        return ""
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        return str(x)
-    return format(v, spec) if math.isfinite(v) else str(x)
-
-
 def _row_html(r) -> str:
-    bias = _num(r.get("bias"), "+.2e")
+    bias = fmt_number(r.get("bias"), "+.2e")
     if r.get("ci"):
-        bias += f" [{_num(r['ci'][0], '+.1e')}, {_num(r['ci'][1], '+.1e')}]"
+        bias += f" [{fmt_number(r['ci'][0], '+.1e')}, {fmt_number(r['ci'][1], '+.1e')}]"
     det = r.get("detectable_at_threshold") if r.get("detectable_at_threshold") is not None else r.get("detectable_bias")
     why = r.get("reason") or (r.get("message") if r["status"] in ("FAIL", "SKIP") else "")
     p = r.get("adjusted_p") if r.get("adjusted_p") is not None else r.get("p_value")
     if r["status"] == "SKIP":
         p = None
     return (f"<tr><td>{_e(r['case'])}</td><td>{_e(r.get('name', ''))}</td><td class='{r['status']}'>{r['status']}"
-            f"</td><td class=num>{_num(p, '.2g')}</td><td class=num>{_e(bias)}</td>"
-            f"<td class=num>{_num(det, '.2e')}</td><td>{_e(why)}</td></tr>")
+            f"</td><td class=num>{fmt_number(p, '.2g')}</td><td class=num>{_e(bias)}</td>"
+            f"<td class=num>{fmt_number(det, '.2e')}</td><td>{_e(why)}</td></tr>")
 
 
 _HEAD = ("<tr><th>case</th><th>check</th><th>verdict</th><th>p (Holm)</th><th>bias [CI]</th><th>detectable</th>"
@@ -195,18 +185,6 @@ def _winners(bench: dict) -> str:
             "~ within noise)</th></tr>" + "".join(rows) + "</table>")
 
 
-def _tte(r, key):
-    t = r.get("time_to_error", {}).get(key)
-    if not t:
-        return "-"
-    if t["seconds"] is None:
-        return "never (error floor)" if "floor" in t["how"] else "-"
-    if t["how"].startswith("exact"):
-        return "any (exact)"
-    s = fmt_seconds(t["seconds"])
-    return ("&le; " + s) if t["how"].startswith("at most") else (s + "*" if "extrapolated" in t["how"] else s)
-
-
 def _bench_table(sc: dict) -> str:
     rows = []
     for r in sorted(sc["contestants"], key=lambda r: -(efficiency(r) or -1)):
@@ -220,8 +198,6 @@ def _bench_table(sc: dict) -> str:
         vci = v.get("ci")
         var = "0 (exact)" if v["exact"] else f"{v['value']:.3g}" + (f" [{vci[0]:.3g}, {vci[1]:.3g}]" if vci else "")
         th = r.get("theory_variance")
-        tv = (r.get("time_to_verdict") or {}).get("0.01")
-        ttv = "-" if not tv else ("exact" if tv.get("seconds") is None else fmt_seconds(tv["seconds"]))
         b = r["bias"]
         bias = (f"<span class=FAIL>{b['value']:+.2%}</span>" if b.get("significant")
                 else f"{b['value']:+.1e}")
@@ -232,7 +208,8 @@ def _bench_table(sc: dict) -> str:
         rows.append(f"<tr><td>{_e(r['name'])}</td><td class=num>{var}</td><td class=num>"
                     f"{'' if th is None else f'{th:.4g}'}</td><td class=num>{fmt_seconds(sps['median'])} "
                     f"({fmt_seconds(sps['min'])}-{fmt_seconds(sps['max'])})</td><td class=num>{eff}</td>"
-                    f"<td class=num>{_tte(r, '0.01')}</td><td class=num>{_tte(r, '0.001')}</td><td class=num>{ttv}"
+                    f"<td class=num>{_e(tte_text(r, '0.01'))}</td><td class=num>{_e(tte_text(r, '0.001'))}</td>"
+                    f"<td class=num>{_e(ttv_text(r, '0.01'))}"
                     f"</td><td class=num>{bias}</td></tr>")
     skipped = "".join(f"<li>{_e(s['name'])}: {_e(s['reason'])}</li>" for s in sc["skipped"])
     return ("<table><tr><th>renderer</th><th>variance / sample [CI]</th><th>closed form</th><th>s per spp "

@@ -7,15 +7,18 @@ from pathlib import Path
 from xml.sax.saxutils import escape, quoteattr
 
 
-def _fmt(x, spec=".3g"):
+def fmt_number(x, spec=".3g") -> str:
+    """A number formatted; '' for None; a non-finite one or a stored string (JSON keeps NaN as
+    null, older results as "nan") as its text."""
     if x is None:
         return ""
     try:
-        if not math.isfinite(x):
-            return str(x)
-    except TypeError:
+        v = float(x)
+    except (TypeError, ValueError):
         return str(x)
-    return format(x, spec)
+    return format(v, spec) if math.isfinite(v) else str(x)
+
+
 
 
 STYLE = {"PASS": "[green]PASS[/]", "FAIL": "[bold red]FAIL[/]", "INCONCLUSIVE": "[bold yellow]INCONCLUSIVE[/]",
@@ -30,17 +33,17 @@ def _row_text(r) -> str:
     if r.status == "SKIP":
         return f"{c.name}: {c.message.removeprefix('skipped: ')}"
     p = r.adjusted_p if r.adjusted_p is not None else c.p_value
-    parts = [f"{c.name}: statistic {_fmt(c.statistic)}", f"p (Holm) {_fmt(p, '.2g')}"]
+    parts = [f"{c.name}: statistic {fmt_number(c.statistic)}", f"p (Holm) {fmt_number(p, '.2g')}"]
     if c.bias is not None:
-        bias = f"bias {_fmt(c.bias, '+.2e')}"
+        bias = f"bias {fmt_number(c.bias, '+.2e')}"
         if c.ci:
-            bias += f" [{_fmt(c.ci[0], '+.1e')}, {_fmt(c.ci[1], '+.1e')}]"
+            bias += f" [{fmt_number(c.ci[0], '+.1e')}, {fmt_number(c.ci[1], '+.1e')}]"
         if c.tolerance:
             bias += f" tol {c.tolerance:g}"
         parts.append(bias)
     det = r.detectable if r.detectable is not None else c.detectable_bias
     if det is not None:
-        parts.append(f"detectable {_fmt(det, '.2e')}")
+        parts.append(f"detectable {fmt_number(det, '.2e')}")
     msg = c.message if r.status == "FAIL" else ""
     if r.status == "INCONCLUSIVE":
         msg = r.reason + (f"; needs ~{r.needs_spp} spp x {r.batches} batches" if r.needs_spp else "")
@@ -96,9 +99,9 @@ def print_verdict(verdict, *, title: str = "furnace suite", verbose: bool = Fals
     for case, status, ok, n, skipped, p, det in case_summaries(verdict):
         text = f"{ok}/{n} checks passed" + (f", {skipped} skipped" if skipped else "")
         if p is not None:
-            text += f"; worst p (Holm) {_fmt(p, '.2g')}"
+            text += f"; worst p (Holm) {fmt_number(p, '.2g')}"
         if det is not None:
-            text += f"; detectable bias {_fmt(det, '.2e')}"
+            text += f"; detectable bias {fmt_number(det, '.2e')}"
         _line(con, status, case, text, cols)
     shown = verdict.rows if verbose else [r for r in verdict.rows if r.status != "PASS"]
     if shown:

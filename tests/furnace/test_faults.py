@@ -151,3 +151,16 @@ def test_reproducibility_is_probed_and_recorded_with_the_run(tmp_path, capsys):
     assert main(["validate", "--renderer", "python:toy_renderers:good", "--scenes", "open-furnace-diffuse",
                  "--store", str(s), "--no-progress"]) == 0
     assert "agreed bit for bit" in capsys.readouterr().out
+
+
+def test_a_black_renderer_fails_though_an_all_zero_image_alone_is_inconclusive(tmp_path):
+    """All-zero batches cannot tell a broken renderer from an estimator whose contributions are
+    rarer than its samples, so image-mean is INCONCLUSIVE; but the same black image for every
+    seed is a FAIL of the seed check: the black renderer fails, a correct rare-event one does not."""
+    j = tmp_path / "v.json"
+    rc = main(["validate", "--renderer", "python:toy_renderers:black", "--scenes", "disk-light-plane",
+               "--store", str(tmp_path / "s"), "--no-progress", "--json", str(j)])
+    rows = {r["name"]: r for r in json.loads(j.read_text())["results"]}
+    assert rc == 1
+    assert rows["image-mean"]["status"] == "INCONCLUSIVE" and "renders black" in rows["image-mean"]["reason"]
+    assert rows["seeds"]["status"] == "FAIL" and "all zero" in rows["seeds"]["message"]

@@ -62,3 +62,11 @@ def test_mitsuba_export_widens_its_clip_range_to_the_scene_and_only_then():
     for name in A.names():
         s = mitsuba_tree(A.get(name).scene(4, 4)) if name != "phong-furnace" else {"sensor": {}}
         assert "near_clip" not in s["sensor"] and "far_clip" not in s["sensor"], name   # as before
+
+
+def test_the_variance_exponent_is_recovered_and_not_invented():
+    from harness.stress import _fit_exponent
+    r = [1e-1, 1e-2, 1e-3, 1e-4]
+    assert _fit_exponent(r, [3.0 * x ** -2 for x in r]) == pytest.approx(-2.0)
+    assert _fit_exponent(r, [0.05] * 4) == pytest.approx(0.0, abs=1e-12)
+    assert _fit_exponent(r, [0.05, None, 0.0, 0.05]) is None          # fewer than 3 measured values
