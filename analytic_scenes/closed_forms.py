@@ -87,7 +87,7 @@ def parallel_rectangle_corner_view_factor(a, b, c):
 
 
 # ----------------------------------------------------------- BRDF albedos
-def phong_albedo(mu_o, exponent: float, n_nodes: int = 200):
+def phong_albedo(mu_o, exponent: float, n_nodes: int = 24):
     """Directional albedo of the normalised Phong lobe with ks = 1,
     A(mu_o) = int fr cos(theta_i) d omega_i, integrated in the *lobe frame*
     (c = cos alpha around the mirror direction r, phi around r).
@@ -96,29 +96,33 @@ def phong_albedo(mu_o, exponent: float, n_nodes: int = 200):
     so the phi integral of max(0, wi.N) has the closed form
     2 (a acos(-a/b) + sqrt(b^2 - a^2)) (a = c mu_o, b = sqrt(1-c^2) sin theta_o),
     or 2 pi a when the whole circle is above the horizon (c >= sin theta_o).
-    The remaining 1-D integral over c is split at that kink, c* = sin(theta_o),
-    and done by Gauss-Legendre on each side.
+    The remaining 1-D integral over c is composite Gauss-Legendre on panels
+    split at that kink, c* = sin(theta_o), and at c = 1 - 2^-j (j = 1 .. log2 n
+    + 24): the lobe c^n has width ~1 / n next to c = 1, so panels halving
+    towards 1 resolve it for any exponent (a single rule over [0, 1] gave
+    A(1) = 0.25 instead of 1 at n = 1e5). Exact (1) at normal incidence to
+    rounding; agrees with a 4000-node single rule to 1e-10 for n <= 1e3.
     """
     mu_o = np.atleast_1d(np.asarray(mu_o, dtype=float))
     n = float(exponent)
-    sin_o = np.sqrt(np.maximum(0.0, 1.0 - mu_o**2))
     x, w = np.polynomial.legendre.leggauss(n_nodes)
     x, w = 0.5 * (x + 1.0), 0.5 * w
-
-    def piece(lo, hi, clipped):
+    levels = min(52, int(math.ceil(math.log2(max(n, 2.0)))) + 24)
+    towards_one = 1.0 - 2.0 ** -np.arange(1, levels + 1)
+    out = np.empty(len(mu_o))
+    for k, mu in enumerate(mu_o):
+        sin_o = math.sqrt(max(0.0, 1.0 - mu * mu))
+        brk = np.unique(np.concatenate([[0.0, 1.0, sin_o], towards_one]))
+        lo, hi = brk[:-1], brk[1:]
         c = lo[:, None] + (hi - lo)[:, None] * x[None, :]
         wt = (hi - lo)[:, None] * w[None, :]
-        a = c * mu_o[:, None]
-        if clipped:
-            b = np.sqrt(np.maximum(0.0, 1.0 - c * c)) * sin_o[:, None]
-            r = np.clip(-a / np.maximum(b, 1e-300), -1.0, 1.0)
-            inner = 2.0 * (a * np.arccos(r) + np.sqrt(np.maximum(0.0, b * b - a * a)))
-        else:
-            inner = 2.0 * math.pi * a
-        return np.sum(wt * c**n * inner, axis=1)
-
-    total = piece(np.zeros_like(mu_o), sin_o, True) + piece(sin_o, np.ones_like(mu_o), False)
-    return (n + 2) / (2 * math.pi) * total
+        a = c * mu
+        b = np.sqrt(np.maximum(0.0, 1.0 - c * c)) * sin_o
+        r = np.clip(-a / np.maximum(b, 1e-300), -1.0, 1.0)
+        clipped = 2.0 * (a * np.arccos(r) + np.sqrt(np.maximum(0.0, b * b - a * a)))
+        inner = np.where((hi <= sin_o)[:, None], clipped, 2.0 * math.pi * a)
+        out[k] = np.sum(wt * c**n * inner)
+    return (n + 2) / (2 * math.pi) * out
 
 
 def ggx_d(cos_m, alpha):
@@ -168,8 +172,9 @@ def ggx_albedo(mu_o, alpha: float, n_theta: int = 256, n_phi: int = 256):
 @lru_cache(maxsize=32)
 def albedo_table(kind: str, param: float, n: int = 2049) -> tuple[np.ndarray, np.ndarray]:
     """Tabulated directional albedo on a grid in mu_o = cos(theta_o) (0, 1]."""
-    mu = np.linspace(0.0, 1.0, n)
-    mu[0] = 1e-6
+    # uniform in mu, and geometric towards grazing, where near-delta lobes (GGX alpha 1e-4:
+    # A falls from 0.994 to 0.88 between mu = 1e-3 and 1e-4) change within one uniform step
+    mu = np.unique(np.concatenate([np.linspace(0.0, 1.0, n)[1:], np.geomspace(1e-7, 1e-2, 161)]))
     if kind == "phong":
         return mu, phong_albedo(mu, param)
     if kind == "ggx":

@@ -387,6 +387,10 @@ class Object:
             raise SceneError(f"Object.emitter must be an AreaEmitter or None, got {self.emitter!r}")
 
 
+ABSURD_FACTOR = 1e12
+"""See :attr:`Scene.absurd_sample`."""
+
+
 @dataclass(frozen=True)
 class Scene:
     """A camera, objects, an optional environment and point lights."""
@@ -411,6 +415,23 @@ class Scene:
             raise SceneError(f"Scene.environment must be an Environment or None, got {self.environment!r}")
         object.__setattr__(self, "objects", objs)
         object.__setattr__(self, "point_lights", pls)
+
+    @property
+    def largest_emission(self) -> float:
+        """The largest radiance an emitter (area or environment) has, or intensity a point light
+        has, in any channel (0 for a scene without lights)."""
+        le = [max(o.emitter.radiance) for o in self.objects if o.emitter is not None]
+        le += [max(self.environment.radiance)] if self.environment is not None else []
+        le += [max(p.intensity) for p in self.point_lights]
+        return max([0.0] + le)
+
+    @property
+    def absurd_sample(self) -> float:
+        """A sample above this is "absurdly large": ABSURD_FACTOR x the largest emission (at least
+        1). No estimator comes near it on a correct path (BSDF sampling of the stress families'
+        smallest light reaches ~1e-9 of it), while a pdf underflowing towards 0, or a weight
+        divided by a cosine of 1e-30, lands far above."""
+        return ABSURD_FACTOR * max(1.0, self.largest_emission)
 
     def with_resolution(self, width: int, height: int) -> "Scene":
         return Scene(self.camera.with_resolution(width, height), self.objects,

@@ -20,8 +20,9 @@ import numpy as np
 
 from . import closed_forms as cf
 from .catalogue import CLOSED_LE, DISK_LIGHT, SPHERE_LIGHT, AnalyticScene, UnknownSceneError
-from .catalogue import _emitted, _plane, _plane_camera
-from .model import AreaEmitter, Black, Camera, Disk, Lambertian, Object, Rectangle, Scene, Sphere
+from .catalogue import _emitted, _furnace, _plane, _plane_camera
+from .model import (AreaEmitter, Black, Camera, Dielectric, Disk, Lambertian, Object, Phong, Rectangle,
+                    RoughConductor, Scene, Sphere)
 
 __all__ = ["Family", "FAMILIES", "member", "family_names", "transform"]
 
@@ -40,6 +41,7 @@ class Family:
     size: int = 12                   # image width and height of its cases
     axis: Callable = lambda v: v     # the variable the variance exponent is fitted against
     axis_name: str = "p"
+    options: Callable | None = None  # value -> options of our tracer the sweep sets (not the scene)
 
     def member_name(self, value) -> str:
         return f"stress:{self.name}@{value:g}"
@@ -110,6 +112,39 @@ def _closed_radiance(scene, p, n, wo, k):
     return np.broadcast_to(np.asarray(o.emitter.radiance) / (1.0 - np.asarray(o.material.albedo)), (len(p), 3))
 
 
+def _lobe_furnace_radiance(scene, p, n, wo, k):
+    """A convex sphere of one glossy lobe in a uniform environment: one bounce, L = Le A(mu_o),
+    A the directional albedo of the scene's own lobe (closed_forms: GGX by half-vector
+    quadrature, Phong by composite lobe-frame quadrature, both accurate to ~1e-5 at the
+    family's extremes)."""
+    m = scene.objects[0].material
+    kind, param = ("ggx", m.alpha) if m.kind == "roughconductor" else ("phong", m.exponent)
+    mu = np.clip(np.einsum("ij,ij->i", n, wo), 0.0, 1.0)
+    a = cf.directional_albedo(kind, float(param), mu)
+    return a[:, None] * np.asarray(scene.environment.radiance)[None, :]
+
+
+def _lossless_furnace_radiance(scene, p, n, wo, k):
+    """A lossless dielectric in a uniform environment: L = Le outside it, whatever the index
+    (the radiance scale 1 / eta^2 on entering cancels on leaving; every path leaves)."""
+    return np.broadcast_to(np.asarray(scene.environment.radiance), (len(p), 3))
+
+
+def _mixture_furnace_radiance(scene, p, n, wo, k):
+    """A convex sphere whose material is a mixture of Lambertian and glossy lobes, in a uniform
+    environment: one bounce, L = Le sum_i w_i A_i(mu_o) (A = 1 for a white Lambertian)."""
+    m = scene.objects[0].material
+    mu = np.clip(np.einsum("ij,ij->i", n, wo), 0.0, 1.0)
+    a = np.zeros(len(p))
+    for c, w in zip(m.components, m.weights):
+        if c.kind == "lambertian":
+            a += w * c.albedo[0]
+        else:
+            kind, param = ("ggx", c.alpha) if c.kind == "roughconductor" else ("phong", c.exponent)
+            a += w * cf.directional_albedo(kind, float(param), mu)
+    return a[:, None] * np.asarray(scene.environment.radiance)[None, :]
+
+
 # ------------------------------------------------------------- builders
 def _sphere_light(radius, center=SPHERE_LIGHT["center"], power_radius=SPHERE_LIGHT["radius"]):
     """A sphere light of the catalogue's power (radiance scaled by (r0 / r)^2)."""
@@ -162,6 +197,50 @@ def _scaled(s, w, h):
     return transform(_sphere_plane(w, h), s)
 
 
+def _ggx(alpha, w, h):
+    return _furnace(RoughConductor(alpha))(w, h)
+
+
+def _phong(exponent, w, h):
+    return _furnace(Phong((1.0, 1.0, 1.0), exponent))(w, h)
+
+
+def _dielectric(ior, w, h):
+    return _furnace(Dielectric(ior))(w, h)
+
+
+def _ends_lights(k, w, h):
+    """Every light kind over the plane, of different powers (a three-entry pick table): a
+    rectangle and a disk in z = 1.5 facing down, a small sphere at x = 1.5, z = 0.5. The
+    coplanar lights cannot shadow one another, and no segment from the plane to them passes
+    the sphere (at z <= 0.6 such a segment has x <= 1.12 < 1.4), so the irradiances add."""
+    rect = Object(Rectangle((-1.5, -0.3, 1.5), (0.0, 0.6, 0.0), (1.0, 0.0, 0.0)), Black(), AreaEmitter((2.0,) * 3))
+    disk = Object(Disk((-0.6, 1.0, 1.5), (0.0, 0.0, -1.0), 0.3), Black(), AreaEmitter((8.0,) * 3))
+    ball = Object(Sphere((1.5, 0.0, 0.5), 0.1), Black(), AreaEmitter((40.0,) * 3))
+    return Scene(_plane_camera(w, h), (_plane(), rect, disk, ball))
+
+
+ENDS_LOBES = ((Lambertian((1.0, 1.0, 1.0)), RoughConductor(0.3), Phong((1.0, 1.0, 1.0), 20.0)), (0.4, 0.3, 0.3))
+
+
+def _ends_lobes(k, w, h):
+    """A sphere of 0.4 Lambertian + 0.3 GGX (alpha 0.3) + 0.3 Phong (n 20) in a uniform
+    environment (weights whose running sum 0.4 + 0.3 + 0.3 is 1 only to rounding)."""
+    from .model import Mixture
+    return _furnace(Mixture(*ENDS_LOBES))(w, h)
+
+
+_ENDS_WHY = ("u = 0 and u = 1 - 2^-53 (float32: 1 - 2^-24) are legal outputs of a uniform generator that a run "
+             "of millions of samples almost never draws: here one in 16 of the tracer's uniforms is forced there. "
+             "They put directions on the horizon (cos = 0, pdf = 0: 0 / 0), points on a light's rim, and u = 1 - "
+             "2^-53 past the last entry of a pick table whose running sum rounds below 1; the expectation is no "
+             "longer the closed form, so the checks are: every sample finite, none negative, none absurdly large")
+
+
+def _forced(k):
+    return {"force_u": int(k)}
+
+
 _LIGHTS = ("brdf", "light", "mis-power", "mis-power-solid-angle")
 FAMILIES = {f.name: f for f in (
     Family("sphere-light-shrink", "sphere light radius (constant power)", (1e-1, 1e-2, 1e-3, 1e-4, 1e-5),
@@ -202,6 +281,38 @@ FAMILIES = {f.name: f for f in (
            "shadow rays self-intersect or miss; the image must not change",
            _scaled, _plane_lights_radiance, ("brdf", "light", "mis-power"),
            "unchanged by the scale (same image)", ()),
+    Family("ggx-alpha", "GGX roughness alpha of a conductor sphere (F = 1) in a uniform environment",
+           (1e-2, 1e-3, 1e-4),
+           "a near-delta microfacet lobe: D peaks at 1 / (pi alpha^2) (3e7 at 1e-4) over a cone of width "
+           "~alpha, so visible-normal sampling must stay accurate at m ~ n, environment sampling almost "
+           "never lands in the lobe, and alpha^2 ~ 1e-8 meets float32's 1e-7 epsilon in 1 + t^2 / alpha^2",
+           _ggx, _lobe_furnace_radiance, ("brdf", "light", "mis-power"),
+           "BSDF sampling: bounded; environment sampling: variance ~ alpha^-2", ("glossy",),
+           axis_name="alpha"),
+    Family("phong-exponent", "normalised Phong exponent of a sphere in a uniform environment", (1e3, 1e4, 1e5),
+           "a near-delta Phong lobe: cos^n with n up to 1e5 has width ~1 / sqrt(n), u^(1 / (n + 1)) sits "
+           "within 1e-5 of 1 where float32 has 6e-8 steps, and environment sampling finds the lobe with "
+           "probability ~ 1 / n",
+           _phong, _lobe_furnace_radiance, ("brdf", "light", "mis-power"),
+           "BSDF sampling: bounded; environment sampling: variance ~ n", ("glossy",), axis_name="n"),
+    Family("dielectric-ior", "relative index of a smooth dielectric sphere in a uniform environment",
+           (1.5, 1.001, 0.999, 0.67, 0.5),
+           "below 1 rays meeting the sphere beyond the critical angle are totally reflected (at 0.5 from "
+           "30 degrees), refracted rays near it leave tangent to the surface (cos_t -> 0) and start on it "
+           "again at once; near 1 the interface almost vanishes (F ~ 1e-7); every sample is exactly Le, "
+           "so any error is the renderer's",
+           _dielectric, _lossless_furnace_radiance, ("brdf", "mis-power"),
+           "zero variance: every path's weight is exactly 1", ("delta", "dielectric"), axis_name="ior"),
+    Family("random-ends-lights", "k of the forced uniform 1 - 2^-k (k = 0: u = 0), lights of every kind",
+           (0, 24, 53), _ENDS_WHY, _ends_lights, _plane_lights_radiance,
+           ("brdf", "light", "mis-power", "mis-power-solid-angle", "uniform"),
+           "finite, non-negative, bounded samples (the mean is not tested)", ("multi-light",),
+           axis=lambda k: 2.0 ** -k if k else 1.0, axis_name="1 - u", options=_forced),
+    Family("random-ends-lobes", "k of the forced uniform 1 - 2^-k (k = 0: u = 0), a mixture of lobes",
+           (0, 24, 53), _ENDS_WHY, _ends_lobes, _mixture_furnace_radiance,
+           ("brdf", "light", "mis-power", "mis-balance", "uniform"),
+           "finite, non-negative, bounded samples (the mean is not tested)", ("mixture",),
+           axis=lambda k: 2.0 ** -k if k else 1.0, axis_name="1 - u", options=_forced),
 )}
 
 

@@ -63,7 +63,8 @@ class Compiled:
     obj_light: np.ndarray   # light index of an emitting object, -1 otherwise
     lights: list
     env: np.ndarray | None
-    scale: float
+    scale: float                  # the largest coordinate's magnitude
+    scene_radius: float           # half the diagonal of the bounding box of the shapes and the camera
     # feature flags
     has_env: bool
     has_area: bool
@@ -118,7 +119,7 @@ def compile_scene(scene: Scene, *, specialise: bool = True) -> Compiled:
             disk.append((i, s))
             pts += [np.asarray(s.center) + s.radius, np.asarray(s.center) - s.radius]
     pts = np.array(pts)
-    scale = float(max(1.0, np.max(np.abs(pts))))
+    scale = float(np.max(np.abs(pts))) or 1.0         # the largest coordinate (for the rounding of positions)
     scene_radius = float(0.5 * np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
 
     def arr(seq, f, shape):
@@ -167,7 +168,7 @@ def compile_scene(scene: Scene, *, specialise: bool = True) -> Compiled:
         rect_a0=a0, rect_a1=a1, rect_obj=np.array([i for i, _ in rect], int),
         disk_c=arr(disk, lambda s: s.center, (3,)), disk_n=arr(disk, lambda s: s.normal, (3,)),
         disk_r=arr(disk, lambda s: s.radius, ()), disk_obj=np.array([i for i, _ in disk], int),
-        obj_material=mats, obj_emit=obj_emit, obj_light=obj_light, lights=lights, env=env, scale=scale,
+        obj_material=mats, obj_emit=obj_emit, obj_light=obj_light, lights=lights, env=env, scale=scale, scene_radius=scene_radius,
         has_env=(env is not None) if specialise else True,
         has_area=bool(np.any(obj_light >= 0)) if specialise else True,
         visibility_certain=bool(enclosure) if specialise else False,

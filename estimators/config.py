@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-__all__ = ["EstimatorConfig", "ConfigError", "FAULTS"]
+__all__ = ["EstimatorConfig", "ConfigError", "FAULTS", "EDGE_FAULTS"]
 
 
 class ConfigError(ValueError):
@@ -21,7 +21,7 @@ _CHOICES = {
     "dtype": ("float64", "float32"),
     "kernel": ("auto", "general", "fast"),
     "fault": (None, "no-rr-division", "no-cos", "light-pdf-x2", "mis-ignores-pick", "cosine-as-uniform",
-              "no-env-weight"),
+              "no-env-weight", "absolute-ray-offset", "cone-pdf-float32", "pick-past-end"),
 }
 
 FAULTS = {
@@ -32,6 +32,18 @@ FAULTS = {
     "cosine-as-uniform": "cosine-sampled directions are weighted as if sampled uniformly",
     "no-env-weight": "emission from the environment ignores the MIS weight (always 1)",
 }
+
+EDGE_FAULTS = {
+    "absolute-ray-offset": "rays leave surfaces 1e-4 out whatever the scene's scale (a fixed epsilon)",
+    "cone-pdf-float32": "the solid angle 1 - cos(theta_max) of a sphere light is computed in float32 (0 for "
+                        "r / d below ~3e-4: the cone pdf overflows)",
+    "pick-past-end": "the light pick looks u up in the running sum of the pick table without clamping: u above "
+                     "its last entry (which rounds below 1) reads a probability of 0 past the table's end",
+}
+"""Faults that show only at the numerical edges (``furnace stress``): each must be caught by the
+stress family aimed at it and by no other check. Planted in the general loop only (the fast
+kernel refuses them)."""
+
 
 
 @dataclass(frozen=True)
@@ -63,6 +75,14 @@ class EstimatorConfig:
         MIS weights is q p_b, the density of actually continuing that way.
     max_depth
         the most vertices a path may have (None: unbounded, needs RR).
+    force_u
+        the stress test of random numbers at the ends of [0, 1): with
+        probability 1/16 each uniform the tracer draws (film offsets, lobes,
+        light points, light picks, roulette) is replaced by 1 - 2^-force_u
+        (0 for force_u = 0), or by the largest value below 1 of the dtype
+        when that rounds to 1 (float32: 1 - 2^-24). The image then no longer
+        has the closed form as its expectation; what is tested is that every
+        sample stays finite, non-negative and bounded. None: plain uniforms.
     kernel
         ``auto``: the struct-of-arrays kernel of :mod:`estimators.fast` where
         the scene is in its class (Lambertian or black surfaces, area lights
@@ -85,6 +105,7 @@ class EstimatorConfig:
     specialise: bool = True
     kernel: str = "auto"
     fault: str | None = None
+    force_u: int | None = None
 
     def __post_init__(self):
         for name, allowed in _CHOICES.items():
@@ -100,6 +121,9 @@ class EstimatorConfig:
             raise ConfigError(f"EstimatorConfig.max_depth must be None or an integer >= 1, got {self.max_depth!r}")
         if self.rr == "none" and self.max_depth is None:
             raise ConfigError("EstimatorConfig.max_depth must be set when rr='none' (paths would never end)")
+        if self.force_u is not None and (isinstance(self.force_u, bool) or not isinstance(self.force_u, int)
+                                         or not 0 <= self.force_u <= 53):
+            raise ConfigError(f"EstimatorConfig.force_u must be None or an integer in [0, 53], got {self.force_u!r}")
         if not isinstance(self.mis_rr, bool):
             raise ConfigError(f"EstimatorConfig.mis_rr must be a bool, got {self.mis_rr!r}")
 

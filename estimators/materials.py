@@ -113,7 +113,9 @@ def sample(c: Component, wo, u1, u2, mode: str):
     if mode == "uniform":
         wi = S.sample_uniform_hemisphere(u1, u2)
         pdf = S.pdf_uniform_hemisphere_sa(wi[..., 2])
-        weight = eval_fr(c, wo, wi) * (wi[..., 2] / pdf)[..., None]
+        # u1 = 0 gives z = 0, on the horizon, where the pdf is 0 and so is cos: weight 0, not 0 / 0
+        ratio = np.divide(wi[..., 2], pdf, out=np.zeros(n, np.result_type(wi, pdf)), where=pdf > 0)
+        weight = eval_fr(c, wo, wi) * ratio[..., None]
         return wi, weight, pdf, np.zeros(n, bool)
     if c.kind == "lambertian":
         wi = S.sample_cosine_hemisphere(u1, u2)

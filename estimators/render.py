@@ -12,11 +12,49 @@ from analytic_scenes.model import Scene
 from .compiled import compile_scene
 from .config import ConfigError, EstimatorConfig
 from .fast import FastTracer, ineligible
+from . import sampling as S
 from .film import FilmRays
 from .moments import add_moments
 from .tracer import PathTracer
 
-__all__ = ["make_tracer", "render_sums", "WINDOW_CHUNKS"]
+__all__ = ["make_tracer", "render_sums", "WINDOW_CHUNKS", "SampleAudit"]
+
+
+class SampleAudit:
+    """Counts of samples (paths) that were non-finite, negative or above ``threshold``
+    (``Scene.absurd_sample``) in any channel, and where the first of each was: (row, column, sample index within the pixel)."""
+
+    KINDS = ("nonfinite", "negative", "huge")
+
+    def __init__(self, threshold: float):
+        self.threshold = float(threshold)
+        self.counts = dict.fromkeys(self.KINDS, 0)
+        self.first: dict = {}
+
+    @property
+    def nonfinite(self) -> int:
+        return self.counts["nonfinite"]
+
+    def add(self, L, a: int, spp: int, width: int, scale: float = 1.0) -> None:
+        """Audit the samples L (channels, n) of paths a .. a + n - 1 (numbered pixel by pixel);
+        ``scale``: the fast kernel's one-channel L times its colour's largest channel."""
+        fin = np.isfinite(L).all(axis=0)
+        with np.errstate(invalid="ignore"):
+            masks = {"nonfinite": ~fin, "negative": fin & (L < 0).any(axis=0),
+                     "huge": fin & (L > self.threshold / scale).any(axis=0)}
+        for kind, m in masks.items():
+            n = int(np.count_nonzero(m))
+            if not n:
+                continue
+            self.counts[kind] += n
+            if kind not in self.first:
+                j = a + int(np.argmax(m))
+                row, col = divmod(j // spp, width)
+                self.first[kind] = (int(row), int(col), int(j % spp))
+
+    def as_dict(self) -> dict:
+        return {"counts": dict(self.counts), "first": {k: list(v) for k, v in self.first.items()},
+                "huge_above": self.threshold}
 
 
 WINDOW_CHUNKS = 16
@@ -36,8 +74,8 @@ def make_tracer(C, cfg: EstimatorConfig):
 
 def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
     """Per-pixel sums of samples, squares and cubes (``spp`` samples, float64), the
-    count of non-finite samples and of paths stopped at the hard depth cap, and
-    which kernel ran (``fast`` or ``general``).
+    :class:`SampleAudit` of the samples (non-finite ones are summed as 0), the count of
+    paths stopped at the hard depth cap, and which kernel ran (``fast`` or ``general``).
 
     Paths are numbered pixel by pixel (spp consecutive paths each) and traced
     in windows of paths, each with its own stream spawned from ``seed``, so
@@ -64,7 +102,7 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
     # the colour's powers scale them at the end (a third of the work of summing three channels)
     colour = getattr(tracer, "colour", None) if fast else None
     sums = np.zeros((3, 1 if colour is not None else 3, npix))
-    bad = 0
+    audit = SampleAudit(scene.absurd_sample)
     origin = np.asarray(cam.origin, float)
 
     def film(a, b, rng):
@@ -81,6 +119,8 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
     for wi in range(n_win):
         # the fast kernel draws ~7 numbers per vertex: SFC64 is the fastest of NumPy's generators
         rng = np.random.Generator((np.random.SFC64 if fast else np.random.PCG64)(seqs[wi]))
+        if cfg.force_u is not None and not fast:
+            rng = S.ForcedEnds(rng, cfg.force_u)          # (the fast kernel's Sampler forces its own)
         a, b = wi * window, min(total, (wi + 1) * window)
         if fast:
             def camera(i, j, rng, a=a):
@@ -91,12 +131,12 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
             rows, cols, uv = film(a, b, rng)
             d = cam.directions(rows, cols, uv[0], uv[1])
             L = tracer.trace(np.broadcast_to(origin, d.shape), d, rng).T
+        audit.add(L, a, spp, W, 1.0 if colour is None else float(colour.max()))
         finite = np.isfinite(L).all(axis=0)
         if not finite.all():
-            bad += int((~finite).sum())
             L[:, ~finite] = 0.0
         add_moments(sums, L, a, spp)
     if colour is not None:
         sums = sums * (colour[None, :] ** np.arange(1, 4)[:, None])[:, :, None]
     s1, s2, s3 = (sums[k].T.reshape(H, W, 3) for k in range(3))
-    return s1, s2, s3, bad, tracer.truncated, "fast" if fast else "general"
+    return s1, s2, s3, audit, tracer.truncated, "fast" if fast else "general"

@@ -87,7 +87,8 @@ def ggx_d(m_z, alpha):
 
 def ggx_g1(w_z, alpha):
     """Smith masking G1 for GGX: 2 / (1 + sqrt(1 + alpha^2 tan^2 theta))."""
-    c2 = np.maximum(w_z * w_z, 1e-300)
+    # (the floor is the dtype's smallest normal: 1e-300 is 0 in float32, and 1 / 0 warns)
+    c2 = np.maximum(w_z * w_z, np.finfo(np.result_type(w_z, np.float32)).tiny)
     t2 = np.maximum(1.0 - c2, 0.0) / c2
     return np.where(w_z > 0, 2.0 / (1.0 + np.sqrt(1.0 + alpha * alpha * t2)), 0.0)
 
@@ -206,6 +207,43 @@ def light_pick_pmf(powers, mode: str):
     if mode == "power":
         return powers / np.sum(powers)
     raise ValueError(f"light pick mode must be 'uniform' or 'power', got {mode!r}")
+
+
+FORCED_FRACTION = 1.0 / 16.0
+"""The share of uniforms replaced by an end of [0, 1) under ``EstimatorConfig.force_u``."""
+
+
+def forced_value(k: int, dtype) -> float:
+    """1 - 2^-k in ``dtype`` (0 for k = 0), or the dtype's largest value below 1 where
+    1 - 2^-k would round to 1 (float32 keeps 24 bits: 1 - 2^-53 becomes 1 - 2^-24)."""
+    t = np.dtype(dtype).type
+    v = t(1.0 - 2.0 ** -k) if k else t(0.0)
+    return v if v < t(1.0) else np.nextafter(t(1.0), t(0.0))
+
+
+def force_ends(u, k: int, rng):
+    """``u`` (in place) with each value replaced, with probability ``FORCED_FRACTION`` and
+    independently, by ``forced_value(k)``; the choice is drawn from ``rng``'s bit stream."""
+    mask = rng.random(np.shape(u)) < FORCED_FRACTION
+    u[mask] = forced_value(k, u.dtype)
+    return u
+
+
+class ForcedEnds:
+    """A ``numpy.random.Generator`` stand-in for the general loop whose ``random`` forces
+    ends (:func:`force_ends`); everything else is the generator's."""
+
+    def __init__(self, rng, k: int):
+        self._rng, self.k = rng, k
+
+    def random(self, size=None, dtype=np.float64):
+        u = np.asarray(self._rng.random(size, dtype=dtype))
+        if u.ndim == 0:
+            return u.dtype.type(forced_value(self.k, u.dtype) if self._rng.random() < FORCED_FRACTION else u)
+        return force_ends(u, self.k, self._rng)
+
+    def __getattr__(self, name):
+        return getattr(self._rng, name)
 
 
 def sample_discrete(u, pmf):

@@ -88,9 +88,9 @@ def cone_sampled(dc2, r, inward: bool, cfg) -> np.ndarray:
 
 def _mis(p_a, p_b, power: bool):
     """Weight of the technique with density p_a against p_b (balance or power)."""
-    if power:
-        p_a, p_b = p_a * p_a, p_b * p_b
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        if power:                     # (a square beyond float64 is inf: w is then 1 or 0 in the limit)
+            p_a, p_b = p_a * p_a, p_b * p_b
         w = p_a / (p_a + p_b)
     return np.where(np.isfinite(p_a) & (p_a > 0), np.where(np.isfinite(w), w, 1.0), 0.0)
 
@@ -131,14 +131,24 @@ class PathTracer:
 
     def __init__(self, C: Compiled, cfg: EstimatorConfig):
         self.C, self.cfg = C, cfg
-        self.prec = precision(cfg.dtype, C.scale)
+        self.prec = precision(cfg.dtype, C.scene_radius, C.scale)
         self.dt, self.eps = self.prec.dt, self.prec.eps
+        if cfg.fault == "absolute-ray-offset":
+            self.eps = 1e-4
         self.pmf, self.select = light_selection(C, cfg.light_pick)
         self.truncated = 0
         self.hard_depth = hard_depth(C, cfg)
         self.env_li = next((i for i, lt in enumerate(C.lights) if lt.kind == "environment"), -1)
 
     # ------------------------------------------------------------ lights
+    def _cone_solid_angle(self, cos_max):
+        """The cone's 1 - cos(theta_max), floored at 1e-300 (in float32 under the planted fault
+        ``cone-pdf-float32``: 0 once r / d < ~3e-4, and the cone pdf 1 / (2 pi (1 - cos)) overflows)."""
+        if self.cfg.fault == "cone-pdf-float32":
+            one = np.float32(1.0)
+            return np.maximum((one - np.asarray(cos_max, np.float32)).astype(float), 1e-300)
+        return np.maximum(1.0 - cos_max, 1e-300)
+
     def light_pdf_at_hit(self, li, o, p, n_hit, d, t):
         """p_l per steradian at o of light ``li`` producing the hit at p, times its pick probability."""
         C, lt = self.C, self.C.lights[li]
@@ -150,7 +160,9 @@ class PathTracer:
             outside = cone_sampled(dc2, r, bool(C.sph_in[k]), self.cfg)
             if outside.any():
                 cos_max = np.sqrt(np.maximum(0.0, 1.0 - r * r / np.where(outside, dc2, 1.0)))
-                p_cone = 1.0 / (S.TWO_PI * np.maximum(1.0 - cos_max, 1e-300))
+                if self.cfg.fault == "cone-pdf-float32":
+                    cos_max = np.sqrt(np.maximum(0, 1 - np.float32(r * r) / np.where(outside, dc2, 1.0).astype(np.float32)))
+                p_cone = 1.0 / (S.TWO_PI * self._cone_solid_angle(cos_max))
         cos_y = np.abs(_dot(n_hit, d))
         with np.errstate(divide="ignore"):
             pa = t * t / (cos_y * area)
@@ -224,6 +236,8 @@ class PathTracer:
         dc = np.sqrt(_dot(vc, vc))
         axis = vc / dc[:, None]
         cos_max = np.sqrt(np.maximum(0.0, 1.0 - (r / np.maximum(dc, r)) ** 2))
+        if self.cfg.fault == "cone-pdf-float32":
+            cos_max = np.sqrt(np.maximum(0, 1 - (np.float32(r) / np.maximum(dc, r).astype(np.float32)) ** 2))
         t, b = S.frame_from_normal(axis)
         wi = S.to_world(S.sample_cone(u1, u2, cos_max), t, b, axis)
         # distance to the first intersection with the sphere along wi
@@ -231,7 +245,7 @@ class PathTracer:
         bb = _dot(oc, wi)
         disc = np.maximum(bb * bb - (_dot(oc, oc) - r * r), 0.0)
         dist = -bb - np.sqrt(disc)
-        p_l = pick / (S.TWO_PI * np.maximum(1.0 - cos_max, 1e-300))
+        p_l = pick / (S.TWO_PI * self._cone_solid_angle(cos_max))
         le = np.where(outside[:, None], lt.radiance[None, :], 0.0)
         return wi, dist, le, np.where(outside, p_l, np.inf), False
 
@@ -368,7 +382,7 @@ class PathTracer:
     def _nee_weight(self, comps, f, cos_i, pb, beta, p_l, depth, power):
         """MIS weight of light samples against BSDF sampling, whose density is
         q p_b when ``mis_rr`` (q: the survival probability RR would give that direction)."""
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             wmix = f * (cos_i / pb)[:, None]
         wmix = np.where(np.isfinite(wmix), wmix, 0.0)
         q = self.rr_q(comps, wmix, beta * wmix, depth) if self.cfg.mis_rr else 1.0
@@ -411,10 +425,17 @@ class PathTracer:
         has_smooth = any(not c.delta for c in comps)
         # ---- light sampling (next-event estimation)
         if cfg.uses_light_sampling and has_smooth and C.n_lights:
+            past = None
             if not self.select:
                 groups = [(li, np.arange(n)) for li in range(C.n_lights)]
             else:
-                pick, _ = S.sample_discrete(rng.random(n), self.pmf)
+                u_pick = rng.random(n)
+                if cfg.fault == "pick-past-end":       # no clamp, no cdf[-1] = 1: u >= cdf[-1] is index n
+                    pick = np.searchsorted(np.cumsum(self.pmf), u_pick, side="right")
+                    past = pick >= C.n_lights
+                    pick = np.where(past, 0, pick)     # ... which wraps to light 0 with probability 0
+                else:
+                    pick, _ = S.sample_discrete(u_pick, self.pmf)
                 groups = [(li, np.nonzero(pick == li)[0]) for li in range(C.n_lights)]
             for li, g in groups:
                 if g.size == 0:
@@ -423,6 +444,8 @@ class PathTracer:
                 pg = p if full else p[g]
                 u = rng.random((2, g.size), dtype=dt)
                 wi_w, dist, le, p_l, is_delta = self.sample_light(li, pg, u[0], u[1])
+                if past is not None and past[g].any():
+                    p_l = np.where(past[g], 0.0, p_l)   # the probability read past the table's end
                 if full:
                     wi = S.to_local(wi_w, tb[0], tb[1], ns)
                     f, pb = self.mixture_eval(comps, wo, wi, mode)
@@ -447,7 +470,8 @@ class PathTracer:
                 else:
                     w_l = np.ones(len(gg))
                 vis = ~self.occluded(p[gg] + self.eps * ns[gg], p[gg], wi_w[ok], dist[ok])
-                Ltot[idx[gg]] += (beta[gg] * contrib[ok] * (w_l * vis / p_l[ok])[:, None])
+                with np.errstate(divide="ignore", invalid="ignore"):     # (a p_l of 0: the planted fault only)
+                    Ltot[idx[gg]] += (beta[gg] * contrib[ok] * (w_l * vis / p_l[ok])[:, None])
         # ---- direction sampling: pick one interaction in proportion to its weight
         u = rng.random((4, n), dtype=dt)
         if len(comps) == 1 and comps[0].weight == 1.0 and comps[0].kind != "dielectric":

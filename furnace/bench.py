@@ -40,7 +40,8 @@ def add_commands(sub):
                         description="One self-contained HTML file (images embedded) and the PNG plots beside it, "
                                     "from stored suite, validate and bench runs.")
     sp.add_argument("runs", nargs="*", metavar="RUN_ID",
-                    help="stored runs (default: the latest suite or validate run and the latest bench)")
+                    help="stored runs (default: the latest suite or validate run, the latest bench and the latest "
+                         "stress run)")
     sp.add_argument("-o", "--output", required=True, metavar="DIR")
     sp.add_argument("--store", metavar="DIR", default=None)
     sp.add_argument("--cases", nargs="+", metavar="PATTERN", default=None,
@@ -117,8 +118,10 @@ def cmd_report(args) -> int:
     from harness.store import RunStore
     T.check_outputs(dirs=(("-o", args.output),))
     store = RunStore(args.store)
-    ids = list(args.runs) or (_latest(store, ("suite", "validate")) + _latest(store, ("bench",)))
+    ids = list(args.runs) or (_latest(store, ("suite", "validate")) + _latest(store, ("bench",))
+                              + _latest(store, ("stress",)))
     if not ids:
-        raise FurnaceError("no stored run with a result: run 'furnace suite' or 'furnace bench' first")
+        raise FurnaceError("no stored run with a result: run 'furnace suite', 'furnace bench' or 'furnace stress' "
+                           "first")
     write_report_of(store, ids, args.output, args.cases)
     return 0

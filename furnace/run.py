@@ -184,16 +184,17 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
         verdict.notes.append(f"{settings.renderer.display}: {_repro_text(repro)} (probe)")
     status = {0: "passed", 1: "failed", 3: "inconclusive"}[verdict.exit_code]
     result = {**stored_result(verdict, settings, plan, title), "reproducibility": repro}
-    printer = None
+    printer, own = None, None
     if extra is not None:
         key, data, printer = extra(verdict)
         result[key] = data
+        own = {key: data}
     from reports.verdict import clean
     store.save_result(run_id, clean(result))
     store.finish_run(run_id, status, verdict.counts())
     try:                                 # files first: a closed pipe on stdout loses nothing
         if opts.json:
-            write_json(verdict, opts.json)
+            write_json(verdict, opts.json, own)
         if opts.junit:
             write_junit(verdict, opts.junit)
     except OSError as e:

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Batch", "BatchStack", "BatchError", "stack"]
+__all__ = ["Batch", "BatchStack", "BatchError", "stack", "merge_audits"]
 
 
 class BatchError(ValueError):
@@ -90,6 +90,7 @@ class BatchStack:
     variances: np.ndarray | None      # (B, H, W, 3) per-sample variance estimates, or None
     nonfinite: int
     skewness: float | None = None     # pooled per-sample skewness over all pixels, when third moments exist
+    audit: dict | None = None         # merged sample audits (our tracer's meta "samples"): counts, first, seed
 
     @property
     def n(self) -> int:
@@ -105,6 +106,21 @@ class BatchStack:
             return 0.0
         z = (x[:, ok] - x[:, ok].mean(0)) / s[ok]
         return float(abs(np.mean(z**3)))
+
+
+def merge_audits(batches) -> dict | None:
+    """The batches' sample audits (``meta["samples"]``, see ``estimators.render.SampleAudit``)
+    summed, each kind's first occurrence with the seed of its batch; None unless every batch has
+    one (an image renderer's, or batches stored before audits existed)."""
+    got = [b.meta.get("samples") for b in batches]
+    if not got or any(g is None for g in got):
+        return None
+    counts = {k: sum(int(g["counts"].get(k, 0)) for g in got) for k in got[0]["counts"]}
+    first: dict = {}
+    for b, g in zip(batches, got):
+        for k, (row, col, sample) in g.get("first", {}).items():
+            first.setdefault(k, {"seed": b.seed, "row": row, "col": col, "sample": sample})
+    return {"counts": counts, "first": first, "huge_above": got[0]["huge_above"]}
 
 
 def stack(batches) -> BatchStack:
@@ -135,4 +151,5 @@ def stack(batches) -> BatchStack:
         variances=None if any(v is None for v in vs) else np.stack(vs),
         nonfinite=sum(b.nonfinite for b in batches),
         skewness=skew,
+        audit=merge_audits(batches),
     )

@@ -46,6 +46,18 @@ def default_root() -> Path:
     return Path(os.environ.get("FURNACE_HOME", ".furnace"))
 
 
+
+def _plain(v) -> bool:
+    """Whether a batch meta value is kept in the store: scalars, and lists / dicts of them
+    (the sample audit), as JSON writes them."""
+    if isinstance(v, (int, float, str, bool, type(None))):
+        return True
+    if isinstance(v, (list, tuple)):
+        return all(_plain(x) for x in v)
+    if isinstance(v, dict):
+        return all(isinstance(k, str) and _plain(x) for k, x in v.items())
+    return False
+
 class RunStore:
     def __init__(self, root: str | os.PathLike | None = None):
         self.root = Path(root) if root is not None else default_root()
@@ -174,7 +186,7 @@ class RunStore:
             if os.path.exists(tmp):
                 os.unlink(tmp)
             raise
-        meta = {k: v for k, v in batch.meta.items() if isinstance(v, (int, float, str, bool, type(None)))}
+        meta = {k: v for k, v in batch.meta.items() if _plain(v)}
         with self._db() as db:
             db.execute("INSERT OR REPLACE INTO batches VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                        (run_id, case_id, purpose, idx, batch.seed, batch.spp, batch.seconds, batch.nonfinite,

@@ -44,12 +44,25 @@ def _specs(fam, renderer: RendererSpec | None, dtypes) -> list:
     return out
 
 
+NO_SAMPLER = ("the family forces our tracer's own uniforms (EstimatorConfig.force_u); this renderer has no "
+              "injectable sampler")
+
+
 def stress_cases(fams, renderer: RendererSpec | None = None, dtypes=("float64",)) -> Cases:
+    """One case per (member value, renderer): the unbiased check (with the finite and sample-range
+    rows every case has); a family that sets tracer options (``Family.options``) adds them to our
+    tracer's spec and is skipped, with the reason, for any other renderer."""
     cases = []
     for f in fams:
         for v in f.values:
             for spec in _specs(f, renderer, dtypes):
-                cases.append(Case(f.member_name(v), spec, ("unbiased",), f.size))
+                skip = ""
+                if f.options is not None:
+                    if spec.kind == "reference":
+                        spec = spec.with_options(**f.options(v))
+                    else:
+                        skip = NO_SAMPLER
+                cases.append(Case(f.member_name(v), spec, ("unbiased",), f.size, skip=skip))
     return Cases(cases, [], [])
 
 
@@ -59,6 +72,25 @@ def _fit_exponent(xs, vs):
         return None
     lx, lv = np.log([x for x, _ in ok]), np.log([v for _, v in ok])
     return float(np.polyfit(lx, lv, 1)[0])
+
+
+def _range(fin, rng) -> dict:
+    """Counts and fractions of non-finite, negative and absurdly large samples (pixel values for
+    an image renderer) and where the first of each was ({seed, row, col[, sample]})."""
+    out = {"negative": None, "huge": None, "samples": None, "fractions": {}, "first": {}}
+    if fin is not None and fin.status != "SKIP" and fin.check.extra.get("first"):
+        out["first"]["nonfinite"] = fin.check.extra["first"]
+    if rng is None:
+        return out
+    x = rng.check.extra
+    out.update(negative=x["negative"], huge=x["huge"], samples=x["total"], above=x["above"])
+    tot = max(1, x["total"])
+    nf = int(fin.check.statistic) if fin is not None and fin.status != "SKIP" else 0
+    out["fractions"] = {"nonfinite": nf / tot, "negative": x["negative"] / tot, "huge": x["huge"] / tot}
+    for k in ("negative", "huge"):
+        if x.get(f"first_{k}"):
+            out["first"][k] = x[f"first_{k}"]
+    return out
 
 
 def summarise(verdict, plan: Cases, fams) -> list:
@@ -78,6 +110,7 @@ def summarise(verdict, plan: Cases, fams) -> list:
             rs = rows_by_case.get(c.name, [])
             im = next((r for r in rs if r.check.name == "image-mean"), None)
             fin = next((r for r in rs if r.check.name == "finite"), None)
+            rng = next((r for r in rs if r.check.name == "sample-range" and r.status != "SKIP"), None)
             status = next((s for s in ("FAIL", "INCONCLUSIVE", "PASS", "SKIP") if any(r.status == s for r in rs)),
                           "SKIP")
             var = None
@@ -88,18 +121,21 @@ def summarise(verdict, plan: Cases, fams) -> list:
                  "variance": var, "spp": None if im is None else im.spp,
                  "batches": None if im is None else im.batches,
                  "nonfinite": None if fin is None or fin.status == "SKIP" else int(fin.check.statistic),
+                 **_range(fin, rng),
                  "reason": next((r.reason or r.check.message for r in rs if r.status != "PASS"), "")}
             members.append(m)
-            per.setdefault(m["renderer"], []).append(m)
+            per.setdefault(m["name"], []).append(m)      # (the name leaves out the family's own options)
         summary = []
-        for spec_text, ms in per.items():
+        for name, ms in per.items():
             fails = [m["value"] for m in ms if m["status"] == "FAIL"]
-            summary.append({"renderer": spec_text, "name": ms[0]["name"],
+            summary.append({"renderer": ms[0]["renderer"], "name": name,
                             "variance_exponent": _fit_exponent([f.axis(m["value"]) for m in ms],
                                                                [m["variance"] for m in ms]),
                             "exponent_of": f.axis_name,
                             "first_failure": fails[0] if fails else None,
-                            "nonfinite": sum(m["nonfinite"] or 0 for m in ms)})
+                            "nonfinite": sum(m["nonfinite"] or 0 for m in ms),
+                            "negative": sum(m["negative"] or 0 for m in ms),
+                            "huge": sum(m["huge"] or 0 for m in ms)})
         out.append({"family": f.name, "parameter": f.parameter, "why": f.why, "expect": f.expect,
                     "values": list(f.values), "members": members, "renderers": summary})
     return out

@@ -168,6 +168,40 @@ def _case_images(res: dict, out: Path, patterns) -> str:
             "NVIDIA's perceptual difference (HDR) of the mean against the closed form.</p>" + "".join(parts))
 
 
+# ------------------------------------------------------------------ stress
+def _stress(v: dict, out: Path) -> str:
+    """The stress families of a ``furnace stress`` verdict: per family what it sweeps and why,
+    the bias and variance plot, and per renderer the variance exponent, the first failing value
+    and the counts of non-finite, negative and absurdly large samples with the first's place."""
+    from .plots import stress_figure
+    parts = ["<h2>Stress: the numerical edges</h2>"]
+    for f in v["stress"]:
+        slug = _slug(f["family"])
+        png = stress_figure(f, out / f"stress-{slug}.png")
+        rows = []
+        for r in f["renderers"]:
+            exp = r.get("variance_exponent")
+            bad = ", ".join(f"{r[k]} {label}" for k, label in (("nonfinite", "non-finite"), ("negative", "negative"),
+                                                                ("huge", "absurdly large")) if r.get(k)) or "none"
+            firsts = []
+            for m in f["members"]:
+                if m["name"] != r["name"]:
+                    continue
+                for k, at in (m.get("first") or {}).items():
+                    firsts.append(f"{k} at {m['value']:g}: pixel ({at['row']}, {at['col']}), seed {at['seed']}")
+            rows.append("<tr>" + "".join(f"<td>{_e(x)}</td>" for x in (
+                r["name"], "-" if exp is None else f"({r.get('exponent_of', 'p')})^{exp:+.2f}",
+                "-" if r["first_failure"] is None else f"{r['first_failure']:g}", bad, "; ".join(firsts[:3]) or "-"))
+                + "</tr>")
+        parts.append(f"<h3 id='stress-{slug}'>{_e(f['family'])}</h3><p>{_e(f['parameter'])}: "
+                     + _e(", ".join(f"{x:g}" for x in f["values"])) + f"</p><p class=muted>{_e(f['why'])}</p>"
+                     + (f"<p>theory: {_e(f['expect'])}</p>" if f.get("expect") else "")
+                     + "<table><tr><th>renderer</th><th>variance grows as</th><th>first FAIL at</th>"
+                     + "<th>bad samples</th><th>first of each</th></tr>" + "".join(rows) + "</table>"
+                     + _img(Path(png), f"stress {f['family']}"))
+    return "".join(parts)
+
+
 # ------------------------------------------------------------------ bench
 def _winners(bench: dict) -> str:
     rows = []
@@ -284,6 +318,8 @@ def write_report(results: list, out_dir, *, store=None, cases=None) -> Path:
     body.append("</div>")
     for v in verdicts:
         body.append(f"<h2>Verdict: {_e(v.get('title', ''))}</h2>" + _verdict_rows(v) + _case_images(v, out, cases))
+        if v.get("stress"):
+            body.append(_stress(v, out))
     for b in benches:
         body.append(_bench(b, out))
     body.append(_reproduce(results))

@@ -130,6 +130,86 @@ def efficiency_figure(scene: dict, path) -> str:
     return _save(fig, path)
 
 
+def stress_figure(family: dict, path) -> str:
+    """One stress family: relative bias with its CI (left) and per-sample variance of the image
+    mean (right, log) against the swept parameter, one line per renderer; a failing member is a
+    red ring, an inconclusive one hollow. Log x where the values are positive and span 10x."""
+    plt = _plt()
+    vals = [float(v) for v in family["values"]]
+    logx = all(v > 0 for v in vals) and max(vals) / min(vals) >= 10
+    if family["members"] and all(m["bias"] is None for m in family["members"]):
+        return _stress_samples_figure(plt, family, path)
+    fig, (ab, av) = plt.subplots(1, 2, figsize=(10.5, 3.6))
+    for k, r in enumerate(family["renderers"]):
+        ms = sorted((m for m in family["members"] if m["name"] == r["name"]), key=lambda m: m["value"])
+        colour = f"C{k % 10}"
+        xb = [m for m in ms if m["bias"] is not None and m["ci"] is not None]
+        if xb:
+            x = [m["value"] for m in xb]
+            y = [m["bias"] for m in xb]
+            err = [[m["bias"] - m["ci"][0] for m in xb], [m["ci"][1] - m["bias"] for m in xb]]
+            ab.errorbar(x, y, yerr=err, color=colour, marker="o", ms=4, capsize=3, lw=1, label=r["name"])
+            for m in xb:
+                if m["status"] == "FAIL":
+                    ab.plot([m["value"]], [m["bias"]], "o", ms=11, mfc="none", mec="#de2d26", mew=1.6)
+                elif m["status"] == "INCONCLUSIVE":
+                    ab.plot([m["value"]], [m["bias"]], "o", ms=8, mfc="white", mec=colour)
+        xv = [m for m in ms if m["variance"] is not None and m["variance"] > 0]
+        if xv:
+            av.plot([m["value"] for m in xv], [m["variance"] for m in xv], "o-", color=colour, ms=4, lw=1,
+                    label=r["name"])
+    ab.axhline(0.0, color="black", lw=0.8)
+    ab.set_ylabel("relative bias of the image mean, CI")
+    av.set_ylabel("per-sample variance (relative, image mean)")
+    if any(line.get_xydata().size for line in av.get_lines()):
+        av.set_yscale("log")
+    for ax in (ab, av):
+        ax.set_xlabel(family["parameter"], fontsize=8)
+        if logx:
+            ax.set_xscale("log")
+        ax.grid(True, which="both", alpha=0.25)
+    handles, labels = ab.get_legend_handles_labels()
+    if not handles:
+        handles, labels = av.get_legend_handles_labels()
+    fig.suptitle(f"stress: {family['family']} (red ring: FAIL, hollow: inconclusive)", fontsize=10)
+    if handles:
+        fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=4, fontsize=7, frameon=False)
+    return _save(fig, path)
+
+
+def _stress_samples_figure(plt, family: dict, path) -> str:
+    """A family whose mean is not tested (forced random numbers): per value and renderer, the
+    fraction of samples that were non-finite, negative or absurdly large (a bar at the floor
+    1e-12 where none was, labelled with the number of samples judged)."""
+    names = [r["name"] for r in family["renderers"]]
+    vals = list(family["values"])
+    fig, ax = plt.subplots(figsize=(10.5, 3.4))
+    width = 0.8 / max(len(names), 1)
+    floor = 1e-12
+    for k, name in enumerate(names):
+        for j, v in enumerate(vals):
+            m = next((m for m in family["members"] if m["name"] == name and m["value"] == v), None)
+            if m is None or not m.get("samples"):
+                continue
+            fr = m.get("fractions") or {}
+            bad = sum(fr.get(x, 0.0) for x in ("nonfinite", "negative", "huge"))
+            x = j + (k - (len(names) - 1) / 2) * width
+            ax.bar(x, max(bad, floor), width=width * 0.9, bottom=floor / 10, color=f"C{k % 10}",
+                   label=name if j == 0 else None, edgecolor="#de2d26" if bad else "none")
+            if not bad:
+                ax.text(x, floor, f"0/{m['samples']:.0e}", rotation=90, fontsize=6, ha="center", va="bottom")
+    ax.set_yscale("log")
+    ax.set_ylim(floor / 10, 1.0)
+    ax.set_xticks(range(len(vals)), [f"{v:g}" for v in vals])
+    ax.set_xlabel(family["parameter"], fontsize=8)
+    ax.set_ylabel("fraction of bad samples\n(non-finite, negative, absurd)")
+    ax.grid(True, axis="y", which="major", alpha=0.25)
+    ax.set_title(f"stress: {family['family']} (the mean is not tested: samples are; 0/N: none of N was bad)",
+                 fontsize=9)
+    ax.legend(fontsize=7, ncol=3, loc="upper right", frameon=False)
+    return _save(fig, path)
+
+
 def case_figure(name: str, layers: dict, path, flip_map=None, flip_mean=None) -> str:
     """Mean and reference (sRGB previews), relative error, per-pixel variance, z-score map and,
     where given, the FLIP error map of the mean against the reference."""

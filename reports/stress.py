@@ -17,7 +17,7 @@ def print_stress(families: list) -> None:
         con.print(f"\n[bold]{f['family']}[/]: {escape(f['parameter'])}  ({escape(f['expect'] or 'no ordering claimed')})",
                   highlight=False)
         for r in f["renderers"]:
-            ms = [m for m in f["members"] if m["renderer"] == r["renderer"]]
+            ms = [m for m in f["members"] if m["name"] == r["name"]]
             cells = []
             for m in ms:
                 st = {"PASS": "ok", "FAIL": "[bold red]FAIL[/]", "INCONCLUSIVE": "[yellow]inc[/]",
@@ -27,5 +27,11 @@ def print_stress(families: list) -> None:
             exp = r["variance_exponent"]
             tail = (f"; variance ~ ({r.get('exponent_of', 'p')})^{exp:+.2f}" if exp is not None else "") + \
                    (f"; first FAIL at {r['first_failure']:g}" if r["first_failure"] is not None else "") + \
-                   (f"; [bold red]{r['nonfinite']} non-finite samples[/]" if r["nonfinite"] else "")
+                   "".join(f"; [bold red]{r[k]} {label}[/]" for k, label in
+                           (("nonfinite", "non-finite"), ("negative", "negative"), ("huge", "absurdly large"))
+                           if r.get(k))
             con.print(f"  {escape(r['name'])}: " + " | ".join(cells) + tail, highlight=False, soft_wrap=True)
+            for m in ms:
+                for k, at in m.get("first", {}).items():
+                    where = f"row {at['row']}, column {at['col']}" + (f", sample {at['sample']}" if "sample" in at else "")
+                    con.print(f"    first {k} sample at {m['value']:g}: {where}, seed {at['seed']}", highlight=False)

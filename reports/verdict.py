@@ -148,8 +148,12 @@ def verdict_dict(verdict) -> dict:
                          **r.check.to_dict()} for r in verdict.rows]})
 
 
-def write_json(verdict, path) -> None:
-    Path(path).write_text(json.dumps(verdict_dict(verdict), indent=2, allow_nan=False))
+def write_json(verdict, path, extra: dict | None = None) -> None:
+    """The verdict as strict JSON, plus a command's own summary (``furnace stress``: "stress")."""
+    d = verdict_dict(verdict)
+    if extra:
+        d.update(clean(extra))
+    Path(path).write_text(json.dumps(d, indent=2, allow_nan=False))
 
 
 def write_junit(verdict, path) -> None:

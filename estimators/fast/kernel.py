@@ -49,6 +49,7 @@ import numpy as np
 
 from .. import sampling as S
 from ..compiled import Compiled, light_selection
+from ..config import EDGE_FAULTS
 from ..config import EstimatorConfig
 from ..precision import precision
 from ..tracer import hard_depth
@@ -63,7 +64,9 @@ __all__ = ["FastTracer", "ineligible"]
 def ineligible(C: Compiled, cfg: EstimatorConfig) -> str | None:
     """Why this kernel cannot render (C, cfg), or None if it can. Every fault of
     ``config.FAULTS`` is implemented here (``no-env-weight`` has nothing to act on: the
-    class has no environment), so only the scene can make it ineligible."""
+    class has no environment); the edge faults (``config.EDGE_FAULTS``) live in the general loop."""
+    if cfg.fault in EDGE_FAULTS:
+        return f"the edge fault {cfg.fault!r} is planted in the general loop only"
     if C.env is not None:
         return "the scene has an environment light"
     for lt in C.lights:
@@ -83,7 +86,7 @@ class FastTracer:
         if why:
             raise ValueError(f"the fast kernel cannot render this scene: {why}")
         self.C, self.cfg = C, cfg
-        prec = precision(cfg.dtype, C.scale)
+        prec = precision(cfg.dtype, C.scene_radius, C.scale)
         dt = self.dt = prec.dt
         self.eps = prec.eps
         self.truncated = 0
@@ -114,7 +117,7 @@ class FastTracer:
         self.alb_col = [self.albedo[k].astype(dt)[:, None] for k in range(n_obj)]
         self.amax = self.albedo.max(axis=1).astype(dt)
         self.alb_q = np.minimum(self.albedo.max(axis=1), 1.0)
-        self.sampler = Sampler(dt)
+        self.sampler = Sampler(dt, cfg.force_u)
         self.geometry = Geometry(C, dt, prec.shrink)
         self.pmf, self.select = light_selection(C, cfg.light_pick)
         self.obj_light = C.obj_light

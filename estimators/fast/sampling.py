@@ -20,8 +20,9 @@ __all__ = ["Sampler"]
 class Sampler:
     """The kernel's samplers for dtype ``dt`` (np.float32 or np.float64)."""
 
-    def __init__(self, dt):
+    def __init__(self, dt, force_u=None):
         self.dt = dt
+        self.force_u = force_u      # EstimatorConfig.force_u: ends of [0, 1) forced (stress test)
 
     def uniform(self, rng, rows, n, single=False):
         """(rows, n) uniforms in [0, 1): in float32 from raw 32-bit words of the bit generator
@@ -34,8 +35,10 @@ class Sampler:
             w |= np.uint32(0x3F800000)
             u = w.view(np.float32)
             u -= np.float32(1.0)
-            return u.reshape(rows, n)
-        return rng.random((rows, n))
+            u = u.reshape(rows, n)
+        else:
+            u = rng.random((rows, n))
+        return u if self.force_u is None else S.force_ends(u, self.force_u, rng)
 
     def cos_sin(self, u):
         """cos and sin of 2 pi u. In float64 they are evaluated in float32 (10x cheaper) and

@@ -83,7 +83,7 @@ def _merge(parts: list, seed: int, seconds: float) -> Batch:
         return None if any(x is None for x in xs) else sum(k * x for k, x in zip(n, xs)) / N
     return Batch(mean=avg("mean"), spp=N, seed=seed, seconds=seconds, second_moment=avg("second_moment"),
                  third_moment=avg("third_moment"), nonfinite=sum(p.nonfinite for p in parts),
-                 meta={**parts[0].meta, "parts": len(parts)})
+                 meta={**{k: v for k, v in parts[0].meta.items() if k != "samples"}, "parts": len(parts)})
 
 
 class _Contestant:

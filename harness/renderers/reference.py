@@ -25,7 +25,8 @@ class ReferenceRenderer:
         if isinstance(spp, bool) or not isinstance(spp, (int, np.integer)) or spp < 1:
             raise ValueError(f"spp must be an integer >= 1, got {spp!r}")
         t0 = time.perf_counter()
-        s1, s2, s3, bad, truncated, kernel = render_sums(scene, self.config, int(spp), int(seed))
+        s1, s2, s3, audit, truncated, kernel = render_sums(scene, self.config, int(spp), int(seed))
         return Batch(mean=s1 / spp, spp=int(spp), seed=int(seed), seconds=time.perf_counter() - t0,
-                     second_moment=s2 / spp, third_moment=s3 / spp, nonfinite=bad,
-                     meta={"renderer": self.name, "truncated_paths": truncated, "kernel": kernel})
+                     second_moment=s2 / spp, third_moment=s3 / spp, nonfinite=audit.nonfinite,
+                     meta={"renderer": self.name, "truncated_paths": truncated, "kernel": kernel,
+                           "samples": audit.as_dict()})

@@ -22,7 +22,8 @@ from .result import CheckResult
 __all__ = ["normality", "NORMALITY_ALPHA", "pixel_tests",
            "testable_pixels", "pixel_skew_ok", "global_mean_test", "welch_global", "welch_pixels", "variance_test",
            "variance_test_samples", "variance_ordering", "zero_variance", "convergence_rate",
-           "nonfinite_check", "seed_check", "ROUNDING"]
+           "nonfinite_check", "seed_check", "ROUNDING",
+           "sample_range_check", "pixel_range", "unseen_event_floor"]
 
 ROUNDING = 64 * np.finfo(np.float64).eps  # "exact to rounding": relative slack for float64 sums
 MAX_REL_SPREAD = 0.3  # pixel tests need batch means whose sd is at most this fraction of their value
@@ -252,7 +253,8 @@ def _pixel_tests(means, reference, mask, alpha, testable, variances, spp, name):
     random_px = ~zero & test_k
     k = int(random_px.sum())
     chi = float(np.sum(z[random_px] ** 2)) if k else 0.0
-    p_chi = float(D.chi2_sf(chi, k)) if k else 1.0
+    # (a z beyond 1e154 squares to inf: that is a rejection, not a NaN)
+    p_chi = (0.0 if math.isinf(chi) else float(D.chi2_sf(chi, k))) if k else 1.0
     where = ""
     ns = int(stuck.sum())
     if ns:
@@ -291,6 +293,17 @@ def per_batch_relative(means, reference, mask):
         per = (x[:, rel] - r[rel]) / r[rel]
         return per.mean(1), per, "relative"
     return (x - r).mean(1), x - r, "absolute"
+
+
+def unseen_event_floor(samples: float, alpha: float) -> float:
+    """The relative excess of a non-negative estimator's mean that events no sample reached can
+    explain at level ``alpha``: samples that are zero (or far below the mean) with probability
+    p pull the mean down by up to p, and ``samples`` draws miss them all with probability
+    (1 - p)^samples >= alpha while p <= ln(1 / alpha) / samples. An excess below that is not
+    evidence of bias: a near-delta lobe sampled by its visible normals has weight 0 (wi below
+    the horizon) with probability ~alpha^2, and a run that never drew one sits above the
+    answer by that much with zero spread."""
+    return math.log(1.0 / alpha) / samples if samples > 0 else math.inf
 
 
 def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float = 0.0,
@@ -348,7 +361,7 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
     return CheckResult(name, t, p, alpha, p > alpha, msg, dof=B - 1, detectable_bias=det, bias=b, ci=ci,
                        bias_unit=unit, tolerance=tolerance, se=se, assumes_independent_pixels=False,
                        extra={"channel_bias": per.mean(0).tolist(), "normality": normality(g / s0 if s0 > 0 else g),
-                              "all_zero": black})
+                              "all_zero": black, "pixels": int(np.count_nonzero(mask))})
 
 
 # ----------------------------------------------------------- two sample
@@ -366,16 +379,23 @@ def welch_global(means_a, means_b, mask, alpha: float, *, tolerance: float = 0.0
     """Welch two-sample test of the per-batch masked image totals (averaged
     over channels, relative to b's mean) of two renderers. Exact under any
     pixel correlation; Welch-Satterthwaite dof."""
-    xa = _masked(means_a, mask).sum(1)
-    xb = _masked(means_b, mask).sum(1)
-    mb = xb.mean(0)
-    pos = np.abs(mb) > 0
-    if pos.any():
-        ga, gb = (xa[:, pos] / np.abs(mb[pos])).mean(1), (xb[:, pos] / np.abs(mb[pos])).mean(1)
-    else:
-        ga, gb = xa.mean(1), xb.mean(1)
-    diff, se, dof = _welch(ga[:, None], gb[:, None])
-    diff, se, dof = float(diff[0]), float(se[0]), float(dof[0])
+    if not np.any(mask):
+        return CheckResult.skip(name, "no pixel where the reference is exact", alpha)
+    with np.errstate(all="ignore"):
+        xa = _masked(means_a, mask).sum(1)
+        xb = _masked(means_b, mask).sum(1)
+        mb = xb.mean(0)
+        pos = np.abs(mb) > 0
+        if pos.any():
+            ga, gb = (xa[:, pos] / np.abs(mb[pos])).mean(1), (xb[:, pos] / np.abs(mb[pos])).mean(1)
+        else:
+            ga, gb = xa.mean(1), xb.mean(1)
+    if not (np.all(np.isfinite(ga)) and np.all(np.isfinite(gb))):
+        return CheckResult.skip(name, "non-finite batch means (NaN or Inf in the images, or an image total beyond "
+                                      "float64): the finite check judges the renderer", alpha)
+    s0 = float(max(np.max(np.abs(ga)), np.max(np.abs(gb)))) or 1.0     # (scaled: no overflow in squares)
+    diff, se, dof = _welch(ga[:, None] / s0, gb[:, None] / s0)
+    diff, se, dof = float(diff[0]) * s0, float(se[0]) * s0, float(dof[0])
     if se == 0:
         p, t = (1.0 if abs(diff) <= tolerance + ROUNDING else 0.0), 0.0
         dof = None
@@ -423,13 +443,23 @@ def variance_test(variances, sigma2, mask, alpha: float, *, name: str = "varianc
     not a normal-data chi-square / F test, and it is valid under pixel
     correlation."""
     B = variances.shape[0]
-    v = _masked(variances, mask).sum(1)                # (B, 3)
-    s2 = sigma2[mask].sum(0)                           # (3,)
+    if not np.any(mask):
+        return CheckResult.skip(name, "no pixel where the reference is exact", alpha)
+    if not (np.all(np.isfinite(_masked(variances, mask))) and np.all(np.isfinite(sigma2[mask]))):
+        return CheckResult.skip(name, "non-finite per-sample variances (the finite check judges the renderer)", alpha)
+    with np.errstate(over="ignore", invalid="ignore"):
+        v = _masked(variances, mask).sum(1)            # (B, 3)
+        s2 = sigma2[mask].sum(0)                       # (3,)
     pos = s2 > 0
     if not pos.any():
         raise ValueError("variance_test: theory gives zero variance; use zero_variance")
-    g = v[:, pos] / s2[pos] - 1.0
-    b, se = g.mean(0), g.std(0, ddof=1) / math.sqrt(B)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        g = v[:, pos] / s2[pos] - 1.0
+    if not np.all(np.isfinite(g)):
+        return CheckResult(name, math.inf, 0.0, alpha, False, "variance / theory beyond float64 (the variance is "
+                           "astronomically above theory)", dof=B - 1, bias=math.inf, bias_unit="variance-ratio")
+    s0 = float(np.max(np.abs(g))) or 1.0               # (scaled: ratios near 1e300 must not overflow a square)
+    b, se = s0 * (g / s0).mean(0), s0 * (g / s0).std(0, ddof=1) / math.sqrt(B)
     ps = [(_tol_p(b[c], se[c], B - 1, 0.0) if se[c] > 0 else (1.0 if abs(b[c]) <= 1e-12 else 0.0))
           for c in range(g.shape[1])]
     p = min(1.0, len(ps) * min(ps))
@@ -493,12 +523,16 @@ def zero_variance(means, variances, reference, mask, *, rtol: float = 1e-7,
     x = _masked(means, mask)
     r = reference[mask][None]
     scale = np.maximum(np.abs(r), 1e-300)
-    dev = np.abs(x - r) / scale
+    with np.errstate(all="ignore"):                 # (inf and NaN deviations are failures, below)
+        dev = np.abs(x - r) / scale
+    dev = np.where(np.isnan(dev), np.inf, dev)
     worst = float(dev.max()) if dev.size else 0.0
     ok = worst <= rtol
     vmax = 0.0
     if variances is not None:
-        rel = np.sqrt(_masked(variances, mask)) / scale
+        with np.errstate(all="ignore"):
+            rel = np.sqrt(_masked(variances, mask)) / scale
+        rel = np.where(np.isnan(rel), np.inf, rel)
         vmax = float(rel.max()) if rel.size else 0.0
         ok &= vmax <= rtol
     msg = f"largest relative deviation {worst:.3g}, largest relative sample std {vmax:.3g} (tolerance {rtol:g})"
@@ -512,21 +546,36 @@ def convergence_rate(levels, reference, mask, alpha: float, *, name: str = "conv
     and its standard error; z tests slope = -1/2. A bias floor makes the slope
     shallower and is detected."""
     xs, ys, ws = [], [], []
+    if not np.any(mask):
+        return CheckResult.skip(name, "no pixel where the reference is exact", alpha)
     r = reference[mask]
-    scale = float(np.mean(r**2)) or 1.0
+    with np.errstate(all="ignore"):
+        scale = float(np.mean(r**2))
+    scale = scale if (scale > 0 and math.isfinite(scale)) else 1.0
     for spp, means in levels:
-        e = ((_masked(means, mask) - r[None]) ** 2).mean(axis=(1, 2)) / scale
+        with np.errstate(all="ignore"):
+            d = _masked(means, mask) - r[None]
+            s0 = float(np.max(np.abs(d))) if d.size else 0.0
+            if not math.isfinite(s0):
+                return CheckResult.skip(name, "non-finite batch means (NaN or Inf in the images, or errors beyond "
+                                              "float64): the finite check judges the renderer", alpha)
+            if s0 == 0:
+                raise ValueError("convergence_rate: zero error at a level (exact estimator); nothing to fit")
+            # per batch MSE / s0^2 (squares neither overflow nor underflow); log MSE adds 2 log s0
+            e = ((d / s0) ** 2).mean(axis=(1, 2))
         mse = float(e.mean())
-        if mse == 0:
-            raise ValueError("convergence_rate: zero error at a level (exact estimator); nothing to fit")
-        var_log = float(e.var(ddof=1) / len(e)) / mse**2
+        rel = e / mse
+        var_log = float(rel.var(ddof=1) / len(e))          # Var(log MSE) by the delta method
         xs.append(math.log(spp))
-        ys.append(math.log(mse))
+        ys.append(math.log(mse) + 2.0 * math.log(s0) - math.log(scale))   # log relative MSE
         ws.append(1.0 / max(var_log, 1e-300))
     x, y, w = np.array(xs), np.array(ys), np.array(ws)
     xm = np.sum(w * x) / w.sum()
     ym = np.sum(w * y) / w.sum()
     sxx = np.sum(w * (x - xm) ** 2)
+    if not (sxx > 0 and math.isfinite(sxx) and math.isfinite(ym)):
+        return CheckResult.skip(name, "the levels carry no information on the slope (one spp, or weights beyond "
+                                      "float64)", alpha)
     slope_mse = float(np.sum(w * (x - xm) * (y - ym)) / sxx)
     se_mse = math.sqrt(1.0 / sxx)
     slope, se = slope_mse / 2, se_mse / 2
@@ -571,9 +620,65 @@ def seed_check(means, seeds, reference=None, mask=None, *, name: str = "seeds") 
     return CheckResult(name, float(same), 1.0 if ok else 0.0, 0.0, ok, msg)
 
 
-def nonfinite_check(count: int, total: int, *, name: str = "finite", unit: str = "samples") -> CheckResult:
+def _where(first: dict | None) -> str:
+    if not first:
+        return ""
+    at = f"pixel (row {first['row']}, column {first['col']})"
+    if first.get("sample") is not None:
+        at += f", sample {first['sample']}"
+    return f"; the first at {at} of the batch with seed {first['seed']}"
+
+
+def nonfinite_check(count: int, total: int, *, name: str = "finite", unit: str = "samples",
+                    first: dict | None = None) -> CheckResult:
     """Deterministic: every sample (for a renderer that counts them) or pixel value (for one that
-    returns images: ``unit='pixel values'``) finite."""
+    returns images: ``unit='pixel values'``) finite; ``first``: where the first one was
+    ({seed, row, col[, sample]})."""
     ok = count == 0
     return CheckResult(name, float(count), 1.0 if ok else 0.0, 0.0, ok,
-                       f"{count} of {total} {unit} were NaN or infinite" if count else f"all {total} {unit} finite")
+                       f"{count} of {total} {unit} were NaN or infinite{_where(first)}" if count
+                       else f"all {total} {unit} finite", extra={"first": first} if first else {})
+
+
+def sample_range_check(negative: int, huge: int, total: int, above: float, *, unit: str = "samples",
+                       first_negative: dict | None = None, first_huge: dict | None = None,
+                       name: str = "sample-range", nonfinite: int = 0,
+                       judge_negative: bool = True) -> CheckResult:
+    """Deterministic: no sample (or pixel value, for a renderer that returns images) negative --
+    radiance and every unbiased estimator of it are non-negative -- and none above ``above``
+    (``Scene.absurd_sample``: 1e12 x the scene's largest emission). The statistic is the count
+    of both; ``extra`` has each count, its fraction and where the first was. Only finite values
+    are judged (``nonfinite`` of the ``total`` are the finite check's): none finite is a SKIP.
+    ``judge_negative=False`` (pixel values of an image renderer: a reconstruction filter with
+    negative lobes, or noise about a zero answer, makes them legitimately) reports negative values
+    without failing on them."""
+    finite = total - nonfinite
+    if finite <= 0:
+        return CheckResult.skip(name, f"no finite {unit} to judge (the finite check fails)", 0.0)
+    ok = (negative == 0 or not judge_negative) and huge == 0
+    parts = []
+    if negative:
+        parts.append(f"{negative} of {total} {unit} negative ({negative / total:.2g}){_where(first_negative)}"
+                     + ("" if judge_negative else " (reported, not judged: filters with negative lobes make them)"))
+    if huge:
+        parts.append(f"{huge} of {total} {unit} above {above:.3g} ({huge / total:.2g}){_where(first_huge)}")
+    msg = "; ".join(parts) if parts else f"all {finite} finite {unit} in [0, {above:.3g}]"
+    return CheckResult(name, float(negative + huge), 1.0 if ok else 0.0, 0.0, ok, msg,
+                       extra={"negative": int(negative), "huge": int(huge), "total": int(total), "above": above,
+                              "first_negative": first_negative, "first_huge": first_huge})
+
+
+def pixel_range(means, seeds, above: float) -> tuple:
+    """(negative count, huge count, first negative, first huge) over the pixel values of batch
+    means (B, H, W, 3): a value counts once per pixel if any channel is out of range."""
+    m = np.asarray(means)
+    with np.errstate(invalid="ignore"):
+        neg = np.isfinite(m).all(-1) & (m < 0).any(-1)
+        big = np.isfinite(m).all(-1) & (m > above).any(-1)
+
+    def first(mask):
+        if not mask.any():
+            return None
+        b, r, c = (int(x) for x in np.argwhere(mask)[0])
+        return {"seed": int(seeds[b]), "row": r, "col": c}
+    return int(neg.sum()), int(big.sum()), first(neg), first(big)

@@ -123,11 +123,28 @@ def skip_row(name: str, check: str, reason: str, alpha: float) -> Row:
 def case_rows(d: CaseData, settings) -> list:
     """The rows of one rendered case: finite samples, seeds (other renderers), then its checks."""
     c, st, ref = d.case, d.st, d.ref
-    if c.spec.kind == "reference":              # our tracer counts non-finite samples, others pixels
-        fin = checks.nonfinite_check(st.nonfinite, st.n * st.spp * ref.mask.size)
+    audit = st.audit
+    above = d.scene.absurd_sample
+    if c.spec.kind == "reference":              # our tracer audits its samples, others are judged on pixels
+        total = st.n * st.spp * ref.mask.size
+        first = (audit or {}).get("first", {})
+        fin = checks.nonfinite_check(st.nonfinite, total, first=first.get("nonfinite"))
+        if audit is None:
+            rng = skip_row(c.name, "sample-range", "batches without a sample audit (stored by an older furnace)",
+                           settings.alpha).check
+        else:
+            k = audit["counts"]
+            rng = checks.sample_range_check(k["negative"], k["huge"], total, audit["huge_above"],
+                                            first_negative=first.get("negative"), first_huge=first.get("huge"),
+                                            nonfinite=st.nonfinite)
     else:
-        fin = checks.nonfinite_check(st.nonfinite, st.n * ref.mask.size, unit="pixel values (of batch means)")
-    rows = [Row(c.name, fin)]
+        unit = "pixel values (of batch means)"
+        total = st.n * ref.mask.size
+        fin = checks.nonfinite_check(st.nonfinite, total, unit=unit)
+        neg, big, fneg, fbig = checks.pixel_range(st.means, st.seeds, above)
+        rng = checks.sample_range_check(neg, big, total, above, unit=unit, first_negative=fneg, first_huge=fbig,
+                                        nonfinite=st.nonfinite, judge_negative=False)
+    rows = [Row(c.name, fin), Row(c.name, rng, status="SKIP" if rng.skipped else "PASS")]
     if c.spec.kind != "reference":
         sc = checks.seed_check(st.means, st.seeds, ref.value, ref.mask)
         rows.append(Row(c.name, sc, status="SKIP" if sc.skipped else "PASS"))
@@ -140,6 +157,11 @@ def run_check(chk: str, d: CaseData, settings) -> list:
     c, st, e, ref, scene, pilot = d.case, d.st, d.entry, d.ref, d.scene, d.pilot
     alpha, tolerance = settings.alpha, settings.tolerance
     if chk == "unbiased":
+        cfg = c.spec.config() if c.spec.kind == "reference" else None
+        if cfg is not None and cfg.force_u is not None:
+            return [skip_row(c.name, "image-mean", "uniforms forced to an end of [0, 1) (force_u): the image's "
+                                                   "expectation is not the closed form; the sample checks judge it",
+                             alpha)]
         return [Row(c.name, checks.global_mean_test(st.means, ref.value, ref.mask, alpha, tolerance=tolerance))]
     if chk == "pixels":
         if pilot is None:
@@ -252,6 +274,17 @@ def _promise(r: Row, a: float, settings) -> Row:
                        reason=("every sample was zero where the answer is positive: the renderer renders black, or "
                                f"its contributions are rarer than the {r.spp} x {r.batches} samples per pixel drawn "
                                "(the data cannot tell; more samples or another technique can)"))
+    px = c.extra.get("pixels")
+    if px and r.spp and r.batches and c.bias_unit == "relative":
+        floor = checks.unseen_event_floor(float(r.spp) * r.batches * px, a)
+        r = replace(r, detectable=max(det, floor))
+        if r.status == "FAIL" and 0 < c.bias <= floor:
+            return replace(r, status="INCONCLUSIVE", needs_spp=int(math.ceil(math.log(1.0 / a) / (c.bias * r.batches * px))) + 1,
+                           reason=(f"an excess of {c.bias:.3g} is within what events no sample reached could cause "
+                                   f"(<= ln(1/alpha) / N = {floor:.3g}, N = {r.spp} spp x {r.batches} batches x "
+                                   f"{px} pixels): a non-negative estimator whose rare samples are zero, not "
+                                   "shown biased"))
+        det = r.detectable
     if r.status == "FAIL" and norm.get("p", 1.0) <= checks.NORMALITY_ALPHA:
         # a rejection by a t test whose batch means are far from normal is not calibrated
         return replace(r, status="INCONCLUSIVE",

@@ -70,3 +70,67 @@ def test_named_degenerate_inputs(case):
         assert r.skipped and "non-finite" in r.message
     if case in ("two batches", "all equal", "1e300", "subnormal"):
         assert not r.skipped and r.passed, r.message      # a correct estimator, at any scale
+
+
+# ----------------------------------------------------------------- the other checks
+# Each returns a verdict with a finite p in [0, 1] or a SKIP with its reason; the two documented
+# refusals (theory gives zero variance: use zero_variance; zero error at a level: an exact
+# estimator has no rate) are ValueErrors that say so, which the suite turns into a SKIP row.
+POSITIVE = st.one_of(st.floats(min_value=0.0, max_value=1e300, allow_nan=False, allow_infinity=False),
+                     st.sampled_from([0.0, 5e-324, 1e-310, 1e300, math.inf, math.nan, 1.0]))
+
+
+def _verdict_or_refusal(fn, *args, refusals=(), **kw):
+    try:
+        res = fn(*args, **kw)
+    except ValueError as e:
+        assert any(r in str(e) for r in refusals), e
+        return None
+    _sane(res)
+    assert not math.isnan(res.statistic) or res.skipped, res
+    return res
+
+
+@st.composite
+def variance_stacks(draw):
+    B = draw(st.integers(2, 10))
+    v = np.asarray(draw(st.lists(POSITIVE, min_size=B * 12, max_size=B * 12)), float).reshape(B, 2, 2, 3)
+    sig = np.asarray(draw(st.lists(st.sampled_from([0.0, 1e-300, 0.3, 1.0, 1e300]), min_size=12, max_size=12)),
+                     float).reshape(2, 2, 3)
+    mask = np.asarray(draw(st.lists(st.booleans(), min_size=4, max_size=4))).reshape(2, 2)
+    return v, sig, mask
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(variance_stacks())
+def test_variance_test_gives_a_verdict_or_a_reasoned_refusal(data):
+    v, sig, mask = data
+    _verdict_or_refusal(checks.variance_test, v, sig, mask, 0.01, refusals=("theory gives zero variance",))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(stacks(), stacks())
+def test_welch_global_gives_a_verdict_or_a_reasoned_skip(a, b):
+    B = min(a[0].shape[0], b[0].shape[0])
+    _verdict_or_refusal(checks.welch_global, a[0][:B], b[0][:B], a[2], 0.01)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(stacks(), variance_stacks())
+def test_zero_variance_is_deterministic_and_finite(data, vdata):
+    means, ref, mask = data
+    B = min(means.shape[0], vdata[0].shape[0])
+    res = _verdict_or_refusal(checks.zero_variance, means[:B], vdata[0][:B], ref, mask)
+    assert res is not None and res.p_value in (0.0, 1.0)
+    # it passes only on exact data
+    if res.passed and mask.any():
+        assert np.all(np.isfinite(means[:B][:, mask])), res
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(stacks(), min_size=2, max_size=4))
+def test_convergence_rate_gives_a_verdict_or_a_reasoned_refusal(levels):
+    ref, mask = levels[0][1], levels[0][2]
+    lv = [(8 * 4 ** k, m) for k, (m, _, _) in enumerate(levels)]
+    _verdict_or_refusal(checks.convergence_rate, lv, ref, mask, 0.01,
+                        refusals=("zero error at a level",))

@@ -15,11 +15,13 @@ from harness.suite.cases import PROFILES, Case
 from harness.suite.verdict import EXIT_CODES, Row, Verdict, decide
 
 
-def _row(g, *, spp=16, tolerance=0.0):
-    """An image-mean row from per-batch relative errors g (reference 1 on a 1x1 image)."""
+def _row(g, *, spp=16, tolerance=0.0, side=16):
+    """An image-mean row from per-batch relative errors g (reference 1 on a side x side image;
+    16 x 16 x 16 spp x 16 batches: the unseen-event floor, 7e-5, is below every bias here)."""
     g = np.asarray(g, float)
-    means = (1.0 + g)[:, None, None, None] * np.ones((len(g), 1, 1, 3))
-    r = checks.global_mean_test(means, np.ones((1, 1, 3)), np.ones((1, 1), bool), 0.01, tolerance=tolerance)
+    means = (1.0 + g)[:, None, None, None] * np.ones((len(g), side, side, 3))
+    r = checks.global_mean_test(means, np.ones((side, side, 3)), np.ones((side, side), bool), 0.01,
+                                tolerance=tolerance)
     return Row("case", r, spp=spp, batches=len(g), key="k")
 
 
@@ -190,3 +192,20 @@ def test_a_planted_bias_at_the_target_is_caught_and_a_correct_renderer_is_not_fl
     # binomial: P(X >= flagged | p = 0.01, n = 20) must not be tiny
     from harness.stats.distributions import betainc
     assert (float(betainc(flagged, 20 - flagged + 1, 0.01)[0]) if flagged else 1.0) > 1e-3
+
+
+def test_an_excess_within_reach_of_unseen_zeros_is_not_called_bias():
+    # A correct non-negative estimator whose samples are 0 with probability p (a near-delta GGX lobe
+    # sampled by visible normals: wi below the horizon) and 1 / (1 - p) otherwise: a run of N samples
+    # that drew no zero sits at +p with zero spread. Found by `furnace stress` (ggx-alpha@0.01, brdf:
+    # +5.4e-5, FAIL, against p ~ 0.54 alpha^2).
+    p, N = 5e-5, 16 * 16 * 16 * 16                  # N p = 3.3: such a run has probability 0.037 > alpha
+    g = np.full(16, 1.0 / (1.0 - p) - 1.0)
+    unseen = _decide([_row(g)])[0]
+    assert unseen.check.passed is False and unseen.status == "INCONCLUSIVE"
+    assert "no sample reached" in unseen.reason and unseen.detectable >= math.log(100) / N
+    assert unseen.needs_spp * 16 * 256 * g[0] > math.log(100)        # the spp it asks for would see them
+    # the same excess with 16x the samples per batch is beyond the floor: bias
+    assert _decide([Row("case", unseen.check, spp=256, batches=16, key="k")])[0].status == "FAIL"
+    # and a deficit is never explained this way (unseen events push a non-negative mean down only)
+    assert _decide([_row(-g)])[0].status == "FAIL"
