@@ -286,15 +286,17 @@ FAMILIES = {f.name: f for f in (
            "a near-delta microfacet lobe: D peaks at 1 / (pi alpha^2) (3e7 at 1e-4) over a cone of width "
            "~alpha, so visible-normal sampling must stay accurate at m ~ n, environment sampling almost "
            "never lands in the lobe, and alpha^2 ~ 1e-8 meets float32's 1e-7 epsilon in 1 + t^2 / alpha^2",
-           _ggx, _lobe_furnace_radiance, ("brdf", "light", "mis-power"),
-           "BSDF sampling: bounded; environment sampling: variance ~ alpha^-2", ("glossy",),
+           _ggx, _lobe_furnace_radiance, ("brdf", "mis-power"),
+           "BSDF sampling: bounded; environment sampling alone (--renderer reference:light): variance ~ alpha^-2, "
+           "beyond what a t test on 512 spp can judge", ("glossy",),
            axis_name="alpha"),
     Family("phong-exponent", "normalised Phong exponent of a sphere in a uniform environment", (1e3, 1e4, 1e5),
            "a near-delta Phong lobe: cos^n with n up to 1e5 has width ~1 / sqrt(n), u^(1 / (n + 1)) sits "
            "within 1e-5 of 1 where float32 has 6e-8 steps, and environment sampling finds the lobe with "
            "probability ~ 1 / n",
-           _phong, _lobe_furnace_radiance, ("brdf", "light", "mis-power"),
-           "BSDF sampling: bounded; environment sampling: variance ~ n", ("glossy",), axis_name="n"),
+           _phong, _lobe_furnace_radiance, ("brdf", "mis-power"),
+           "BSDF sampling: bounded; environment sampling alone (--renderer reference:light): variance ~ n, "
+           "beyond what a t test on 512 spp can judge", ("glossy",), axis_name="n"),
     Family("dielectric-ior", "relative index of a smooth dielectric sphere in a uniform environment",
            (1.5, 1.001, 0.999, 0.67, 0.5),
            "below 1 rays meeting the sphere beyond the critical angle are totally reflected (at 0.5 from "

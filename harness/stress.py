@@ -14,10 +14,12 @@ import math
 
 import numpy as np
 
+import analytic_scenes as A
 from analytic_scenes.stress import FAMILIES
 
 from .errors import FurnaceError
 from .spec import RendererSpec
+from .suite.applicability import renderer_skip
 from .suite.cases import Case, Cases
 
 __all__ = ["stress_cases", "summarise", "families"]
@@ -62,6 +64,8 @@ def stress_cases(fams, renderer: RendererSpec | None = None, dtypes=("float64",)
                         spec = spec.with_options(**f.options(v))
                     else:
                         skip = NO_SAMPLER
+                if not skip and spec.kind != "reference":   # the suite's rules: not expressible, not reachable
+                    skip = renderer_skip(f.member_name(v), A.get(f.member_name(v)).scene(f.size, f.size), spec)
                 cases.append(Case(f.member_name(v), spec, ("unbiased",), f.size, skip=skip))
     return Cases(cases, [], [])
 

@@ -307,7 +307,7 @@ def unseen_event_floor(samples: float, alpha: float) -> float:
 
 
 def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float = 0.0,
-                     name: str = "image-mean") -> CheckResult:
+                     name: str = "image-mean", _dark_ok: bool = True) -> CheckResult:
     """One-sample t test on the masked image total across batches.
 
     The statistic per batch is the relative error of the image total averaged
@@ -356,12 +356,26 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
     tcrit = _t_crit(alpha / 2, B - 1)
     ci = (b - tcrit * se, b + tcrit * se)
     det = detectable_bias(se, B - 1, alpha) + tolerance
+    # pixels whose every batch mean was zero (to rounding) where the answer is positive: for a non-negative estimator
+    # the data cannot tell a black region from contributions rarer than the samples drawn (as for
+    # an all-zero image); the rest of the image, tested alone, says whether anything else is off
+    dark = None
+    if not black and b < 0 and _dark_ok:
+        # (zero to rounding: a lobe cos^1e5 evaluated away from its peak leaves 1e-40, not 0)
+        with np.errstate(invalid="ignore", over="ignore"):
+            tiny = np.abs(means) <= ROUNDING * np.abs(reference)[None]
+        zero = mask & np.all(tiny, axis=(0, 3)) & np.any(reference > 0, axis=-1)
+        if zero.any() and (mask & ~zero).any():
+            rest = global_mean_test(means, reference, mask & ~zero, alpha, tolerance=tolerance, name=name,
+                                    _dark_ok=False)
+            dark = {"pixels": int(zero.sum()), "of": int(np.count_nonzero(mask)), "p_rest": float(rest.p_value),
+                    "bias_rest": rest.bias}
     msg = (f"bias {b:+.3g} ({unit}), CI [{ci[0]:+.3g}, {ci[1]:+.3g}], t = {t:.3g} on {B - 1} dof"
            + (f", tolerance {tolerance:g}" if tolerance else "") + extra_msg)
     return CheckResult(name, t, p, alpha, p > alpha, msg, dof=B - 1, detectable_bias=det, bias=b, ci=ci,
                        bias_unit=unit, tolerance=tolerance, se=se, assumes_independent_pixels=False,
                        extra={"channel_bias": per.mean(0).tolist(), "normality": normality(g / s0 if s0 > 0 else g),
-                              "all_zero": black, "pixels": int(np.count_nonzero(mask))})
+                              "all_zero": black, "pixels": int(np.count_nonzero(mask)), "dark": dark})
 
 
 # ----------------------------------------------------------- two sample

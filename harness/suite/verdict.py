@@ -285,6 +285,13 @@ def _promise(r: Row, a: float, settings) -> Row:
                                    f"{px} pixels): a non-negative estimator whose rare samples are zero, not "
                                    "shown biased"))
         det = r.detectable
+    dark = c.extra.get("dark")
+    if r.status == "FAIL" and dark and dark["p_rest"] > a:
+        return replace(r, status="INCONCLUSIVE",
+                       reason=(f"in {dark['pixels']} of {dark['of']} pixels every sample was zero where the answer is "
+                               f"positive (a black region, or contributions rarer than the {r.spp} x {r.batches} "
+                               f"samples per pixel drawn: the data cannot tell), and the other pixels agree with the "
+                               f"answer (bias {dark['bias_rest']:+.3g}, p = {dark['p_rest']:.2g})"))
     if r.status == "FAIL" and norm.get("p", 1.0) <= checks.NORMALITY_ALPHA:
         # a rejection by a t test whose batch means are far from normal is not calibrated
         return replace(r, status="INCONCLUSIVE",

@@ -209,3 +209,19 @@ def test_an_excess_within_reach_of_unseen_zeros_is_not_called_bias():
     assert _decide([Row("case", unseen.check, spp=256, batches=16, key="k")])[0].status == "FAIL"
     # and a deficit is never explained this way (unseen events push a non-negative mean down only)
     assert _decide([_row(-g)])[0].status == "FAIL"
+
+
+def test_pixels_no_sample_reached_make_a_deficit_inconclusive_not_a_failure():
+    # Found by `furnace stress` (phong-exponent@1e5, environment sampling: no sample of the run
+    # landed in the 1e-5-wide lobe, every sphere pixel was 0, the background exact: -34%, FAIL).
+    B = 16
+    ref = np.ones((8, 8, 3))
+    means = np.ones((B, 8, 8, 3)) + 0.01 * np.random.default_rng(3).normal(size=(B, 8, 8, 3))
+    means[:, 2:5, 2:5] = 0.0                          # 9 pixels never reached
+    row = Row("case", checks.global_mean_test(means, ref, np.ones((8, 8), bool), 0.01), spp=64, batches=B, key="k")
+    dark = _decide([row])[0]
+    assert dark.check.passed is False and dark.status == "INCONCLUSIVE" and "every sample was zero" in dark.reason
+    # ... but a deficit elsewhere in the image still fails
+    means[:, 6:] *= 0.9
+    row = Row("case", checks.global_mean_test(means, ref, np.ones((8, 8), bool), 0.01), spp=64, batches=B, key="k")
+    assert _decide([row])[0].status == "FAIL"
