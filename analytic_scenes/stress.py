@@ -162,6 +162,19 @@ def _shrinking_disk(r, w, h):
     return Scene(_plane_camera(w, h), (_plane(), light))
 
 
+RECT_SIDE = 0.6
+
+
+def _shrinking_rect(side, w, h):
+    """A square light of side ``side`` facing down at the catalogue sphere light's centre, at the
+    power of a 0.6 x 0.6 square of radiance 4 (radiance scaled by (0.6 / side)^2)."""
+    le = tuple(4.0 * (RECT_SIDE / side) ** 2 for _ in range(3))
+    c = np.asarray(SPHERE_LIGHT["center"], float)
+    corner = tuple(float(x) for x in c - np.array([side / 2, side / 2, 0.0]))
+    light = Object(Rectangle(corner, (0.0, side, 0.0), (side, 0.0, 0.0)), Black(), AreaEmitter(le))
+    return Scene(_plane_camera(w, h), (_plane(), light))
+
+
 GRAZING_RADIUS = 0.05
 
 
@@ -254,6 +267,12 @@ FAMILIES = {f.name: f for f in (
            "1 / (pi r^2) overflows float32 at r ~ 1e-19 and loses digits far sooner",
            _shrinking_disk, _plane_lights_radiance, ("brdf", "light", "mis-power"),
            "BSDF sampling: variance ~ r^-2; light sampling: bounded", ("disk-light",)),
+    Family("rect-light-shrink", "side of a square light (constant power)", (1e-1, 1e-2, 1e-3, 1e-4, 1e-5),
+           "a rectangle light shrinking at constant power: its area pdf 1 / side^2 and radiance ~ side^-2 grow "
+           "together, Lambert's polygon formula and the light's own normal (edge0 x edge1 ~ side^2) lose "
+           "digits, and BSDF sampling finds it ever more rarely",
+           _shrinking_rect, _plane_lights_radiance, ("brdf", "light", "mis-power"),
+           "BSDF sampling: variance ~ side^-2; light sampling: bounded", ("rect-light",)),
     Family("light-touching", "gap between a small sphere light and the plane", (1e-1, 1e-2, 1e-3, 1e-4),
            "a light almost touching the surface: shadow rays of length ~ gap, where a ray offset of fixed size "
            "skips the light or hits the surface again; 1 / d^2 in the light pdf near the contact point",
