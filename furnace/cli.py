@@ -96,6 +96,12 @@ def build_parser() -> argparse.ArgumentParser:
                        "2 bad usage or input; 3 nothing failed but some check was inconclusive (it could not "
                        "have seen the target bias: it says the samples it would need), or every check was "
                        "skipped (nothing was verified); 130 interrupted (Ctrl-C); 143 terminated (SIGTERM)")
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        v = version("furnace")
+    except PackageNotFoundError:         # (run from a checkout that was never installed)
+        v = "unknown (not installed)"
+    p.add_argument("--version", action="version", version=f"furnace {v}")
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
     sp = sub.add_parser("scenes", help="list the analytic scenes")
     sp.add_argument("--json", action="store_true", help="machine-readable list")

@@ -2,7 +2,9 @@
 
 The template may use ``{scene}`` (path of the exported scene: Mitsuba XML or
 furnace JSON, by ``scene_format``), ``{spp}``, ``{seed}``, ``{width}``,
-``{height}`` and ``{output}`` (the EXR the command must write). Exit status,
+``{height}`` and ``{output}`` (the EXR the command must write). ``{seed}`` is
+in [0, 2^31 - 1] (:func:`command_seed`: it fits the 32-bit signed integer many
+renderers parse), and the exported scene file carries the same number. Exit status,
 time limit, the EXR's existence, size and channels are checked, each with a
 one-line diagnosis. The command runs without a shell (``shlex.split``).
 """
@@ -21,6 +23,16 @@ from pathlib import Path
 from ..io.exr import read_exr
 from ..spec import RendererSpec
 from .base import RendererError, batch_from_image
+
+
+SEED_RANGE = 2**31
+
+
+def command_seed(seed: int) -> int:
+    """The seed a command (and its scene file) sees: the batch's 64-bit seed modulo 2^31. Batch
+    seeds come from ``SeedSequence`` (uniform bits), so the low 31 are as good as the 64; two
+    batches of a run collide with probability ~B^2 / 2^32, and the seed check would see it."""
+    return int(seed) % SEED_RANGE
 
 
 def _kill_group(p: subprocess.Popen) -> None:
@@ -61,7 +73,7 @@ class CommandRenderer:
             return self._scene_files[key]
         p = Path(self._dir) / f"scene-{abs(hash(scene))}-{spp}-{seed}.xml"
         try:
-            p.write_text(X.to_mitsuba_xml(scene, spp=spp, seed=seed % 2**31))
+            p.write_text(X.to_mitsuba_xml(scene, spp=spp, seed=command_seed(seed)))
         except X.UnsupportedExport as e:
             raise RendererError(f"{self.name}: {e}") from None
         return str(p)
@@ -71,7 +83,7 @@ class CommandRenderer:
         out = Path(self._dir) / f"out-{os.getpid()}-{seed}.exr"
         if out.exists():
             out.unlink()
-        args = [a.format(scene=self._scene_file(scene, spp, seed), spp=spp, seed=seed, width=cam.width,
+        args = [a.format(scene=self._scene_file(scene, spp, seed), spp=spp, seed=command_seed(seed), width=cam.width,
                          height=cam.height, output=str(out)) for a in shlex.split(self.template)]
         t0 = time.perf_counter()
         try:

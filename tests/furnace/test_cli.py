@@ -49,3 +49,10 @@ def test_bad_usage_exit_2(argv, capsys):
 def test_console_script_runs():
     r = subprocess.run([sys.executable, "-m", "furnace", "estimators", "--json"], capture_output=True, text=True)
     assert r.returncode == 0 and len(json.loads(r.stdout)) >= 10
+
+
+def test_version_is_printed(capsys):
+    from importlib.metadata import version
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.strip() == f"furnace {version('furnace')}"

@@ -119,3 +119,12 @@ def test_mitsuba_validate_path_quick(tmp_path):
     pytest.importorskip("mitsuba")
     rc, d = _validate(tmp_path, "mitsuba", scenes=("open-furnace-diffuse", "sphere-light-plane", "ggx-furnace"))
     assert rc == 0, [r for r in d["results"] if r["status"] == "FAIL"]
+
+
+def test_a_command_sees_a_seed_that_fits_a_32_bit_int(tmp_path):
+    # issue 15 item 6: the template's {seed} was the batch's 64-bit seed (the scene file got it
+    # modulo 2^31), so a renderer that reads its seed as int32 failed every batch
+    rc, d = _validate(tmp_path, _cmd("int32"), "--scene-format", "json", scenes=("open-furnace-diffuse",))
+    assert rc == 0, d
+    from harness.renderers.command import command_seed
+    assert command_seed(2**63 + 5) == 5 and 0 <= command_seed(-1) < 2**31
