@@ -20,7 +20,7 @@ import numpy as np
 
 from . import closed_forms as cf
 from .catalogue import CLOSED_LE, DISK_LIGHT, SPHERE_LIGHT, AnalyticScene, UnknownSceneError
-from .catalogue import _emitted, _furnace, _plane, _plane_camera
+from .catalogue import _emitted, _furnace, _lossless_radiance, _plane, _plane_camera
 from .model import (AreaEmitter, Black, Camera, Dielectric, Disk, Lambertian, Object, Phong, Rectangle,
                     RoughConductor, Scene, Sphere)
 
@@ -122,12 +122,6 @@ def _lobe_furnace_radiance(scene, p, n, wo, k):
     mu = np.clip(np.einsum("ij,ij->i", n, wo), 0.0, 1.0)
     a = cf.directional_albedo(kind, float(param), mu)
     return a[:, None] * np.asarray(scene.environment.radiance)[None, :]
-
-
-def _lossless_furnace_radiance(scene, p, n, wo, k):
-    """A lossless dielectric in a uniform environment: L = Le outside it, whatever the index
-    (the radiance scale 1 / eta^2 on entering cancels on leaving; every path leaves)."""
-    return np.broadcast_to(np.asarray(scene.environment.radiance), (len(p), 3))
 
 
 def _mixture_furnace_radiance(scene, p, n, wo, k):
@@ -254,6 +248,13 @@ def _forced(k):
     return {"force_u": int(k)}
 
 
+def _ends_family(name, scene_what, build, radiance, estimators, tags):
+    """A forced-ends family: k = 0, 24, 53 of ``EstimatorConfig.force_u`` on one scene."""
+    return Family(name, f"k of the forced uniform 1 - 2^-k (k = 0: u = 0), {scene_what}", (0, 24, 53), _ENDS_WHY,
+                  build, radiance, estimators, "finite, non-negative, bounded samples (the mean is not tested)",
+                  tags, axis=lambda k: 2.0 ** -k if k else 1.0, axis_name="1 - u", options=_forced)
+
+
 _LIGHTS = ("brdf", "light", "mis-power", "mis-power-solid-angle")
 FAMILIES = {f.name: f for f in (
     Family("sphere-light-shrink", "sphere light radius (constant power)", (1e-1, 1e-2, 1e-3, 1e-4, 1e-5),
@@ -322,18 +323,12 @@ FAMILIES = {f.name: f for f in (
            "30 degrees), refracted rays near it leave tangent to the surface (cos_t -> 0) and start on it "
            "again at once; near 1 the interface almost vanishes (F ~ 1e-7); every sample is exactly Le, "
            "so any error is the renderer's",
-           _dielectric, _lossless_furnace_radiance, ("brdf", "mis-power"),
+           _dielectric, _lossless_radiance, ("brdf", "mis-power"),
            "zero variance: every path's weight is exactly 1", ("delta", "dielectric"), axis_name="ior"),
-    Family("random-ends-lights", "k of the forced uniform 1 - 2^-k (k = 0: u = 0), lights of every kind",
-           (0, 24, 53), _ENDS_WHY, _ends_lights, _plane_lights_radiance,
-           ("brdf", "light", "mis-power", "mis-power-solid-angle", "uniform"),
-           "finite, non-negative, bounded samples (the mean is not tested)", ("multi-light",),
-           axis=lambda k: 2.0 ** -k if k else 1.0, axis_name="1 - u", options=_forced),
-    Family("random-ends-lobes", "k of the forced uniform 1 - 2^-k (k = 0: u = 0), a mixture of lobes",
-           (0, 24, 53), _ENDS_WHY, _ends_lobes, _mixture_furnace_radiance,
-           ("brdf", "light", "mis-power", "mis-balance", "uniform"),
-           "finite, non-negative, bounded samples (the mean is not tested)", ("mixture",),
-           axis=lambda k: 2.0 ** -k if k else 1.0, axis_name="1 - u", options=_forced),
+    _ends_family("random-ends-lights", "lights of every kind", _ends_lights, _plane_lights_radiance,
+                 ("brdf", "light", "mis-power", "mis-power-solid-angle", "uniform"), ("multi-light",)),
+    _ends_family("random-ends-lobes", "a mixture of lobes", _ends_lobes, _mixture_furnace_radiance,
+                 ("brdf", "light", "mis-power", "mis-balance", "uniform"), ("mixture",)),
 )}
 
 

@@ -35,9 +35,10 @@ class SampleAudit:
     def nonfinite(self) -> int:
         return self.counts["nonfinite"]
 
-    def add(self, L, a: int, spp: int, width: int, scale: float = 1.0) -> None:
+    def add(self, L, a: int, spp: int, width: int, scale: float = 1.0) -> np.ndarray:
         """Audit the samples L (channels, n) of paths a .. a + n - 1 (numbered pixel by pixel);
-        ``scale``: the fast kernel's one-channel L times its colour's largest channel."""
+        ``scale``: the fast kernel's one-channel L times its colour's largest channel. Returns
+        which samples are finite (the caller zeroes the others)."""
         fin = np.isfinite(L).all(axis=0)
         with np.errstate(invalid="ignore"):
             masks = {"nonfinite": ~fin, "negative": fin & (L < 0).any(axis=0),
@@ -51,6 +52,7 @@ class SampleAudit:
                 j = a + int(np.argmax(m))
                 row, col = divmod(j // spp, width)
                 self.first[kind] = (int(row), int(col), int(j % spp))
+        return fin
 
     def as_dict(self) -> dict:
         return {"counts": dict(self.counts), "first": {k: list(v) for k, v in self.first.items()},
@@ -131,8 +133,7 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
             rows, cols, uv = film(a, b, rng)
             d = cam.directions(rows, cols, uv[0], uv[1])
             L = tracer.trace(np.broadcast_to(origin, d.shape), d, rng).T
-        audit.add(L, a, spp, W, 1.0 if colour is None else float(colour.max()))
-        finite = np.isfinite(L).all(axis=0)
+        finite = audit.add(L, a, spp, W, 1.0 if colour is None else float(colour.max()))
         if not finite.all():
             L[:, ~finite] = 0.0
         add_moments(sums, L, a, spp)
