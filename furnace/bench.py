@@ -1,7 +1,7 @@
 """``furnace bench`` (run time against error) and ``furnace report`` (the HTML report)."""
 from __future__ import annotations
 
-from harness.errors import FurnaceError, Terminated
+from harness.errors import FurnaceError, Terminated, interrupt_behind
 from harness.spec import RendererSpec
 
 from . import args as T
@@ -78,7 +78,10 @@ def cmd_bench(args) -> int:
     run_id = store.create_run("bench", settings.to_dict())
     try:
         result = run_bench(settings, observer=None if args.no_progress else ProgressBar())
-    except KeyboardInterrupt as e:
+    except BaseException as e:
+        e = interrupt_behind(e)
+        if e is None:
+            raise
         store.finish_run(run_id, "interrupted")
         what, code = ("terminated", 143) if isinstance(e, Terminated) else ("interrupted", 130)
         raise FurnaceError(f"{what}: the bench stores its result only when it finishes", code) from None

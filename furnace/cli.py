@@ -9,7 +9,7 @@ import argparse
 import json
 import sys
 
-from harness.errors import FurnaceError, Terminated
+from harness.errors import FurnaceError, Terminated, interrupt_behind
 
 from . import args as T
 from .bench import add_commands as add_bench_commands
@@ -153,13 +153,22 @@ def _main(argv) -> int:
         print(f"furnace: error: {e}", file=sys.stderr)
         return e.code
     except KeyboardInterrupt as e:
-        what = "terminated" if isinstance(e, Terminated) else "interrupted"
-        print(f"furnace: {what} (finished batches are stored; resume with --resume)", file=sys.stderr)
-        return 143 if isinstance(e, Terminated) else 130
+        return _interrupted(e)
     except BrokenPipeError:              # `furnace suite | head`: the reader left; results are written
         import os
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except Exception as e:
+        cause = interrupt_behind(e)     # cleanup code that broke while an interrupt unwound it
+        if cause is None:
+            raise
+        return _interrupted(cause)
+
+
+def _interrupted(e: KeyboardInterrupt) -> int:
+    what = "terminated" if isinstance(e, Terminated) else "interrupted"
+    print(f"furnace: {what} (finished batches are stored; resume with --resume)", file=sys.stderr)
+    return 143 if isinstance(e, Terminated) else 130
 
 
 if __name__ == "__main__":  # pragma: no cover

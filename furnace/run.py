@@ -10,7 +10,7 @@ import json
 import time
 from dataclasses import dataclass
 
-from harness.errors import FurnaceError, Terminated
+from harness.errors import FurnaceError, Terminated, interrupt_behind
 from harness.spec import RendererSpec
 
 from . import args as T
@@ -176,7 +176,10 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
         verdict = run_suite(plan.cases, plan.pairs, plan.comparisons, settings=settings, store=store, run_id=run_id,
                             workers=opts.workers, observer=ProgressBar() if opts.progress else None,
                             diagnostics_dir=store.root / "diagnostics" / run_id)
-    except KeyboardInterrupt as e:
+    except BaseException as e:
+        e = interrupt_behind(e)
+        if e is None:
+            raise
         store.finish_run(run_id, "interrupted")
         what, code = ("terminated", 143) if isinstance(e, Terminated) else ("interrupted", 130)
         raise FurnaceError(f"{what}; finished batches are stored: resume with --resume {run_id}", code) from None

@@ -2,15 +2,20 @@
 
 Every batch is written the moment it finishes, atomically (temporary file,
 fsync, ``os.replace``), and only then indexed, so an interrupted run loses at
-most the batches that were still rendering. ``--resume`` reuses stored batches
+most the batches that were still rendering. An interrupt (Ctrl-C, SIGTERM) that
+arrives while a batch is being committed is held until the file and its index
+row are both written, then delivered: a commit is never cut in half (one cut
+inside ``np.savez`` once turned Ctrl-C into a ``ValueError`` traceback). ``--resume`` reuses stored batches
 by (run, case, purpose, index): nothing finished is computed twice.
 """
 from __future__ import annotations
 
 import json
 import os
+import signal
 import sqlite3
 import tempfile
+import threading
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -32,6 +37,32 @@ CREATE TABLE IF NOT EXISTS batches (
     PRIMARY KEY (run_id, case_id, purpose, idx)
 );
 """
+
+
+_HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextmanager
+def uninterrupted():
+    """Hold SIGINT and SIGTERM for the block, then deliver them to the handlers that were in place
+    (so Ctrl-C still raises KeyboardInterrupt, the CLI's SIGTERM still raises Terminated), right
+    after the block. Outside the main thread (where Python delivers no signals) it does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held: list[tuple[int, object]] = []
+    previous = {s: signal.signal(s, lambda signum, frame: held.append((signum, frame))) for s in _HELD_SIGNALS}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        for signum, frame in held[:1]:           # one interrupt ends the run; a second adds nothing
+            handler = previous[signum]
+            if callable(handler):
+                handler(signum, frame)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(signum)
 
 
 def _jsonable(x):
@@ -136,17 +167,18 @@ class RunStore:
         """A finished run's result (the verdict or the bench's numbers) as JSON, written atomically."""
         path = self.result_path(run_id)
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w") as f:
-                json.dump(result, f, indent=1, default=_jsonable)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        with uninterrupted():
+            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+            try:
+                with os.fdopen(fd, "w") as f:
+                    json.dump(result, f, indent=1, default=_jsonable)
+                    f.flush()
+                    os.fsync(f.fileno())
+                os.replace(tmp, path)
+            except BaseException:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+                raise
         return path
 
     def load_result(self, run_id: str) -> dict:
@@ -175,22 +207,23 @@ class RunStore:
             arrays["second_moment"] = batch.second_moment
         if batch.third_moment is not None:
             arrays["third_moment"] = batch.third_moment
-        fd, tmp = tempfile.mkstemp(dir=d, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez(f, **arrays)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, d / name)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        meta = {k: v for k, v in batch.meta.items() if _plain(v)}
-        with self._db() as db:
-            db.execute("INSERT OR REPLACE INTO batches VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                       (run_id, case_id, purpose, idx, batch.seed, batch.spp, batch.seconds, batch.nonfinite,
-                        str(Path(run_id) / name), json.dumps(meta)))
+        meta = json.dumps({k: v for k, v in batch.meta.items() if _plain(v)})
+        with uninterrupted():
+            fd, tmp = tempfile.mkstemp(dir=d, suffix=".tmp")
+            try:
+                with os.fdopen(fd, "wb") as f:
+                    np.savez(f, **arrays)
+                    f.flush()
+                    os.fsync(f.fileno())
+                os.replace(tmp, d / name)
+            except BaseException:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+                raise
+            with self._db() as db:
+                db.execute("INSERT OR REPLACE INTO batches VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                           (run_id, case_id, purpose, idx, batch.seed, batch.spp, batch.seconds, batch.nonfinite,
+                            str(Path(run_id) / name), meta))
 
     def get(self, run_id, case_id, purpose, idx) -> Batch | None:
         with self._db() as db:

@@ -49,6 +49,37 @@ def test_damaged_batch_files_are_recomputed_on_resume(tmp_path, capsys):
     assert [r["p_value"] for r in a] == [r["p_value"] for r in b]
 
 
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupt_during_a_batch_commit_is_delivered_after_it(tmp_path, monkeypatch, signum):
+    """Ctrl-C landing inside ``np.savez`` once became a ``ValueError`` traceback (rc 1, CI run of
+    410c648) and the batch was lost: the commit is now whole, the interrupt comes right after it."""
+    import numpy as np
+
+    from furnace.cli import _terminate
+    from harness.batch import Batch
+    from harness.errors import Terminated
+    real_savez = np.savez
+
+    def savez_interrupted(f, **arrays):
+        f.write(b"PK")                               # part of the file written, then the signal
+        signal.raise_signal(signum)
+        f.seek(0)
+        real_savez(f, **arrays)
+
+    monkeypatch.setattr(np, "savez", savez_interrupted)
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        store = RunStore(tmp_path)
+        run = store.create_run("suite", {})
+        b = Batch(mean=np.full((2, 2, 3), 0.5), spp=4, seed=7, second_moment=np.ones((2, 2, 3)))
+        with pytest.raises(Terminated if signum == signal.SIGTERM else KeyboardInterrupt):
+            store.put(run, "c", "main", 0, b)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    got = store.get(run, "c", "main", 0)
+    assert got is not None and np.array_equal(got.mean, b.mean) and got.spp == 4
+
+
 def test_sigterm_ends_a_run_like_ctrl_c(tmp_path):
     store = tmp_path / f"store-{uuid.uuid4().hex[:8]}"
     p = subprocess.Popen([sys.executable, "-m", "furnace", "suite", "--scenes", "closed-furnace-0.9",
@@ -164,3 +195,21 @@ def test_a_black_renderer_fails_though_an_all_zero_image_alone_is_inconclusive(t
     assert rc == 1
     assert rows["image-mean"]["status"] == "INCONCLUSIVE" and "renders black" in rows["image-mean"]["reason"]
     assert rows["seeds"]["status"] == "FAIL" and "all zero" in rows["seeds"]["message"]
+
+
+def test_an_error_raised_while_an_interrupt_unwinds_ends_as_the_interrupt(tmp_path, monkeypatch, capsys):
+    """Cleanup code that breaks during Ctrl-C (the zipfile's ``seek of closed file``) is part of the
+    interrupt: exit 130, one line, the run marked interrupted, not a traceback and rc 1."""
+    import harness.suite as R
+
+    def breaks_while_interrupted(*a, **k):
+        try:
+            raise KeyboardInterrupt
+        finally:
+            raise ValueError("seek of closed file")
+
+    monkeypatch.setattr(R, "run_suite", breaks_while_interrupted)
+    rc = main(["suite", "--scenes", "closed-furnace-0.5", "--store", str(tmp_path), "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 130 and "interrupted" in err and "Traceback" not in err
+    assert RunStore(tmp_path).runs()[0]["status"] == "interrupted"
