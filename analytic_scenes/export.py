@@ -234,8 +234,30 @@ def _clip_range(scene: m.Scene) -> tuple[float, float]:
     return (1e-3 * reach if reach < 1.0 else 1e-2), max(1e4, 10.0 * reach)
 
 
-def mitsuba_tree(scene: m.Scene, *, integrator: dict | None = None, spp: int = 16, seed: int = 0) -> dict:
-    """Neutral plugin tree for Mitsuba 3 (box filter, fov along y)."""
+def mitsuba_rfilter(pixel_filter="box") -> tuple[dict, bool]:
+    """Mitsuba's reconstruction filter for a pixel filter (:mod:`analytic_scenes.filters`) and its
+    film's ``sample_border`` (True for an ``@open`` support); UnsupportedExport for one Mitsuba
+    does not have (Blackman-Harris; a Gaussian cut elsewhere than 4 deviations; Mitchell off radius 2)."""
+    from .filters import parse_filter
+    f = parse_filter(pixel_filter)
+    if f.kind == "box":
+        rf = {"type": "box"}
+    elif f.kind == "tent":
+        rf = {"type": "tent", "radius": f.params[0]}
+    elif f.kind == "gaussian" and abs(f.params[1] - 4 * f.params[0]) <= 1e-12 * f.params[1]:
+        rf = {"type": "gaussian", "stddev": f.params[0]}
+    elif f.kind == "mitchell" and f.params[2] == 2.0:
+        rf = {"type": "mitchell", "B": f.params[0], "C": f.params[1]}
+    else:
+        raise UnsupportedExport(f"Mitsuba 3 has no {f.text} pixel filter (its gaussian is cut at 4 deviations, its "
+                                "mitchell has radius 2, and it has no blackman-harris)")
+    return rf, f.border == "open"
+
+
+def mitsuba_tree(scene: m.Scene, *, integrator: dict | None = None, spp: int = 16, seed: int = 0,
+                 pixel_filter="box") -> dict:
+    """Neutral plugin tree for Mitsuba 3 (box filter unless told, fov along y)."""
+    rfilter, border = mitsuba_rfilter(pixel_filter)
     cam = scene.camera
     tree: dict = {"type": "scene"}
     tree["integrator"] = integrator or {"type": "path", "max_depth": -1}
@@ -245,7 +267,8 @@ def mitsuba_tree(scene: m.Scene, *, integrator: dict | None = None, spp: int = 1
         "type": "perspective", "fov": float(cam.fov), "fov_axis": "y", **clip,
         "to_world": ("lookat", list(cam.origin), list(cam.target), list(cam.up)),
         "film": {"type": "hdrfilm", "width": cam.width, "height": cam.height,
-                 "pixel_format": "rgb", "component_format": "float32", "rfilter": {"type": "box"}},
+                 "pixel_format": "rgb", "component_format": "float32", "rfilter": rfilter,
+                 **({"sample_border": True} if border else {})},
         "sampler": {"type": "independent", "sample_count": int(spp), "seed": int(seed)},
     }
     for i, obj in enumerate(scene.objects):

@@ -11,12 +11,14 @@ discontinuous integrand is not exact.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
 from .closed_forms import gauss_legendre
+from .filters import FilterError, PixelFilter, parse_filter
 from .model import Camera, Rectangle, Disk, Scene, Sphere
 
 __all__ = ["Reference", "pixel_reference", "first_hit"]
@@ -93,7 +95,8 @@ def _rays(camera: Camera, rows, cols, u, v):
 
 def pixel_reference(camera: Camera, shade: Shade, measurement: str = "box", *,
                     order: int = 6, lattice: int = 9) -> Reference:
-    """Reference image for ``measurement`` in {"center", "box"}.
+    """Reference image for ``measurement``: "center", "box", or a pixel filter (a
+    :class:`~analytic_scenes.filters.PixelFilter` or its written form, e.g. "gaussian:0.5").
 
     ``order`` Gauss-Legendre nodes per axis over the footprint; ``lattice``
     points per axis (edges included) at which region labels are compared.
@@ -105,7 +108,12 @@ def pixel_reference(camera: Camera, shade: Shade, measurement: str = "box", *,
         val, _ = shade(o, d)
         return Reference(val.reshape(H, W, 3), np.ones((H, W), bool), "center")
     if measurement != "box":
-        raise ValueError(f"measurement must be 'center' or 'box', got {measurement!r}")
+        try:
+            f = parse_filter(measurement)
+        except FilterError as e:
+            raise ValueError(f"measurement must be 'center', 'box' or a pixel filter: {e}") from None
+        if f.kind != "box" or f.border != "film":
+            return _filtered(camera, shade, f, order)
     x, w = gauss_legendre(order, 0.0, 1.0)
     uu, vv = np.meshgrid(x, x, indexing="ij")
     ww = np.outer(w, w).reshape(-1)
@@ -124,3 +132,60 @@ def pixel_reference(camera: Camera, shade: Shade, measurement: str = "box", *,
     lab = np.concatenate([lab.reshape(H * W, ql), lab_q.reshape(H * W, q)], axis=1)
     mask = np.all(lab == lab[:, :1], axis=1)
     return Reference(value.reshape(H, W, 3), mask.reshape(H, W), "box")
+
+
+def _filtered(camera: Camera, shade: Shade, f: PixelFilter, order: int, lattice: int = 5) -> Reference:
+    """The filter-weighted pixel measurement (see :mod:`analytic_scenes.filters`): the film (grown
+    by the radius for an ``open`` support) cut into half-pixel cells, so that the kinks of filters
+    whose radius is a multiple of 1/2 fall on cell edges; ``order`` Gauss-Legendre nodes per cell
+    and axis; the filter is separable, so every pixel's weighted sum is two matrix products over
+    one grid of radiance. A pixel is exact (masked in) where every cell its support touches lies in
+    one smooth region (labels equal on a ``lattice`` per cell, edges included, and at the nodes)."""
+    H, W = camera.height, camera.width
+    R = f.radius
+    pad = 0 if f.border == "film" else int(math.ceil(R))
+    sub = 2
+    nx, ny = (W + 2 * pad) * sub, (H + 2 * pad) * sub
+    g, gw = gauss_legendre(order, 0.0, 1.0 / sub)
+
+    def axis(n, pts):
+        return (-pad + np.arange(n)[:, None] / sub + pts[None, :]).reshape(-1)
+
+    X, Y = axis(nx, g), axis(ny, g)
+    WX, WY = np.tile(gw, nx), np.tile(gw, ny)
+
+    def radiance(xs, ys):
+        yy, xx = np.meshgrid(ys, xs, indexing="ij")
+        z = np.zeros(yy.size, dtype=np.int64)
+        o, d = _rays(camera, z, z, xx.reshape(-1), yy.reshape(-1))
+        return shade(o, d)
+
+    val, lab_n = radiance(X, Y)
+    L = val.reshape(len(Y), len(X), 3)
+    Fx = WX[None, :] * f.weight(X[None, :] - (np.arange(W)[:, None] + 0.5))      # (W, NX)
+    Fy = WY[None, :] * f.weight(Y[None, :] - (np.arange(H)[:, None] + 0.5))      # (H, NY)
+    num = np.einsum("ib,bac,ja->ijc", Fy, L, Fx)
+    den = Fy.sum(1)[:, None] * Fx.sum(1)[None, :]
+    value = num / den[..., None]
+    # region labels per cell: one label, or -2 where the cell straddles a boundary
+    lx = np.linspace(0.0, 1.0 / sub, lattice)
+    _, lab_l = radiance(axis(nx, lx), axis(ny, lx))
+    cells = np.concatenate([lab_l.reshape(ny, lattice, nx, lattice).transpose(0, 2, 1, 3).reshape(ny, nx, -1),
+                            lab_n.reshape(ny, order, nx, order).transpose(0, 2, 1, 3).reshape(ny, nx, -1)], axis=2)
+    uniform = np.all(cells == cells[:, :, :1], axis=2)
+    cell_label = np.where(uniform, cells[:, :, 0], -2)
+    mask = np.zeros((H, W), bool)
+    for i in range(H):
+        y0, y1 = _cell_span(i + 0.5, R, pad, sub, ny)
+        for j in range(W):
+            x0, x1 = _cell_span(j + 0.5, R, pad, sub, nx)
+            block = cell_label[y0:y1, x0:x1]
+            mask[i, j] = block.size > 0 and block[0, 0] != -2 and bool(np.all(block == block[0, 0]))
+    return Reference(value, mask, f.text)
+
+
+def _cell_span(c: float, R: float, pad: int, sub: int, n: int) -> tuple[int, int]:
+    """The half-open range of cells whose interior meets the support (c - R, c + R)."""
+    lo = int(math.floor((c - R + pad) * sub + 1e-9))
+    hi = int(math.ceil((c + R + pad) * sub - 1e-9))
+    return max(lo, 0), min(hi, n)

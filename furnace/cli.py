@@ -6,6 +6,7 @@ Every error a user can cause becomes one line on stderr and a non-zero exit
 from __future__ import annotations
 
 import argparse
+import textwrap
 import json
 import sys
 
@@ -92,10 +93,8 @@ def cmd_export(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="furnace", description="Convergence and variance tests for Monte Carlo path tracers.",
-                epilog="exit status: 0 every check passed and could see the target bias; 1 a check failed; "
-                       "2 bad usage or input; 3 nothing failed but some check was inconclusive (it could not "
-                       "have seen the target bias: it says the samples it would need), or every check was "
-                       "skipped (nothing was verified); 130 interrupted (Ctrl-C); 143 terminated (SIGTERM)")
+                epilog=EXIT_STATUS + "\n\nNO_COLOR set: no colours or styles in any output.",
+                formatter_class=argparse.RawDescriptionHelpFormatter)
     from importlib.metadata import PackageNotFoundError, version
     try:
         v = version("furnace")
@@ -120,7 +119,35 @@ def build_parser() -> argparse.ArgumentParser:
     add_commands(sub)
     add_bench_commands(sub)
     add_stress_commands(sub)
+    for name, sp in sub.choices.items():
+        sp.formatter_class = argparse.RawDescriptionHelpFormatter
+        sp.epilog = "\n".join(("examples:",) + tuple("  " + x for x in EXAMPLES[name])) + "\n\n" + EXIT_STATUS
     return p
+
+
+EXIT_STATUS = textwrap.fill(
+    "exit status: 0 every check passed and could see the target bias; 1 a check failed; 2 bad usage or input; "
+    "3 nothing failed but some check was inconclusive (it could not have seen the target bias: it says the "
+    "samples it would need), or every check was skipped (nothing was verified); 130 interrupted (Ctrl-C); "
+    "143 terminated (SIGTERM)", 79)
+
+EXAMPLES = {
+    "scenes": ["furnace scenes", "furnace scenes --json | jq '.[].name'"],
+    "estimators": ["furnace estimators"],
+    "export": ["furnace export sphere-light-plane -o slp.xml --width 64 --height 64 --spp 256",
+               "furnace export sphere-light-plane --format json -o my-scene.json   # edit, then --scene-file"],
+    "suite": ["furnace suite", "furnace suite --scenes closed-furnace-0.9 --estimators brdf-rr-albedo --report r/",
+              "furnace suite --executor dask --scheduler tcp://head:8786 --profile full"],
+    "runs": ["furnace runs", "furnace runs --json"],
+    "validate": ["furnace validate --renderer mitsuba --report r/",
+                 "furnace validate --renderer 'cmd:myrender {scene} --spp {spp} --seed {seed} -o {output}' "
+                 "--independent-pixels",
+                 "furnace validate --renderer python:mypkg.render:render --scenes closed-furnace-0.9",
+                 "furnace validate --renderer mitsuba --scene-file my-scene.json --against reference"],
+    "bench": ["furnace bench", "furnace bench --scenes sphere-light-plane --budget 5 --report r/"],
+    "report": ["furnace report -o r/", "furnace report RUN_ID RUN_ID -o r/"],
+    "stress": ["furnace stress --list", "furnace stress --families sphere-light-shrink --renderer mitsuba --report r/"],
+}
 
 
 def _terminate(signum, frame):

@@ -23,7 +23,11 @@ def _common(sp):
 def _common_run_args(sp, scenes: bool = True):
     """The arguments of every command that runs cases through the suite."""
     if scenes:
-        sp.add_argument("--scenes", nargs="+", metavar="SCENE", help="catalogue scenes (default: all)")
+        sp.add_argument("--scenes", nargs="+", metavar="SCENE", help="catalogue scenes (default: all, or none "
+                                                                     "with --scene-file)")
+        sp.add_argument("--scene-file", nargs="+", metavar="JSON", default=None,
+                        help="your own scenes (the JSON of 'furnace export --format json', edited): no closed "
+                             "form, so judged by the two-sample test against a second renderer (--against)")
     sp.add_argument("--alpha", type=T.alpha, default=0.01, help="family-wise false-positive rate (default 0.01)")
     sp.add_argument("--target-bias", type=T.positive_float("target-bias"), default=0.01,
                     help="relative bias each verdict should detect with 99%% power (default 0.01)")
@@ -34,6 +38,12 @@ def _common_run_args(sp, scenes: bool = True):
     sp.add_argument("--junit", metavar="PATH", help="write JUnit XML")
     sp.add_argument("--seed", type=T.seed, default=0, help="run seed, an integer >= 0 (default 0: reproducible)")
     sp.add_argument("--workers", type=T.positive_int, default=None, help="processes (default: all cores)")
+    sp.add_argument("--executor", choices=["local", "dask"], default="local",
+                    help="where batches render: local processes (default) or a Dask cluster (pip install -e "
+                         "'.[dask]'); the same seeds give the same batches on either")
+    sp.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                    help="--executor dask: a running scheduler (tcp://host:8786); default: a LocalCluster "
+                         "with --workers workers")
     sp.add_argument("--store", metavar="DIR", default=None, help="run store (default .furnace or $FURNACE_HOME)")
     sp.add_argument("--resume", nargs="?", const="latest", default=None, metavar="RUN_ID",
                     help="reuse a stored run's finished batches (default: the latest with the same settings)")
@@ -48,6 +58,11 @@ def _common_run_args(sp, scenes: bool = True):
     sp.add_argument("--timeout", type=float, default=600.0, help="seconds per cmd: render before it counts as hung")
     sp.add_argument("--independent-pixels", action="store_true",
                     help="the renderer guarantees independent pixels: combine per-pixel tests")
+    sp.add_argument("--pixel-filter", metavar="FILTER", default=None,
+                    help="the renderer's pixel filter: box (default), tent:R, gaussian:STDDEV[,RADIUS], "
+                         "blackman-harris:WIDTH, mitchell:B,C[,RADIUS], each with @open for a support not cut by "
+                         "the film; references become the filter-weighted pixel measurement (Mitsuba's default "
+                         "is gaussian:0.5, pbrt-v4's gaussian:0.5,1.5@open, Cycles' blackman-harris:1.5)")
     sp.add_argument("--planted-gain", type=T.positive_float("planted-gain"), default=None, metavar="G",
                     help="test aid: multiply every image of the renderer by G (a planted bias of G - 1, to "
                          "measure what the checks detect)")
@@ -75,7 +90,10 @@ def add_commands(sub):
     sp.add_argument("--emitter-samples", type=T.positive_int, default=None, help="Mitsuba direct: emitter samples")
     sp.add_argument("--bsdf-samples", type=int, default=None, help="Mitsuba direct: BSDF samples (0 allowed)")
     sp.add_argument("--mitsuba-variant", choices=["auto", "llvm_ad_rgb", "scalar_rgb"], default=None)
-    sp.add_argument("--against", choices=["closed-form", "reference"], default="closed-form")
+    sp.add_argument("--against", choices=["closed-form", "reference", "mitsuba"], default="closed-form",
+                    help="closed-form (default); reference or mitsuba: also a two-sample test against our tracer "
+                         "(mis-power) or Mitsuba's path tracer, the only test of a --scene-file scene (whose "
+                         "default second renderer is ours)")
     _common(sp)
     sp.set_defaults(func=cmd_validate)
 
@@ -90,7 +108,8 @@ def renderer_spec(args) -> RendererSpec | None:
         raise FurnaceError(f"--timeout must be > 0, got {args.timeout:g}")
     spec = RendererSpec.parse(text, display=getattr(args, "name", None), scene_format=args.scene_format,
                               timeout=args.timeout,
-                              independent_pixels=True if args.independent_pixels else None, gain=args.planted_gain)
+                              independent_pixels=True if args.independent_pixels else None, gain=args.planted_gain,
+                              pixel_filter=getattr(args, "pixel_filter", None))
     integrator = getattr(args, "integrator", None)
     emitter, bsdf = getattr(args, "emitter_samples", None), getattr(args, "bsdf_samples", None)
     variant = getattr(args, "mitsuba_variant", None)
@@ -98,7 +117,7 @@ def renderer_spec(args) -> RendererSpec | None:
         if bsdf is not None and bsdf < 0:
             raise FurnaceError(f"--bsdf-samples must be >= 0, got {bsdf}")
         base = RendererSpec.parse(f"mitsuba:{integrator or spec.name}", independent_pixels=spec.independent_pixels,
-                                  gain=spec.gain, display=getattr(args, "name", None))
+                                  gain=spec.gain, display=getattr(args, "name", None), pixel_filter=spec.pixel_filter)
         spec = base.with_options(**dict(spec.options)).with_options(
             emitter_samples=emitter, bsdf_samples=bsdf, variant=variant)
     elif integrator or emitter is not None or bsdf is not None:
@@ -119,16 +138,42 @@ class RunOptions:
     junit: str | None = None
     verbose: bool = False
     report: str | None = None
+    executor: str = "local"
+    scheduler: str | None = None
+
+    def make_executor(self):
+        """None (the local pool) or a started :class:`harness.dask.DaskExecutor`."""
+        if self.executor != "dask":
+            if self.scheduler:
+                raise FurnaceError("--scheduler applies to --executor dask")
+            return None
+        from harness.dask import DaskExecutor
+        return DaskExecutor(self.scheduler, workers=self.workers)
 
 
 def options_from_args(args) -> RunOptions:
     return RunOptions(args.store, args.resume, args.workers, not args.no_progress, args.json, args.junit,
-                      args.verbose, args.report)
+                      args.verbose, args.report, getattr(args, "executor", "local"), getattr(args, "scheduler", None))
+
+
+def scenes_from_args(args):
+    """The --scenes, with the --scene-file scenes registered and added (``user:<file stem>``)."""
+    files = getattr(args, "scene_file", None)
+    if not files:
+        return args.scenes
+    import analytic_scenes as A
+    users = []
+    for f in files:
+        try:
+            users.append(A.load_scene_file(f))
+        except A.SceneError as e:
+            raise FurnaceError(f"--scene-file {e}") from None
+    return tuple(args.scenes or ()) + tuple(dict.fromkeys(users))
 
 
 def settings_from_args(args, command: str):
     from harness.suite import Settings
-    return Settings(command=command, renderer=renderer_spec(args), scenes=args.scenes,
+    return Settings(command=command, renderer=renderer_spec(args), scenes=scenes_from_args(args),
                     estimators=getattr(args, "estimators", None), against=getattr(args, "against", "closed-form"),
                     alpha=args.alpha, target_bias=args.target_bias, tolerance=args.tolerance, profile=args.profile,
                     seed=args.seed)
@@ -170,12 +215,13 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
                 repro = probe_reproducibility(settings.renderer, A.get(c.scene).scene(c.size, c.size))
             except FurnaceError:
                 repro = None                    # the run itself will report the renderer's failure
+    executor = opts.make_executor()           # (a Dask that cannot start fails before the run exists)
     if run_id is None:
         run_id = store.create_run(settings.command, config)
     try:
         verdict = run_suite(plan.cases, plan.pairs, plan.comparisons, settings=settings, store=store, run_id=run_id,
                             workers=opts.workers, observer=ProgressBar() if opts.progress else None,
-                            diagnostics_dir=store.root / "diagnostics" / run_id)
+                            diagnostics_dir=store.root / "diagnostics" / run_id, executor=executor)
     except BaseException as e:
         e = interrupt_behind(e)
         if e is None:
@@ -183,6 +229,11 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
         store.finish_run(run_id, "interrupted")
         what, code = ("terminated", 143) if isinstance(e, Terminated) else ("interrupted", 130)
         raise FurnaceError(f"{what}; finished batches are stored: resume with --resume {run_id}", code) from None
+    finally:
+        if executor is not None:
+            executor.close()
+    if executor is not None:
+        verdict.notes.append(f"batches rendered on {executor.description}")
     if repro is not None:
         verdict.notes.append(f"{settings.renderer.display}: {_repro_text(repro)} (probe)")
     status = {0: "passed", 1: "failed", 3: "inconclusive"}[verdict.exit_code]
@@ -212,15 +263,9 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
 
 
 def stored_result(verdict, settings, plan, title: str) -> dict:
-    """What ``furnace report`` reads of a suite or validate run: the verdict, each case's scene and
-    renderer, the settings, the machine."""
     from harness.bench import machine
-    from reports.verdict import verdict_dict
-    cases = {c.name: {"scene": c.scene, "renderer": c.spec.text, "name": c.spec.display or c.spec.label}
-             for c in list(plan.cases) + [x for p in plan.pairs for x in (p.lo, p.hi)]
-             + [x for ab in plan.comparisons for x in ab]}
-    return {"format": "furnace-verdict/1", "command": settings.command, "title": title, "created": time.time(),
-            "settings": settings.key(), "machine": machine(), "cases": cases, **verdict_dict(verdict)}
+    from harness.suite.output import stored_result as record
+    return record(verdict, settings, plan, title, machine())
 
 
 def _repro_text(repro: dict) -> str:

@@ -24,7 +24,7 @@ from .renderers import RendererError, make_renderer
 from .spec import RendererSpec
 from .store import RunStore
 
-__all__ = ["Task", "batch_seeds", "Runner", "case_key", "Observer"]
+__all__ = ["Task", "batch_seeds", "Runner", "LocalPool", "case_key", "Observer", "render_task"]
 
 
 @dataclass(frozen=True)
@@ -78,10 +78,12 @@ def batch_seeds(run_seed: int, case_id: str, purpose: str, n: int) -> list[int]:
 _RENDERERS: dict = {}
 
 
-def _render_task(task: Task):
-    """Runs in a worker: returns a Batch or an error string (never raises across the pool)."""
+def _render_task(task: Task, renderer=None):
+    """Runs in a worker: returns a Batch or an error string (never raises across the pool).
+    ``renderer``: the adapter itself, for one that lives in the caller's process (an API object
+    sent to a Dask worker)."""
     try:
-        r = _RENDERERS.get(task.spec)
+        r = renderer if renderer is not None else _RENDERERS.get(task.spec)
         if r is None:
             r = _RENDERERS[task.spec] = make_renderer(task.spec)
         return r.render(task.scene, task.spp, task.seed)
@@ -122,12 +124,48 @@ def stop_on_interrupt(ex: ProcessPoolExecutor):
         raise
 
 
-class Runner:
-    """Renders tasks, storing every finished batch; reuses stored ones."""
+class LocalPool:
+    """The default executor: this machine's processes (``workers`` of them), at most two tasks a
+    worker in flight, results as they finish."""
+    name = "local"
 
-    def __init__(self, store: RunStore, run_id: str, *, workers: int | None = None, observer: Observer | None = None):
-        self.store, self.run_id = store, run_id
+    def __init__(self, workers: int | None = None):
         self.workers = workers if workers is not None else (os.cpu_count() or 1)
+
+    def results(self, todo: list):
+        """(task, Batch or error string) for every task of ``todo``, in the order they finish. A
+        consumer that stops early (an interrupt, an error) kills the pool's workers."""
+        with ProcessPoolExecutor(max_workers=self.workers, initializer=default_signals) as ex, \
+                stop_on_interrupt(ex):
+            pending: dict[Future, Task] = {}
+            it = iter(todo)
+            for t in it:
+                pending[ex.submit(_render_task, t)] = t
+                if len(pending) >= 2 * self.workers:
+                    break
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    t = pending.pop(f)
+                    yield t, f.result()
+                    nxt = next(it, None)
+                    if nxt is not None:
+                        pending[ex.submit(_render_task, nxt)] = nxt
+
+    def close(self) -> None:
+        pass
+
+
+class Runner:
+    """Renders tasks, storing every finished batch; reuses stored ones. ``executor``: where
+    batches render (default :class:`LocalPool` with ``workers``; :mod:`harness.dask` for a Dask
+    cluster); a batch's result depends on its task alone, so the executor never changes one."""
+
+    def __init__(self, store: RunStore, run_id: str, *, workers: int | None = None, observer: Observer | None = None,
+                 executor=None):
+        self.store, self.run_id = store, run_id
+        self.executor = executor if executor is not None else LocalPool(workers)
+        self.workers = getattr(self.executor, "workers", 1)
         self.observer = observer or _Silent()
         self.errors: dict[str, str] = {}
         self.rendered = 0
@@ -148,7 +186,8 @@ class Runner:
         prog = self.observer
         prog.start(label, len(todo))
         try:
-            serial = self.workers <= 1 or len(todo) == 1 or any(not t.spec.parallel for t in todo)
+            remote = getattr(self.executor, "remote", False)   # a cluster takes every task it can pickle
+            serial = (not remote and (self.workers <= 1 or len(todo) == 1 or any(not t.spec.parallel for t in todo)))
             if serial:
                 for t in todo:
                     if t.case_id in self.errors:      # one failure per case is enough evidence
@@ -156,22 +195,8 @@ class Runner:
                         continue
                     self._finish(t, _render_task(t), out, prog)
             else:
-                with ProcessPoolExecutor(max_workers=self.workers, initializer=default_signals) as ex, \
-                        stop_on_interrupt(ex):
-                    pending: dict[Future, Task] = {}
-                    it = iter(todo)
-                    for t in it:
-                        pending[ex.submit(_render_task, t)] = t
-                        if len(pending) >= 2 * self.workers:
-                            break
-                    while pending:
-                        done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                        for f in done:
-                            t = pending.pop(f)
-                            self._finish(t, f.result(), out, prog)
-                            nxt = next(it, None)
-                            if nxt is not None:
-                                pending[ex.submit(_render_task, nxt)] = nxt
+                for t, res in self.executor.results(todo):
+                    self._finish(t, res, out, prog)
         finally:
             prog.close()
         return out
@@ -184,6 +209,9 @@ class Runner:
             out[(t.case_id, t.purpose, t.idx)] = res
             self.rendered += 1
         prog.advance(t)
+
+
+render_task = _render_task
 
 
 def probe_reproducibility(spec: RendererSpec, scene, spp: int = 256, seed: int = 20261216,

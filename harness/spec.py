@@ -61,6 +61,15 @@ class RendererSpec:
     scene_format, timeout
         ``cmd:`` only: the scene file handed to the command, and seconds per render before it
         counts as hung.
+    pixel_filter
+        how the renderer filters pixels (:mod:`analytic_scenes.filters`: ``box``, ``gaussian:0.5``,
+        ``blackman-harris:1.5``, ``mitchell:0.333,0.333``, ...; canonical form): the references are
+        the filter-weighted pixel measurement, and a filter wider than a pixel makes pixels
+        dependent. Mitsuba and a ``cmd:`` renderer given Mitsuba XML get it in the scene file.
+    handle
+        a Python object handed to the API (``harness.validate``): its key in the registry of
+        :mod:`harness.renderers.callable` (0: none). Such a renderer lives in this process only, so
+        its batches render here, one after another (or travel pickled to a Dask worker).
     gain
         a test aid: every image the renderer returns is multiplied by it (a planted bias of
         gain - 1, to measure the checks' power without writing a renderer). Written as the option
@@ -77,11 +86,14 @@ class RendererSpec:
     scene_format: str = "mitsuba-xml"
     timeout: float = 600.0
     gain: float = 1.0
+    handle: int = 0
+    pixel_filter: str = "box"
 
     # ------------------------------------------------------------ parsing
     @classmethod
     def parse(cls, text: str, *, display: str | None = None, independent_pixels: bool | None = None,
-              scene_format: str | None = None, timeout: float | None = None, gain: float | None = None) -> "RendererSpec":
+              scene_format: str | None = None, timeout: float | None = None, gain: float | None = None,
+              pixel_filter: str | None = None) -> "RendererSpec":
         """Parses a written spec; a malformed one raises FurnaceError naming the problem."""
         if isinstance(text, RendererSpec):
             return text
@@ -118,9 +130,12 @@ class RendererSpec:
             (math.nan if planted else (1.0 if gain is None else gain))
         if not (isinstance(g, (int, float)) and math.isfinite(g) and g > 0):
             raise FurnaceError(f"gain must be a number > 0, got {planted[-1] if planted else gain!r}")
+        pf = _pixel_filter(pixel_filter, kind, independent_pixels)
         independent = kind in ("reference", "mitsuba") if independent_pixels is None else bool(independent_pixels)
+        independent = independent and not pf.wider_than_a_pixel
         spec = cls(kind, name, opts, text, display or "", independent, kind in ("reference", "python"),
-                   scene_format or "mitsuba-xml", float(timeout) if timeout is not None else 600.0, float(g))
+                   scene_format or "mitsuba-xml", float(timeout) if timeout is not None else 600.0, float(g),
+                   pixel_filter=pf.text)
         return replace(spec, display=display or spec._derived_display())
 
     def with_options(self, **opts) -> "RendererSpec":
@@ -173,6 +188,21 @@ class RendererSpec:
         if self.kind == "python":
             return f"python:{self.name.rpartition(':')[2]}"
         return self.label
+
+
+def _pixel_filter(text, kind: str, independent_pixels):
+    from analytic_scenes.filters import FilterError, parse_filter
+    try:
+        pf = parse_filter("box" if text is None else text)
+    except FilterError as e:
+        raise FurnaceError(str(e)) from None
+    if pf.text != "box" and kind == "reference":
+        raise FurnaceError("the reference tracer measures pixels with a box (or pixel=center): it takes no "
+                           f"--pixel-filter, got {pf.text}")
+    if pf.wider_than_a_pixel and independent_pixels:
+        raise FurnaceError(f"a {pf.text} filter spreads each sample over several pixels: its pixels are not "
+                           "independent (drop --independent-pixels)")
+    return pf
 
 
 FIELDS = ("scene", "spp", "seed", "width", "height", "output")

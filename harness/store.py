@@ -51,7 +51,9 @@ def uninterrupted():
         yield
         return
     held: list[tuple[int, object]] = []
-    previous = {s: signal.signal(s, lambda signum, frame: held.append((signum, frame))) for s in _HELD_SIGNALS}
+    # (a handler installed outside Python reads as None and could not be put back: left alone)
+    previous = {s: signal.signal(s, lambda signum, frame: held.append((signum, frame)))
+                for s in _HELD_SIGNALS if signal.getsignal(s) is not None}
     try:
         yield
     finally:

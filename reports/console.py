@@ -22,7 +22,9 @@ def width() -> int | None:
 
 
 def console(stderr: bool = False) -> Console:
-    return Console(stderr=stderr, soft_wrap=False, width=width())
+    """NO_COLOR (https://no-color.org), when set and not empty: no colours and no styles either."""
+    plain = bool(os.environ.get("NO_COLOR"))
+    return Console(stderr=stderr, soft_wrap=False, width=width(), **({"color_system": None} if plain else {}))
 
 
 def table(title: str, columns, rows, *, styles=None) -> None:

@@ -1,10 +1,13 @@
-"""Verdict outputs: console table, JSON, JUnit XML."""
+"""Verdict outputs: the console verdict; JSON and JUnit XML (written by
+:mod:`harness.suite.output`, re-exported here)."""
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
-from xml.sax.saxutils import escape, quoteattr
+
+from harness.suite.output import clean, verdict_dict, write_json, write_junit
+
+__all__ = ["fmt_number", "case_summaries", "print_verdict", "summary_line", "clean", "verdict_dict", "write_json",
+           "write_junit"]
 
 
 def fmt_number(x, spec=".3g") -> str:
@@ -124,53 +127,3 @@ def summary_line(verdict) -> str:
     return (f"{n['PASS']} passed, {n['FAIL']} failed, {n['INCONCLUSIVE']} inconclusive, {n['SKIP']} skipped in "
             f"{verdict.seconds:.1f} s (run {verdict.run_id}); detectable bias <= {verdict.target_bias:g} (relative, "
             f"99% power, Holm threshold) in {reached} of {bias} bias tests")
-
-
-def clean(x):
-    """Strict JSON: non-finite numbers become null (JSON has no NaN; a check's own non-finite
-    fields are named in its ``nonfinite``)."""
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [clean(v) for v in x]
-    return x
-
-
-def verdict_dict(verdict) -> dict:
-    return clean({"alpha": verdict.alpha, "target_bias": verdict.target_bias, "run_id": verdict.run_id,
-            "seconds": verdict.seconds, "passed": verdict.passed, "counts": verdict.counts(), "notes": verdict.notes,
-            "reached": dict(zip(("target_reached", "bias_tests"), verdict.reached())), "images": verdict.images,
-            "results": [{"case": r.case, "status": r.status, "adjusted_p": r.adjusted_p,
-                         "diagnostics": r.diagnostics, "detectable_at_threshold": r.detectable,
-                         "needs_spp": r.needs_spp, "spp": r.spp, "batches": r.batches, "reason": r.reason,
-                         **r.check.to_dict()} for r in verdict.rows]})
-
-
-def write_json(verdict, path, extra: dict | None = None) -> None:
-    """The verdict as strict JSON, plus a command's own summary (``furnace stress``: "stress")."""
-    d = verdict_dict(verdict)
-    if extra:
-        d.update(clean(extra))
-    Path(path).write_text(json.dumps(d, indent=2, allow_nan=False))
-
-
-def write_junit(verdict, path) -> None:
-    n = verdict.counts()
-    lines = ['<?xml version="1.0" encoding="utf-8"?>',
-             f'<testsuite name="furnace" tests="{len(verdict.rows)}" failures="{n["FAIL"]}" '
-             f'skipped="{n["SKIP"] + n["INCONCLUSIVE"]}" time="{verdict.seconds:.3f}">']
-    for r in verdict.rows:
-        c = r.check
-        lines.append(f'  <testcase classname={quoteattr(r.case)} name={quoteattr(c.name)}>')
-        if r.status == "FAIL":
-            lines.append(f'    <failure message={quoteattr(c.message)}>'
-                         f'{escape(f"p={c.p_value} adjusted={r.adjusted_p} statistic={c.statistic}")}</failure>')
-        elif r.status == "SKIP":
-            lines.append(f'    <skipped message={quoteattr(c.message)}/>')
-        elif r.status == "INCONCLUSIVE":      # JUnit has no such status: skipped, and says why
-            lines.append(f'    <skipped type="inconclusive" message={quoteattr("INCONCLUSIVE: " + r.reason)}/>')
-        lines.append("  </testcase>")
-    lines.append("</testsuite>")
-    Path(path).write_text("\n".join(lines) + "\n")

@@ -34,5 +34,5 @@ def _adapter(spec: RendererSpec) -> Renderer:
     if spec.kind == "cmd":
         from .command import CommandRenderer
         return CommandRenderer(spec)
-    from .callable import import_callable
-    return import_callable(spec)
+    from .callable import import_callable, registered
+    return registered(spec) if spec.handle else import_callable(spec)

@@ -57,6 +57,7 @@ class CommandRenderer:
         self.name = spec.text
         self.scene_format = spec.scene_format
         self.timeout = spec.timeout
+        self.pixel_filter = spec.pixel_filter
         self._dir = tempfile.mkdtemp(prefix="furnace-cmd-")
         self._scene_files: dict = {}
         # the scene files go with the adapter (they were left behind in the system's temp dir)
@@ -73,7 +74,7 @@ class CommandRenderer:
             return self._scene_files[key]
         p = Path(self._dir) / f"scene-{abs(hash(scene))}-{spp}-{seed}.xml"
         try:
-            p.write_text(X.to_mitsuba_xml(scene, spp=spp, seed=command_seed(seed)))
+            p.write_text(X.to_mitsuba_xml(scene, spp=spp, seed=command_seed(seed), pixel_filter=self.pixel_filter))
         except X.UnsupportedExport as e:
             raise RendererError(f"{self.name}: {e}") from None
         return str(p)

@@ -123,7 +123,8 @@ class MitsubaRenderer:
     """``mitsuba[:integrator][?variant=auto|llvm_ad_rgb|scalar_rgb&max_depth=..&rr_depth=..
     &emitter_samples=..&bsdf_samples=..]``."""
 
-    def __init__(self, integrator: str = "path", *, variant: str = "auto", spec: str | None = None, **params):
+    def __init__(self, integrator: str = "path", *, variant: str = "auto", spec: str | None = None,
+                 pixel_filter: str = "box", **params):
         if integrator not in INTEGRATORS:
             raise FurnaceError(f"Mitsuba integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
         if variant not in ("auto", "llvm_ad_rgb", "scalar_rgb"):
@@ -139,6 +140,12 @@ class MitsubaRenderer:
         self.params = params
         self.variant_request = variant
         self.name = spec or f"mitsuba:{integrator}"
+        from analytic_scenes.export import UnsupportedExport, mitsuba_rfilter
+        try:
+            mitsuba_rfilter(pixel_filter)
+        except UnsupportedExport as e:
+            raise FurnaceError(str(e)) from None
+        self.pixel_filter = pixel_filter
         self._scenes: dict = {}
         self.variant = None
         self.note = ""
@@ -148,7 +155,7 @@ class MitsubaRenderer:
         """Built from a ``mitsuba[:integrator][?options]`` RendererSpec."""
         opts = spec.typed_options()
         variant = opts.pop("variant", "auto")
-        return cls(spec.name, variant=variant, spec=spec.text, **opts)
+        return cls(spec.name, variant=variant, spec=spec.text, pixel_filter=spec.pixel_filter, **opts)
 
     def integrator_dict(self) -> dict:
         d = {"type": self.integrator}
@@ -163,7 +170,8 @@ class MitsubaRenderer:
             mi, self.variant, self.note = _mitsuba(self.variant_request)
             from analytic_scenes.export import UnsupportedExport, to_mitsuba_dict
             try:
-                self._scenes[key] = mi.load_dict(to_mitsuba_dict(scene, integrator=self.integrator_dict()))
+                self._scenes[key] = mi.load_dict(to_mitsuba_dict(scene, integrator=self.integrator_dict(),
+                                                                 pixel_filter=self.pixel_filter))
             except UnsupportedExport as e:
                 raise RendererError(f"{self.name}: {e}") from None
             except Exception as e:

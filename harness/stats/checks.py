@@ -295,6 +295,44 @@ def per_batch_relative(means, reference, mask):
     return (x - r).mean(1), x - r, "absolute"
 
 
+BOUNDARY_REACH = 2
+"""Pixels within this many pixels (Chebyshev) of a pixel straddling a region boundary are 'near' it."""
+
+
+def boundary_concentration(means, reference, mask, *, reach: int = BOUNDARY_REACH) -> dict | None:
+    """Whether a bias lives near region boundaries (what a pixel filter wider than the declared
+    box gives) rather than everywhere: the per-batch relative error of the pixels within ``reach``
+    of a masked pixel (one straddling a boundary) and of the pixels farther in, each with its t.
+    None where either set is empty or there are fewer than three batches. A hint for a failing
+    check's message, not a test of its own."""
+    B = means.shape[0]
+    if B < 3 or mask.all() or not mask.any():
+        return None
+    out = ~mask
+    grown = out.copy()
+    H, W = mask.shape
+    for di in range(-reach, reach + 1):
+        for dj in range(-reach, reach + 1):
+            sh = np.zeros_like(out)
+            sh[max(di, 0):H + min(di, 0), max(dj, 0):W + min(dj, 0)] = \
+                out[max(-di, 0):H + min(-di, 0), max(-dj, 0):W + min(-dj, 0)]
+            grown |= sh
+    near, far = mask & grown, mask & ~grown
+    if not near.any() or not far.any():
+        return None
+    res = {}
+    for name, m in (("near", near), ("far", far)):
+        g, _, _ = per_batch_relative(means, reference, m)
+        se = float(np.std(g, ddof=1) / math.sqrt(B))
+        b = float(np.mean(g))
+        res[name] = {"bias": b, "t": b / se if se > 0 else (0.0 if b == 0 else math.copysign(math.inf, b)),
+                     "pixels": int(m.sum())}
+    t_crit = _t_crit(0.0005, B - 1)        # a two-sided 0.001 test on each set
+    res["concentrated"] = bool(abs(res["near"]["t"]) > t_crit and abs(res["far"]["t"]) <= t_crit
+                               and abs(res["near"]["bias"]) > 3 * abs(res["far"]["bias"]))
+    return res
+
+
 def unseen_event_floor(samples: float, alpha: float) -> float:
     """The relative excess of a non-negative estimator's mean that events no sample reached can
     explain at level ``alpha``: samples that are zero (or far below the mean) with probability

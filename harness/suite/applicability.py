@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
+
 import analytic_scenes as A
 from analytic_scenes import export as X
 from estimators import applicable
@@ -46,7 +48,7 @@ def renderer_skip(scene_name: str, scene, spec: RendererSpec) -> str:
     exported = spec.kind == "mitsuba" or (spec.kind == "cmd" and spec.scene_format == "mitsuba-xml")
     if exported:
         try:
-            X.to_mitsuba_xml(scene)
+            X.to_mitsuba_xml(scene, pixel_filter=spec.pixel_filter)
         except X.UnsupportedExport as e:
             return f"not expressible for this renderer: {e}"
     if spec.kind != "mitsuba":
@@ -105,10 +107,21 @@ def skip_reason(case, scene) -> str:
     return ""
 
 
-def reference_for(entry, scene, cfg):
+ESTIMATE_SPP = 256
+"""spp of the estimate that stands in for a user scene's missing closed form (its scale only: it
+sets the relative units of the plan and of the images; the two-sample test judges)."""
+
+
+def reference_for(entry, scene, cfg, pixel_filter: str = "box"):
     """The closed form an estimator must match: the pixel measurement it
-    uses, truncated at max_depth for estimators without RR where known."""
-    ref = entry.reference(scene, cfg.pixel if cfg is not None else "box")
+    uses, truncated at max_depth for estimators without RR where known. A user scene has none: an
+    estimate by our tracer (``ESTIMATE_SPP``, fixed seed) gives the scale, and every pixel counts.
+    Another renderer's pixels are measured through its ``pixel_filter``."""
+    if not getattr(entry, "closed_form", True):
+        from ..renderers import make_renderer
+        mean = make_renderer("reference:mis-power").render(scene, ESTIMATE_SPP, 20261216).mean
+        return A.Reference(np.asarray(mean, float), np.ones(mean.shape[:2], bool), "estimate")
+    ref = entry.reference(scene, cfg.pixel if cfg is not None else pixel_filter)
     if cfg is not None and cfg.rr == "none" and entry.truncated is not None:
         ref = replace(ref, value=entry.truncated(scene, cfg.max_depth))
     return ref

@@ -8,7 +8,7 @@ tracer. ``furnace suite`` and ``furnace validate`` build all three through
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import analytic_scenes as A
 from estimators import get_variant, variant_names
@@ -151,6 +151,55 @@ def check_names(settings: Settings) -> None:
         RendererSpec.parse(f"reference:{v}").config()
 
 
+USER_SCENE_ESTIMATORS = ("brdf", "light", "mis-balance")
+"""Our estimators compared with our mis-power on a user scene when none are named."""
+
+AGAINST_SPECS = {"reference": "reference:mis-power", "mitsuba": "mitsuba:path"}
+
+
+def _against(settings: Settings, scene: str, size: int) -> Case:
+    """The second renderer of a two-sample comparison on ``scene``: Mitsuba measures pixels with the
+    tested renderer's filter; our tracer measures a box, so it cannot be the second renderer of one
+    that filters otherwise."""
+    pf = settings.renderer.pixel_filter if settings.renderer is not None else "box"
+    other = AGAINST_SPECS.get(settings.against, "reference:mis-power")
+    if pf == "box":
+        return Case(scene, other, (), size)
+    if other.startswith("reference"):
+        raise FurnaceError(f"our tracer measures pixels with a box: it cannot be the second renderer of one with a "
+                           f"{pf} filter (use --against mitsuba, which takes the same filter)")
+    return Case(scene, RendererSpec.parse(other, pixel_filter=pf), (), size)
+
+
+def _with_user_scenes(settings: Settings, catalogue: list, users: list, sz: int) -> Cases:
+    """A run with user scenes (no closed form): the catalogue scenes as usual, and on each user
+    scene the renderer under test (default: our mis-power) compared with the second renderer
+    (``against``; our tracer when it is 'closed-form'). A user scene the second renderer cannot
+    render is refused before anything runs, with the reason."""
+    from .applicability import skip_reason
+    rest = build_cases(replace(settings, scenes=tuple(catalogue))) if catalogue else Cases([], [], [])
+    if settings.renderer is not None:
+        specs = [settings.renderer]
+    else:                                          # our estimators (default: the three classic ones)
+        specs = [RendererSpec.parse(f"reference:{v}") for v in settings.estimators or USER_SCENE_ESTIMATORS]
+    cases, comparisons = list(rest.cases), list(rest.comparisons)
+    for s in users:
+        scene = A.get(s).scene(sz, sz)
+        other = _against(settings, s, sz)
+        why = renderer_skip(s, scene, other.spec) or (skip_reason(other, scene) if other.spec.kind == "reference"
+                                                       else "")
+        if why:
+            raise FurnaceError(f"{s}: the second renderer ({other.spec.text}) cannot render it: {why}")
+        for sp in specs:
+            c = Case(s, sp, (), sz, skip=renderer_skip(s, scene, sp))
+            if c.key == other.key:
+                raise FurnaceError(f"{s}: the renderer under test is the second renderer ({sp.text}); compare it "
+                                   "with another (--against mitsuba, or a --renderer)")
+            cases.append(c)
+            comparisons.append((c, other))
+    return Cases(cases, list(rest.pairs), comparisons)
+
+
 def build_cases(settings: Settings) -> Cases:
     """The cases, pairs and comparisons of a run.
 
@@ -162,6 +211,9 @@ def build_cases(settings: Settings) -> Cases:
     prof = PROFILES[settings.profile]
     sz = prof.size
     names = list(settings.scenes) if settings.scenes else A.names()
+    users = [s for s in names if s.startswith(A.user.PREFIX)]
+    if users:
+        return _with_user_scenes(settings, [s for s in names if s not in users], users, sz)
     spec = settings.renderer
     if spec is not None and spec.kind != "reference":
         if settings.estimators:
@@ -170,20 +222,20 @@ def build_cases(settings: Settings) -> Cases:
         for s in names:
             c = Case(s, spec, ("unbiased", "pixels"), sz, skip=renderer_skip(s, A.get(s).scene(sz, sz), spec))
             cases.append(c)
-            if settings.against == "reference":
-                comparisons.append((c, Case(s, "reference:mis-power", (), sz)))
+            if settings.against != "closed-form":
+                comparisons.append((c, _against(settings, s, sz)))
         return Cases(cases, [], comparisons)
     if spec is not None:                          # reference:<variant>[?options]: that estimator, this spec
         v = spec.text.removeprefix("reference:") or "mis-power"
         cases = [Case(s, spec, auto_checks(s, v), sz) for s in names]
-        comparisons = [(c, Case(c.scene, "reference:mis-power", (), sz)) for c in cases] \
-            if settings.against == "reference" else []
+        comparisons = [(c, _against(settings, c.scene, sz)) for c in cases] \
+            if settings.against != "closed-form" else []
         return Cases(cases, [], comparisons)
     estimators = settings.estimators
     if estimators:
         cases = [Case(s, f"reference:{v}", auto_checks(s, v), sz) for s in names for v in estimators]
-        comparisons = [(c, Case(c.scene, "reference:mis-power", (), sz)) for c in cases] \
-            if settings.against == "reference" else []
+        comparisons = [(c, _against(settings, c.scene, sz)) for c in cases] \
+            if settings.against != "closed-form" else []
         return Cases(cases, [], comparisons)
     plan = QUICK_PLAN if settings.profile == "quick" else _full_plan()
     cases = [Case(s, f"reference:{v}", auto_checks(s, v), sz) for s in names for v in plan.get(s, [])]

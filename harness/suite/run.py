@@ -42,11 +42,13 @@ def _merge(cases, pairs, comparisons) -> list:
 
 
 def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: RunStore, run_id: str,
-              workers: int | None = None, observer: Observer | None = None, diagnostics_dir=None) -> Verdict:
+              workers: int | None = None, observer: Observer | None = None, diagnostics_dir=None,
+              executor=None) -> Verdict:
+    """``executor``: where batches render (default: the local process pool of ``workers``)."""
     t0 = time.perf_counter()
     prof = PROFILES[settings.profile]
     alpha, seed = settings.alpha, settings.seed
-    runner = Runner(store, run_id, workers=workers, observer=observer)
+    runner = Runner(store, run_id, workers=workers, observer=observer, executor=executor)
     all_cases = _merge(cases, pairs, comparisons)
     scenes = {c.key: A.get(c.scene).scene(c.size, c.size) for c in all_cases}
     refs, skips = {}, {}
@@ -54,8 +56,9 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
         skips[c.key] = c.skip or skip_reason(c, scenes[c.key])
         if not skips[c.key]:
             e = A.get(c.scene)
-            refs[c.key] = e, reference_for(e, scenes[c.key], c.spec.config())
+            refs[c.key] = e, reference_for(e, scenes[c.key], c.spec.config(), c.spec.pixel_filter)
     live = [c for c in all_cases if not skips[c.key]]
+    two_sample_only = {x.key for ab in comparisons for x in ab if not getattr(A.get(x.scene), "closed_form", True)}
     # ---- pilot, and for another renderer one timing batch at a larger spp (its render call's overhead)
     tasks = []
     for c in live:
@@ -75,6 +78,8 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
             continue
         pilots[c.key] = stack(got)
         target = settings.tolerance or settings.target_bias
+        if c.key in two_sample_only:     # a scene without closed form: its Welch test carries both sides'
+            target /= math.sqrt(2.0)     # variances; each side plans for half of the squared target
         plans[c.key] = plan_case(c, pilots[c.key], pil.get((c.key, "timing", 0)), refs[c.key][1], prof,
                                  alpha_thr, target)
         if plans[c.key].capped:

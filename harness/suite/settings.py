@@ -6,13 +6,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import analytic_scenes as A
+
 from ..errors import FurnaceError
 from ..spec import RendererSpec
 
 __all__ = ["Settings", "PROFILE_NAMES", "AGAINST"]
 
 PROFILE_NAMES = ("quick", "full", "stress")
-AGAINST = ("closed-form", "reference")
+AGAINST = ("closed-form", "reference", "mitsuba")
+"""What a renderer is judged against: the closed forms, or (two-sample tests, added to the closed
+forms where a scene has them) our tracer's mis-power or Mitsuba's path tracer."""
 
 
 @dataclass(frozen=True)
@@ -25,7 +29,9 @@ class Settings:
     scenes, estimators
         catalogue scenes (None: all) and reference variants (None: the profile's plan).
     against
-        'closed-form', or 'reference' to add two-sample tests against our tracer.
+        'closed-form', or 'reference' / 'mitsuba' to add two-sample tests against our tracer or
+        Mitsuba's ``path`` (a user scene, which has no closed form, is judged by these alone; with
+        'closed-form' it is compared with our tracer).
     alpha, target_bias, tolerance, profile, seed
         family-wise false-positive rate; relative bias each verdict plans to detect with 99%
         power; practical tolerance of the bias tests; sample-size profile; run seed.
@@ -64,14 +70,23 @@ class Settings:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise FurnaceError(f"seed must be an integer >= 0, got {self.seed!r}")
 
+    def _user_scene_digests(self) -> dict:
+        """A user scene's content is part of the run's identity (absent when there is none, so
+        that the keys of earlier runs stay as they were)."""
+        users = [s for s in self.scenes or () if s.startswith(A.user.PREFIX)]
+        return {"user_scenes": {s: A.get(s).digest for s in users}} if users else {}
+
     def key(self) -> dict:
         """The run's identity in the store (JSON): everything that changes a result."""
         r = self.renderer
         return {"command": self.command,
                 # (not the cmd: time limit: a run may be resumed with a longer one)
                 "renderer": None if r is None else {"text": r.text, "scene_format": r.scene_format,
-                                                    "independent_pixels": r.independent_pixels, "gain": r.gain},
+                                                    "independent_pixels": r.independent_pixels, "gain": r.gain,
+                                                    **({"pixel_filter": r.pixel_filter}
+                                                       if r.pixel_filter != "box" else {})},
                 "scenes": list(self.scenes) if self.scenes else None,
+                **self._user_scene_digests(),
                 "estimators": list(self.estimators) if self.estimators else None,
                 "against": self.against, "alpha": self.alpha, "target_bias": self.target_bias,
                 "tolerance": self.tolerance, "profile": self.profile, "seed": self.seed}

@@ -153,6 +153,20 @@ def case_rows(d: CaseData, settings) -> list:
     return rows
 
 
+def _filter_hint(res: CheckResult, st, ref) -> CheckResult:
+    """A renderer judged as filtering with a box whose error sits next to region boundaries and
+    not farther in: say so, and name the option (the hint shows where the row does not pass)."""
+    h = checks.boundary_concentration(st.means, ref.value, ref.mask)
+    if h is None or not h["concentrated"]:
+        return res
+    n, f = h["near"], h["far"]
+    hint = (f"; the error sits next to region boundaries ({n['bias']:+.3g}, t = {n['t']:.1f} on the {n['pixels']} "
+            f"pixels within {checks.BOUNDARY_REACH} of one; {f['bias']:+.3g}, t = {f['t']:.1f} on the {f['pixels']} "
+            "farther in): what a pixel filter wider than the box gives -- declare the renderer's with "
+            "--pixel-filter (e.g. gaussian:0.5, Mitsuba's default)")
+    return replace(res, message=res.message + hint, extra={**res.extra, "boundary": h})
+
+
 def run_check(chk: str, d: CaseData, settings) -> list:
     c, st, e, ref, scene, pilot = d.case, d.st, d.entry, d.ref, d.scene, d.pilot
     alpha, tolerance = settings.alpha, settings.tolerance
@@ -162,10 +176,17 @@ def run_check(chk: str, d: CaseData, settings) -> list:
             return [skip_row(c.name, "image-mean", "uniforms forced to an end of [0, 1) (force_u): the image's "
                                                    "expectation is not the closed form; the sample checks judge it",
                              alpha)]
-        return [Row(c.name, checks.global_mean_test(st.means, ref.value, ref.mask, alpha, tolerance=tolerance))]
+        res = checks.global_mean_test(st.means, ref.value, ref.mask, alpha, tolerance=tolerance)
+        if c.spec.kind != "reference" and c.spec.pixel_filter == "box" and ref.measurement == "box":
+            res = _filter_hint(res, st, ref)
+        return [Row(c.name, res)]
     if chk == "pixels":
         if pilot is None:
             return [skip_row(c.name, "pixels", "no pilot", alpha)]
+        if c.spec.pixel_filter != "box":
+            return [skip_row(c.name, "pixels", f"a {c.spec.pixel_filter} pixel filter spreads each sample over "
+                                               "neighbouring pixels: the per-pixel tests need independent pixels",
+                             alpha)]
         if not c.independent_pixels:
             return [skip_row(c.name, "pixels", "the renderer does not guarantee independent pixels "
                                                "(--independent-pixels to combine pixel tests)", alpha)]

@@ -1,4 +1,5 @@
 """CLI: scenes, estimators, export; errors are one line with exit 2."""
+import os
 import json
 import subprocess
 import sys
@@ -56,3 +57,30 @@ def test_version_is_printed(capsys):
     with pytest.raises(SystemExit) as e:
         main(["--version"])
     assert e.value.code == 0 and capsys.readouterr().out.strip() == f"furnace {version('furnace')}"
+
+
+def test_every_subcommand_has_help_with_an_example_and_the_exit_codes(capsys):
+    from furnace.cli import EXAMPLES, build_parser
+    sub = next(a for a in build_parser()._actions if a.__class__.__name__ == "_SubParsersAction")
+    assert set(sub.choices) == set(EXAMPLES)
+    for name in sub.choices:
+        with pytest.raises(SystemExit) as e:
+            main([name, "--help"])
+        out = capsys.readouterr().out
+        assert e.value.code == 0
+        assert f"examples:\n  furnace {name}" in out, name
+        assert "exit status: 0 every check passed" in out and "143" in out.replace("\n", " "), name
+
+
+def test_no_color_means_no_escape_sequences(tmp_path):
+    import subprocess
+    import sys
+    argv = [sys.executable, "-m", "furnace", "suite", "--scenes", "closed-furnace-0.5", "--estimators", "light",
+            "--no-progress", "--store", str(tmp_path)]
+    env = {**os.environ, "FORCE_COLOR": "1"}
+    env.pop("NO_COLOR", None)
+    coloured = subprocess.run(argv, env=env, capture_output=True, text=True)
+    plain = subprocess.run(argv, env={**env, "NO_COLOR": "1"}, capture_output=True, text=True)
+    assert coloured.returncode == plain.returncode == 0
+    assert "\x1b[" in coloured.stdout                  # (the check can see escapes where they are)
+    assert "\x1b[" not in plain.stdout and "PASS" in plain.stdout

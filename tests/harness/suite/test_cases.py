@@ -52,7 +52,7 @@ def test_reference_suite_theory_checks_and_comparisons():
 
 @pytest.mark.parametrize("kw,msg", [(dict(alpha=0.7), "alpha"), (dict(seed=-5), "seed must be an integer >= 0"),
                                     (dict(profile="huge"), "profile"), (dict(target_bias=0.0), "target bias"),
-                                    (dict(tolerance=float("nan")), "tolerance"), (dict(against="mitsuba"), "against"),
+                                    (dict(tolerance=float("nan")), "tolerance"), (dict(against="pbrt"), "against"),
                                     (dict(scenes=("nope",)), "unknown scene 'nope'"),
                                     (dict(estimators=("mis-powr",)), "unknown estimator")])
 def test_bad_settings_are_refused(kw, msg):
