@@ -75,6 +75,23 @@ class AnalyticScene:
         scene = scene or self.scene()
         return pixel_reference(scene.camera, self.shade(scene), measurement)
 
+    def emission_reference(self, scene: Scene | None = None, measurement: str = "box") -> Reference:
+        """Paths of one vertex (``max_depth = 1``): what the camera sees with no scattering, the
+        environment where it misses and an emitter's radiance on its front side, else 0."""
+        scene = scene or self.scene()
+
+        def _shade(o, d):
+            t, idx = first_hit(scene, o, d)
+            out = np.zeros((len(o), 3))
+            out[idx < 0] = scene.environment.radiance if scene.environment is not None else (0.0, 0.0, 0.0)
+            for k, obj in enumerate(scene.objects):
+                sel = idx == k
+                if np.any(sel):
+                    p = o[sel] + t[sel, None] * d[sel]
+                    out[sel] = _emitted(obj, _normal(obj.shape, p), -d[sel])
+            return out, idx
+        return pixel_reference(scene.camera, _shade, measurement)
+
     def variance(self, variant: str, scene: Scene | None = None, measurement: str = "box"):
         """Per-sample variance image of ``variant`` or None if theory gives none."""
         f = self.variances.get(variant)

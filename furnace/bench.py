@@ -122,9 +122,9 @@ def cmd_report(args) -> int:
     T.check_outputs(dirs=(("-o", args.output),))
     store = RunStore(args.store)
     ids = list(args.runs) or (_latest(store, ("suite", "validate")) + _latest(store, ("bench",))
-                              + _latest(store, ("stress",)))
+                              + _latest(store, ("stress",)) + _latest(store, ("diagnose",)))
     if not ids:
-        raise FurnaceError("no stored run with a result: run 'furnace suite', 'furnace bench' or 'furnace stress' "
-                           "first")
+        raise FurnaceError("no stored run with a result: run 'furnace suite', 'furnace bench', 'furnace stress' or "
+                           "'furnace diagnose' first")
     write_report_of(store, ids, args.output, args.cases)
     return 0

@@ -259,7 +259,23 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
     print_verdict(verdict, title=title, verbose=opts.verbose)
     if printer is not None:
         printer(result[key])
+    if settings.command in ("suite", "validate"):
+        _print_next_steps(verdict, plan, settings)
     return verdict.exit_code
+
+
+def _print_next_steps(verdict, plan, settings) -> None:
+    """For each failing case with a closed form, the furnace diagnose command to run next."""
+    import analytic_scenes as A
+    from harness.diagnose import command_for
+    failed = {r.case for r in verdict.rows if r.status == "FAIL"}
+    seen = set()
+    for c in plan.cases:
+        if c.name in failed and c.key not in seen and getattr(A.get(c.scene), "closed_form", True):
+            seen.add(c.key)
+            extra = " --independent-pixels" if c.spec.independent_pixels and c.spec.kind in ("cmd", "python") else ""
+            print(f"next: {command_for(c.spec, c.scene, seed=settings.seed)}{extra}   # where {c.name}'s bias "
+                  "comes from")
 
 
 def stored_result(verdict, settings, plan, title: str) -> dict:

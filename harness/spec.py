@@ -23,7 +23,7 @@ from urllib.parse import parse_qsl
 
 from .errors import FurnaceError
 
-__all__ = ["RendererSpec", "KINDS", "SCENE_FORMATS", "typed"]
+__all__ = ["RendererSpec", "KINDS", "SCENE_FORMATS", "typed", "VARIATION_FIELDS", "VARIATION_DEFAULTS"]
 
 KINDS = ("reference", "mitsuba", "cmd", "python")
 SCENE_FORMATS = ("mitsuba-xml", "json")
@@ -66,6 +66,11 @@ class RendererSpec:
         ``blackman-harris:1.5``, ``mitchell:0.333,0.333``, ...; canonical form): the references are
         the filter-weighted pixel measurement, and a filter wider than a pixel makes pixels
         dependent. Mitsuba and a ``cmd:`` renderer given Mitsuba XML get it in the scene file.
+    variation
+        ``furnace diagnose``'s variation of a ``cmd:`` or ``python:`` renderer: (field, value) pairs
+        among :data:`VARIATION_FIELDS` handed to the command's template fields or the function's
+        keyword arguments (``with_variation``; the spec's text says them, so each variation is its
+        own case).
     handle
         a Python object handed to the API (``harness.validate``): its key in the registry of
         :mod:`harness.renderers.callable` (0: none). Such a renderer lives in this process only, so
@@ -88,6 +93,7 @@ class RendererSpec:
     gain: float = 1.0
     handle: int = 0
     pixel_filter: str = "box"
+    variation: tuple = ()
 
     # ------------------------------------------------------------ parsing
     @classmethod
@@ -150,6 +156,18 @@ class RendererSpec:
         text = f"{self.kind}:{self.name}?" + "&".join(f"{k}={v}" for k, v in written)
         return replace(self, options=options, text=text, display=self.display)
 
+    def with_variation(self, **fields) -> "RendererSpec":
+        """The same ``cmd:`` / ``python:`` renderer told ``fields`` (max_depth, technique,
+        light_pick, roulette) by furnace diagnose."""
+        bad = [k for k in fields if k not in VARIATION_FIELDS]
+        if bad or self.kind not in ("cmd", "python"):
+            raise FurnaceError(f"variation {bad or list(fields)} applies to cmd: and python: renderers, with fields "
+                               f"{', '.join(VARIATION_FIELDS)}")
+        var = tuple(sorted({**dict(self.variation), **{k: str(v) for k, v in fields.items()}}.items()))
+        base = self.text.split(" [", 1)[0]
+        text = base + " [" + ", ".join(f"{k}={v}" for k, v in var) + "]"
+        return replace(self, variation=var, text=text, display=self.display)
+
     # ------------------------------------------------------------ reading
     def option(self, key: str, default=None):
         """An option's typed value (the last one given), or ``default``."""
@@ -160,7 +178,8 @@ class RendererSpec:
         return val
 
     def typed_options(self) -> dict:
-        return {k: typed(v) for k, v in self.options}
+        # ('none' is a value of its own for the roulette rule, rr=none, not None)
+        return {k: (v if k == "rr" and v.lower() == "none" else typed(v)) for k, v in self.options}
 
     @property
     def label(self) -> str:
@@ -205,7 +224,13 @@ def _pixel_filter(text, kind: str, independent_pixels):
     return pf
 
 
-FIELDS = ("scene", "spp", "seed", "width", "height", "output")
+VARIATION_FIELDS = ("max_depth", "technique", "light_pick", "roulette")
+"""What furnace diagnose may vary in a cmd: or python: renderer that takes it: ``max_depth`` (vertices
+of a path; -1 outside a diagnosis: unbounded), ``technique`` (bsdf, light or mis), ``light_pick``
+(uniform, power or all), ``roulette`` (on or off); outside a diagnosis the last three are 'default'."""
+VARIATION_DEFAULTS = {"max_depth": "-1", "technique": "default", "light_pick": "default", "roulette": "default"}
+
+FIELDS = ("scene", "spp", "seed", "width", "height", "output") + VARIATION_FIELDS
 
 
 def _check_template(template: str) -> None:

@@ -169,6 +169,32 @@ def _case_images(res: dict, out: Path, patterns) -> str:
 
 
 # ------------------------------------------------------------------ stress
+def _diagnosis(d: dict) -> str:
+    """furnace diagnose: the conclusion first, then each variation with its test, the regions, the
+    axes not run, and the command of each axis."""
+    def num(x, spec="+.3g"):
+        return "-" if x is None else format(x, spec)
+    rows = []
+    for st in d["steps"]:
+        ci = st.get("ci") or [None, None]
+        rows.append(f"<tr><td>{_e(st['axis'])}</td><td>{_e(st['label'])}</td><td>{_e(st['status'])}</td>"
+                    f"<td>{num(st.get('bias'))} [{num(ci[0])}, {num(ci[1])}]</td><td>{num(st.get('adjusted_p'), '.2g')}"
+                    f"</td><td>{_e(st.get('reason', ''))}</td></tr>")
+    regs = "".join(f"<tr><td>{_e(r['region'])}</td><td>{r['pixels']}</td><td>{num(r['bias'])}</td>"
+                   f"<td>{num(r['adjusted_p'], '.2g')}</td><td>{'yes' if r['significant'] else 'no'}</td></tr>"
+                   for r in d.get("regions") or [])
+    skipped = "".join(f"<li>{_e(a)}: {_e(w)}</li>" for a, w in (d.get("skipped_axes") or {}).items())
+    cmds = "".join(f"<li><code>{_e(c)}</code></li>" for c in (d.get("reproduce") or {}).values())
+    return (f"<h3>Diagnosis of {_e(d['renderer'])} on {_e(d['scene'])}</h3><p><b>{_e(d['conclusion'])}</b></p>"
+            f"<p class=muted>{d['tests']} tests, Holm at alpha = {d['alpha']:g}</p>"
+            "<table><tr><th>axis</th><th>variation</th><th>status</th><th>bias [CI]</th><th>p (Holm)</th>"
+            "<th>reason</th></tr>" + "".join(rows) + "</table>"
+            + ("<table><tr><th>region</th><th>pixels</th><th>bias</th><th>p (Holm)</th><th>biased</th></tr>"
+               + regs + "</table>" if regs else "")
+            + (f"<p>not run:</p><ul>{skipped}</ul>" if skipped else "")
+            + (f"<p>reproduce each axis:</p><ul>{cmds}</ul>" if cmds else ""))
+
+
 def _stress(v: dict, out: Path) -> str:
     """The stress families of a ``furnace stress`` verdict: per family what it sweeps and why,
     the bias and variance plot, and per renderer the variance exponent, the first failing value
@@ -317,7 +343,9 @@ def write_report(results: list, out_dir, *, store=None, cases=None) -> Path:
                     + "".join(_winners(b) for b in benches) + "</div>")
     body.append("</div>")
     for v in verdicts:
-        body.append(f"<h2>Verdict: {_e(v.get('title', ''))}</h2>" + _verdict_rows(v) + _case_images(v, out, cases))
+        body.append(f"<h2>Verdict: {_e(v.get('title', ''))}</h2>"
+                    + (_diagnosis(v["diagnosis"]) if v.get("diagnosis") else "")   # the answer before the rows
+                    + _verdict_rows(v) + _case_images(v, out, cases))
         if v.get("stress"):
             body.append(_stress(v, out))
     for b in benches:

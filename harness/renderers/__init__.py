@@ -35,4 +35,15 @@ def _adapter(spec: RendererSpec) -> Renderer:
         from .command import CommandRenderer
         return CommandRenderer(spec)
     from .callable import import_callable, registered
-    return registered(spec) if spec.handle else import_callable(spec)
+    r = registered(spec) if spec.handle else import_callable(spec)
+    if spec.variation:
+        r = r.varied({k: typed_variation(v) for k, v in spec.variation})
+    return r
+
+
+def typed_variation(v: str):
+    """A variation's value as a function receives it: max_depth an int, the others strings."""
+    try:
+        return int(v)
+    except ValueError:
+        return v

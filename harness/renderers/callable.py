@@ -20,16 +20,30 @@ _HANDLES = itertools.count(1)
 
 
 class CallableRenderer:
-    def __init__(self, fn, name: str | None = None):
+    def __init__(self, fn, name: str | None = None, variation: dict | None = None):
         if not callable(fn):
             raise FurnaceError(f"renderer {fn!r} is not callable")
         self.fn = fn
         self.name = name or f"python:{getattr(fn, '__module__', '?')}:{getattr(fn, '__qualname__', fn)}"
+        self.variation = dict(variation or {})
+
+    def accepts(self, field: str) -> bool:
+        """Whether the function takes a diagnosis field as a keyword (or **kwargs)."""
+        import inspect
+        try:
+            ps = inspect.signature(self.fn).parameters.values()
+        except (TypeError, ValueError):
+            return False
+        return any(p.name == field and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) or p.kind == p.VAR_KEYWORD
+                   for p in ps)
+
+    def varied(self, variation: dict) -> "CallableRenderer":
+        return CallableRenderer(self.fn, self.name, variation)
 
     def render(self, scene, spp: int, seed: int) -> Batch:
         t0 = time.perf_counter()
         try:
-            out = self.fn(scene, spp, seed)
+            out = self.fn(scene, spp, seed, **self.variation)
         except Exception as e:  # a user's renderer crashing is a finding, not our traceback
             raise RendererError(f"{self.name} raised {type(e).__name__}: {e}") from None
         dt = time.perf_counter() - t0

@@ -21,7 +21,7 @@ import weakref
 from pathlib import Path
 
 from ..io.exr import read_exr
-from ..spec import RendererSpec
+from ..spec import VARIATION_DEFAULTS, RendererSpec
 from .base import RendererError, batch_from_image
 
 
@@ -58,6 +58,7 @@ class CommandRenderer:
         self.scene_format = spec.scene_format
         self.timeout = spec.timeout
         self.pixel_filter = spec.pixel_filter
+        self.variation = {**VARIATION_DEFAULTS, **dict(spec.variation)}
         self._dir = tempfile.mkdtemp(prefix="furnace-cmd-")
         self._scene_files: dict = {}
         # the scene files go with the adapter (they were left behind in the system's temp dir)
@@ -79,13 +80,17 @@ class CommandRenderer:
             raise RendererError(f"{self.name}: {e}") from None
         return str(p)
 
+    def accepts(self, field: str) -> bool:
+        """Whether the template takes a diagnosis field (furnace diagnose varies only those)."""
+        return "{" + field + "}" in self.template
+
     def render(self, scene, spp: int, seed: int):
         cam = scene.camera
         out = Path(self._dir) / f"out-{os.getpid()}-{seed}.exr"
         if out.exists():
             out.unlink()
         args = [a.format(scene=self._scene_file(scene, spp, seed), spp=spp, seed=command_seed(seed), width=cam.width,
-                         height=cam.height, output=str(out)) for a in shlex.split(self.template)]
+                         height=cam.height, output=str(out), **self.variation) for a in shlex.split(self.template)]
         t0 = time.perf_counter()
         try:
             # its own process group: a timeout or an interrupt ends what the command started too

@@ -65,16 +65,27 @@ def _johnson_p(g, delta: float) -> float:
     that lacks the rare large values has both a low mean and a small s, and the plain t test
     rejects it too often (a per-render random factor, lognormal sigma 0.3: measured false
     alarms). For symmetric data k3 ~ 0 and t1 is the plain t. The p-value is the tail of t1 away
-    from the null interval, at its nearer boundary (twice that for delta = 0: two-sided)."""
+    from the null interval, at its nearer boundary (twice that for delta = 0: two-sided).
+
+    Johnson's t1 is a quadratic in d: far from mu its square term wins and turns the statistic
+    round (a bias of -6% at t = -52 with right-skewed batch means once read as p = 1, a PASS).
+    Hall's cubic term (Hall 1992, "On the removal of skewness by transformation", JRSS B 54:
+    221-228), k3^2 d^3 / (27 s^6), makes it monotone in d: with u = d / s and gamma = k3 / s^3 it
+    is sqrt(n) [u + gamma / (6n) + gamma u^2 / 3 + gamma^2 u^3 / 27], whose derivative in u is
+    sqrt(n) (1 + gamma u / 3)^2 >= 0. Near mu (small u) the cubic term is of a higher order and
+    the correction is Johnson's."""
     g = np.asarray(g, float)
     n = len(g)
     x, s2 = float(g.mean()), float(g.var(ddof=1))
     k3 = float(np.sum((g - x) ** 3)) * n / ((n - 1) * (n - 2))
     se = math.sqrt(s2 / n)
 
+    s = math.sqrt(s2)
+    gamma = k3 / (s2 * s)
+
     def t1(mu):
-        d = x - mu
-        return (d + k3 / (6.0 * s2 * n) + k3 * d * d / (3.0 * s2 * s2)) / se
+        u = (x - mu) / s
+        return math.sqrt(n) * (u + gamma / (6.0 * n) + gamma * u * u / 3.0 + gamma * gamma * u ** 3 / 27.0)
     # the tail away from the null interval [-delta, delta], at its nearer boundary
     up = x >= 0
     t = t1(delta if up else -delta)

@@ -81,6 +81,10 @@ def _closed(scene) -> bool:
 
 def skip_reason(case, scene) -> str:
     """Why a case cannot be judged, from theory and the estimator ('' if it can)."""
+    if case.depth is not None and getattr(A.get(case.scene), "closed_form", True):
+        e = A.get(case.scene)
+        if e.truncated is None and not single_bounce(scene):
+            return f"no closed form for paths of at most {case.depth} vertices is known for this scene"
     cfg = case.spec.config()
     if cfg is None:
         tc = theory_config(case.spec)
@@ -112,7 +116,22 @@ ESTIMATE_SPP = 256
 sets the relative units of the plan and of the images; the two-sample test judges)."""
 
 
-def reference_for(entry, scene, cfg, pixel_filter: str = "box"):
+def truncated_reference(entry, scene, ref, depth: int, measurement):
+    """The closed form for paths of at most ``depth`` vertices (Russian roulette does not change
+    it), or None where none is known: the catalogue's own (the closed furnaces), or for a scene
+    whose answer is settled at the first scattering vertex (:func:`single_bounce`), the directly
+    seen emission at one vertex and the whole answer from two on."""
+    if entry.truncated is not None:
+        return replace(ref, value=entry.truncated(scene, depth))
+    if single_bounce(scene):
+        if depth >= 2:
+            return ref
+        em = entry.emission_reference(scene, measurement)
+        return replace(ref, value=em.value, mask=ref.mask & em.mask)
+    return None
+
+
+def reference_for(entry, scene, cfg, pixel_filter: str = "box", depth: int | None = None):
     """The closed form an estimator must match: the pixel measurement it
     uses, truncated at max_depth for estimators without RR where known. A user scene has none: an
     estimate by our tracer (``ESTIMATE_SPP``, fixed seed) gives the scale, and every pixel counts.
@@ -121,7 +140,13 @@ def reference_for(entry, scene, cfg, pixel_filter: str = "box"):
         from ..renderers import make_renderer
         mean = make_renderer("reference:mis-power").render(scene, ESTIMATE_SPP, 20261216).mean
         return A.Reference(np.asarray(mean, float), np.ones(mean.shape[:2], bool), "estimate")
-    ref = entry.reference(scene, cfg.pixel if cfg is not None else pixel_filter)
+    measurement = cfg.pixel if cfg is not None else pixel_filter
+    ref = entry.reference(scene, measurement)
+    if depth is not None:
+        got = truncated_reference(entry, scene, ref, depth, measurement)
+        if got is None:
+            raise ValueError(f"{entry.name} has no closed form truncated at {depth} vertices")
+        return got
     if cfg is not None and cfg.rr == "none" and entry.truncated is not None:
         ref = replace(ref, value=entry.truncated(scene, cfg.max_depth))
     return ref

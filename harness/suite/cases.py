@@ -30,6 +30,8 @@ class Case:
     size: int = 16
     label: str = ""
     skip: str = ""                     # a reason known before rendering (e.g. not expressible)
+    depth: int | None = None           # judged against the closed form truncated at this many vertices
+    spp: int | None = None             # every batch at this spp (the planner chooses the number of batches)
 
     def __post_init__(self):
         if not isinstance(self.spec, RendererSpec):
@@ -53,7 +55,8 @@ class Case:
 
     @property
     def key(self) -> str:
-        return case_key(self.scene, self.spec.text, self.size)
+        extra = tuple(f"{k}={v}" for k, v in (("depth", self.depth), ("spp", self.spp)) if v is not None)
+        return case_key(self.scene, self.spec.text, self.size, *extra)
 
 
 @dataclass(frozen=True)

@@ -56,7 +56,7 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
         skips[c.key] = c.skip or skip_reason(c, scenes[c.key])
         if not skips[c.key]:
             e = A.get(c.scene)
-            refs[c.key] = e, reference_for(e, scenes[c.key], c.spec.config(), c.spec.pixel_filter)
+            refs[c.key] = e, reference_for(e, scenes[c.key], c.spec.config(), c.spec.pixel_filter, c.depth)
     live = [c for c in all_cases if not skips[c.key]]
     two_sample_only = {x.key for ab in comparisons for x in ab if not getattr(A.get(x.scene), "closed_form", True)}
     # ---- pilot, and for another renderer one timing batch at a larger spp (its render call's overhead)
@@ -82,6 +82,8 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
             target /= math.sqrt(2.0)     # variances; each side plans for half of the squared target
         plans[c.key] = plan_case(c, pilots[c.key], pil.get((c.key, "timing", 0)), refs[c.key][1], prof,
                                  alpha_thr, target)
+        if c.spp is not None:            # a fixed spp (furnace diagnose's sample-count axis)
+            plans[c.key] = replace(plans[c.key], spp=c.spp, capped=False)
         if plans[c.key].capped:
             notes.append(f"{c.name}: the plan that reaches the target exceeds the profile's {prof.max_spp} spp "
                          f"per batch; {plans[c.key].batches} batches at the cap")
@@ -162,7 +164,8 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
         rows = write_diagnostics(rows, diagnostics_dir)
         images = write_case_images(all_cases, run.stacks, refs, Path(diagnostics_dir) / "cases")
     notes.append(f"{runner.rendered} batches rendered, {runner.reused} reused from the run store")
-    return Verdict(rows, alpha, settings.target_bias, run_id, time.perf_counter() - t0, notes, images)
+    data = {c.name: (run.stacks[c.key], refs[c.key][1]) for c in all_cases if c.key in run.stacks and c.key in refs}
+    return Verdict(rows, alpha, settings.target_bias, run_id, time.perf_counter() - t0, notes, images, data)
 
 
 @dataclass

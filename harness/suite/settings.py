@@ -49,8 +49,8 @@ class Settings:
     seed: int = 0
 
     def __post_init__(self):
-        if self.command not in ("suite", "validate", "stress"):
-            raise FurnaceError(f"Settings.command must be suite, validate or stress, got {self.command!r}")
+        if self.command not in ("suite", "validate", "stress", "diagnose"):
+            raise FurnaceError(f"Settings.command must be suite, validate, stress or diagnose, got {self.command!r}")
         if self.renderer is not None and not isinstance(self.renderer, RendererSpec):
             object.__setattr__(self, "renderer", RendererSpec.parse(self.renderer))
         for name in ("scenes", "estimators"):

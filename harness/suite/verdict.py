@@ -71,6 +71,9 @@ class Verdict:
     seconds: float = 0.0
     notes: list = field(default_factory=list)
     images: dict = field(default_factory=dict)     # case name -> its multi-layer EXR (harness.suite.images)
+    # case name -> (the BatchStack its checks read, its Reference): in memory only, for a command's
+    # own analysis of the run (furnace diagnose's regions); never stored
+    data: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def passed(self) -> bool:

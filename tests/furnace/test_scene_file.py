@@ -65,3 +65,19 @@ def test_a_missing_or_malformed_file_is_one_line(tmp_path, capsys):
     for f, msg in ((tmp_path / "none.json", "cannot read scene file"), (tmp_path / "bad.json", "malformed")):
         assert main(["validate", "--renderer", "mitsuba", "--scene-file", str(f), "--store", str(tmp_path)]) == 2
         assert msg in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_false_positive_rate_of_the_two_sample_path_across_seeds(tmp_path, scene_file):
+    """A correct estimator (brdf, light) against our mis-power on a user scene, 16 seeds: each run
+    holds its family-wise rate at alpha = 0.01, so two or more failing runs of 16 would happen with
+    probability < 0.011 if the rate holds (measured 2026-12-16: 0 of 20, raw Welch p below 0.05 in
+    5 of 40)."""
+    failing = 0
+    for seed in range(16):
+        out = tmp_path / f"{seed}.json"
+        rc = main(["suite", "--scene-file", str(scene_file), "--estimators", "brdf", "light", "--seed", str(seed),
+                   "--store", str(tmp_path / "s"), "--no-progress", "--json", str(out)])
+        assert rc in (0, 1, 3)
+        failing += any(r["status"] == "FAIL" for r in _rows(out))
+    assert failing <= 1

@@ -300,3 +300,17 @@ def test_johnson_p_holds_its_level_and_rejects_a_shift():
     # with a tolerance: inside it is not rejected, well outside it is
     assert _johnson_p(rng.normal(0.0, 0.01, B), 0.05) > 0.5
     assert _johnson_p(rng.normal(0.2, 0.01, B), 0.05) < 1e-6
+
+
+def test_johnson_p_rejects_a_large_bias_whatever_the_skew():
+    """Johnson's t1 alone is a quadratic in the shift: a bias of -6% at t = -52 with right-skewed
+    batch means read as p = 1 (furnace diagnose, broken:no-rr-division with BSDF sampling, 24
+    batches). With Hall's cubic term the statistic is monotone: far from the null it rejects, and
+    p falls as the shift grows, for either sign of the skew."""
+    from harness.stats.checks import _johnson_p
+    rng = np.random.default_rng(1)
+    for sign in (1.0, -1.0):
+        base = sign * (rng.lognormal(0.0, 0.8, 24) - math.exp(0.32))
+        ps = [_johnson_p(shift + 0.004 * base, 0.0) for shift in (-0.06, -0.02, -0.005, 0.005, 0.02, 0.06)]
+        assert ps[0] < 1e-12 and ps[-1] < 1e-12, (sign, ps)
+        assert ps[0] <= ps[1] <= ps[2] and ps[-1] <= ps[-2] <= ps[-3], (sign, ps)

@@ -1,0 +1,104 @@
+"""furnace diagnose: each planted defect is traced to its component, and to no other."""
+import json
+from pathlib import Path
+
+import pytest
+
+from furnace.cli import main
+
+FIX = str(Path(__file__).parents[1] / "fixtures")
+
+
+@pytest.fixture(autouse=True)
+def _fixtures_importable(monkeypatch):
+    monkeypatch.syspath_prepend(FIX)
+
+
+def _diagnose(tmp_path, renderer, scene, *extra):
+    out = tmp_path / f"d{len(list(tmp_path.glob('d*.json')))}.json"
+    rc = main(["diagnose", "--renderer", renderer, "--scene", scene, "--store", str(tmp_path / "s"), "--no-progress",
+               "--json", str(out), *extra])
+    assert rc == 0
+    return json.loads(out.read_text())["diagnosis"]
+
+
+# (renderer, scene, the one component the diagnosis must name, a phrase of its conclusion)
+PLANTED = [
+    ("reference:broken:light-pdf-x2", "disk-light-plane", "light-sampling", "light sampling"),
+    ("reference:broken:mis-ignores-pick", "rect-lights-plane", "light-selection", "one light is picked at random"),
+    ("reference:broken:no-rr-division", "closed-furnace-0.5", "russian-roulette", "with Russian roulette and right"),
+    ("python:planted:one_quadrant", "closed-furnace-0.5", "region:top-left quadrant", "top-left quadrant"),
+    ("python:planted:from_depth_3", "closed-furnace-0.5", "depth>=3", "from vertex 3 on"),
+    ("python:planted:several_lights", "rect-lights-plane", "light-selection", "one light is picked at random"),
+]
+# components that are not a place in the renderer but a description of where the bias shows
+DESCRIPTIVE = {"shared", "1/N"}
+
+
+@pytest.mark.parametrize("renderer, scene, component, phrase", PLANTED, ids=[p[0].split(":")[-1] for p in PLANTED])
+def test_a_planted_defect_is_named_and_nothing_else(tmp_path, renderer, scene, component, phrase):
+    d = _diagnose(tmp_path, renderer, scene)
+    named = [c for c in d["components"] if c not in DESCRIPTIVE and not c.startswith("depth>=")] \
+        + [c for c in d["components"] if c.startswith("depth>=") and component.startswith("depth")]
+    assert component in d["components"] and set(named) == {component}, (d["components"], d["conclusion"])
+    assert phrase in d["conclusion"]
+    assert d["base"]["status"] == "FAIL"
+
+
+def test_a_correct_renderer_has_nothing_to_localise(tmp_path):
+    d = _diagnose(tmp_path, "python:planted:correct", "rect-lights-plane")
+    assert d["components"] == [] and "nothing to localise" in d["conclusion"]
+    assert not [s for s in d["steps"] if s["status"] == "biased"]
+
+
+def test_axes_that_do_not_apply_say_why_and_each_axis_has_its_command(tmp_path):
+    d = _diagnose(tmp_path, "python:toy_renderers:good", "closed-furnace-0.5", "--axes", "depth", "technique",
+                  "sample-count")
+    assert "cannot set its path depth (a {max_depth} field)" in d["skipped_axes"]["depth"]
+    assert "sample-count" in d["reproduce"] and "--axes sample-count" in d["reproduce"]["sample-count"]
+    assert [s["spp"] for s in d["steps"]] == [4, 32, 256]
+
+
+def test_validate_names_the_diagnose_command_for_a_failing_case(tmp_path, capsys):
+    rc = main(["suite", "--estimators", "broken:light-pdf-x2", "--scenes", "disk-light-plane", "--store", str(tmp_path),
+               "--no-progress"])
+    out = capsys.readouterr().out
+    assert rc == 1
+    assert "next: furnace diagnose --renderer reference:broken:light-pdf-x2 --scene disk-light-plane" in out
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["--renderer", "mitsuba", "--scene", "no-such"], "unknown scene"),
+    (["--renderer", "reference:brdf", "--scene", "closed-furnace-0.5", "--axes", "colour"], "unknown axis 'colour'"),
+])
+def test_bad_diagnose_arguments_are_one_line(tmp_path, capsys, argv, msg):
+    assert main(["diagnose", *argv, "--store", str(tmp_path)]) == 2
+    assert msg in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.mitsuba
+def test_mitsubas_closed_furnace_bias_is_traced_to_its_mis_weights(tmp_path):
+    """The README's Mitsuba finding 1, localised by hand at the time (the bias survives max_depth 2,
+    each technique alone is exact, only their MIS combination is biased), found without a human."""
+    pytest.importorskip("mitsuba")
+    d = _diagnose(tmp_path, "mitsuba", "closed-furnace-0.5", "--target-bias", "0.001")
+    assert "mis-weights" in d["components"] and "depth>=2" in d["components"], d["conclusion"]
+    assert not {"light-sampling", "bsdf-sampling", "shared", "russian-roulette"} & set(d["components"])
+    tech = {s["value"]: s["status"] for s in d["steps"] if s["axis"] == "technique"}
+    assert tech == {"bsdf": "unbiased", "light": "unbiased", "mis": "biased"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["no-rr-division", "no-cos", "light-pdf-x2", "mis-ignores-pick", "cosine-as-uniform",
+                                  "no-env-weight"])
+def test_every_broken_variant_is_diagnosed_to_its_component(tmp_path, name):
+    """The README's table: each broken variant on each of its target scenes."""
+    from estimators.variants import BROKEN
+    expect = {"no-rr-division": "russian-roulette", "no-cos": "shared", "light-pdf-x2": "light-sampling",
+              "mis-ignores-pick": "light-selection", "cosine-as-uniform": "bsdf-sampling",
+              "no-env-weight": "light-sampling"}[name]
+    for scene in BROKEN[name].targets:
+        d = _diagnose(tmp_path, f"reference:broken:{name}", scene)
+        named = {c for c in d["components"] if not c.startswith("depth>=") and c not in DESCRIPTIVE - {"shared"}}
+        assert named == {expect}, (scene, d["components"], d["conclusion"])
