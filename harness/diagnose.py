@@ -106,6 +106,12 @@ def plan_diagnosis(spec: RendererSpec, scene_name: str, size: int, axes=AXES) ->
             elif kind == "mitsuba" and spec.name == "path":
                 steps += [Step(axis, f"max_depth {d}", case(spec.with_options(max_depth=d), f"max_depth {d}", depth=d), d)
                           for d in DEPTHS]
+            elif kind == "cycles":
+                # Cycles counts bounces after the first hit, with light sampled there: max_bounces b is a
+                # path of b + 2 vertices (b = 0: direct lighting); one vertex has no Cycles setting
+                steps += [Step(axis, f"max_depth {d} (max_bounces {d - 2})",
+                               case(spec.with_options(max_bounces=d - 2), f"max_depth {d}", depth=d), d)
+                          for d in DEPTHS if d >= 2]
             elif takes("max_depth"):
                 steps += [Step(axis, f"max_depth {d}", case(told(max_depth=d), f"max_depth {d}", depth=d), d)
                           for d in DEPTHS]

@@ -4,6 +4,7 @@ Written forms::
 
     reference:<variant>[?key=value&...]     the NumPy reference tracer (EstimatorConfig options)
     mitsuba[:<integrator>][?key=value&...]  Mitsuba 3 (variant, max_depth, rr_depth, ...)
+    cycles[?key=value&...]                  Blender Cycles through bpy (harness.renderers.cycles)
     cmd:<template>                          an external command writing an EXR
     python:<module>:<function>              a Python callable
 
@@ -25,7 +26,7 @@ from .errors import FurnaceError
 
 __all__ = ["RendererSpec", "KINDS", "SCENE_FORMATS", "typed", "VARIATION_FIELDS", "VARIATION_DEFAULTS"]
 
-KINDS = ("reference", "mitsuba", "cmd", "python")
+KINDS = ("reference", "mitsuba", "cmd", "python", "cycles")
 SCENE_FORMATS = ("mitsuba-xml", "json")
 
 
@@ -115,7 +116,8 @@ class RendererSpec:
             except ValueError:
                 raise FurnaceError(f"renderer options {query!r} are not key=value pairs joined by '&'") from None
         if kind not in KINDS:
-            raise FurnaceError(f"unknown renderer kind {kind!r} in {text!r}; use reference:, mitsuba, cmd: or python:")
+            raise FurnaceError(f"unknown renderer kind {kind!r} in {text!r}; use reference:, mitsuba, cycles, cmd: or "
+                               "python:")
         if kind == "reference":
             name = name or "mis-power"
         elif kind == "mitsuba":
@@ -137,7 +139,7 @@ class RendererSpec:
         if not (isinstance(g, (int, float)) and math.isfinite(g) and g > 0):
             raise FurnaceError(f"gain must be a number > 0, got {planted[-1] if planted else gain!r}")
         pf = _pixel_filter(pixel_filter, kind, independent_pixels)
-        independent = kind in ("reference", "mitsuba") if independent_pixels is None else bool(independent_pixels)
+        independent = kind in ("reference", "mitsuba", "cycles") if independent_pixels is None else bool(independent_pixels)
         independent = independent and not pf.wider_than_a_pixel
         spec = cls(kind, name, opts, text, display or "", independent, kind in ("reference", "python"),
                    scene_format or "mitsuba-xml", float(timeout) if timeout is not None else 600.0, float(g),

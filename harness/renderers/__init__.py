@@ -34,6 +34,9 @@ def _adapter(spec: RendererSpec) -> Renderer:
     if spec.kind == "cmd":
         from .command import CommandRenderer
         return CommandRenderer(spec)
+    if spec.kind == "cycles":
+        from .cycles import CyclesRenderer
+        return CyclesRenderer(spec)
     from .callable import import_callable, registered
     r = registered(spec) if spec.handle else import_callable(spec)
     if spec.variation:

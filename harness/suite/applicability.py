@@ -51,6 +51,8 @@ def renderer_skip(scene_name: str, scene, spec: RendererSpec) -> str:
             X.to_mitsuba_xml(scene, pixel_filter=spec.pixel_filter)
         except X.UnsupportedExport as e:
             return f"not expressible for this renderer: {e}"
+    if spec.kind == "cycles":
+        return _cycles_skip(scene)
     if spec.kind != "mitsuba":
         return ""
     if spec.name == "direct":
@@ -60,6 +62,21 @@ def renderer_skip(scene_name: str, scene, spec: RendererSpec) -> str:
             return "emitter samples only: light sampling cannot reach light through a delta (mirror) lobe"
     elif spec.name == "ptracer" and has_delta(scene):
         return "a light tracer cannot connect to a pinhole camera through a delta lobe the camera sees"
+    return ""
+
+
+def _cycles_skip(scene) -> str:
+    """What the Cycles adapter cannot build faithfully (see harness/renderers/cycles.py)."""
+    if scene.point_lights:
+        return "not built in Cycles: Blender's point-light power convention is not mapped to a radiant intensity"
+
+    def kinds(m):
+        return [k for c in m.components for k in kinds(c)] if m.kind == "mixture" else [m.kind]
+    ks = {k for o in scene.objects for k in kinds(o.material)}
+    if "phong" in ks:
+        return "Cycles has no Phong BSDF"
+    if "roughconductor" in ks:
+        return "not built in Cycles: its GGX (roughness squared, multiple-scattering variants) is not mapped yet"
     return ""
 
 

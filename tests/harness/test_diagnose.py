@@ -102,3 +102,15 @@ def test_every_broken_variant_is_diagnosed_to_its_component(tmp_path, name):
         d = _diagnose(tmp_path, f"reference:broken:{name}", scene)
         named = {c for c in d["components"] if not c.startswith("depth>=") and c not in DESCRIPTIVE - {"shared"}}
         assert named == {expect}, (scene, d["components"], d["conclusion"])
+
+
+@pytest.mark.slow
+def test_a_command_renderer_takes_the_diagnosis_fields_from_its_template(tmp_path):
+    """A cmd: renderer whose template has {max_depth}: the depth axis runs through it and finds a
+    defect planted from vertex 3 on; the axes it does not offer say which field they need."""
+    import sys
+    tpl = (f"cmd:{sys.executable} {FIX}/planted.py from_depth_3 {{scene}} {{spp}} {{seed}} {{output}} {{max_depth}} "
+           "{technique} {light_pick} {roulette}")
+    d = _diagnose(tmp_path, tpl, "closed-furnace-0.5", "--scene-format", "json", "--axes", "depth")
+    assert "depth>=3" in d["components"], d["conclusion"]
+    assert [s["status"] for s in d["steps"]][:2] == ["unbiased", "unbiased"]
