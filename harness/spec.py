@@ -155,7 +155,8 @@ class RendererSpec:
             raise FurnaceError("a cmd: renderer takes no key=value options; put them in its template")
         options = self.options + extra
         written = options + ((("gain", repr(self.gain)),) if self.gain != 1.0 else ())
-        text = f"{self.kind}:{self.name}?" + "&".join(f"{k}={v}" for k, v in written)
+        head = f"{self.kind}:{self.name}" if self.name else self.kind
+        text = f"{head}?" + "&".join(f"{k}={v}" for k, v in written)
         return replace(self, options=options, text=text, display=self.display)
 
     def with_variation(self, **fields) -> "RendererSpec":
