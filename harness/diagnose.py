@@ -322,8 +322,10 @@ def analyse(base: Case, steps: list, verdict, scene, alpha: float, target: float
         reg["significant"], reg["adjusted_p"] = decided[("region", i)]
     base_row = _mean_row(verdict.rows, base)
     base_failed = any(r.case == base.name and r.status == "FAIL" for r in verdict.rows)
+    seeds = next((r for r in verdict.rows if r.case == base.name and r.check.name == "seeds"), None)
     result = {"scene": base.scene, "renderer": base.spec.text, "steps": out_steps, "trend": trend,
               "regions": regions, "tests": len(tests), "alpha": alpha,
+              "seeds": None if seeds is None else {"status": seeds.status, "message": seeds.check.message},
               "base": None if base_row is None else {"status": "FAIL" if base_failed else base_row.status,
                                                      "bias": base_row.check.bias,
                                                      "ci": list(base_row.check.ci) if base_row.check.ci else None,
@@ -420,6 +422,11 @@ def conclude(d) -> tuple[str, list]:
             and not any(r.get("significant") for r in d.get("regions") or []):
         return ("Diagnosis: no variation shows a bias, and the case passes as rendered: nothing to localise "
                 f"({len(d['steps'])} variations, {d['tests']} tests)."), []
+    if (d.get("seeds") or {}).get("status") == "FAIL":
+        parts.append("the renderer gives the same image for different seeds (" + d["seeds"]["message"] + "): its "
+                     "batches are not independent, so no test of it, and no variation, means anything until it uses "
+                     "its seed")
+        comps.append("seed")
     tech = _statuses(_by_axis(d, "technique"))
     if tech:
         b = {k for k, v in tech.items() if v == "biased"}

@@ -114,3 +114,8 @@ def test_a_command_renderer_takes_the_diagnosis_fields_from_its_template(tmp_pat
     d = _diagnose(tmp_path, tpl, "closed-furnace-0.5", "--scene-format", "json", "--axes", "depth")
     assert "depth>=3" in d["components"], d["conclusion"]
     assert [s["status"] for s in d["steps"]][:2] == ["unbiased", "unbiased"]
+
+
+def test_a_renderer_that_ignores_its_seed_is_named_so(tmp_path):
+    d = _diagnose(tmp_path, "python:toy_renderers:same_seed", "closed-furnace-0.5", "--axes", "sample-count")
+    assert "seed" in d["components"] and "same image for different seeds" in d["conclusion"]
