@@ -86,7 +86,7 @@ class CyclesRenderer:
         self._proc = None
         self._dir = tempfile.mkdtemp(prefix="furnace-cycles-")
         self.version = None
-        weakref.finalize(self, _cleanup, self._dir, [None])
+        weakref.finalize(self, shutil.rmtree, self._dir, ignore_errors=True)
         self._box = [None]
         weakref.finalize(self, _stop, self._box)
 
@@ -163,7 +163,3 @@ def _stop(box) -> None:
     except subprocess.TimeoutExpired:
         p.kill()
         p.wait(timeout=10)
-
-
-def _cleanup(d, _):
-    shutil.rmtree(d, ignore_errors=True)
