@@ -385,6 +385,18 @@ _register(AnalyticScene(
     tags=("furnace", "environment", "glossy", "microfacet"),
 ))
 
+_register(AnalyticScene(
+    name="ggx-correlated-furnace",
+    summary="GGX rough conductor (alpha 0.3, F = 1, height-correlated Smith G) in a constant environment",
+    derivation="""As ggx-furnace, with the height-correlated shadowing-masking
+    G2 = 1 / (1 + Lambda(wo) + Lambda(wi)) in place of G1(wo) G1(wi) (Cycles 4
+    and later; Heitz 2014). Equal at normal incidence (0.8773 for alpha 0.3,
+    Lambda(n) = 0) and larger elsewhere, since 1 + a + b <= (1 + a)(1 + b).""",
+    build=_furnace(RoughConductor(0.3, shadowing="correlated")),
+    radiance=_albedo_radiance("ggx-correlated", 0.3),
+    tags=("furnace", "environment", "glossy", "microfacet"),
+))
+
 # ========================================================= lights over a plane
 PLANE_ALBEDO = (0.8, 0.6, 0.4)
 

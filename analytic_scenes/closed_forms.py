@@ -138,9 +138,26 @@ def ggx_g1(cos_t, alpha):
     return 2.0 / (1.0 + np.sqrt(1.0 + alpha**2 * (1 - c2) / c2))
 
 
-def ggx_albedo(mu_o, alpha: float, n_theta: int = 256, n_phi: int = 256):
-    """Directional albedo of GGX with F = 1 and separable Smith G,
-    A(mu_o) = int D(m) G1(wo) G1(wi) |wo.m| / cos(theta_o) d omega_m over
+def ggx_lambda(cos_t, alpha):
+    """Smith's Lambda for GGX, (sqrt(1 + alpha^2 tan^2 theta) - 1) / 2 (so G1 = 1 / (1 + Lambda))."""
+    c2 = np.clip(cos_t * cos_t, 1e-300, 1.0)
+    return 0.5 * (np.sqrt(1.0 + alpha**2 * (1 - c2) / c2) - 1.0)
+
+
+def ggx_g2(cos_o, cos_i, alpha, shadowing: str = "separable"):
+    """Smith shadowing-masking: separable G1(wo) G1(wi), or height-correlated
+    1 / (1 + Lambda(wo) + Lambda(wi)) (Heitz 2014, eq. 99)."""
+    if shadowing == "separable":
+        return ggx_g1(cos_o, alpha) * ggx_g1(cos_i, alpha)
+    if shadowing == "correlated":
+        return 1.0 / (1.0 + ggx_lambda(cos_o, alpha) + ggx_lambda(cos_i, alpha))
+    raise ValueError(f"unknown shadowing {shadowing!r}")
+
+
+def ggx_albedo(mu_o, alpha: float, n_theta: int = 256, n_phi: int = 256, shadowing: str = "separable"):
+    """Directional albedo of GGX with F = 1 and Smith G2 (``shadowing``: separable or
+    height-correlated, see :func:`ggx_g2`),
+    A(mu_o) = int D(m) G2(wo, wi) |wo.m| / cos(theta_o) d omega_m over
     microfacet normals m whose mirrored direction wi lies above the surface
     (change of variables d omega_i = 4 |wo.m| d omega_m). Quadrature in the
     half-vector parametrisation tan(theta_m) = alpha * tan(u * pi/2), which
@@ -163,7 +180,7 @@ def ggx_albedo(mu_o, alpha: float, n_theta: int = 256, n_phi: int = 256):
         wom = m @ wo
         wi_z = 2 * wom * m[..., 2] - mo
         ok = (wi_z > 0) & (wom > 0)
-        val = ggx_d(cos_m, alpha)[:, None] * ggx_g1(mo, alpha) * ggx_g1(np.where(ok, wi_z, 1.0), alpha) * wom / mo
+        val = ggx_d(cos_m, alpha)[:, None] * ggx_g2(mo, np.where(ok, wi_z, 1.0), alpha, shadowing) * wom / mo
         val = np.where(ok, val, 0.0) * jac[:, None]
         out[k] = wu @ val @ wp
     return out
@@ -179,7 +196,18 @@ def albedo_table(kind: str, param: float, n: int = 2049) -> tuple[np.ndarray, np
         return mu, phong_albedo(mu, param)
     if kind == "ggx":
         return mu, ggx_albedo(mu, param)
+    if kind == "ggx-correlated":
+        return mu, ggx_albedo(mu, param, shadowing="correlated")
     raise ValueError(kind)
+
+
+def lobe_albedo_kind(material) -> tuple[str, float]:
+    """The ``albedo_table`` kind and parameter of a glossy material of the scene model."""
+    if material.kind == "roughconductor":
+        return ("ggx" if material.shadowing == "separable" else "ggx-correlated"), float(material.alpha)
+    if material.kind == "phong":
+        return "phong", float(material.exponent)
+    raise ValueError(f"no directional albedo table for {material.kind!r}")
 
 
 def directional_albedo(kind: str, param: float, mu_o):

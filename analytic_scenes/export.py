@@ -172,6 +172,9 @@ def _bsdf(mat) -> dict:
     if k == "dielectric":
         return {"type": "dielectric", "int_ior": float(mat.ior), "ext_ior": 1.0}
     if k == "roughconductor":
+        if mat.shadowing != "separable":
+            raise UnsupportedExport("Mitsuba 3's roughconductor has the separable Smith G only: a GGX with "
+                                    "height-correlated shadowing cannot be exported to Mitsuba")
         return {"type": "twosided", "bsdf": {"type": "roughconductor", "material": "none", "distribution": "ggx",
                                               "alpha": float(mat.alpha), "sample_visible": True,
                                               "specular_reflectance": _rgb(mat.reflectance)}}
@@ -196,9 +199,11 @@ def _blend(comps, weights):
             "bsdf_0": _bsdf(comps[0]), "bsdf_1": _blend(comps[1:], weights[1:])}
 
 
-def _shape(obj: m.Object) -> dict:
+def _shape(obj: m.Object, ply: str | None = None) -> dict:
     s = obj.shape
-    if isinstance(s, m.Sphere):
+    if ply is not None:          # the object's triangles (analytic_scenes.mesh), flat shaded
+        d = {"type": "ply", "filename": ply, "face_normals": True}
+    elif isinstance(s, m.Sphere):
         d = {"type": "sphere", "center": ("point", list(s.center)), "radius": float(s.radius)}
         if s.inward:
             d["flip_normals"] = True
@@ -255,8 +260,10 @@ def mitsuba_rfilter(pixel_filter="box") -> tuple[dict, bool]:
 
 
 def mitsuba_tree(scene: m.Scene, *, integrator: dict | None = None, spp: int = 16, seed: int = 0,
-                 pixel_filter="box") -> dict:
-    """Neutral plugin tree for Mitsuba 3 (box filter unless told, fov along y)."""
+                 pixel_filter="box", meshes: list | None = None) -> dict:
+    """Neutral plugin tree for Mitsuba 3 (box filter unless told, fov along y). ``meshes``: a PLY
+    path (or None) per object, for a renderer given the triangles another one meshed (spheres and
+    disks of :mod:`analytic_scenes.mesh`)."""
     rfilter, border = mitsuba_rfilter(pixel_filter)
     cam = scene.camera
     tree: dict = {"type": "scene"}
@@ -272,7 +279,7 @@ def mitsuba_tree(scene: m.Scene, *, integrator: dict | None = None, spp: int = 1
         "sampler": {"type": "independent", "sample_count": int(spp), "seed": int(seed)},
     }
     for i, obj in enumerate(scene.objects):
-        tree[f"shape_{i}"] = _shape(obj)
+        tree[f"shape_{i}"] = _shape(obj, meshes[i] if meshes else None)
     if scene.environment is not None:
         tree["environment"] = {"type": "constant", "radiance": _rgb(scene.environment.radiance)}
     for i, p in enumerate(scene.point_lights):

@@ -288,17 +288,22 @@ class Dielectric:
 
 @dataclass(frozen=True)
 class RoughConductor:
-    """GGX microfacet reflection with Fresnel = 1 and separable Smith shadowing
-    (Mitsuba's ``roughconductor`` with ``material="none"``)."""
+    """GGX microfacet reflection with Fresnel = 1 and Smith shadowing-masking, either
+    ``separable`` G1(wo) G1(wi) (Mitsuba's ``roughconductor`` with ``material="none"``) or
+    ``correlated``, the height-correlated 1 / (1 + Lambda(wo) + Lambda(wi)) (Cycles 4 and later,
+    Glossy BSDF "GGX"). The two differ away from normal incidence, so a scene says which it means."""
 
     alpha: float = 0.3
     reflectance: Vec3 = (1.0, 1.0, 1.0)
+    shadowing: Literal["separable", "correlated"] = "separable"
     kind: Literal["roughconductor"] = field(default="roughconductor", init=False)
 
     def __post_init__(self):
         a = _positive("RoughConductor", "alpha", self.alpha)
         if a > 4.0:
             raise SceneError(f"RoughConductor.alpha must be in (0, 4], got {self.alpha!r}")
+        if self.shadowing not in ("separable", "correlated"):
+            raise SceneError(f"RoughConductor.shadowing must be 'separable' or 'correlated', got {self.shadowing!r}")
         object.__setattr__(self, "alpha", a)
         object.__setattr__(self, "reflectance", _rgb("RoughConductor", "reflectance", self.reflectance, hi=1.0))
 

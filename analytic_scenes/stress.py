@@ -118,7 +118,7 @@ def _lobe_furnace_radiance(scene, p, n, wo, k):
     quadrature, Phong by composite lobe-frame quadrature, both accurate to ~1e-5 at the
     family's extremes)."""
     m = scene.objects[0].material
-    kind, param = ("ggx", m.alpha) if m.kind == "roughconductor" else ("phong", m.exponent)
+    kind, param = cf.lobe_albedo_kind(m)
     mu = np.clip(np.einsum("ij,ij->i", n, wo), 0.0, 1.0)
     a = cf.directional_albedo(kind, float(param), mu)
     return a[:, None] * np.asarray(scene.environment.radiance)[None, :]
@@ -134,7 +134,7 @@ def _mixture_furnace_radiance(scene, p, n, wo, k):
         if c.kind == "lambertian":
             a += w * c.albedo[0]
         else:
-            kind, param = ("ggx", c.alpha) if c.kind == "roughconductor" else ("phong", c.exponent)
+            kind, param = cf.lobe_albedo_kind(c)
             a += w * cf.directional_albedo(kind, float(param), mu)
     return a[:, None] * np.asarray(scene.environment.radiance)[None, :]
 

@@ -15,7 +15,7 @@ from . import sampling as S
 
 @dataclass(frozen=True)
 class Component:
-    kind: str                 # lambertian | phong | ggx | mirror | dielectric
+    kind: str                 # lambertian | phong | ggx | ggx-correlated | mirror | dielectric
     rgb: tuple                # albedo / ks / reflectance (1,1,1 for dielectric)
     param: float = 0.0        # phong exponent, ggx alpha, dielectric ior
     weight: float = 1.0       # selection probability within the material
@@ -45,7 +45,8 @@ def flatten(material) -> tuple[Component, ...]:
     if k == "phong":
         return (Component("phong", material.ks, material.exponent),)
     if k == "roughconductor":
-        return (Component("ggx", material.reflectance, material.alpha),)
+        kind = "ggx" if material.shadowing == "separable" else "ggx-correlated"
+        return (Component(kind, material.reflectance, material.alpha),)
     if k == "mirror":
         return (Component("mirror", material.reflectance),)
     if k == "dielectric":
@@ -58,6 +59,15 @@ def _reflect_z(w):
 
 
 # ------------------------------------------------------------------ eval
+def _ggx_g2(kind, g1o, g1i):
+    """Smith G2 from the two G1 = 1 / (1 + Lambda): separable G1o G1i, or height-correlated
+    1 / (1 + Lambda_o + Lambda_i) = 1 / (1 / G1o + 1 / G1i - 1)."""
+    if kind == "ggx":
+        return g1o * g1i
+    with np.errstate(divide="ignore"):          # (a G1 of 0, below the horizon, gives G2 = 0)
+        return 1.0 / (1.0 / g1o + 1.0 / g1i - 1.0)
+
+
 def eval_fr(c: Component, wo, wi):
     """fr(wo, wi) for a non-delta component, RGB; zero unless both above the horizon."""
     rgb = np.asarray(c.rgb)
@@ -69,12 +79,12 @@ def eval_fr(c: Component, wo, wi):
         ca = np.maximum(np.einsum("...i,...i->...", wi, r), 0.0)
         v = (c.param + 2.0) * S.INV_TWO_PI * ca**c.param
         return np.where(ok, v, 0.0)[..., None] * rgb
-    if c.kind == "ggx":
+    if c.kind in ("ggx", "ggx-correlated"):
         h = wo + wi
         h = h / np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-300)
         a = c.param
         d = S.ggx_d(h[..., 2], a)
-        g = S.ggx_g1(wo[..., 2], a) * S.ggx_g1(wi[..., 2], a)
+        g = _ggx_g2(c.kind, S.ggx_g1(wo[..., 2], a), S.ggx_g1(wi[..., 2], a))
         v = d * g / np.maximum(4.0 * wo[..., 2] * wi[..., 2], 1e-300)
         return np.where(ok, v, 0.0)[..., None] * rgb
     raise ValueError(f"eval of delta component {c.kind}")
@@ -91,7 +101,7 @@ def pdf_sa(c: Component, wo, wi, mode: str):
     if c.kind == "phong":
         ca = np.einsum("...i,...i->...", wi, _reflect_z(wo))
         return np.where(ok, S.pdf_phong_lobe_sa(ca, c.param), 0.0)
-    if c.kind == "ggx":
+    if c.kind in ("ggx", "ggx-correlated"):
         h = wo + wi
         h = h / np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-300)
         woh = np.einsum("...i,...i->...", wo, h)
@@ -130,12 +140,17 @@ def sample(c: Component, wo, u1, u2, mode: str):
         up = wi[..., 2] > 0
         w = np.where(up, (c.param + 2.0) / (c.param + 1.0) * wi[..., 2], 0.0)
         return wi, w[..., None] * rgb, pdf, np.zeros(n, bool)
-    if c.kind == "ggx":
+    if c.kind in ("ggx", "ggx-correlated"):
         m = S.sample_ggx_visible_normal(wo, u1, u2, c.param)
         wom = np.einsum("...i,...i->...", wo, m)
         wi = 2.0 * wom[..., None] * m - wo
         pdf = S.pdf_ggx_visible_normal_sa(wo, m, c.param) / np.maximum(4.0 * wom, 1e-300)
-        w = np.where(wi[..., 2] > 0, S.ggx_g1(wi[..., 2], c.param), 0.0)
+        # fr cos / pdf = G2 / G1(wo) under visible-normal sampling: G1(wi) when separable
+        g = S.ggx_g1(wi[..., 2], c.param)
+        if c.kind == "ggx-correlated":
+            g1o = S.ggx_g1(wo[..., 2], c.param)
+            g = _ggx_g2(c.kind, g1o, g) / g1o
+        w = np.where(wi[..., 2] > 0, g, 0.0)
         return wi, w[..., None] * rgb, pdf, np.zeros(n, bool)
     raise ValueError(c.kind)
 

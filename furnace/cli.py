@@ -14,6 +14,7 @@ from harness.errors import FurnaceError, Terminated, interrupt_behind
 
 from . import args as T
 from .bench import add_commands as add_bench_commands
+from .cycles import add_commands as add_cycles_commands
 from .diagnose import add_commands as add_diagnose_commands
 from .stress import add_commands as add_stress_commands
 from .run import add_commands
@@ -121,6 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_bench_commands(sub)
     add_stress_commands(sub)
     add_diagnose_commands(sub)
+    add_cycles_commands(sub)
     for name, sp in sub.choices.items():
         sp.formatter_class = argparse.RawDescriptionHelpFormatter
         sp.epilog = "\n".join(("examples:",) + tuple("  " + x for x in EXAMPLES[name])) + "\n\n" + EXIT_STATUS
@@ -150,6 +152,8 @@ EXAMPLES = {
     "report": ["furnace report -o r/", "furnace report RUN_ID RUN_ID -o r/"],
     "diagnose": ["furnace diagnose --renderer reference:broken:light-pdf-x2 --scene disk-light-plane",
                  "furnace diagnose --renderer mitsuba --scene closed-furnace-0.5 --axes depth technique --report r/"],
+    "setup-cycles": ["furnace setup-cycles && furnace validate --renderer cycles",
+                     "furnace setup-cycles --prefix /opt/cycles   # then FURNACE_CYCLES_PYTHON=/opt/cycles/bin/python"],
     "stress": ["furnace stress --list", "furnace stress --families sphere-light-shrink --renderer mitsuba --report r/"],
 }
 

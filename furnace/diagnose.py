@@ -10,7 +10,7 @@ from .run import _common_run_args, execute, options_from_args, renderer_spec
 
 def add_commands(sub):
     sp = sub.add_parser("diagnose", help="where a bias comes from: depth, technique, roulette, light selection, "
-                                         "precision, sample count, region",
+                                         "precision, sampler, sample count, region",
                         description="Runs one case again under controlled variations, each with its own test "
                                     "(Holm over the whole diagnosis), and names the component the pattern points "
                                     "to.")

@@ -15,8 +15,12 @@ roulette
     the renderer with and without Russian roulette at a fixed depth;
 light-selection
     one light picked uniformly, by power, or every light (ours; where the scene has several);
+    Cycles: its light tree on and off (every emitting triangle is a light to it);
 precision
     float32 against float64 (ours);
+sampler
+    the renderer's sample pattern (Cycles: Tabulated Sobol, its default, against blue noise); ours
+    draws independent uniforms only;
 sample-count
     the renderer at 4, 32 and 256 spp per batch: a bias constant in N, or shrinking like 1/N
     (consistent but biased);
@@ -49,7 +53,7 @@ from .suite.applicability import renderer_skip
 
 __all__ = ["AXES", "Step", "plan_diagnosis", "analyse", "conclude", "command_for", "DEPTHS", "SPPS"]
 
-AXES = ("depth", "technique", "roulette", "light-selection", "precision", "sample-count", "region")
+AXES = ("depth", "technique", "roulette", "light-selection", "precision", "sampler", "sample-count", "region")
 DEPTHS = (1, 2, 3, 4)
 SPPS = (4, 32, 256)
 ROULETTE_DEPTH = 6
@@ -177,7 +181,15 @@ def plan_diagnosis(spec: RendererSpec, scene_name: str, size: int, axes=AXES) ->
                 skipped[axis] = "the renderer uses no Russian roulette furnace can switch (fields {roulette} and " \
                                 "{max_depth})"
         elif axis == "light-selection":
-            if _lights(scene) < 2:
+            if kind == "cycles":
+                # every emitting triangle is a light to Cycles: its light tree (on by default) picks one by
+                # the shading point's view of the tree's nodes, without it by power
+                for on in (True, False):
+                    name = "tree" if on else "power"
+                    steps.append(Step(axis, f"lights: {_PICK[name]}",
+                                      case(spec.with_options(light_tree=str(on).lower()), f"light_tree {str(on).lower()}"),
+                                      name))
+            elif _lights(scene) < 2:
                 skipped[axis] = "the scene has one light"
             elif takes("light_pick"):
                 for pick in ("uniform", "power", "all"):
@@ -196,6 +208,14 @@ def plan_diagnosis(spec: RendererSpec, scene_name: str, size: int, axes=AXES) ->
             else:
                 for dt in ("float64", "float32"):
                     steps.append(Step(axis, dt, case(spec.with_options(dtype=dt), dt), dt))
+        elif axis == "sampler":
+            if kind != "cycles":
+                skipped[axis] = f"{spec.display}: furnace cannot choose its sample pattern" if kind != "reference" \
+                    else "our tracer draws independent uniforms only"
+            else:
+                for pat in ("TABULATED_SOBOL", "BLUE_NOISE"):
+                    steps.append(Step(axis, f"sample pattern {pat.lower()}",
+                                      case(spec.with_options(sampling_pattern=pat), f"pattern {pat.lower()}"), pat))
         elif axis == "sample-count":
             steps += [Step(axis, f"{n} spp per batch", case(spec, f"{n} spp", spp=n), n) for n in SPPS]
         elif axis == "region":
@@ -218,7 +238,8 @@ def command_for(spec, scene: str, axes=None, seed: int = 0) -> str:
 
 
 _TECHNIQUE = {"bsdf": "BSDF sampling alone", "light": "light sampling alone", "mis": "MIS of both"}
-_PICK = {"uniform": "one picked uniformly", "power": "one picked by power", "all": "every light"}
+_PICK = {"uniform": "one picked uniformly", "power": "one picked by power", "all": "every light",
+         "tree": "one picked by Cycles' light tree"}
 
 
 # ---------------------------------------------------------------------------------- analysis
@@ -478,6 +499,17 @@ def conclude(d) -> tuple[str, list]:
             parts.append("biased only when one light is picked at random: the light-selection probability (in the "
                          "sample's weight or in the MIS weights)")
             comps.append("light-selection")
+        if picks.get("tree") == "biased" and picks.get("power") == "unbiased":
+            parts.append("biased only with Cycles' light tree: the probability with which the tree picks a light "
+                         "(in the sample's weight or in the MIS weight of a BSDF-sampled hit of it)")
+            comps.append("light-tree")
+    pats = _statuses(_by_axis(d, "sampler"))
+    bad_pats = sorted(k for k, v in pats.items() if v == "biased")
+    if bad_pats and any(v == "unbiased" for v in pats.values()):
+        parts.append(f"biased only with the sample pattern {', '.join(p.lower() for p in bad_pats)}: its samples are "
+                     "not uniform and independent enough for this integrand (a correlation between the dimensions "
+                     "of a path, e.g. from one bounce to a later one)")
+        comps.append("sampler")
     prec = _statuses(_by_axis(d, "precision"))
     if prec.get("float32") == "biased" and prec.get("float64") == "unbiased":
         parts.append("biased in float32 only: precision (ray offsets, cancellation, a pdf that rounds)")

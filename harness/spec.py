@@ -157,7 +157,9 @@ class RendererSpec:
         written = options + ((("gain", repr(self.gain)),) if self.gain != 1.0 else ())
         head = f"{self.kind}:{self.name}" if self.name else self.kind
         text = f"{head}?" + "&".join(f"{k}={v}" for k, v in written)
-        return replace(self, options=options, text=text, display=self.display)
+        out = replace(self, options=options, text=text)
+        # a display the spec derived follows its options; one given (--name) stays
+        return replace(out, display=out._derived_display() if self.display == self._derived_display() else self.display)
 
     def with_variation(self, **fields) -> "RendererSpec":
         """The same ``cmd:`` / ``python:`` renderer told ``fields`` (max_depth, technique,

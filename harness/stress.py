@@ -11,6 +11,7 @@ which it failed.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -61,7 +62,8 @@ def stress_cases(fams, renderer: RendererSpec | None = None, dtypes=("float64",)
                 skip = ""
                 if f.options is not None:
                     if spec.kind == "reference":
-                        spec = spec.with_options(**f.options(v))
+                        # (shown under the estimator's own name: the summary groups a sweep by it)
+                        spec = replace(spec.with_options(**f.options(v)), display=spec.display)
                     else:
                         skip = NO_SAMPLER
                 if not skip and spec.kind != "reference":   # the suite's rules: not expressible, not reachable

@@ -3,6 +3,16 @@ import os
 
 import pytest
 
+# Property tests draw their examples from a fixed seed, so a CI run is reproducible;
+# HYPOTHESIS_PROFILE=explore draws new ones each run (how the overflow in normality() was found).
+try:
+    from hypothesis import settings as _hypothesis_settings
+    _hypothesis_settings.register_profile("furnace", derandomize=True)
+    _hypothesis_settings.register_profile("explore", derandomize=False)
+    _hypothesis_settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "furnace"))
+except ImportError:              # (hypothesis is a dev dependency; its tests are skipped without it)
+    pass
+
 # drjit keeps its kernel cache in $HOME/.drjit; keep tests from touching a user's home.
 os.environ.setdefault("DRJIT_CACHE_DIR", os.path.join(os.path.dirname(__file__), "..", ".pytest_cache", "drjit"))
 

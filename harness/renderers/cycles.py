@@ -2,10 +2,13 @@
 
 Cycles runs in a worker process (:mod:`harness.renderers.cycles_worker`) under an interpreter
 that has ``bpy``: Blender as a Python module pins its own numpy, so it is installed into its own
-environment (``python -m venv ~/.furnace-cycles && ~/.furnace-cycles/bin/pip install bpy``) and
-named by ``FURNACE_CYCLES_PYTHON`` or the option ``python=PATH``; the current interpreter is used
+environment (``furnace setup-cycles`` makes ``~/.furnace-cycles``, where the adapter looks last)
+or named by ``FURNACE_CYCLES_PYTHON`` or the option ``python=PATH``; the current interpreter is used
 when it can import bpy itself. One worker per adapter renders every batch; the scene is built
-once per scene (meshes: a 256 x 128 UV sphere, quads, 256-gon disks; flat shading by default).
+once per scene from the triangles of :mod:`analytic_scenes.mesh` (a UV sphere of ``segments``
+around, default 256, and half as many rings; ``segments``-gon disks; two triangles per
+rectangle; flat shading by default), handed over as PLY files, the same files a second renderer
+renders in a two-sample comparison (``--against mitsuba`` gives Mitsuba ``mesh=segments``).
 
 Clean settings by default -- box filter of width 1 (each sample in its own pixel), linear
 "Standard" view, no adaptive sampling, no denoiser, no clamps, no glossy blur, no light threshold,
@@ -14,7 +17,16 @@ user renders with can be tested: ``clamp_direct``, ``clamp_indirect``, ``blur_gl
 ``adaptive`` (+ ``adaptive_threshold``), ``denoise``, ``light_tree``, ``light_threshold``,
 ``max_bounces`` (and ``diffuse_bounces``, ``glossy_bounces``, ``transmission_bounces``),
 ``caustics_reflective``, ``caustics_refractive``, ``shading`` (flat | smooth),
-``pixel_filter_type`` (BOX | GAUSSIAN | BLACKMAN_HARRIS) with ``filter_width``.
+``pixel_filter_type`` (BOX | GAUSSIAN | BLACKMAN_HARRIS) with ``filter_width``,
+``sampling_pattern`` (TABULATED_SOBOL, what a new scene of bpy 5.0 has, and set so here;
+BLUE_NOISE; AUTOMATIC), ``glossy_distribution`` (GGX, the default here and the scene model's
+single-scattering lobe; MULTI_GGX, Blender's default for a new Glossy node, adds the energy of
+multiple scattering and so is a different BSDF; BECKMANN; ASHIKHMIN_SHIRLEY), ``segments`` (of
+the meshes, default 256).
+
+GGX is built as Cycles defines it (alpha = roughness^2, height-correlated Smith G): scenes whose
+GGX declares the separable G (Mitsuba's) are skipped with the reason. Point lights are Blender
+point lights of radius 0 whose power is 4 pi times the intensity (Cycles: I = power / (4 pi)).
 """
 from __future__ import annotations
 
@@ -31,6 +43,8 @@ import time
 import weakref
 from pathlib import Path
 
+from analytic_scenes.mesh import SEGMENTS
+
 from ..errors import FurnaceError
 from ..io.exr import read_exr
 from ..spec import RendererSpec
@@ -42,14 +56,21 @@ OPTIONS = {"clamp_direct": float, "clamp_indirect": float, "blur_glossy": float,
            "adaptive_threshold": float, "denoise": bool, "light_tree": bool, "light_threshold": float,
            "max_bounces": int, "diffuse_bounces": int, "glossy_bounces": int, "transmission_bounces": int,
            "caustics_reflective": bool, "caustics_refractive": bool, "shading": str, "pixel_filter_type": str,
-           "filter_width": float, "python": str}
+           "filter_width": float, "glossy_distribution": str, "segments": int, "sampling_pattern": str,
+           "python": str}
+GLOSSY_DISTRIBUTIONS = ("GGX", "MULTI_GGX", "BECKMANN", "ASHIKHMIN_SHIRLEY")
+SAMPLING_PATTERNS = ("TABULATED_SOBOL", "BLUE_NOISE", "AUTOMATIC")
 WORKER = Path(__file__).with_name("cycles_worker.py")
 START_TIMEOUT = 120.0
 
 
+DEFAULT_ENV = Path("~/.furnace-cycles")
+"""Where ``furnace setup-cycles`` puts bpy's environment, and where the adapter looks last."""
+
+
 def cycles_python(explicit: str | None = None) -> str:
-    """The interpreter that runs Cycles: ``explicit``, ``$FURNACE_CYCLES_PYTHON``, or this one if it
-    has bpy; FurnaceError saying how to get one otherwise."""
+    """The interpreter that runs Cycles: ``explicit``, ``$FURNACE_CYCLES_PYTHON``, this one if it
+    has bpy, or the one ``furnace setup-cycles`` made; FurnaceError saying how to get one otherwise."""
     py = explicit or os.environ.get("FURNACE_CYCLES_PYTHON")
     if py:
         if not (shutil.which(py) or Path(py).is_file()):
@@ -57,9 +78,11 @@ def cycles_python(explicit: str | None = None) -> str:
         return py
     if importlib.util.find_spec("bpy") is not None:
         return sys.executable
-    raise FurnaceError("Cycles needs an interpreter with bpy: python -m venv ~/.furnace-cycles && "
-                       "~/.furnace-cycles/bin/pip install bpy, then FURNACE_CYCLES_PYTHON=~/.furnace-cycles/bin/python "
-                       "(bpy pins its own numpy, so it lives in its own environment)")
+    made = DEFAULT_ENV.expanduser() / "bin" / "python"
+    if made.is_file():
+        return str(made)
+    raise FurnaceError("Cycles needs an interpreter with bpy: run furnace setup-cycles (a separate environment, "
+                       "since bpy pins its own numpy), or set FURNACE_CYCLES_PYTHON to one")
 
 
 class CyclesRenderer:
@@ -80,6 +103,18 @@ class CyclesRenderer:
             raise FurnaceError(f"Cycles option shading must be flat or smooth, got {opts['shading']!r}")
         if str(opts.get("pixel_filter_type", "BOX")).upper() not in ("BOX", "GAUSSIAN", "BLACKMAN_HARRIS"):
             raise FurnaceError("Cycles option pixel_filter_type must be BOX, GAUSSIAN or BLACKMAN_HARRIS")
+        if "glossy_distribution" in opts:
+            opts["glossy_distribution"] = str(opts["glossy_distribution"]).upper()
+            if opts["glossy_distribution"] not in GLOSSY_DISTRIBUTIONS:
+                raise FurnaceError(f"Cycles option glossy_distribution must be one of {', '.join(GLOSSY_DISTRIBUTIONS)}")
+        if "sampling_pattern" in opts:
+            opts["sampling_pattern"] = str(opts["sampling_pattern"]).upper()
+            if opts["sampling_pattern"] not in SAMPLING_PATTERNS:
+                raise FurnaceError(f"Cycles option sampling_pattern must be one of {', '.join(SAMPLING_PATTERNS)}")
+        seg = opts.pop("segments", SEGMENTS)
+        if seg < 8 or seg % 2:
+            raise FurnaceError(f"Cycles option segments must be an even number >= 8, got {seg!r}")
+        self.segments = int(seg)
         self.python = cycles_python(opts.pop("python", None))
         self.options = {"shading": "flat", **opts}
         self.timeout = spec.timeout
@@ -104,8 +139,8 @@ class CyclesRenderer:
         from analytic_scenes.export import scene_to_data
         p = self._worker()
         out = Path(self._dir) / f"out-{seed}-{spp}.exr"
-        req = {"scene": scene_to_data(scene), "spp": int(spp), "seed": int(seed) % 2**31, "options": self.options,
-               "output": str(out)}
+        req = {"scene": scene_to_data(scene), "meshes": self._meshes(scene), "spp": int(spp),
+               "seed": int(seed) % 2**31, "options": self.options, "output": str(out)}
         t0 = time.perf_counter()
         try:
             p.stdin.write(json.dumps(req) + "\n")
@@ -125,6 +160,19 @@ class CyclesRenderer:
         b = batch_from_image(img, scene, spp, seed, time.perf_counter() - t0, self.name)
         b.meta["cycles"] = self.version
         return b
+
+    def _meshes(self, scene) -> list:
+        """Each object's triangles as a PLY in the adapter's folder (analytic_scenes.mesh), written
+        once per scene: the geometry Cycles renders, and the one a second renderer is given."""
+        from analytic_scenes.mesh import tessellate, write_ply
+        key = hash(scene)
+        if getattr(self, "_mesh_key", None) != key:
+            paths = []
+            for i, o in enumerate(scene.objects):
+                v, f = tessellate(o.shape, self.segments)
+                paths.append(str(write_ply(Path(self._dir) / f"mesh-{key & 0xffffffff:08x}-{i}.ply", v, f)))
+            self._mesh_key, self._mesh_paths = key, paths
+        return self._mesh_paths
 
     def _reply(self, p, timeout: float, spp: int, seed: int) -> dict:
         try:

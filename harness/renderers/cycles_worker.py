@@ -2,14 +2,15 @@
 
 Started by :mod:`harness.renderers.cycles` with an interpreter that has ``bpy`` (Blender as a
 Python module pins its own numpy, so it lives in its own environment). It reads one JSON request
-per line on stdin -- ``{"scene": <furnace-scene JSON>, "spp": N, "seed": S, "options": {...},
-"output": PATH}`` -- builds the scene in Cycles (cached while the scene stays the same), renders
-it to a 32-bit linear OpenEXR at PATH and answers one JSON line: ``{"ok": true, "seconds": T}`` or
+per line on stdin -- ``{"scene": <furnace-scene JSON>, "meshes": [PLY path per object], "spp": N,
+"seed": S, "options": {...}, "output": PATH}`` -- builds the scene in Cycles (cached while the scene
+stays the same), renders it to a 32-bit linear OpenEXR at PATH and answers one JSON line: ``{"ok": true, "seconds": T}`` or
 ``{"error": "..."}``. Standard library and bpy only: no furnace import.
 """
 import json
 import math
 import os
+import struct
 import sys
 import time
 
@@ -18,10 +19,6 @@ _here = os.path.dirname(os.path.abspath(__file__))
 sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _here]
 
 import bpy  # noqa: E402  (the interpreter must have it)
-
-SEGMENTS = 256          # UV sphere: segments around, rings = SEGMENTS / 2
-DISK_SEGMENTS = 256
-
 
 def _vec(a):
     return [float(x) for x in a]
@@ -60,6 +57,15 @@ def _material(name, mat, emitter, opts):
             n.inputs["Color"].default_value = _vec(mat.get("reflectance", [1.0, 1.0, 1.0])) + [1.0]
             n.inputs["Roughness"].default_value = 0.0
             return n
+        if k == "roughconductor":
+            # Glossy BSDF, single-scattering GGX: alpha = roughness^2, F = 1 times the colour,
+            # height-correlated Smith G (Cycles 4 and later); the adapter builds only scenes that
+            # declare that shadowing (harness/suite/applicability.py)
+            n = nt.nodes.new("ShaderNodeBsdfGlossy")
+            n.distribution = str(opts.get("glossy_distribution", "GGX"))
+            n.inputs["Color"].default_value = _vec(mat.get("reflectance", [1.0, 1.0, 1.0])) + [1.0]
+            n.inputs["Roughness"].default_value = math.sqrt(float(mat["alpha"]))
+            return n
         if k == "dielectric":
             n = nt.nodes.new("ShaderNodeBsdfGlass")
             n.inputs["Color"].default_value = [1.0, 1.0, 1.0, 1.0]
@@ -95,46 +101,34 @@ def _material(name, mat, emitter, opts):
     return m
 
 
-def _mesh(name, shape, smooth):
-    import bmesh
+def _read_ply(path):
+    """The binary little-endian triangle PLY that furnace writes (analytic_scenes/mesh.py)."""
+    with open(path, "rb") as fh:
+        data = fh.read()
+    end = data.index(b"end_header\n") + len(b"end_header\n")
+    head = data[:end].decode("ascii").split("\n")
+    nv = int(next(x for x in head if x.startswith("element vertex")).split()[-1])
+    nf = int(next(x for x in head if x.startswith("element face")).split()[-1])
+    flat = struct.unpack_from(f"<{3 * nv}f", data, end)
+    verts = [flat[3 * i:3 * i + 3] for i in range(nv)]
+    faces = [struct.unpack_from("<3i", data, end + 12 * nv + 13 * j + 1) for j in range(nf)]
+    return verts, faces
+
+
+def _mesh(name, shape, ply, smooth):
+    """The shape's triangles as furnace meshed them (the same file a second renderer reads);
+    spheres shaded flat or smooth as told, disks and rectangles flat."""
     me = bpy.data.meshes.new(name)
-    k = shape["kind"]
-    if k == "sphere":
-        bm = bmesh.new()
-        bmesh.ops.create_uvsphere(bm, u_segments=SEGMENTS, v_segments=SEGMENTS // 2, radius=float(shape["radius"]))
-        if shape.get("inward"):
-            bmesh.ops.reverse_faces(bm, faces=bm.faces)
-        bm.to_mesh(me)
-        bm.free()
-        c = _vec(shape["center"])
-        for v in me.vertices:
-            v.co = [v.co[i] + c[i] for i in range(3)]
-    elif k == "rectangle":
-        c, e0, e1 = _vec(shape["corner"]), _vec(shape["edge0"]), _vec(shape["edge1"])
-        verts = [c, [c[i] + e0[i] for i in range(3)], [c[i] + e0[i] + e1[i] for i in range(3)],
-                 [c[i] + e1[i] for i in range(3)]]
-        me.from_pydata(verts, [], [(0, 1, 2, 3)])
-        smooth = False
-    elif k == "disk":
-        c, n, r = _vec(shape["center"]), _norm(_vec(shape["normal"])), float(shape["radius"])
-        a = [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0]
-        t = _norm(_cross(n, a))
-        b = _cross(n, t)
-        verts = [c] + [[c[i] + r * (math.cos(2 * math.pi * j / DISK_SEGMENTS) * t[i]
-                                    + math.sin(2 * math.pi * j / DISK_SEGMENTS) * b[i]) for i in range(3)]
-                       for j in range(DISK_SEGMENTS)]
-        faces = [(0, 1 + j, 1 + (j + 1) % DISK_SEGMENTS) for j in range(DISK_SEGMENTS)]
-        me.from_pydata(verts, [], faces)
-        smooth = False
-    else:
-        raise ValueError(f"no Cycles shape for {k}")
+    verts, faces = _read_ply(ply)
+    me.from_pydata(verts, [], faces)
     me.update()
+    smooth = bool(smooth) and shape["kind"] == "sphere"
     for p in me.polygons:
-        p.use_smooth = bool(smooth)
+        p.use_smooth = smooth
     return me
 
 
-def build(data, opts):
+def build(data, meshes, opts):
     # every datablock of the last scene removed (not a second factory reset: that unloads Cycles)
     for coll in (bpy.data.objects, bpy.data.meshes, bpy.data.materials, bpy.data.cameras, bpy.data.lights,
                  bpy.data.worlds):
@@ -169,12 +163,25 @@ def build(data, opts):
     scene.world = world
     smooth = opts.get("shading", "smooth") == "smooth"
     for i, obj in enumerate(data["objects"]):
-        me = _mesh(f"shape{i}", obj["shape"], smooth)
+        me = _mesh(f"shape{i}", obj["shape"], meshes[i], smooth)
         me.materials.append(_material(f"mat{i}", obj["material"], obj.get("emitter"), opts))
         ob = bpy.data.objects.new(f"object{i}", me)
         scene.collection.objects.link(ob)
-    if data.get("point_lights"):
-        raise ValueError("point lights are not built in Cycles (Blender's light power convention)")
+    for i, pl in enumerate(data.get("point_lights") or []):
+        # Cycles (scene/light.cpp): a normalised point light of radius 0 has radiant intensity
+        # strength / (4 pi), strength = colour x power (blender/light.cpp); so power 4 pi max(I)
+        # and colour I / max(I)
+        inten = _vec(pl["intensity"])
+        top = max(inten)
+        ld = bpy.data.lights.new(f"point{i}", type="POINT")
+        ld.energy = 4.0 * math.pi * top
+        ld.color = [x / top for x in inten] if top > 0 else [0.0, 0.0, 0.0]
+        ld.shadow_soft_size = 0.0
+        if hasattr(ld, "use_soft_falloff"):
+            ld.use_soft_falloff = False
+        lo = bpy.data.objects.new(f"point{i}", ld)
+        lo.location = _vec(pl["position"])
+        scene.collection.objects.link(lo)
     return scene
 
 
@@ -193,6 +200,7 @@ def settings(scene, spp, seed, opts):
     c.blur_glossy = float(opts.get("blur_glossy", 0.0))
     c.light_sampling_threshold = float(opts.get("light_threshold", 0.0))
     c.use_light_tree = bool(opts.get("light_tree", True))
+    c.sampling_pattern = str(opts.get("sampling_pattern", "TABULATED_SOBOL"))
     n = int(opts.get("max_bounces", 1024))
     c.max_bounces = n
     for k in ("diffuse_bounces", "glossy_bounces", "transmission_bounces", "volume_bounces",
@@ -223,9 +231,10 @@ def main():
         try:
             req = json.loads(line)
             opts = req.get("options", {})
-            key = json.dumps([req["scene"], opts.get("shading", "smooth")], sort_keys=True)
+            key = json.dumps([req["scene"], req["meshes"], opts.get("shading", "smooth"),
+                              opts.get("glossy_distribution", "GGX")], sort_keys=True)
             if key != cache_key:
-                scene, cache_key = build(req["scene"], opts), key
+                scene, cache_key = build(req["scene"], req["meshes"], opts), key
             settings(scene, req["spp"], req["seed"], opts)
             scene.render.filepath = req["output"]
             t0 = time.perf_counter()

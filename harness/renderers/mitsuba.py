@@ -16,10 +16,14 @@ from __future__ import annotations
 import glob
 import os
 import re
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
+import weakref
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -121,10 +125,11 @@ INTEGRATORS = ("path", "direct", "ptracer")
 
 class MitsubaRenderer:
     """``mitsuba[:integrator][?variant=auto|llvm_ad_rgb|scalar_rgb&max_depth=..&rr_depth=..
-    &emitter_samples=..&bsdf_samples=..]``."""
+    &emitter_samples=..&bsdf_samples=..&mesh=SEGMENTS]``; ``mesh``: spheres and disks as the triangles
+    of :mod:`analytic_scenes.mesh` (what Cycles renders), for a two-sample comparison on one geometry."""
 
     def __init__(self, integrator: str = "path", *, variant: str = "auto", spec: str | None = None,
-                 pixel_filter: str = "box", **params):
+                 pixel_filter: str = "box", mesh: int | None = None, **params):
         if integrator not in INTEGRATORS:
             raise FurnaceError(f"Mitsuba integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
         if variant not in ("auto", "llvm_ad_rgb", "scalar_rgb"):
@@ -146,6 +151,10 @@ class MitsubaRenderer:
         except UnsupportedExport as e:
             raise FurnaceError(str(e)) from None
         self.pixel_filter = pixel_filter
+        if mesh is not None and (isinstance(mesh, bool) or not isinstance(mesh, int) or mesh < 8 or mesh % 2):
+            raise FurnaceError(f"Mitsuba option mesh must be an even number of segments >= 8, got {mesh!r}")
+        self.mesh = mesh
+        self._mesh_dir = None
         self._scenes: dict = {}
         self.variant = None
         self.note = ""
@@ -164,6 +173,25 @@ class MitsubaRenderer:
         d.update({k: v for k, v in self.params.items()})
         return d
 
+    def _meshes(self, scene, key) -> list | None:
+        """With ``mesh=SEGMENTS``: spheres and disks as the triangles of analytic_scenes.mesh (the
+        geometry Cycles renders at that many segments), written as PLY files for Mitsuba to load."""
+        if self.mesh is None:
+            return None
+        from analytic_scenes.mesh import tessellate, write_ply
+        from analytic_scenes.model import Rectangle
+        if self._mesh_dir is None:
+            self._mesh_dir = tempfile.mkdtemp(prefix="furnace-mitsuba-mesh-")
+            weakref.finalize(self, shutil.rmtree, self._mesh_dir, ignore_errors=True)
+        out = []
+        for i, o in enumerate(scene.objects):
+            if isinstance(o.shape, Rectangle):           # (exact either way)
+                out.append(None)
+                continue
+            v, f = tessellate(o.shape, self.mesh)
+            out.append(str(write_ply(Path(self._mesh_dir) / f"{key & 0xffffffff:08x}-{i}.ply", v, f)))
+        return out
+
     def _scene(self, scene):
         key = hash(scene)
         if key not in self._scenes:
@@ -171,7 +199,8 @@ class MitsubaRenderer:
             from analytic_scenes.export import UnsupportedExport, to_mitsuba_dict
             try:
                 self._scenes[key] = mi.load_dict(to_mitsuba_dict(scene, integrator=self.integrator_dict(),
-                                                                 pixel_filter=self.pixel_filter))
+                                                                 pixel_filter=self.pixel_filter,
+                                                                 meshes=self._meshes(scene, key)))
             except UnsupportedExport as e:
                 raise RendererError(f"{self.name}: {e}") from None
             except Exception as e:

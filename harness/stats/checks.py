@@ -150,7 +150,12 @@ def normality(x) -> dict:
     Fewer than 8 values, or no spread: not tested."""
     x = np.asarray(x, float).ravel()
     n = len(x)
-    if n < 8 or not np.all(np.isfinite(x)) or float(np.var(x)) <= 0:
+    if n < 8 or not np.all(np.isfinite(x)):
+        return {"tested": False, "p": 1.0}
+    top = float(np.max(np.abs(x)))
+    if top > 1e60 or 0.0 < top < 1e-60:
+        x = x / top                  # (the shape is scale-free; beyond ~1e77 the fourth powers overflow)
+    if float(np.var(x)) <= 0:
         return {"tested": False, "p": 1.0}
     G1, G2, ses, sek = (float(v) for v in _shape_stats(x))
     stat = max(abs(G1) / ses, G2 / sek)
@@ -528,7 +533,8 @@ def variance_test(variances, sigma2, mask, alpha: float, *, name: str = "varianc
     p = min(1.0, len(ps) * min(ps))
     w = int(np.argmin(ps))
     tcrit = _t_crit(alpha / 2, B - 1)
-    ci = (float(b[w] - tcrit * se[w]), float(b[w] + tcrit * se[w]))
+    with np.errstate(over="ignore"):                   # (ratios near 1e308: the CI's ends may be infinite)
+        ci = (float(b[w] - tcrit * se[w]), float(b[w] + tcrit * se[w]))
     return CheckResult(name, float(b[w] / se[w]) if se[w] > 0 else 0.0, p, alpha, p > alpha,
                        f"variance / theory - 1 = {b[w]:+.3g}, CI [{ci[0]:+.3g}, {ci[1]:+.3g}]",
                        dof=B - 1, bias=float(b[w]), ci=ci, detectable_bias=detectable_bias(float(se.max()), B - 1, alpha),

@@ -67,16 +67,14 @@ def renderer_skip(scene_name: str, scene, spec: RendererSpec) -> str:
 
 def _cycles_skip(scene) -> str:
     """What the Cycles adapter cannot build faithfully (see harness/renderers/cycles.py)."""
-    if scene.point_lights:
-        return "not built in Cycles: Blender's point-light power convention is not mapped to a radiant intensity"
-
-    def kinds(m):
-        return [k for c in m.components for k in kinds(c)] if m.kind == "mixture" else [m.kind]
-    ks = {k for o in scene.objects for k in kinds(o.material)}
-    if "phong" in ks:
+    def leaves(m):
+        return [x for c in m.components for x in leaves(c)] if m.kind == "mixture" else [m]
+    ms = [x for o in scene.objects for x in leaves(o.material)]
+    if any(m.kind == "phong" for m in ms):
         return "Cycles has no Phong BSDF"
-    if "roughconductor" in ks:
-        return "not built in Cycles: its GGX (roughness squared, multiple-scattering variants) is not mapped yet"
+    if any(m.kind == "roughconductor" and m.shadowing != "correlated" for m in ms):
+        return ("Cycles' GGX has the height-correlated Smith G, this scene's the separable one "
+                "(ggx-correlated-furnace is the same test in Cycles' convention)")
     return ""
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import analytic_scenes as A
+from analytic_scenes.mesh import SEGMENTS
 from estimators import get_variant, variant_names
 
 from ..errors import FurnaceError
@@ -119,6 +120,7 @@ QUICK_PLAN = {
     "mixture-furnace": ["brdf-nrr", "uniform"],
     "phong-furnace": ["mis-power"],
     "ggx-furnace": ["mis-power", "brdf"],
+    "ggx-correlated-furnace": ["brdf"],
     "sphere-light-plane": ["light", "mis-balance", "mis-power-solid-angle"],
     "rect-lights-plane": ["light-power-pick", "light-uniform-pick", "mis-balance-all-lights"],
     "disk-light-plane": ["mis-power"],
@@ -166,6 +168,12 @@ def _against(settings: Settings, scene: str, size: int) -> Case:
     that filters otherwise."""
     pf = settings.renderer.pixel_filter if settings.renderer is not None else "box"
     other = AGAINST_SPECS.get(settings.against, "reference:mis-power")
+    if settings.renderer is not None and settings.renderer.kind == "cycles":
+        # Cycles renders triangles: the second renderer must render the same ones
+        if other.startswith("reference"):
+            raise FurnaceError("Cycles renders the scene's spheres and disks as triangles and our tracer renders the "
+                               "exact shapes: compare it with --against mitsuba, which is given the same triangles")
+        other = f"{other}?mesh={int(settings.renderer.option('segments', SEGMENTS))}"
     if pf == "box":
         return Case(scene, other, (), size)
     if other.startswith("reference"):

@@ -96,26 +96,48 @@ def test_phong_albedo_matches_normal_frame_quadrature(mu):
     assert cf.directional_albedo("phong", n_exp, mu) == pytest.approx(brute, rel=5e-5)
 
 
+def _direction_quadrature(mu, a, g2):
+    """Albedo by integrating fr cos over wi in (cos theta_i, phi_i) with the BRDF itself, D G2 / (4 mu_o mu_i)."""
+    x, w = np.polynomial.legendre.leggauss(400)
+    ci, wc = 0.5 * (x + 1), 0.5 * w
+    ph, wp = np.polynomial.legendre.leggauss(400)
+    ph, wp = math.pi * (ph + 1), math.pi * wp
+    C, P = np.meshgrid(ci, ph, indexing="ij")
+    si = np.sqrt(1 - C**2)
+    wi = np.stack([si * np.cos(P), si * np.sin(P), C], -1)
+    wo = np.array([math.sqrt(1 - mu * mu), 0, mu])
+    h = wi + wo
+    h /= np.linalg.norm(h, axis=-1, keepdims=True)
+    fr = cf.ggx_d(h[..., 2], a) * g2(mu, C) / (4 * mu * C)
+    return float(np.einsum("i,ij,j->", wc, fr * C, wp))
+
+
 def test_ggx_albedo_matches_mitsuba_and_direction_quadrature():
     # Mitsuba 3.9.1's own BSDF sampling weights give 0.8773 at normal incidence, alpha 0.3 (shared/MITSUBA.md)
     assert cf.ggx_albedo(1.0, 0.3)[0] == pytest.approx(0.8773, abs=1e-4)
-    # independent: integrate fr cos over wi in (cos theta_i, phi_i) with the BRDF itself
     a = 0.3
     for mu in (0.9, 0.4, 0.15):
-        x, w = np.polynomial.legendre.leggauss(400)
-        ci = 0.5 * (x + 1)
-        wc = 0.5 * w
-        ph, wp = np.polynomial.legendre.leggauss(400)
-        ph, wp = math.pi * (ph + 1), math.pi * wp
-        C, P = np.meshgrid(ci, ph, indexing="ij")
-        si = np.sqrt(1 - C**2)
-        wi = np.stack([si * np.cos(P), si * np.sin(P), C], -1)
-        wo = np.array([math.sqrt(1 - mu * mu), 0, mu])
-        h = wi + wo
-        h /= np.linalg.norm(h, axis=-1, keepdims=True)
-        fr = cf.ggx_d(h[..., 2], a) * cf.ggx_g1(mu, a) * cf.ggx_g1(C, a) / (4 * mu * C)
-        brute = float(np.einsum("i,ij,j->", wc, fr * C, wp))
+        brute = _direction_quadrature(mu, a, lambda mo, mi: cf.ggx_g1(mo, a) * cf.ggx_g1(mi, a))
         assert cf.ggx_albedo(mu, a)[0] == pytest.approx(brute, rel=2e-4)
+
+
+def test_height_correlated_ggx_albedo_matches_direction_quadrature_and_bounds():
+    """The height-correlated G2 = 1 / (1 + Lambda_o + Lambda_i) (Cycles' GGX), integrated over
+    directions with Lambda written out here; equal to the separable albedo at normal incidence
+    (Lambda(n) = 0) and above it elsewhere (1 + a + b <= (1 + a)(1 + b))."""
+    a = 0.3
+
+    def lam(c):
+        return 0.5 * (np.sqrt(1 + a * a * (1 - c * c) / (c * c)) - 1)
+    assert cf.ggx_albedo(1.0, a, shadowing="correlated")[0] == pytest.approx(cf.ggx_albedo(1.0, a)[0], rel=1e-12)
+    for mu in (0.9, 0.4, 0.15):
+        brute = _direction_quadrature(mu, a, lambda mo, mi: 1 / (1 + lam(mo) + lam(mi)))
+        hc = cf.ggx_albedo(mu, a, shadowing="correlated")[0]
+        assert hc == pytest.approx(brute, rel=2e-4)
+        assert hc > cf.ggx_albedo(mu, a)[0]
+    # the scene reads its own convention
+    e = A.get("ggx-correlated-furnace")
+    assert e.scene().objects[0].material.shadowing == "correlated"
 
 
 def test_sphere_light_irradiance_matches_area_integration():

@@ -23,7 +23,8 @@ def test_every_exported_scene_loads_in_mitsuba(name, mitsuba_scalar, tmp_path):
     try:
         xml = X.to_mitsuba_xml(s)
     except X.UnsupportedExport as e:
-        assert "Phong" in str(e)          # the only construct Mitsuba 3 lacks
+        # the only constructs Mitsuba 3 lacks: Phong, and GGX with height-correlated shadowing
+        assert "Phong" in str(e) or "separable Smith G only" in str(e)
         return
     path = tmp_path / f"{name}.xml"
     path.write_text(xml)

@@ -60,7 +60,8 @@ def test_mitsuba_export_widens_its_clip_range_to_the_scene_and_only_then():
     assert small["near_clip"] < 1e-5 and "far_clip" not in small
     assert big["far_clip"] > 1e5 and "near_clip" not in big
     for name in A.names():
-        s = mitsuba_tree(A.get(name).scene(4, 4)) if name != "phong-furnace" else {"sensor": {}}
+        s = mitsuba_tree(A.get(name).scene(4, 4)) \
+            if name not in ("phong-furnace", "ggx-correlated-furnace") else {"sensor": {}}
         assert "near_clip" not in s["sensor"] and "far_clip" not in s["sensor"], name   # as before
 
 

@@ -119,3 +119,36 @@ def test_a_command_renderer_takes_the_diagnosis_fields_from_its_template(tmp_pat
 def test_a_renderer_that_ignores_its_seed_is_named_so(tmp_path):
     d = _diagnose(tmp_path, "python:toy_renderers:same_seed", "closed-furnace-0.5", "--axes", "sample-count")
     assert "seed" in d["components"] and "same image for different seeds" in d["conclusion"]
+
+
+def test_cycles_light_tree_is_a_light_selection_variation_and_its_pattern_is_named():
+    """Planned without rendering (no bpy needed): Cycles' light tree on and off on a scene of one
+    emitting object (many triangles to Cycles); the pattern 'biased with the tree, shown free of that
+    bias without it' names the tree, and a tree-off step within noise of the biased one names nothing."""
+    from harness.diagnose import conclude, plan_diagnosis
+    from harness.spec import RendererSpec
+    _, steps, skipped = plan_diagnosis(RendererSpec.parse("cycles"), "closed-furnace-0.99", 12, ("light-selection",))
+    assert "light-selection" not in skipped
+    assert [(s.value, s.case.spec.option("light_tree")) for s in steps] == [("tree", True), ("power", False)]
+
+    def d(power_bias):
+        rows = [{"axis": "light-selection", "value": "tree", "status": "biased", "bias": 0.0095, "se": 0.0012},
+                {"axis": "light-selection", "value": "power", "status": "unbiased", "bias": power_bias, "se": 0.0007}]
+        return {"base": {"status": "FAIL", "bias": 0.0095}, "steps": rows, "regions": [], "tests": 2}
+    text, comps = conclude(d(0.001))
+    assert comps == ["light-tree"] and "Cycles' light tree" in text
+    text, comps = conclude(d(0.007))          # 'unbiased' but not shown different from the biased step
+    assert "light-tree" not in comps
+
+
+def test_cycles_sample_pattern_is_an_axis_and_a_biased_pattern_is_named():
+    from harness.diagnose import conclude, plan_diagnosis
+    from harness.spec import RendererSpec
+    _, steps, skipped = plan_diagnosis(RendererSpec.parse("cycles"), "closed-furnace-0.99", 12, ("sampler",))
+    assert [s.case.spec.option("sampling_pattern") for s in steps] == ["TABULATED_SOBOL", "BLUE_NOISE"]
+    _, _, skipped = plan_diagnosis(RendererSpec.parse("reference:mis-power"), "closed-furnace-0.5", 12, ("sampler",))
+    assert "independent uniforms" in skipped["sampler"]
+    rows = [{"axis": "sampler", "value": "TABULATED_SOBOL", "status": "biased", "bias": 0.0095, "se": 0.0012},
+            {"axis": "sampler", "value": "BLUE_NOISE", "status": "unbiased", "bias": -0.0005, "se": 0.0010}]
+    text, comps = conclude({"base": {"status": "FAIL", "bias": 0.0095}, "steps": rows, "regions": [], "tests": 2})
+    assert comps == ["sampler"] and "sample pattern tabulated_sobol" in text

@@ -14,11 +14,14 @@ def test_suite_and_validate_build_the_same_cases_for_a_renderer():
     spec = RendererSpec.parse("mitsuba:path")
     a = _cases(command="suite", renderer=spec)
     b = _cases(command="validate", renderer=spec)
-    assert a == b and len(a) == 13
-    # phong has no Mitsuba BSDF: skipped up front, with the reason, by both
+    assert a == b and len(a) == 14
+    # phong has no Mitsuba BSDF, and Mitsuba's GGX has the separable G only: skipped up front,
+    # with the reason, by both
     phong = [c for c in a if c.scene == "phong-furnace"]
     assert phong and "no Phong" in phong[0].skip
-    assert all(not c.skip for c in a if c.scene != "phong-furnace")
+    hc = [c for c in a if c.scene == "ggx-correlated-furnace"]
+    assert hc and "separable Smith G only" in hc[0].skip
+    assert all(not c.skip for c in a if c.scene not in ("phong-furnace", "ggx-correlated-furnace"))
 
 
 def test_integrator_rules_decide_skips_up_front():

@@ -1,0 +1,30 @@
+"""GGX with height-correlated Smith shadowing (Cycles' convention) in our tracer: the scene's
+own convention passes its closed form, the other convention is caught."""
+from dataclasses import replace
+
+import harness
+
+
+def _tracer_with(shadowing):
+    """Our tracer's BSDF sampling, rendering the scene with the GGX convention ``shadowing``."""
+    from harness.renderers import make_renderer
+    inner = make_renderer("reference:brdf")
+
+    def render(scene, spp, seed):
+        objs = tuple(replace(o, material=replace(o.material, shadowing=shadowing))
+                     if o.material.kind == "roughconductor" else o for o in scene.objects)
+        return inner.render(replace(scene, objects=objs), spp, seed).mean
+    return render
+
+
+def test_height_correlated_ggx_passes_and_the_separable_one_is_caught(tmp_path):
+    kw = dict(store=tmp_path, target_bias=3e-4, independent_pixels=True)
+    ok = harness.validate(_tracer_with("correlated"), ["ggx-correlated-furnace"], **kw)
+    assert ok.passed and ok.verified, ok.summary()
+    bad = harness.validate(_tracer_with("separable"), ["ggx-correlated-furnace"], **kw)
+    # the separable G2 is smaller away from normal incidence, by 1% at mu = 0.5 and 7% at mu = 0.05
+    # but by only 0.09% on this image's mean: the grazing pixels show it, the mean's CI lies below 0
+    assert not bad.passed, bad.summary()
+    pix = next(r for r in bad.rows if r.check.name == "pixels-chi2")
+    mean = next(r for r in bad.rows if r.check.name == "image-mean")
+    assert pix.status == "FAIL" and mean.check.ci[1] < 0, bad.summary()
