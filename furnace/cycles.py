@@ -51,7 +51,7 @@ def _run(cmd, what: str) -> None:
 
 
 def cmd_setup_cycles(args) -> int:
-    prefix = Path(args.prefix).expanduser()
+    prefix = Path(args.prefix).expanduser().absolute()
     py = prefix / "bin" / "python"
     have = _bpy_version(py)
     if have and not args.upgrade:
