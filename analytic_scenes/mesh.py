@@ -22,20 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
+from .export import _frame
 from .model import Disk, Rectangle, Sphere
 
-__all__ = ["SEGMENTS", "tessellate", "write_ply", "read_ply"]
+__all__ = ["SEGMENTS", "tessellate", "write_ply", "read_ply", "write_scene"]
 
 SEGMENTS = 256
 """Segments around a sphere or disk (a sphere has half as many rings)."""
-
-
-def _frame(n):
-    n = np.asarray(n, float) / np.linalg.norm(n)
-    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    t = np.cross(n, a)
-    t /= np.linalg.norm(t)
-    return t, np.cross(n, t), n
 
 
 def _uv_sphere(center, radius, segments, inward):
@@ -117,3 +110,17 @@ def read_ply(path) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"{path}: not a triangle mesh")
     return v.copy(), rows["i"].copy()
 
+
+
+def write_scene(scene, folder, segments: int = SEGMENTS, exact=()) -> list:
+    """A PLY file in ``folder`` per object of ``scene`` (named by the scene's hash), or None for an
+    object whose shape is one of the types in ``exact`` (a renderer that has that shape exactly)."""
+    key = hash(scene) & 0xFFFFFFFF
+    out = []
+    for i, o in enumerate(scene.objects):
+        if isinstance(o.shape, tuple(exact)):
+            out.append(None)
+            continue
+        v, f = tessellate(o.shape, segments)
+        out.append(str(write_ply(Path(folder) / f"mesh-{key:08x}-{i}.ply", v, f)))
+    return out

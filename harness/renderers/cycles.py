@@ -115,6 +115,7 @@ class CyclesRenderer:
         if seg < 8 or seg % 2:
             raise FurnaceError(f"Cycles option segments must be an even number >= 8, got {seg!r}")
         self.segments = int(seg)
+        self._mesh_scene, self._mesh_paths = None, []
         self.python = cycles_python(opts.pop("python", None))
         self.options = {"shading": "flat", **opts}
         self.timeout = spec.timeout
@@ -164,14 +165,9 @@ class CyclesRenderer:
     def _meshes(self, scene) -> list:
         """Each object's triangles as a PLY in the adapter's folder (analytic_scenes.mesh), written
         once per scene: the geometry Cycles renders, and the one a second renderer is given."""
-        from analytic_scenes.mesh import tessellate, write_ply
-        key = hash(scene)
-        if getattr(self, "_mesh_key", None) != key:
-            paths = []
-            for i, o in enumerate(scene.objects):
-                v, f = tessellate(o.shape, self.segments)
-                paths.append(str(write_ply(Path(self._dir) / f"mesh-{key & 0xffffffff:08x}-{i}.ply", v, f)))
-            self._mesh_key, self._mesh_paths = key, paths
+        from analytic_scenes.mesh import write_scene
+        if self._mesh_scene != scene:
+            self._mesh_paths, self._mesh_scene = write_scene(scene, self._dir, self.segments), scene
         return self._mesh_paths
 
     def _reply(self, p, timeout: float, spp: int, seed: int) -> dict:

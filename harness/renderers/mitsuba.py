@@ -23,7 +23,6 @@ import tempfile
 import time
 import weakref
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 
@@ -173,24 +172,18 @@ class MitsubaRenderer:
         d.update({k: v for k, v in self.params.items()})
         return d
 
-    def _meshes(self, scene, key) -> list | None:
+    def _meshes(self, scene) -> list | None:
         """With ``mesh=SEGMENTS``: spheres and disks as the triangles of analytic_scenes.mesh (the
-        geometry Cycles renders at that many segments), written as PLY files for Mitsuba to load."""
+        geometry Cycles renders at that many segments), written as PLY files for Mitsuba to load;
+        rectangles stay Mitsuba's own (exact either way)."""
         if self.mesh is None:
             return None
-        from analytic_scenes.mesh import tessellate, write_ply
+        from analytic_scenes.mesh import write_scene
         from analytic_scenes.model import Rectangle
         if self._mesh_dir is None:
             self._mesh_dir = tempfile.mkdtemp(prefix="furnace-mitsuba-mesh-")
             weakref.finalize(self, shutil.rmtree, self._mesh_dir, ignore_errors=True)
-        out = []
-        for i, o in enumerate(scene.objects):
-            if isinstance(o.shape, Rectangle):           # (exact either way)
-                out.append(None)
-                continue
-            v, f = tessellate(o.shape, self.mesh)
-            out.append(str(write_ply(Path(self._mesh_dir) / f"{key & 0xffffffff:08x}-{i}.ply", v, f)))
-        return out
+        return write_scene(scene, self._mesh_dir, self.mesh, exact=(Rectangle,))
 
     def _scene(self, scene):
         key = hash(scene)
@@ -200,7 +193,7 @@ class MitsubaRenderer:
             try:
                 self._scenes[key] = mi.load_dict(to_mitsuba_dict(scene, integrator=self.integrator_dict(),
                                                                  pixel_filter=self.pixel_filter,
-                                                                 meshes=self._meshes(scene, key)))
+                                                                 meshes=self._meshes(scene)))
             except UnsupportedExport as e:
                 raise RendererError(f"{self.name}: {e}") from None
             except Exception as e:
