@@ -7,9 +7,10 @@ from .reference import Reference, pixel_reference
 from .stress import member as _stress_member
 from . import user
 from .user import UserScene, load_scene_file
+from .entry import SceneEntry
 
 
-def get(name: str) -> AnalyticScene | UserScene:
+def get(name: str) -> SceneEntry:
     """A catalogue scene, a member ``stress:FAMILY@VALUE`` of a stress family
     (``analytic_scenes.stress``: generated from the scene model, not listed in the catalogue), or
     a scene the user registered, ``user:NAME`` (``analytic_scenes.user``: no closed form)."""
@@ -21,4 +22,4 @@ def get(name: str) -> AnalyticScene | UserScene:
 
 
 __all__ = list(_model_all) + ["AnalyticScene", "CATALOGUE", "UnknownSceneError", "get", "names",
-                              "Reference", "pixel_reference", "UserScene", "load_scene_file", "user"]
+                              "Reference", "pixel_reference", "UserScene", "load_scene_file", "user", "SceneEntry"]

@@ -48,6 +48,7 @@ class AnalyticScene:
     variances: dict = field(default_factory=dict)
     truncated: Callable | None = None  # (scene, max_depth) -> reference value (H,W,3) for no-RR variants
     tags: tuple = ()
+    closed_form = True                 # (a class constant: the SceneEntry protocol's; a UserScene has none)
 
     def scene(self, width: int | None = None, height: int | None = None) -> Scene:
         w, h = self.default_size

@@ -1,8 +1,8 @@
 """``furnace bench`` (run time against error) and ``furnace report`` (the HTML report)."""
 from __future__ import annotations
 
-from harness.errors import FurnaceError, Terminated, interrupt_behind
-from harness.spec import RendererSpec
+from harness.errors import EXIT_CODES, FurnaceError
+from harness.renderers.spec import RendererSpec
 
 from . import args as T
 
@@ -66,6 +66,7 @@ def _specs(args):
 
 def cmd_bench(args) -> int:
     from harness.bench import BenchSettings, run_bench
+    from harness.lifecycle import RunLifecycle
     from harness.store import RunStore
     from reports.bench import print_bench, write_bench_json
     from reports.console import ProgressBar
@@ -74,32 +75,23 @@ def cmd_bench(args) -> int:
                              alpha=args.alpha, mitsuba=not args.no_mitsuba, workers=args.workers,
                              spp=args.spp)
     T.check_outputs(files=(("--json", args.json),), dirs=(("--report", args.report),))
-    store = RunStore(args.store)
-    run_id = store.create_run("bench", settings.to_dict())
-    try:
+    life = RunLifecycle(RunStore(args.store), "bench", settings.to_dict(), resumable=False)
+    with life.running() as run_id:
         result = run_bench(settings, observer=None if args.no_progress else ProgressBar())
-    except BaseException as e:
-        e = interrupt_behind(e)
-        if e is None:
-            raise
-        store.finish_run(run_id, "interrupted")
-        what, code = ("terminated", 143) if isinstance(e, Terminated) else ("interrupted", 130)
-        raise FurnaceError(f"{what}: the bench stores its result only when it finishes", code) from None
     result["run_id"] = run_id
     failed = [r for s in result["scenes"] for r in s["contestants"] if r.get("error")]
     from reports.verdict import clean
-    store.save_result(run_id, clean(result))
-    store.finish_run(run_id, "failed" if failed else "passed",
-                     {"contestants": sum(len(s["contestants"]) for s in result["scenes"]), "failed": len(failed)})
+    life.finish(clean(result), EXIT_CODES["fail"] if failed else EXIT_CODES["pass"],
+                {"contestants": sum(len(s["contestants"]) for s in result["scenes"]), "failed": len(failed)})
     try:                                 # files first: a closed pipe on stdout loses nothing
         if args.json:
             write_bench_json(result, args.json)
     except OSError as e:
         raise FurnaceError(f"cannot write {args.json}: {e.strerror}") from None
     if args.report:
-        write_report_of(store, [run_id] + _latest(store, ("suite", "validate")), args.report, None)
+        write_report_of(life.store, [run_id] + _latest(life.store, ("suite", "validate")), args.report, None)
     print_bench(result)
-    return 1 if failed else 0
+    return EXIT_CODES["fail"] if failed else EXIT_CODES["pass"]
 
 
 def _latest(store, commands) -> list:

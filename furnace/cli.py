@@ -10,7 +10,7 @@ import textwrap
 import json
 import sys
 
-from harness.errors import FurnaceError, Terminated, interrupt_behind
+from harness.errors import EXIT_CODES, FurnaceError, interrupt_behind, interrupt_code
 
 from . import args as T
 from .bench import add_commands as add_bench_commands
@@ -19,7 +19,7 @@ from .diagnose import add_commands as add_diagnose_commands
 from .stress import add_commands as add_stress_commands
 from .run import add_commands
 
-EXIT_OK, EXIT_USAGE = 0, 2
+EXIT_OK, EXIT_USAGE = EXIT_CODES["pass"], EXIT_CODES["usage"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -158,22 +158,10 @@ EXAMPLES = {
 }
 
 
-def _terminate(signum, frame):
-    raise Terminated()
-
-
 def main(argv=None) -> int:
-    import signal
-    import threading
-    if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, _terminate)
-    else:                                           # pragma: no cover - an embedding program's thread
-        previous = None
-    try:
+    from harness.lifecycle import sigterm_as_interrupt
+    with sigterm_as_interrupt():
         return _main(argv)
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
 
 
 def _main(argv) -> int:
@@ -201,9 +189,9 @@ def _main(argv) -> int:
 
 
 def _interrupted(e: KeyboardInterrupt) -> int:
-    what = "terminated" if isinstance(e, Terminated) else "interrupted"
-    print(f"furnace: {what} (finished batches are stored; resume with --resume)", file=sys.stderr)
-    return 143 if isinstance(e, Terminated) else 130
+    from harness.lifecycle import interrupt_message
+    print(f"furnace: {interrupt_message(e)}", file=sys.stderr)
+    return interrupt_code(e)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,7 +1,7 @@
 """``furnace diagnose``: a failing case again under controlled variations (see harness.diagnose)."""
 from __future__ import annotations
 
-from harness.errors import FurnaceError
+from harness.errors import EXIT_CODES, FurnaceError
 
 from harness.diagnose import command_for
 
@@ -52,7 +52,8 @@ def cmd_diagnose(args) -> int:
         return "diagnosis", d, print_diagnosis
     rc = execute(options_from_args(args), settings, f"furnace diagnose {spec.text} on {args.scene}", plan=plan,
                  extra=extra)
-    return 0 if rc in (0, 1, 3) else rc
+    # (a diagnosis of a failing case is the point: the case's own FAIL is not the command's)
+    return EXIT_CODES["pass"] if rc in (EXIT_CODES["pass"], EXIT_CODES["fail"], EXIT_CODES["inconclusive"]) else rc
 
 
 __all__ = ["add_commands", "command_for"]

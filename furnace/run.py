@@ -1,7 +1,7 @@
 """``furnace suite``, ``furnace validate`` and ``furnace runs``.
 
 The command line is parsed here into a :class:`~harness.suite.Settings` (the
-run's input and resume key) and a :class:`~harness.spec.RendererSpec`; the
+run's input and resume key) and a :class:`~harness.renderers.spec.RendererSpec`; the
 cases come from the one builder, ``harness.suite.build_cases``.
 """
 from __future__ import annotations
@@ -10,8 +10,8 @@ import json
 import time
 from dataclasses import dataclass
 
-from harness.errors import FurnaceError, Terminated, interrupt_behind
-from harness.spec import RendererSpec
+from harness.errors import FurnaceError
+from harness.renderers.spec import RendererSpec
 
 from . import args as T
 
@@ -110,18 +110,10 @@ def renderer_spec(args) -> RendererSpec | None:
                               timeout=args.timeout,
                               independent_pixels=True if args.independent_pixels else None, gain=args.planted_gain,
                               pixel_filter=getattr(args, "pixel_filter", None))
-    integrator = getattr(args, "integrator", None)
-    emitter, bsdf = getattr(args, "emitter_samples", None), getattr(args, "bsdf_samples", None)
-    variant = getattr(args, "mitsuba_variant", None)
-    if spec.kind == "mitsuba":
-        if bsdf is not None and bsdf < 0:
-            raise FurnaceError(f"--bsdf-samples must be >= 0, got {bsdf}")
-        base = RendererSpec.parse(f"mitsuba:{integrator or spec.name}", independent_pixels=spec.independent_pixels,
-                                  gain=spec.gain, display=getattr(args, "name", None), pixel_filter=spec.pixel_filter)
-        spec = base.with_options(**dict(spec.options)).with_options(
-            emitter_samples=emitter, bsdf_samples=bsdf, variant=variant)
-    elif integrator or emitter is not None or bsdf is not None:
-        raise FurnaceError("--integrator, --emitter-samples and --bsdf-samples apply to Mitsuba only")
+    spec = spec.adapter.with_shorthands(spec, integrator=getattr(args, "integrator", None),
+                                        emitter_samples=getattr(args, "emitter_samples", None),
+                                        bsdf_samples=getattr(args, "bsdf_samples", None),
+                                        variant=getattr(args, "mitsuba_variant", None))
     from harness.renderers import make_renderer
     make_renderer(spec)                           # a bad spec or option fails here, in one line
     return spec
@@ -183,6 +175,7 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
     """Run ``plan`` (default: the cases ``build_cases`` makes of ``settings``), store, print and
     write the verdict. ``extra(verdict) -> (key, data, printer)`` adds a command's own summary
     (stored under ``key``, printed by ``printer(data)`` after the verdict)."""
+    from harness.lifecycle import RunLifecycle
     from harness.store import RunStore
     from harness.suite import build_cases, run_suite
     from reports.console import ProgressBar
@@ -191,22 +184,10 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
     plan = plan if plan is not None else build_cases(settings)
     if not plan:
         raise FurnaceError("nothing to run: no case matches the chosen scenes and estimators")
-    store = RunStore(opts.store)
-    config = settings.key()
-    run_id = None
-    if opts.resume:
-        if opts.resume == "latest":
-            run_id = store.find_resumable(settings.command, config)
-            if run_id is None:
-                raise FurnaceError("--resume: no stored run with the same settings; run without --resume first")
-        else:
-            if store.run_config(opts.resume) is None:
-                raise FurnaceError(f"--resume: no stored run {opts.resume!r} (see 'furnace runs')")
-            if store.run_config(opts.resume) != config:
-                raise FurnaceError(f"--resume: run {opts.resume!r} was made with other settings")
-            run_id = opts.resume
+    life = RunLifecycle(RunStore(opts.store), settings.command, settings.key())
+    life.resume(opts.resume)
     repro = None
-    if settings.renderer is not None and settings.renderer.kind != "reference":
+    if settings.renderer is not None and settings.renderer.adapter.capabilities.reproducible == "probed":
         from harness.runner import probe_reproducibility
         import analytic_scenes as A
         c = next((c for c in plan.cases if not c.skip), None)
@@ -216,19 +197,11 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
             except FurnaceError:
                 repro = None                    # the run itself will report the renderer's failure
     executor = opts.make_executor()           # (a Dask that cannot start fails before the run exists)
-    if run_id is None:
-        run_id = store.create_run(settings.command, config)
     try:
-        verdict = run_suite(plan.cases, plan.pairs, plan.comparisons, settings=settings, store=store, run_id=run_id,
-                            workers=opts.workers, observer=ProgressBar() if opts.progress else None,
-                            diagnostics_dir=store.root / "diagnostics" / run_id, executor=executor)
-    except BaseException as e:
-        e = interrupt_behind(e)
-        if e is None:
-            raise
-        store.finish_run(run_id, "interrupted")
-        what, code = ("terminated", 143) if isinstance(e, Terminated) else ("interrupted", 130)
-        raise FurnaceError(f"{what}; finished batches are stored: resume with --resume {run_id}", code) from None
+        with life.running() as run_id:
+            verdict = run_suite(plan.cases, plan.pairs, plan.comparisons, settings=settings, store=life.store,
+                                run_id=run_id, workers=opts.workers, observer=ProgressBar() if opts.progress else None,
+                                diagnostics_dir=life.store.root / "diagnostics" / run_id, executor=executor)
     finally:
         if executor is not None:
             executor.close()
@@ -236,7 +209,6 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
         verdict.notes.append(f"batches rendered on {executor.description}")
     if repro is not None:
         verdict.notes.append(f"{settings.renderer.display}: {_repro_text(repro)} (probe)")
-    status = {0: "passed", 1: "failed", 3: "inconclusive"}[verdict.exit_code]
     result = {**stored_result(verdict, settings, plan, title), "reproducibility": repro}
     printer, own = None, None
     if extra is not None:
@@ -244,8 +216,7 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
         result[key] = data
         own = {key: data}
     from reports.verdict import clean
-    store.save_result(run_id, clean(result))
-    store.finish_run(run_id, status, verdict.counts())
+    life.finish(clean(result), verdict.exit_code, verdict.counts())
     try:                                 # files first: a closed pipe on stdout loses nothing
         if opts.json:
             write_json(verdict, opts.json, own)
@@ -255,7 +226,7 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
         raise FurnaceError(f"cannot write report: {e}") from None
     if opts.report:
         from .bench import write_report_of
-        write_report_of(store, [run_id], opts.report)
+        write_report_of(life.store, [life.run_id], opts.report)
     print_verdict(verdict, title=title, verbose=opts.verbose)
     if printer is not None:
         printer(result[key])
@@ -271,16 +242,17 @@ def _print_next_steps(verdict, plan, settings) -> None:
     failed = {r.case for r in verdict.rows if r.status == "FAIL"}
     seen = set()
     for c in plan.cases:
-        if c.name in failed and c.key not in seen and getattr(A.get(c.scene), "closed_form", True):
+        if c.name in failed and c.key not in seen and A.get(c.scene).closed_form:
             seen.add(c.key)
-            extra = " --independent-pixels" if c.spec.independent_pixels and c.spec.kind in ("cmd", "python") else ""
+            declared = c.spec.adapter.capabilities.independent_pixels is None     # (the user declares it)
+            extra = " --independent-pixels" if c.spec.independent_pixels and declared else ""
             print(f"next: {command_for(c.spec, c.scene, seed=settings.seed)}{extra}   # where {c.name}'s bias "
                   "comes from")
 
 
 def stored_result(verdict, settings, plan, title: str) -> dict:
     from harness.bench import machine
-    from harness.suite.output import stored_result as record
+    from reports.record import stored_result as record
     return record(verdict, settings, plan, title, machine())
 
 
@@ -301,10 +273,9 @@ def cmd_validate(args) -> int:
     settings = settings_from_args(args, "validate")
     spec = settings.renderer
     rc = execute(options_from_args(args), settings, f"furnace validate {spec.text}")
-    if spec.kind == "mitsuba":
-        from harness.renderers.mitsuba import resolve_variant
-        variant, note = resolve_variant(spec.option("variant", "auto"))
-        print(f"Mitsuba variant that ran: {variant} ({note or 'as requested'})")
+    note = spec.adapter.note(spec)
+    if note:
+        print(note)
     return rc
 
 

@@ -35,7 +35,7 @@ def _judge(v, what: str, inconclusive: str):
     rows = [r for r in v.rows if r.status in ("FAIL", "INCONCLUSIVE")]
     if v.passed and not v.inconclusive() and v.verified:
         return v
-    from harness.api import row_text
+    from .api import row_text
     fails = [r for r in rows if r.status == "FAIL"]
     if not fails and v.verified and inconclusive == "skip":
         import pytest
@@ -61,20 +61,20 @@ def _options(kw: dict) -> tuple[dict, str]:
 def assert_unbiased(renderer, scene, **kw):
     """The image mean (and, with ``independent_pixels=True``, every pixel) of ``renderer`` on
     ``scene`` (a catalogue name or a Scene: then against our tracer) agrees with the closed form.
-    Keywords: those of :func:`harness.validate` (alpha, target_bias, tolerance, store, seed,
+    Keywords: those of :func:`furnace.validate` (alpha, target_bias, tolerance, store, seed,
     profile, name, independent_pixels, against, workers, executor) and ``inconclusive``."""
-    import harness
+    from .api import validate
     kw, inc = _options(kw)
-    v = harness.validate(renderer, [scene], checks=("unbiased", "pixels"), **kw)
+    v = validate(renderer, [scene], checks=("unbiased", "pixels"), **kw)
     return _judge(v, f"assert_unbiased on {_label(scene)}", inc)
 
 
 def assert_converges(renderer, scene, **kw):
     """The error of ``renderer`` on ``scene`` falls as N^-1/2 (the convergence check: RMSE at four
     sample counts, a fitted slope tested against -1/2), and its mean is unbiased."""
-    import harness
+    from .api import validate
     kw, inc = _options(kw)
-    v = harness.validate(renderer, [scene], checks=("unbiased", "convergence"), **kw)
+    v = validate(renderer, [scene], checks=("unbiased", "convergence"), **kw)
     return _judge(v, f"assert_converges on {_label(scene)}", inc)
 
 
@@ -89,10 +89,8 @@ def assert_variance(renderer, scene, expected, *, alpha: float = 0.01, batches: 
     batches of ``spp`` are rendered; the per-batch variance ratio is t-tested against 1."""
     import analytic_scenes as A
     from harness.errors import FurnaceError
-    from harness.renderers import make_renderer
-    from harness.renderers.callable import object_spec
+    from harness.renderers import RendererSpec, make_renderer, object_spec
     from harness.runner import batch_seeds
-    from harness.spec import RendererSpec
     from harness.stats import checks
     from harness.batch import stack
     if not isinstance(scene, str):

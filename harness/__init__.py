@@ -1,15 +1,9 @@
-"""furnace harness: statistics, checks, suite, renderer adapters, CLI."""
+"""furnace harness: statistics, checks, suite, renderer adapters, run store and lifecycle.
+
+The Python API for renderer authors (``furnace.validate``) and the command line sit above it,
+in :mod:`furnace`, beside the reports they write.
+"""
 from .batch import Batch, BatchStack, stack
+from .errors import FurnaceError
 
-__all__ = ["Batch", "BatchStack", "stack", "validate", "Validation", "FurnaceError"]
-
-from .errors import FurnaceError  # noqa: E402
-
-
-def __getattr__(name):
-    """``harness.validate`` and ``harness.Validation`` load the suite on first use (a worker
-    process that only renders never imports it)."""
-    if name in ("validate", "Validation"):
-        from . import api
-        return getattr(api, name)
-    raise AttributeError(f"module 'harness' has no attribute {name!r}")
+__all__ = ["Batch", "BatchStack", "stack", "FurnaceError"]

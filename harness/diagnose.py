@@ -45,7 +45,8 @@ import analytic_scenes as A
 from estimators.theory import has_delta, single_bounce
 
 from .errors import FurnaceError
-from .spec import RendererSpec
+from .renderers.base import DEPTHS, DiagnoseContext, Variation
+from .renderers.spec import RendererSpec
 from .stats import multiple
 from .stats.distributions import norm_sf
 from .suite import Case
@@ -54,9 +55,7 @@ from .suite.applicability import renderer_skip
 __all__ = ["AXES", "Step", "plan_diagnosis", "analyse", "conclude", "command_for", "DEPTHS", "SPPS"]
 
 AXES = ("depth", "technique", "roulette", "light-selection", "precision", "sampler", "sample-count", "region")
-DEPTHS = (1, 2, 3, 4)
 SPPS = (4, 32, 256)
-ROULETTE_DEPTH = 6
 
 
 @dataclass(frozen=True)
@@ -72,156 +71,39 @@ def _lights(scene) -> int:
 
 
 def plan_diagnosis(spec: RendererSpec, scene_name: str, size: int, axes=AXES) -> tuple[Case, list, dict]:
-    """(the base case, the steps, {axis: why it was not run})."""
+    """(the base case, the steps, {axis: why it was not run}). The renderer's adapter varies it
+    along each axis it offers (``Adapter.vary``); depth and roulette need a closed form truncated
+    at a path depth, and sample-count and region are the same for every renderer."""
     e = A.get(scene_name)
-    if not getattr(e, "closed_form", True):
+    if not e.closed_form:
         raise FurnaceError(f"{scene_name} has no closed form: diagnose needs a catalogue scene")
     scene = e.scene(size, size)
     why = renderer_skip(scene_name, scene, spec)
     if why:
         raise FurnaceError(f"{spec.text} cannot be judged on {scene_name}: {why}")
     base = Case(scene_name, spec, ("unbiased", "pixels"), size, label=f"{scene_name} / {spec.display or spec.label}")
+    ctx = DiagnoseContext(scene, e.truncated is not None or single_bounce(scene), has_delta(scene), _lights(scene))
+
+    def case(v: Variation, spp=None, name=None) -> Case:
+        return Case(scene_name, v.spec, ("unbiased",), size, label=f"{scene_name} / {name or v.name}", depth=v.depth,
+                    spp=spp)
     steps, skipped = [], {}
-
-    def case(sp, label, depth=None, spp=None):
-        sp = sp if isinstance(sp, RendererSpec) else RendererSpec.parse(sp, display=None)
-        return Case(scene_name, sp, ("unbiased",), size, label=f"{scene_name} / {label}", depth=depth, spp=spp)
-
-    truncatable = e.truncated is not None or single_bounce(scene)
-    kind = spec.kind
-    cfg = spec.config()
-    external = kind in ("cmd", "python")
-    if external:
-        from .renderers import make_renderer
-        takes = make_renderer(spec).accepts
-    else:
-        def takes(field):
-            return False
-
-    def told(**fields):
-        return spec.with_variation(**fields)
     for axis in axes:
-        if axis == "depth":
-            if not truncatable:
-                skipped[axis] = "no closed form for truncated paths is known for this scene"
-            elif kind == "reference":
-                steps += [Step(axis, f"max_depth {d}", case(spec.with_options(max_depth=d), f"max_depth {d}", depth=d), d)
-                          for d in DEPTHS]
-            elif kind == "mitsuba" and spec.name == "path":
-                steps += [Step(axis, f"max_depth {d}", case(spec.with_options(max_depth=d), f"max_depth {d}", depth=d), d)
-                          for d in DEPTHS]
-            elif kind == "cycles":
-                # Cycles counts bounces after the first hit, with light sampled there: max_bounces b is a
-                # path of b + 2 vertices (b = 0: direct lighting); one vertex has no Cycles setting
-                steps += [Step(axis, f"max_depth {d} (max_bounces {d - 2})",
-                               case(spec.with_options(max_bounces=d - 2), f"max_depth {d}", depth=d), d)
-                          for d in DEPTHS if d >= 2]
-            elif takes("max_depth"):
-                steps += [Step(axis, f"max_depth {d}", case(told(max_depth=d), f"max_depth {d}", depth=d), d)
-                          for d in DEPTHS]
-            else:
-                skipped[axis] = f"{spec.display}: furnace cannot set its path depth (a {{max_depth}} field)"
-        elif axis == "technique":
-            # at two vertices where a closed form for them exists: one scattering, so light sampling
-            # alone does not lean on the BSDF sampling that continues a path (or the other way round)
-            two = {"max_depth": 2} if truncatable else {}
-            at = " at max_depth 2" if truncatable else ""
-            if kind == "reference":
-                techniques = (("bsdf", "implicit"), ("light", "explicit"), ("mis", "mis"))
-                for name, emission in techniques:
-                    sp = spec.with_options(emission=emission, **two,
-                                           **({"direction": "brdf"} if cfg.direction == "light" else {}))
-                    steps.append(Step(axis, _TECHNIQUE[name] + at, case(sp, _TECHNIQUE[name], depth=two.get("max_depth")),
-                                      name))
-            elif kind == "mitsuba":
-                if not truncatable:
-                    skipped[axis] = "Mitsuba's techniques are set in its direct integrator, and this scene has no " \
-                                    "two-vertex closed form"
-                else:
-                    opts = {"bsdf": dict(emitter_samples=0, bsdf_samples=1),
-                            "light": dict(emitter_samples=1, bsdf_samples=0), "mis": dict(emitter_samples=1, bsdf_samples=1)}
-                    for name, o in opts.items():
-                        if name == "light" and has_delta(scene):
-                            continue        # light sampling cannot reach light through a delta lobe
-                        sp = RendererSpec.parse("mitsuba:direct").with_options(
-                            variant=spec.option("variant"), **o)
-                        steps.append(Step(axis, _TECHNIQUE[name] + " (direct, 2 vertices)",
-                                          case(sp, _TECHNIQUE[name] + " (direct)", depth=2), name))
-            elif takes("technique"):
-                two = {"max_depth": 2} if truncatable and takes("max_depth") else {}
-                at = " at max_depth 2" if two else ""
-                for name in ("bsdf", "light", "mis"):
-                    steps.append(Step(axis, _TECHNIQUE[name] + at, case(told(technique=name, **two), _TECHNIQUE[name],
-                                                                         depth=two.get("max_depth")), name))
-            else:
-                skipped[axis] = f"{spec.display}: furnace cannot choose its sampling technique (a {{technique}} field)"
-        elif axis == "roulette":
-            if not truncatable:
-                skipped[axis] = "no closed form for truncated paths is known for this scene"
-            elif kind == "reference" and cfg.rr != "none":
-                d = ROULETTE_DEPTH
-                steps += [Step(axis, f"Russian roulette ({cfg.rr}) at max_depth {d}",
-                               case(spec.with_options(max_depth=d), f"RR on, max_depth {d}", depth=d), "on"),
-                          Step(axis, f"no Russian roulette at max_depth {d}",
-                               case(spec.with_options(rr="none", max_depth=d), f"RR off, max_depth {d}", depth=d), "off")]
-            elif kind == "mitsuba" and spec.name == "path":
-                d = ROULETTE_DEPTH
-                steps += [Step(axis, f"Russian roulette from vertex 1 at max_depth {d}",
-                               case(spec.with_options(max_depth=d, rr_depth=1), f"RR on, max_depth {d}", depth=d), "on"),
-                          Step(axis, f"no Russian roulette at max_depth {d}",
-                               case(spec.with_options(max_depth=d, rr_depth=1000), f"RR off, max_depth {d}", depth=d),
-                               "off")]
-            elif takes("roulette") and takes("max_depth"):
-                d = ROULETTE_DEPTH
-                steps += [Step(axis, f"Russian roulette at max_depth {d}",
-                               case(told(max_depth=d, roulette="on"), f"RR on, max_depth {d}", depth=d), "on"),
-                          Step(axis, f"no Russian roulette at max_depth {d}",
-                               case(told(max_depth=d, roulette="off"), f"RR off, max_depth {d}", depth=d), "off")]
-            else:
-                skipped[axis] = "the renderer uses no Russian roulette furnace can switch (fields {roulette} and " \
-                                "{max_depth})"
-        elif axis == "light-selection":
-            if kind == "cycles":
-                # every emitting triangle is a light to Cycles: its light tree (on by default) picks one by
-                # the shading point's view of the tree's nodes, without it by power
-                for on in (True, False):
-                    name = "tree" if on else "power"
-                    steps.append(Step(axis, f"lights: {_PICK[name]}",
-                                      case(spec.with_options(light_tree=str(on).lower()), f"light_tree {str(on).lower()}"),
-                                      name))
-            elif _lights(scene) < 2:
-                skipped[axis] = "the scene has one light"
-            elif takes("light_pick"):
-                for pick in ("uniform", "power", "all"):
-                    steps.append(Step(axis, f"lights: {_PICK[pick]}", case(told(light_pick=pick), f"lights {pick}"),
-                                      pick))
-            elif kind != "reference":
-                skipped[axis] = f"{spec.display}: furnace cannot choose how it picks a light (a {{light_pick}} field)"
-            else:
-                emission = cfg.emission if cfg.emission != "implicit" else "mis"
-                for pick in ("uniform", "power", "all"):
-                    sp = spec.with_options(light_pick=pick, emission=emission)
-                    steps.append(Step(axis, f"lights: {_PICK[pick]}", case(sp, f"lights {pick}"), pick))
-        elif axis == "precision":
-            if kind != "reference":
-                skipped[axis] = f"{spec.display}: one precision"
-            else:
-                for dt in ("float64", "float32"):
-                    steps.append(Step(axis, dt, case(spec.with_options(dtype=dt), dt), dt))
-        elif axis == "sampler":
-            if kind != "cycles":
-                skipped[axis] = f"{spec.display}: furnace cannot choose its sample pattern" if kind != "reference" \
-                    else "our tracer draws independent uniforms only"
-            else:
-                for pat in ("TABULATED_SOBOL", "BLUE_NOISE"):
-                    steps.append(Step(axis, f"sample pattern {pat.lower()}",
-                                      case(spec.with_options(sampling_pattern=pat), f"pattern {pat.lower()}"), pat))
-        elif axis == "sample-count":
-            steps += [Step(axis, f"{n} spp per batch", case(spec, f"{n} spp", spp=n), n) for n in SPPS]
-        elif axis == "region":
-            pass                      # read off the base case's batches (see _region_tests)
-        else:
+        if axis not in AXES:
             raise FurnaceError(f"unknown diagnosis axis {axis!r}; choose from {', '.join(AXES)}")
+        if axis == "region":
+            continue                  # read off the base case's batches (see _region_tests)
+        if axis == "sample-count":
+            steps += [Step(axis, f"{n} spp per batch", case(Variation("", spec, f"{n} spp", n), spp=n), n) for n in SPPS]
+            continue
+        if axis in ("depth", "roulette") and not ctx.truncatable:
+            skipped[axis] = "no closed form for truncated paths is known for this scene"
+            continue
+        got = spec.adapter.vary(axis, spec, ctx)
+        if isinstance(got, str):
+            skipped[axis] = got
+        else:
+            steps += [Step(axis, v.label, case(v), v.value) for v in got]
     return base, steps, skipped
 
 
@@ -235,11 +117,6 @@ def command_for(spec, scene: str, axes=None, seed: int = 0) -> str:
     if seed:
         parts += ["--seed", str(seed)]
     return shlex.join(parts)
-
-
-_TECHNIQUE = {"bsdf": "BSDF sampling alone", "light": "light sampling alone", "mis": "MIS of both"}
-_PICK = {"uniform": "one picked uniformly", "power": "one picked by power", "all": "every light",
-         "tree": "one picked by Cycles' light tree"}
 
 
 # ---------------------------------------------------------------------------------- analysis
@@ -436,137 +313,191 @@ def _statuses(steps) -> dict:
 
 
 def conclude(d) -> tuple[str, list]:
-    """A paragraph naming the component, from the pattern of the axes; and the components named."""
-    parts, comps = [], []
+    """A paragraph naming the component, from the pattern of the axes; and the components named.
+    Each axis says what its pattern shows (``_CLUES``, in order); then a roulette named takes the
+    techniques' parts in, and a region from the camera ray on says where the image is written."""
     base = d.get("base") or {}
     if base.get("status") == "PASS" and not any(s["status"] == "biased" for s in d["steps"]) \
             and not any(r.get("significant") for r in d.get("regions") or []):
         return ("Diagnosis: no variation shows a bias, and the case passes as rendered: nothing to localise "
                 f"({len(d['steps'])} variations, {d['tests']} tests)."), []
-    if (d.get("seeds") or {}).get("status") == "FAIL":
-        parts.append("the renderer gives the same image for different seeds (" + d["seeds"]["message"] + "): its "
-                     "batches are not independent, so no test of it, and no variation, means anything until it uses "
-                     "its seed")
-        comps.append("seed")
-    tech = _statuses(_by_axis(d, "technique"))
-    if tech:
-        b = {k for k, v in tech.items() if v == "biased"}
-        clean = {k for k, v in tech.items() if v == "unbiased"}
-        if b == {"mis"} and {"bsdf", "light"} <= clean:
-            parts.append("biased only when light and BSDF samples are combined: each technique alone is right, so "
-                         "the MIS weights are wrong (the two techniques' pdfs disagree for some points)")
-            comps.append("mis-weights")
-        elif "light" in b and "bsdf" in clean:
-            parts.append("biased when lights are sampled and not with BSDF sampling alone: light sampling (the "
-                         "light's pdf, its sample weight, its visibility), or the weight a BSDF-sampled hit of a light "
-                         "gets when lights are sampled too (counted twice or not at all)")
-            comps.append("light-sampling")
-        elif "bsdf" in b and "light" in clean:
-            parts.append("biased with BSDF sampling and not with light sampling alone: BSDF sampling (its pdf or its "
-                         "sample weight) or emission found by hitting a light")
-            comps.append("bsdf-sampling")
-        elif b and b == set(tech) - {k for k, v in tech.items() if v in ("skipped", "failed")}:
-            parts.append("biased with every sampling technique: not in how directions or lights are sampled, but in "
-                         "what they share (the BSDF's value, emission, Russian roulette, the camera)")
-            comps.append("shared")
-        elif not b and clean:
-            parts.append("every technique alone and combined is right at the tested depth")
-    rr = _statuses(_by_axis(d, "roulette"))
-    if rr.get("on") == "biased" and rr.get("off") == "unbiased":
-        parts.append("biased with Russian roulette and right without it: the roulette (its survival probability or "
-                     "the division by it)")
-        comps.append("russian-roulette")
-    depth = _by_axis(d, "depth")
-    if depth:
-        first = next((s for s in depth if s["status"] == "biased"), None)
-        if first is not None and first["value"] > 1 and not all(
-                s["status"] == "unbiased" and _differs(s, first) or (s.get("se") == 0 and s.get("bias") == 0)
-                for s in depth if s["value"] < first["value"]):
-            parts.append(f"biased from max_depth {first['value']} on; shorter paths are not shown free of it")
-            first = None
-        elif first is not None:
-            grows = [f"{s['value']}: {s['bias']:+.3g}" for s in depth if s.get("bias") is not None]
-            where = "at the camera ray (what is seen directly)" if first["value"] == 1 else \
-                f"from vertex {first['value']} on (the {_ordinal(first['value'] - 1)} bounce)"
-            parts.append(f"the bias first appears {where}; by max_depth {', '.join(grows)}")
-            comps.append(f"depth>={first['value']}")
-        elif all(s["status"] == "unbiased" for s in depth):
-            parts.append(f"every depth up to {depth[-1]['value']} vertices is right: the bias needs longer paths")
-    picks = _statuses(_by_axis(d, "light-selection"))
-    if picks:
-        bp = {k for k, v in picks.items() if v == "biased"}
-        if bp and "all" not in bp and picks.get("all") == "unbiased":
-            parts.append("biased only when one light is picked at random: the light-selection probability (in the "
-                         "sample's weight or in the MIS weights)")
-            comps.append("light-selection")
-        if picks.get("tree") == "biased" and picks.get("power") == "unbiased":
-            parts.append("biased only with Cycles' light tree: the probability with which the tree picks a light "
-                         "(in the sample's weight or in the MIS weight of a BSDF-sampled hit of it)")
-            comps.append("light-tree")
-    pats = _statuses(_by_axis(d, "sampler"))
-    bad_pats = sorted(k for k, v in pats.items() if v == "biased")
-    if bad_pats and any(v == "unbiased" for v in pats.values()):
-        parts.append(f"biased only with the sample pattern {', '.join(p.lower() for p in bad_pats)}: its samples are "
-                     "not uniform and independent enough for this integrand (a correlation between the dimensions "
-                     "of a path, e.g. from one bounce to a later one)")
-        comps.append("sampler")
-    prec = _statuses(_by_axis(d, "precision"))
-    if prec.get("float32") == "biased" and prec.get("float64") == "unbiased":
-        parts.append("biased in float32 only: precision (ray offsets, cancellation, a pdf that rounds)")
-        comps.append("float32")
-    tr = d.get("trend")
-    if tr:
-        if tr["inverse_significant"] and not tr["constant_significant"]:
-            parts.append("the bias shrinks like 1/N with the samples per batch: consistent but biased at finite N "
-                         "(a ratio or normalisation estimated from the same samples)")
-            comps.append("1/N")
-        elif tr["constant_significant"] and not tr["inverse_significant"]:
-            parts.append(f"independent of spp ({tr['constant']:+.3g} at every sample count)")
-        elif tr["constant_significant"]:
-            parts.append("a constant part and a part shrinking like 1/N")
-    regs = d.get("regions") or []
-    sig = {r["region"]: r for r in regs if r["significant"]}
-    if regs:
-        by_name = {r["region"]: r for r in regs}
-        concentrated = []
-        for r in regs:
-            other = by_name.get(_complement(r["region"]))
-            # the rest is shown free of the region's bias: not significant, and the two differ
-            if r["significant"] and other is not None and not other["significant"] and _differs(r, other) \
-                    and abs(r["bias"]) > 3 * abs(other["bias"]):
-                concentrated.append(r)
-        if concentrated:
-            c = min(concentrated, key=lambda r: r["pixels"])
-            parts.append(f"concentrated in the {c['region']} ({c['pixels']} pixels, {c['bias']:+.3g} relative; the "
-                         f"rest {by_name[_complement(c['region'])]['bias']:+.3g}, consistent with the closed form)")
-            comps.append(f"region:{c['region']}")
-        elif len(sig) == len(regs):
-            parts.append("spread over the whole image")
-    if "russian-roulette" in comps:
-        # the roulette acts on the paths that continue: the techniques differ in how much of a sample passes it
-        tech_parts = [p for p in parts if p.startswith(("biased with every sampling technique", "biased with BSDF",
-                                                        "biased when lights", "biased only when light and BSDF"))]
-        parts = [p for p in parts if p not in tech_parts]
-        comps = [c for c in comps if c not in ("shared", "bsdf-sampling", "light-sampling", "mis-weights")]
-        if tech_parts:
-            parts.append("(the sampling techniques differ only in how much of each sample passes the roulette)")
-    region = next((c for c in comps if c.startswith("region:")), None)
-    if region and "depth>=1" in comps:
-        # in one region, from the camera ray on, whatever the technique: not light transport but where the
-        # image is written (a tile, the film, a pixel-dependent bug)
-        drop = {i for i, c in enumerate(comps) if c in ("depth>=1", "shared")}
-        keep_parts = [p for p in parts if not p.startswith(("biased with every sampling technique",
-                                                             "the bias first appears at the camera ray"))]
-        comps = [c for i, c in enumerate(comps) if i not in drop]
-        parts = keep_parts + ["present from the camera ray on and with every technique, so not in how light is "
-                              "transported but in where the image is written (a tile, the film, a pixel-dependent "
-                              "step)"]
+    parts, comps = [], []
+    for clue in _CLUES:
+        for part, comp in clue(d):
+            parts.append(part)
+            if comp:
+                comps.append(comp)
+    parts, comps = _roulette_takes_techniques(parts, comps)
+    parts, comps = _region_from_the_camera(parts, comps)
     if not parts:
         parts.append("no variation isolates the bias" if base.get("status") == "FAIL" else
                      "the case is not biased as rendered here, and no variation is")
     head = "Diagnosis: " if base.get("status") != "FAIL" else "Diagnosis (the case fails: " \
         f"{base['bias']:+.3g} relative): "
     return head + "; ".join(parts) + ".", comps
+
+
+def _seeds_clue(d) -> list:
+    if (d.get("seeds") or {}).get("status") == "FAIL":
+        return [("the renderer gives the same image for different seeds (" + d["seeds"]["message"] + "): its "
+                 "batches are not independent, so no test of it, and no variation, means anything until it uses "
+                 "its seed", "seed")]
+    return []
+
+
+def _technique_clue(d) -> list:
+    tech = _statuses(_by_axis(d, "technique"))
+    if not tech:
+        return []
+    b = {k for k, v in tech.items() if v == "biased"}
+    clean = {k for k, v in tech.items() if v == "unbiased"}
+    if b == {"mis"} and {"bsdf", "light"} <= clean:
+        return [("biased only when light and BSDF samples are combined: each technique alone is right, so "
+                 "the MIS weights are wrong (the two techniques' pdfs disagree for some points)", "mis-weights")]
+    if "light" in b and "bsdf" in clean:
+        return [("biased when lights are sampled and not with BSDF sampling alone: light sampling (the "
+                 "light's pdf, its sample weight, its visibility), or the weight a BSDF-sampled hit of a light "
+                 "gets when lights are sampled too (counted twice or not at all)", "light-sampling")]
+    if "bsdf" in b and "light" in clean:
+        return [("biased with BSDF sampling and not with light sampling alone: BSDF sampling (its pdf or its "
+                 "sample weight) or emission found by hitting a light", "bsdf-sampling")]
+    if b and b == set(tech) - {k for k, v in tech.items() if v in ("skipped", "failed")}:
+        return [("biased with every sampling technique: not in how directions or lights are sampled, but in "
+                 "what they share (the BSDF's value, emission, Russian roulette, the camera)", "shared")]
+    if not b and clean:
+        return [("every technique alone and combined is right at the tested depth", None)]
+    return []
+
+
+def _roulette_clue(d) -> list:
+    rr = _statuses(_by_axis(d, "roulette"))
+    if rr.get("on") == "biased" and rr.get("off") == "unbiased":
+        return [("biased with Russian roulette and right without it: the roulette (its survival probability or "
+                 "the division by it)", "russian-roulette")]
+    return []
+
+
+def _depth_clue(d) -> list:
+    depth = _by_axis(d, "depth")
+    if not depth:
+        return []
+    first = next((s for s in depth if s["status"] == "biased"), None)
+    if first is not None and first["value"] > 1 and not all(
+            s["status"] == "unbiased" and _differs(s, first) or (s.get("se") == 0 and s.get("bias") == 0)
+            for s in depth if s["value"] < first["value"]):
+        return [(f"biased from max_depth {first['value']} on; shorter paths are not shown free of it", None)]
+    if first is not None:
+        grows = [f"{s['value']}: {s['bias']:+.3g}" for s in depth if s.get("bias") is not None]
+        where = "at the camera ray (what is seen directly)" if first["value"] == 1 else \
+            f"from vertex {first['value']} on (the {_ordinal(first['value'] - 1)} bounce)"
+        return [(f"the bias first appears {where}; by max_depth {', '.join(grows)}", f"depth>={first['value']}")]
+    if all(s["status"] == "unbiased" for s in depth):
+        return [(f"every depth up to {depth[-1]['value']} vertices is right: the bias needs longer paths", None)]
+    return []
+
+
+def _selection_clue(d) -> list:
+    picks = _statuses(_by_axis(d, "light-selection"))
+    out = []
+    if not picks:
+        return out
+    bp = {k for k, v in picks.items() if v == "biased"}
+    if bp and "all" not in bp and picks.get("all") == "unbiased":
+        out.append(("biased only when one light is picked at random: the light-selection probability (in the "
+                    "sample's weight or in the MIS weights)", "light-selection"))
+    if picks.get("tree") == "biased" and picks.get("power") == "unbiased":
+        out.append(("biased only with Cycles' light tree: the probability with which the tree picks a light "
+                    "(in the sample's weight or in the MIS weight of a BSDF-sampled hit of it)", "light-tree"))
+    return out
+
+
+def _sampler_clue(d) -> list:
+    pats = _statuses(_by_axis(d, "sampler"))
+    bad = sorted(k for k, v in pats.items() if v == "biased")
+    if bad and any(v == "unbiased" for v in pats.values()):
+        return [(f"biased only with the sample pattern {', '.join(p.lower() for p in bad)}: its samples are "
+                 "not uniform and independent enough for this integrand (a correlation between the dimensions "
+                 "of a path, e.g. from one bounce to a later one)", "sampler")]
+    return []
+
+
+def _precision_clue(d) -> list:
+    prec = _statuses(_by_axis(d, "precision"))
+    if prec.get("float32") == "biased" and prec.get("float64") == "unbiased":
+        return [("biased in float32 only: precision (ray offsets, cancellation, a pdf that rounds)", "float32")]
+    return []
+
+
+def _trend_clue(d) -> list:
+    tr = d.get("trend")
+    if not tr:
+        return []
+    if tr["inverse_significant"] and not tr["constant_significant"]:
+        return [("the bias shrinks like 1/N with the samples per batch: consistent but biased at finite N "
+                 "(a ratio or normalisation estimated from the same samples)", "1/N")]
+    if tr["constant_significant"] and not tr["inverse_significant"]:
+        return [(f"independent of spp ({tr['constant']:+.3g} at every sample count)", None)]
+    if tr["constant_significant"]:
+        return [("a constant part and a part shrinking like 1/N", None)]
+    return []
+
+
+def _region_clue(d) -> list:
+    regs = d.get("regions") or []
+    if not regs:
+        return []
+    sig = {r["region"]: r for r in regs if r["significant"]}
+    by_name = {r["region"]: r for r in regs}
+    concentrated = []
+    for r in regs:
+        other = by_name.get(_complement(r["region"]))
+        # the rest is shown free of the region's bias: not significant, and the two differ
+        if r["significant"] and other is not None and not other["significant"] and _differs(r, other) \
+                and abs(r["bias"]) > 3 * abs(other["bias"]):
+            concentrated.append(r)
+    if concentrated:
+        c = min(concentrated, key=lambda r: r["pixels"])
+        return [(f"concentrated in the {c['region']} ({c['pixels']} pixels, {c['bias']:+.3g} relative; the "
+                 f"rest {by_name[_complement(c['region'])]['bias']:+.3g}, consistent with the closed form)",
+                 f"region:{c['region']}")]
+    if len(sig) == len(regs):
+        return [("spread over the whole image", None)]
+    return []
+
+
+_CLUES = (_seeds_clue, _technique_clue, _roulette_clue, _depth_clue, _selection_clue, _sampler_clue,
+          _precision_clue, _trend_clue, _region_clue)
+"""What each axis's pattern says, in the order the conclusion says it."""
+
+_TECHNIQUE_PARTS = ("biased with every sampling technique", "biased with BSDF", "biased when lights",
+                    "biased only when light and BSDF")
+
+
+def _roulette_takes_techniques(parts: list, comps: list) -> tuple[list, list]:
+    """The roulette acts on the paths that continue: with it named, the techniques differ only in
+    how much of a sample passes it."""
+    if "russian-roulette" not in comps:
+        return parts, comps
+    tech_parts = [p for p in parts if p.startswith(_TECHNIQUE_PARTS)]
+    parts = [p for p in parts if p not in tech_parts]
+    comps = [c for c in comps if c not in ("shared", "bsdf-sampling", "light-sampling", "mis-weights")]
+    if tech_parts:
+        parts.append("(the sampling techniques differ only in how much of each sample passes the roulette)")
+    return parts, comps
+
+
+def _region_from_the_camera(parts: list, comps: list) -> tuple[list, list]:
+    """In one region, from the camera ray on, whatever the technique: not light transport but where
+    the image is written (a tile, the film, a pixel-dependent bug)."""
+    region = next((c for c in comps if c.startswith("region:")), None)
+    if not (region and "depth>=1" in comps):
+        return parts, comps
+    comps = [c for c in comps if c not in ("depth>=1", "shared")]
+    parts = [p for p in parts if not p.startswith(("biased with every sampling technique",
+                                                   "the bias first appears at the camera ray"))]
+    return parts + ["present from the camera ray on and with every technique, so not in how light is "
+                    "transported but in where the image is written (a tile, the film, a pixel-dependent "
+                    "step)"], comps
 
 
 def _complement(name: str) -> str:

@@ -2,7 +2,7 @@
 default), stores each finished batch at once, and tells an observer.
 
 Batches are independent tasks: ``Task(case_id, purpose, idx, spec, scene,
-spp, seed)``, ``spec`` a :class:`~harness.spec.RendererSpec`. Seeds come from
+spp, seed)``, ``spec`` a :class:`~harness.renderers.spec.RendererSpec`. Seeds come from
 ``SeedSequence(run_seed).spawn`` per case and purpose, so any batch can be
 recomputed alone, in any order, on any machine. Progress goes to an
 :class:`Observer` (the CLI shows it with rich; the API passes none).
@@ -21,7 +21,7 @@ import numpy as np
 from .batch import Batch
 from .errors import FurnaceError
 from .renderers import RendererError, make_renderer
-from .spec import RendererSpec
+from .renderers.spec import RendererSpec
 from .store import RunStore
 
 __all__ = ["Task", "batch_seeds", "Runner", "LocalPool", "case_key", "Observer", "render_task"]

@@ -11,15 +11,13 @@ which it failed.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
-
 import numpy as np
 
 import analytic_scenes as A
 from analytic_scenes.stress import FAMILIES
 
 from .errors import FurnaceError
-from .spec import RendererSpec
+from .renderers.spec import RendererSpec
 from .suite.applicability import renderer_skip
 from .suite.cases import Case, Cases
 
@@ -61,12 +59,12 @@ def stress_cases(fams, renderer: RendererSpec | None = None, dtypes=("float64",)
             for spec in _specs(f, renderer, dtypes):
                 skip = ""
                 if f.options is not None:
-                    if spec.kind == "reference":
-                        # (shown under the estimator's own name: the summary groups a sweep by it)
-                        spec = replace(spec.with_options(**f.options(v)), display=spec.display)
-                    else:
+                    forced = spec.adapter.with_tracer_options(spec, f.options(v))
+                    if forced is None:
                         skip = NO_SAMPLER
-                if not skip and spec.kind != "reference":   # the suite's rules: not expressible, not reachable
+                    else:
+                        spec = forced
+                if not skip:                    # the suite's rules: not expressible, not reachable
                     skip = renderer_skip(f.member_name(v), A.get(f.member_name(v)).scene(f.size, f.size), spec)
                 cases.append(Case(f.member_name(v), spec, ("unbiased",), f.size, skip=skip))
     return Cases(cases, [], [])

@@ -58,9 +58,8 @@ def _by_renderer(res: dict) -> dict:
     out: dict = {}
     for r in res["results"]:
         info = cases.get(r["case"])
-        who = info["renderer"].split("?")[0] if info else "variance orderings and comparisons"
-        if info and info["renderer"].startswith("reference:"):
-            who = "reference tracer"
+        # (the adapter's heading; a result stored before it had one is grouped by its spec)
+        who = (info.get("group") or info["renderer"].split("?")[0]) if info else "variance orderings and comparisons"
         out.setdefault(who, []).append(r)
     return out
 

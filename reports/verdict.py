@@ -1,10 +1,10 @@
 """Verdict outputs: the console verdict; JSON and JUnit XML (written by
-:mod:`harness.suite.output`, re-exported here)."""
+:mod:`reports.record`, re-exported here)."""
 from __future__ import annotations
 
 import math
 
-from harness.suite.output import clean, verdict_dict, write_json, write_junit
+from .record import clean, verdict_dict, write_json, write_junit
 
 __all__ = ["fmt_number", "case_summaries", "print_verdict", "summary_line", "clean", "verdict_dict", "write_json",
            "write_junit"]

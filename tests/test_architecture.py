@@ -2,6 +2,7 @@
 imports itself through others, and no import of our own is hidden behind
 ``except ImportError``."""
 import ast
+import re
 import shutil
 import subprocess
 import sys
@@ -113,3 +114,29 @@ def test_no_import_of_our_own_is_hidden_behind_except_import_error(tmp_path):
     bad.write_text("try:\n    from .suite_cli import add\nexcept ImportError:\n    pass\n"
                    "try:\n    import numpy\nexcept ImportError:\n    pass\n")
     assert _hidden_imports(bad, tmp_path) == ["bad.py:2"]
+
+
+KIND_COMPARISON = re.compile(r"""kind\s*(==|!=)\s*['"](reference|mitsuba|cmd|python|cycles|luxcore)['"]"""
+                             r"""|kind\s+(not\s+)?in\s*[(\[{][^)]*['"](reference|mitsuba|cmd|python|cycles|luxcore)['"]"""
+                             r"""|text\.startswith\(\s*['"](reference|mitsuba|cmd|python|cycles|luxcore)[:'"]""")
+
+
+def _kind_comparisons(root: Path) -> list:
+    out = []
+    for p in PACKAGES:
+        for f in sorted((root / p).rglob("*.py")):
+            rel = f.relative_to(root).as_posix()
+            if rel.startswith("harness/renderers/"):
+                continue
+            for i, line in enumerate(f.read_text().splitlines(), 1):
+                if KIND_COMPARISON.search(line):
+                    out.append(f"{rel}:{i}")
+    return out
+
+
+def test_no_code_outside_the_adapters_branches_on_a_renderer_kind(tmp_path):
+    """A renderer says what it can do (its adapter's capabilities); nothing else asks what it is."""
+    assert _kind_comparisons(ROOT) == []
+    (tmp_path / "harness").mkdir()
+    (tmp_path / "harness" / "x.py").write_text("if spec.kind == 'mitsuba':\n    pass\n")
+    assert _kind_comparisons(tmp_path) == ["harness/x.py:1"]

@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+from ..renderers import ADAPTERS
 from .analysis import BUDGETS, ERRORS, finish, rank, summarise, theory_checks
 from .contestants import BASE_ESTIMATORS, Contestant, contestants, mitsuba_available
 from .machine import machine
@@ -55,11 +56,9 @@ def run_bench(settings: BenchSettings, observer=None) -> dict:
         scenes.append({"scene": name, "contestants": rs, "ranking": rank(rs, alpha=settings.alpha),
                        "skipped": [{"name": c.name, "renderer": c.spec.text, "reason": c.skip}
                                    for c in cs if c.scene == name and c.skip]})
-    mits = None
-    if any(c.spec.kind == "mitsuba" and not c.skip for c in cs):
-        from harness.renderers.mitsuba import resolve_variant
-        variant, note = resolve_variant("auto")
-        mits = {"variant": variant, "note": note or "as requested"}
+    # what each backend that ran was (Mitsuba: its variant), under its adapter's key; None where none ran
+    backends = {a.environment_key: (a.environment() if any(c.spec.adapter is a and not c.skip for c in cs) else None)
+                for a in ADAPTERS.values() if a.environment_key}
     return {"format": FORMAT, "created": time.time(), "settings": settings.to_dict(), "machine": machine(),
-            "mitsuba": mits, "scenes": scenes, "theory": theory_checks(rows, alpha=settings.alpha),
+            **backends, "scenes": scenes, "theory": theory_checks(rows, alpha=settings.alpha),
             "seconds": time.perf_counter() - t0}

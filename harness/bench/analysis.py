@@ -49,7 +49,6 @@ from ..batch import stack
 from ..stats.distributions import t_sf
 from ..stats.multiple import holm
 from ..stats.power import t_isf
-from ..suite.applicability import auto_checks
 from ..suite.cases import PROFILES, Case
 from ..suite.plan import FIRST_LOOK_SHARE, expected_rows, needed_spp, pilot_variance
 from .contestants import theory_variant
@@ -273,7 +272,7 @@ def _time_to_verdict(tr, overhead, per_spp, alpha, deltas, exact) -> dict:
         return {f"{d:g}": {"seconds": None, "how": "exact: judged by the zero-variance check"} for d in deltas}
     pil = stack(tr.top)
     var = pilot_variance(pil, tr.ref)
-    checks = auto_checks(tr.scene, tr.spec.name) if tr.spec.kind == "reference" else ("unbiased", "pixels")
+    checks = tr.spec.adapter.default_checks(tr.scene, tr.spec)
     m = expected_rows([Case(tr.scene, tr.spec, checks)], (), ())
     a = alpha * FIRST_LOOK_SHARE / m
     prof = PROFILES["quick"]

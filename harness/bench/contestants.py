@@ -15,7 +15,7 @@ import analytic_scenes as A
 from estimators.variants import VARIANTS, applicable
 
 from ..errors import FurnaceError
-from ..spec import RendererSpec
+from ..renderers.spec import RendererSpec
 from ..suite.applicability import renderer_skip, skip_reason
 from ..suite.cases import Case
 
@@ -64,7 +64,7 @@ def contestants(scenes, specs=None, *, size: int, mitsuba: bool = True) -> list[
         if default and "sphere-light" in A.get(n).tags:
             # Mitsuba samples a sphere light by its solid angle; ours by area unless asked
             row.append(_judge(n, scene, RendererSpec.parse("reference:mis-power-solid-angle"), size))
-        if default and not any(c.spec.kind == "reference" and not c.skip for c in row):
+        if default and not any(c.spec.adapter.capabilities.theory and not c.skip for c in row):
             # none of the classic estimators has finite variance here (a closed furnace near
             # albedo 1 with the throughput RR rule): RR with q = albedo bounds the second moment
             row += [_judge(n, scene, RendererSpec.parse(f"reference:{v}-rr-albedo"), size)
@@ -85,4 +85,5 @@ def _judge(n, scene, spec, size) -> Contestant:
 
 def theory_variant(spec: RendererSpec) -> str | None:
     """The catalogue's name for the estimator's closed-form variance, where it has one."""
-    return spec.name if spec.kind == "reference" and not spec.options and spec.name in VARIANTS else None
+    name = spec.adapter.estimator_name(spec)
+    return name if name is not None and not spec.options and name in VARIANTS else None

@@ -28,7 +28,7 @@ from ..batch import Batch
 from ..errors import FurnaceError
 from ..renderers import make_renderer
 from ..runner import batch_seeds, case_key, default_signals, kill_pool
-from ..spec import RendererSpec
+from ..renderers.spec import RendererSpec
 from ..suite.applicability import reference_for
 
 __all__ = ["Trace", "measure", "relative_errors", "PILOT_SPP", "MIN_TOP", "MAX_TOP", "RUNGS"]
@@ -92,7 +92,7 @@ class _Contestant:
     def __init__(self, scene_name: str, spec: RendererSpec, size: int, pool, workers: int):
         self.scene_name, self.spec, self.size, self.pool, self.workers = scene_name, spec, size, pool, workers
         self.scene = A.get(scene_name).scene(size, size)
-        self.split = spec.kind == "reference" and pool is not None and workers > 1
+        self.split = spec.adapter.capabilities.splittable and pool is not None and workers > 1
         self.renderer = None if self.split else make_renderer(spec)
 
     def render(self, spp: int, seed: int) -> tuple[Batch, float]:
@@ -132,7 +132,7 @@ def measure(contestants, *, size: int, rounds: int, budget: float, seed: int, wo
     share = budget / len(live)
     traces: list[Trace] = []
     pool = (ProcessPoolExecutor(workers, initializer=default_signals)
-            if workers > 1 and any(c.spec.kind == "reference" for c in live) else None)
+            if workers > 1 and any(c.spec.adapter.capabilities.splittable for c in live) else None)
     try:
         by_scene: dict[str, list] = {}
         for c in live:

@@ -2,18 +2,24 @@
 array or a :class:`~harness.batch.Batch`, named by a ``python:module:function``
 spec or handed over as an object (the API): an object with a ``render``
 method, or a plain function, is kept in this process's registry and named by
-a spec with its ``handle``."""
+a spec with its ``handle``.
+
+``ADAPTER`` declares what such a renderer is to furnace: images (or the Batch it returns; the
+plan reads images only), pixels independent only if declared, batches in parallel processes
+(one after another for an object handed to the API: it lives in this process), reproducibility
+probed, any pixel filter (declared), and the diagnose axes its keyword arguments take
+(:data:`VARIATION_FIELDS`)."""
 from __future__ import annotations
 
 import importlib
 import itertools
 import time
-from dataclasses import replace
 
 from ..batch import Batch
 from ..errors import FurnaceError
-from ..spec import RendererSpec
-from .base import RendererError, batch_from_image
+from .base import Adapter, Capabilities, RendererError, batch_from_image, vary_by_fields
+
+__all__ = ["CallableRenderer", "ADAPTER", "import_callable", "register", "registered"]
 
 _OBJECTS: dict = {}
 _HANDLES = itertools.count(1)
@@ -66,28 +72,53 @@ def import_callable(spec):
     return CallableRenderer(f, name=spec)
 
 
-def object_spec(obj, *, name: str | None = None, independent_pixels: bool | None = None,
-                pixel_filter: str | None = None) -> RendererSpec:
-    """A spec naming ``obj`` (an object with ``render(scene, spp, seed)`` or a function of those
-    arguments), registered in this process. Its text, ``python:<module>:<qualname>``, names its
-    cases and keys their seeds, so the same renderer object gives the same seeds in every run."""
-    fn = getattr(obj, "render", None)
-    fn = fn if callable(fn) else obj
-    if not callable(fn):
-        raise FurnaceError(f"renderer {obj!r} has no render(scene, spp, seed) method and is not callable")
-    owner = obj if fn is obj else type(obj)
-    module = getattr(owner, "__module__", None) or "__main__"
-    qual = getattr(owner, "__qualname__", None) or type(owner).__name__
+def register(fn, name: str) -> int:
+    """Keep a renderer function in this process's registry; its handle."""
     handle = next(_HANDLES)
-    spec = RendererSpec.parse(f"python:{module}:{qual}".replace("<", "").replace(">", ""), display=name,
-                              independent_pixels=independent_pixels, pixel_filter=pixel_filter)
-    _OBJECTS[handle] = CallableRenderer(fn, name=name or spec.text)
-    return replace(spec, handle=handle, parallel=False)
+    _OBJECTS[handle] = CallableRenderer(fn, name=name)
+    return handle
 
 
-def registered(spec: RendererSpec) -> CallableRenderer:
+def registered(spec) -> CallableRenderer:
     try:
         return _OBJECTS[spec.handle]
     except KeyError:
         raise FurnaceError(f"renderer {spec.text!r} was handed to another process's API call; "
                            "name it as python:module:function to render it here") from None
+
+
+class CallableAdapter(Adapter):
+    kind = "python"
+    title = "the function"
+    written = "python:<module>:<function>"
+    usage = "python:"
+    capabilities = Capabilities(moments=False, audit=False, independent_pixels=None, parallel=True,
+                                reproducible="probed", pixel_filters="any", cost="measured", variation=True)
+
+    def check_name(self, name: str, text: str) -> None:
+        mod, _, fn = name.rpartition(":")
+        if not mod or not fn:
+            raise FurnaceError(f"python renderer spec must be python:<module>:<function>, got {text!r}")
+
+    def display(self, spec) -> str:
+        return f"python:{spec.name.rpartition(':')[2]}"
+
+    def make(self, spec):
+        r = registered(spec) if spec.handle else import_callable(spec)
+        if spec.variation:
+            r = r.varied({k: typed_variation(v) for k, v in spec.variation})
+        return r
+
+    def vary(self, axis: str, spec, ctx):
+        return vary_by_fields(axis, spec, ctx, self.make(spec).accepts)
+
+
+def typed_variation(v: str):
+    """A variation's value as a function receives it: max_depth an int, the others strings."""
+    try:
+        return int(v)
+    except ValueError:
+        return v
+
+
+ADAPTER = CallableAdapter()

@@ -7,6 +7,11 @@ in [0, 2^31 - 1] (:func:`command_seed`: it fits the 32-bit signed integer many
 renderers parse), and the exported scene file carries the same number. Exit status,
 time limit, the EXR's existence, size and channels are checked, each with a
 one-line diagnosis. The command runs without a shell (``shlex.split``).
+
+``ADAPTER`` declares what such a renderer is to furnace: images only, pixels independent only
+if declared (``--independent-pixels``), one batch at a time, reproducibility probed, any pixel
+filter (declared; handed over in a Mitsuba XML scene file), the scenes its scene format cannot
+express, and the diagnose axes its template takes as fields (:data:`VARIATION_FIELDS`).
 """
 from __future__ import annotations
 
@@ -20,9 +25,12 @@ import time
 import weakref
 from pathlib import Path
 
+from ..errors import FurnaceError
 from ..io.exr import read_exr
-from ..spec import VARIATION_DEFAULTS, RendererSpec
-from .base import RendererError, batch_from_image
+from .base import VARIATION_DEFAULTS, VARIATION_FIELDS, Adapter, Capabilities, RendererError, batch_from_image, \
+    vary_by_fields
+
+__all__ = ["CommandRenderer", "ADAPTER", "command_seed", "FIELDS", "SEED_RANGE"]
 
 
 SEED_RANGE = 2**31
@@ -51,8 +59,7 @@ class CommandRenderer:
     """Built from a ``cmd:`` spec: its template, scene format and time limit (the template
     was checked when the spec was parsed)."""
 
-    def __init__(self, spec: RendererSpec | str):
-        spec = RendererSpec.parse(spec)
+    def __init__(self, spec):
         self.template = spec.name
         self.name = spec.text
         self.scene_format = spec.scene_format
@@ -125,3 +132,57 @@ class CommandRenderer:
             except OSError:
                 pass
         return batch_from_image(img, scene, spp, seed, dt, self.name)
+
+
+FIELDS = ("scene", "spp", "seed", "width", "height", "output") + VARIATION_FIELDS
+"""A template's fields."""
+
+
+def check_template(template: str) -> None:
+    if not template.strip():
+        raise FurnaceError("cmd: renderer needs a command template, e.g. 'cmd:myrender {scene} -o {output}'")
+    try:
+        shlex.split(template)
+        template.format(**{f: "x" for f in FIELDS})
+    except (ValueError, KeyError, IndexError) as e:
+        raise FurnaceError(f"bad cmd template {template!r}: {e} (fields: {', '.join(FIELDS)})") from None
+    if "{output}" not in template:
+        raise FurnaceError("cmd template must contain {output}: the EXR path the command writes")
+
+
+class CommandAdapter(Adapter):
+    kind = "cmd"
+    title = "the command"
+    written = "cmd:<template>"
+    usage = "cmd:"
+    raw = True
+    capabilities = Capabilities(moments=False, audit=False, independent_pixels=None, parallel=False,
+                                reproducible="probed", pixel_filters="any", cost="measured", options=False,
+                                variation=True)
+
+    def check_name(self, name: str, text: str) -> None:
+        check_template(name)
+
+    def display(self, spec) -> str:
+        words = shlex.split(spec.name)
+        prog = next((os.path.basename(w) for w in words if not w.startswith("-")), "cmd")
+        return f"cmd:{prog}"
+
+    def make(self, spec):
+        return CommandRenderer(spec)
+
+    def expressible(self, scene, spec) -> str:
+        if spec.scene_format != "mitsuba-xml":
+            return ""
+        from analytic_scenes import export as X
+        try:
+            X.to_mitsuba_xml(scene, pixel_filter=spec.pixel_filter)
+        except X.UnsupportedExport as e:
+            return f"not expressible for this renderer: {e}"
+        return ""
+
+    def vary(self, axis: str, spec, ctx):
+        return vary_by_fields(axis, spec, ctx, self.make(spec).accepts)
+
+
+ADAPTER = CommandAdapter()

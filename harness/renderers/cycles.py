@@ -27,6 +27,12 @@ the meshes, default 256).
 GGX is built as Cycles defines it (alpha = roughness^2, height-correlated Smith G): scenes whose
 GGX declares the separable G (Mitsuba's) are skipped with the reason. Point lights are Blender
 point lights of radius 0 whose power is 4 pi times the intensity (Cycles: I = power / (4 pi)).
+
+``ADAPTER`` declares what Cycles is to furnace: images only, independent pixels with its box
+filter, one batch at a time, reproducibility probed, any pixel filter (declared), shapes as
+triangles (a two-sample comparison gives the second renderer the same ones), what it cannot
+build (Phong; a GGX with the separable G), and how ``furnace diagnose`` varies it: path depth as
+``max_bounces``, light selection as its light tree on and off, the sample pattern.
 """
 from __future__ import annotations
 
@@ -47,10 +53,9 @@ from analytic_scenes.mesh import SEGMENTS
 
 from ..errors import FurnaceError
 from ..io.exr import read_exr
-from ..spec import RendererSpec
-from .base import RendererError, batch_from_image
+from .base import DEPTHS, PICKS, Adapter, Capabilities, RendererError, Variation, batch_from_image
 
-__all__ = ["CyclesRenderer", "cycles_python", "OPTIONS"]
+__all__ = ["CyclesRenderer", "ADAPTER", "cycles_python", "OPTIONS"]
 
 OPTIONS = {"clamp_direct": float, "clamp_indirect": float, "blur_glossy": float, "adaptive": bool,
            "adaptive_threshold": float, "denoise": bool, "light_tree": bool, "light_threshold": float,
@@ -86,8 +91,7 @@ def cycles_python(explicit: str | None = None) -> str:
 
 
 class CyclesRenderer:
-    def __init__(self, spec: RendererSpec | str):
-        spec = RendererSpec.parse(spec)
+    def __init__(self, spec):
         self.name = spec.text
         opts = {}
         for k, v in spec.typed_options().items():
@@ -207,3 +211,57 @@ def _stop(box) -> None:
     except subprocess.TimeoutExpired:
         p.kill()
         p.wait(timeout=10)
+
+
+def cycles_skip(scene) -> str:
+    """What the Cycles adapter cannot build faithfully."""
+    def leaves(m):
+        return [x for c in m.components for x in leaves(c)] if m.kind == "mixture" else [m]
+    ms = [x for o in scene.objects for x in leaves(o.material)]
+    if any(m.kind == "phong" for m in ms):
+        return "Cycles has no Phong BSDF"
+    if any(m.kind == "roughconductor" and m.shadowing != "correlated" for m in ms):
+        return ("Cycles' GGX has the height-correlated Smith G, this scene's the separable one "
+                "(ggx-correlated-furnace is the same test in Cycles' convention)")
+    return ""
+
+
+class CyclesAdapter(Adapter):
+    kind = "cycles"
+    title = "Cycles"
+    written = "cycles[?key=value&...]"
+    usage = "cycles"
+    capabilities = Capabilities(moments=False, audit=False, independent_pixels=True, parallel=False,
+                                reproducible="probed", pixel_filters="any", cost="measured", geometry="triangles")
+
+    def make(self, spec):
+        return CyclesRenderer(spec)
+
+    def expressible(self, scene, spec) -> str:
+        return cycles_skip(scene)
+
+    def triangles(self, spec) -> int:
+        return int(spec.option("segments", SEGMENTS))
+
+    def vary(self, axis: str, spec, ctx):
+        if axis == "depth":
+            # Cycles counts bounces after the first hit, with light sampled there: max_bounces b is a
+            # path of b + 2 vertices (b = 0: direct lighting); one vertex has no Cycles setting
+            return [Variation(f"max_depth {d} (max_bounces {d - 2})", spec.with_options(max_bounces=d - 2),
+                              f"max_depth {d}", d, d) for d in DEPTHS if d >= 2]
+        if axis == "light-selection":
+            # every emitting triangle is a light to Cycles: its light tree (on by default) picks one by
+            # the shading point's view of the tree's nodes, without it by power
+            out = []
+            for on in (True, False):
+                name = "tree" if on else "power"
+                out.append(Variation(f"lights: {PICKS[name]}", spec.with_options(light_tree=str(on).lower()),
+                                     f"light_tree {str(on).lower()}", name))
+            return out
+        if axis == "sampler":
+            return [Variation(f"sample pattern {p.lower()}", spec.with_options(sampling_pattern=p), f"pattern {p.lower()}", p)
+                    for p in ("TABULATED_SOBOL", "BLUE_NOISE")]
+        return super().vary(axis, spec, ctx)
+
+
+ADAPTER = CyclesAdapter()

@@ -8,8 +8,17 @@ renders a tiny scene; only a library that survives is pinned with
 ``DRJIT_LIBLLVM_PATH`` before drjit is imported here. The probe's answer is
 cached for the process.
 
-Scenes are exported with the box reconstruction filter (Mitsuba's default
-Gaussian correlates neighbouring pixels) and ``fov_axis = y``.
+Scenes are exported with the renderer's declared pixel filter (``--pixel-filter``;
+the box by default, since Mitsuba's own default Gaussian correlates neighbouring
+pixels) and ``fov_axis = y``. ``mesh=SEGMENTS`` hands spheres and disks over as the
+triangles of :mod:`analytic_scenes.mesh` (what Cycles renders).
+
+``ADAPTER`` declares what Mitsuba can do: images only (its ``moment`` integrator
+gives second moments in XYZ, not per RGB channel), independent pixels with the box,
+one batch at a time (its LLVM backend threads by itself), reproducibility probed,
+any pixel filter its ``rfilter`` has, the scenes its exporter and integrators cannot
+express, and how ``furnace diagnose`` varies it (path depth and roulette in ``path``,
+the techniques in ``direct``).
 """
 from __future__ import annotations
 
@@ -26,9 +35,13 @@ from functools import lru_cache
 
 import numpy as np
 
+from estimators.theory import finite_variance, has_delta, single_bounce
+
 from ..batch import Batch
 from ..errors import FurnaceError
-from .base import RendererError
+from .base import DEPTHS, ROULETTE_DEPTH, TECHNIQUES, Adapter, Capabilities, RendererError, Variation, batch_from_image
+
+__all__ = ["MitsubaRenderer", "ADAPTER", "resolve_variant", "probe_llvm", "INTEGRATORS"]
 
 LLVM_CANDIDATES = (
     "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1",
@@ -209,11 +222,99 @@ class MitsubaRenderer:
         except Exception as e:
             raise RendererError(f"{self.name} failed to render: {e}") from None
         dt = time.perf_counter() - t0
-        cam = scene.camera
-        if img.shape[:2] != (cam.height, cam.width):
-            raise RendererError(f"{self.name} rendered shape {img.shape}, expected ({cam.height}, {cam.width}, 3)")
-        img = img[..., :3]
-        nonfinite = int(np.any(~np.isfinite(img), axis=2).sum())
-        return Batch(mean=img, spp=int(spp), seed=int(seed), seconds=dt, nonfinite=nonfinite,
-                     meta={"renderer": self.name, "mitsuba_variant": self.variant, "mitsuba_note": self.note,
-                           "mitsuba_version": mi.__version__})
+        return batch_from_image(img[..., :3] if img.ndim == 3 else img, scene, spp, seed, dt, self.name,
+                                meta={"mitsuba_variant": self.variant, "mitsuba_note": self.note,
+                                      "mitsuba_version": mi.__version__})
+
+
+class MitsubaAdapter(Adapter):
+    kind = "mitsuba"
+    title = "Mitsuba"
+    written = "mitsuba[:<integrator>][?variant=..&max_depth=..&rr_depth=..&emitter_samples=..&bsdf_samples=..&mesh=..]"
+    usage = "mitsuba"
+    environment_key = "mitsuba"
+    capabilities = Capabilities(moments=False, audit=False, independent_pixels=True, parallel=False,
+                                reproducible="probed", pixel_filters="any", cost="measured")
+
+    def default_name(self) -> str:
+        return "path"
+
+    def make(self, spec):
+        return MitsubaRenderer.from_spec(spec)
+
+    def theory_config(self, spec):
+        """Mitsuba's ``path`` / ``ptracer``: BSDF sampling with the throughput RR rule
+        q = min(max beta, 0.95) from ``rr_depth`` (default 5), as our mis-power with that depth."""
+        if spec.name in ("path", "ptracer"):
+            from estimators import get_variant
+            return get_variant("mis-power").replace(rr_depth=int(spec.option("rr_depth", 5)))
+        return None
+
+    def expressible(self, scene, spec) -> str:
+        from analytic_scenes import export as X
+        try:
+            X.to_mitsuba_xml(scene, pixel_filter=spec.pixel_filter)
+        except X.UnsupportedExport as e:
+            return f"not expressible for this renderer: {e}"
+        if spec.name == "direct":
+            if not single_bounce(scene):
+                return "direct lighting only: this scene's answer needs more than one bounce"
+            if spec.option("bsdf_samples") == 0 and has_delta(scene):
+                return "emitter samples only: light sampling cannot reach light through a delta (mirror) lobe"
+        elif spec.name == "ptracer" and has_delta(scene):
+            return "a light tracer cannot connect to a pinhole camera through a delta lobe the camera sees"
+        return ""
+
+    def estimator_skip(self, entry, scene, spec, finite_needed: bool) -> str:
+        tc = self.theory_config(spec)
+        if tc is not None:
+            ok, why = finite_variance(scene, tc)
+            if not ok:
+                return why + " (Mitsuba's RR rule; the batch-means test is not calibrated)"
+        return ""
+
+    def on_triangles(self, spec, segments: int):
+        return spec.with_options(mesh=int(segments))
+
+    def vary(self, axis: str, spec, ctx):
+        if axis == "depth" and spec.name == "path":
+            return [Variation(f"max_depth {d}", spec.with_options(max_depth=d), f"max_depth {d}", d, d) for d in DEPTHS]
+        if axis == "technique":
+            if not ctx.truncatable:
+                return "Mitsuba's techniques are set in its direct integrator, and this scene has no two-vertex closed form"
+            out = []
+            for name, o in {"bsdf": dict(emitter_samples=0, bsdf_samples=1), "light": dict(emitter_samples=1, bsdf_samples=0),
+                            "mis": dict(emitter_samples=1, bsdf_samples=1)}.items():
+                if name == "light" and ctx.delta:
+                    continue        # light sampling cannot reach light through a delta lobe
+                sp = spec.respec("mitsuba:direct").with_options(variant=spec.option("variant"), **o)
+                out.append(Variation(TECHNIQUES[name] + " (direct, 2 vertices)", sp, TECHNIQUES[name] + " (direct)", name, 2))
+            return out
+        if axis == "roulette" and spec.name == "path":
+            d = ROULETTE_DEPTH
+            return [Variation(f"Russian roulette from vertex 1 at max_depth {d}", spec.with_options(max_depth=d, rr_depth=1),
+                              f"RR on, max_depth {d}", "on", d),
+                    Variation(f"no Russian roulette at max_depth {d}", spec.with_options(max_depth=d, rr_depth=1000),
+                              f"RR off, max_depth {d}", "off", d)]
+        return super().vary(axis, spec, ctx)
+
+    def with_shorthands(self, spec, *, integrator=None, emitter_samples=None, bsdf_samples=None, variant=None):
+        """``--integrator``, ``--emitter-samples``, ``--bsdf-samples``, ``--mitsuba-variant`` as options."""
+        if bsdf_samples is not None and bsdf_samples < 0:
+            raise FurnaceError(f"--bsdf-samples must be >= 0, got {bsdf_samples}")
+        given = spec.display if spec.display != spec._derived_display() else None
+        base = spec.respec(f"mitsuba:{integrator or spec.name}", independent_pixels=spec.independent_pixels,
+                           gain=spec.gain, display=given, pixel_filter=spec.pixel_filter)
+        return base.with_options(**dict(spec.options)).with_options(
+            emitter_samples=emitter_samples, bsdf_samples=bsdf_samples, variant=variant)
+
+    def note(self, spec) -> str:
+        variant, note = resolve_variant(spec.option("variant", "auto"))
+        return f"Mitsuba variant that ran: {variant} ({note or 'as requested'})"
+
+    def environment(self) -> dict:
+        variant, note = resolve_variant("auto")
+        return {"variant": variant, "note": note or "as requested"}
+
+
+ADAPTER = MitsubaAdapter()

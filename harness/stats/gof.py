@@ -16,7 +16,7 @@ import numpy as np
 from . import distributions as D
 from .result import CheckResult
 
-__all__ = ["Interval", "Square", "SphereDomain", "chi2_gof"]
+__all__ = ["Interval", "Square", "SphereDomain", "chi2_gof", "sidak_level", "write_tables"]
 
 
 @dataclass(frozen=True)
@@ -72,8 +72,15 @@ class SphereDomain:
         return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
 
 
+def sidak_level(alpha: float, test_count: int) -> float:
+    """The level of each of ``test_count`` tests that keeps their family-wise rate at ``alpha`` (Sidak)."""
+    if isinstance(test_count, bool) or not isinstance(test_count, int) or test_count < 1:
+        raise ValueError(f"test_count must be an integer >= 1, got {test_count!r}")
+    return 1.0 - (1.0 - alpha) ** (1.0 / test_count)
+
+
 def chi2_gof(samples, pdf, domain, alpha: float, *, res: int | tuple = 32, quad: int = 5,
-             name: str = "chi2-gof", min_expected: float = 5.0) -> CheckResult:
+             name: str = "chi2-gof", min_expected: float = 5.0, test_count: int = 1) -> CheckResult:
     """Pearson chi-square of a sampler's histogram against its pdf.
 
     ``pdf`` takes points in the domain's natural space (as ``from_coords``
@@ -81,7 +88,13 @@ def chi2_gof(samples, pdf, domain, alpha: float, *, res: int | tuple = 32, quad:
     area or steradian). Expected counts per cell are N times the cell integral
     of the pdf (Gauss-Legendre, ``quad`` nodes per axis). Cells with expected
     count below ``min_expected`` are pooled into one; a sample landing where
-    the pdf integrates to zero fails outright."""
+    the pdf integrates to zero fails outright.
+
+    ``alpha`` is the family-wise rate of ``test_count`` such tests (as Mitsuba's
+    ``ChiSquareTest`` takes its test count): each is decided at the Sidak level
+    :func:`sidak_level`. The result's ``maps`` hold the tables, ``observed`` and
+    ``expected`` counts per cell (:func:`write_tables` writes them where a test fails)."""
+    alpha = sidak_level(alpha, test_count)
     c = domain.to_coords(samples)
     n = len(c)
     b = domain.bounds
@@ -105,11 +118,12 @@ def chi2_gof(samples, pdf, domain, alpha: float, *, res: int | tuple = 32, quad:
         W = np.outer(g0[1], g1[1])
         vals = np.asarray(pdf(domain.from_coords(np.stack([P0.ravel(), P1.ravel()], 1))), float).reshape(P0.shape) * W
         expected = vals.reshape(res[0], quad, res[1], quad).sum(axis=(1, 3)) * n
+    tables = {"observed": obs.reshape(res), "expected": expected.reshape(res)}
     obs, expected = obs.ravel(), expected.ravel()
     impossible = (expected <= 0) & (obs > 0)
     if impossible.any():
         k = int(obs[impossible].sum())
-        return CheckResult(name, math.inf, 0.0, alpha, False, f"{k} samples fell where the pdf is zero")
+        return CheckResult(name, math.inf, 0.0, alpha, False, f"{k} samples fell where the pdf is zero", maps=tables)
     small = expected < min_expected
     o = np.concatenate([obs[~small], [obs[small].sum()]]) if small.any() else obs
     e = np.concatenate([expected[~small], [expected[small].sum()]]) if small.any() else expected
@@ -120,4 +134,20 @@ def chi2_gof(samples, pdf, domain, alpha: float, *, res: int | tuple = 32, quad:
     total_e = expected.sum()
     p = float(D.chi2_sf(chi, dof)) if dof > 0 else 1.0
     msg = f"chi^2 = {chi:.4g} on {dof} dof ({int(small.sum())} cells pooled); pdf integrates to {total_e / n:.6f}"
-    return CheckResult(name, chi, p, alpha, p > alpha, msg, dof=dof)
+    return CheckResult(name, chi, p, alpha, p > alpha, msg, dof=dof, maps=tables)
+
+
+def write_tables(result: CheckResult, path) -> str:
+    """The chi-square's tables (observed and expected counts per cell, and their difference), as
+    text in ``path``, so that a failure can be looked at (Mitsuba's ``_dump_tables``). Returns the
+    path written."""
+    from pathlib import Path
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    obs, exp = np.atleast_2d(result.maps["observed"]), np.atleast_2d(result.maps["expected"])
+    with p.open("w") as f:
+        f.write(f"# {result.name}: {result.message}; p = {result.p_value:.3g} at level {result.alpha:.3g}\n")
+        for title, t in (("expected", exp), ("observed", obs), ("observed - expected", obs - exp)):
+            f.write(f"\n# {title} ({t.shape[0]} x {t.shape[1]} cells)\n")
+            np.savetxt(f, t, fmt="%.6g")
+    return str(p)

@@ -11,13 +11,12 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import analytic_scenes as A
-from analytic_scenes.mesh import SEGMENTS
 from estimators import get_variant, variant_names
 
 from ..errors import FurnaceError
+from ..renderers.spec import RendererSpec
 from ..runner import case_key
-from ..spec import RendererSpec
-from .applicability import auto_checks, renderer_skip
+from .applicability import renderer_skip, skip_reason
 from .settings import Settings
 
 __all__ = ["Case", "Pair", "Profile", "PROFILES", "Cases", "build_cases", "check_names"]
@@ -44,7 +43,8 @@ class Case:
 
     @property
     def variant(self) -> str | None:
-        return self.spec.name if self.spec.kind == "reference" else None
+        """The estimator's name as the catalogue keys its closed-form variances (ours), else None."""
+        return self.spec.adapter.estimator_name(self.spec)
 
     @property
     def independent_pixels(self) -> bool:
@@ -91,10 +91,10 @@ class Profile:
     size: int
 
     def pilots(self, spec) -> int:
-        return self.pilot_batches if spec.kind == "reference" else self.pilot_batches_means
+        return self.pilot_batches if spec.adapter.capabilities.moments else self.pilot_batches_means
 
     def choices(self, spec) -> tuple:
-        return self.batch_choices if spec.kind == "reference" else self.batch_choices_means
+        return self.batch_choices if spec.adapter.capabilities.moments else self.batch_choices_means
 
 
 PROFILES = {
@@ -163,23 +163,30 @@ AGAINST_SPECS = {"reference": "reference:mis-power", "mitsuba": "mitsuba:path"}
 
 
 def _against(settings: Settings, scene: str, size: int) -> Case:
-    """The second renderer of a two-sample comparison on ``scene``: Mitsuba measures pixels with the
-    tested renderer's filter; our tracer measures a box, so it cannot be the second renderer of one
-    that filters otherwise."""
-    pf = settings.renderer.pixel_filter if settings.renderer is not None else "box"
-    other = AGAINST_SPECS.get(settings.against, "reference:mis-power")
-    if settings.renderer is not None and settings.renderer.kind == "cycles":
-        # Cycles renders triangles: the second renderer must render the same ones
-        if other.startswith("reference"):
-            raise FurnaceError("Cycles renders the scene's spheres and disks as triangles and our tracer renders the "
-                               "exact shapes: compare it with --against mitsuba, which is given the same triangles")
-        other = f"{other}?mesh={int(settings.renderer.option('segments', SEGMENTS))}"
+    """The second renderer of a two-sample comparison on ``scene``. It must render the tested
+    renderer's geometry (given the same triangles where that one renders triangles) and measure
+    pixels with its filter: a second renderer that cannot is refused, naming those that can."""
+    tested = settings.renderer
+    pf = tested.pixel_filter if tested is not None else "box"
+    other = RendererSpec.parse(AGAINST_SPECS.get(settings.against, "reference:mis-power"))
+    segments = tested.adapter.triangles(tested) if tested is not None else None
+    if segments is not None:
+        meshed = other.adapter.on_triangles(other, segments)
+        if meshed is None:
+            can = [k for k, t in AGAINST_SPECS.items() if RendererSpec.parse(t).adapter.on_triangles(
+                RendererSpec.parse(t), segments) is not None]
+            raise FurnaceError(f"{tested.adapter.title} renders the scene's spheres and disks as triangles and "
+                               f"{other.adapter.title} renders the exact shapes: compare it with "
+                               f"{' or '.join('--against ' + k for k in can)}, which is given the same triangles")
+        other = meshed
     if pf == "box":
         return Case(scene, other, (), size)
-    if other.startswith("reference"):
-        raise FurnaceError(f"our tracer measures pixels with a box: it cannot be the second renderer of one with a "
-                           f"{pf} filter (use --against mitsuba, which takes the same filter)")
-    return Case(scene, RendererSpec.parse(other, pixel_filter=pf), (), size)
+    if other.adapter.capabilities.pixel_filters != "any":
+        can = [k for k, t in AGAINST_SPECS.items() if RendererSpec.parse(t).adapter.capabilities.pixel_filters == "any"]
+        raise FurnaceError(f"{other.adapter.title} measures pixels with a box: it cannot be the second renderer of "
+                           f"one with a {pf} filter (use {' or '.join('--against ' + k for k in can)}, which takes the "
+                           "same filter)")
+    return Case(scene, other.respec(other.text, pixel_filter=pf), (), size)
 
 
 def _with_user_scenes(settings: Settings, catalogue: list, users: list, sz: int) -> Cases:
@@ -187,7 +194,6 @@ def _with_user_scenes(settings: Settings, catalogue: list, users: list, sz: int)
     scene the renderer under test (default: our mis-power) compared with the second renderer
     (``against``; our tracer when it is 'closed-form'). A user scene the second renderer cannot
     render is refused before anything runs, with the reason."""
-    from .applicability import skip_reason
     rest = build_cases(replace(settings, scenes=tuple(catalogue))) if catalogue else Cases([], [], [])
     if settings.renderer is not None:
         specs = [settings.renderer]
@@ -197,8 +203,7 @@ def _with_user_scenes(settings: Settings, catalogue: list, users: list, sz: int)
     for s in users:
         scene = A.get(s).scene(sz, sz)
         other = _against(settings, s, sz)
-        why = renderer_skip(s, scene, other.spec) or (skip_reason(other, scene) if other.spec.kind == "reference"
-                                                       else "")
+        why = renderer_skip(s, scene, other.spec) or skip_reason(other, scene)
         if why:
             raise FurnaceError(f"{s}: the second renderer ({other.spec.text}) cannot render it: {why}")
         for sp in specs:
@@ -209,6 +214,12 @@ def _with_user_scenes(settings: Settings, catalogue: list, users: list, sz: int)
             cases.append(c)
             comparisons.append((c, other))
     return Cases(cases, list(rest.pairs), comparisons)
+
+
+def _ours(scene: str, variant: str, size: int) -> Case:
+    """A case of our tracer's ``variant`` with the checks its adapter runs by default (theory's)."""
+    spec = RendererSpec.parse(f"reference:{variant}")
+    return Case(scene, spec, spec.adapter.default_checks(scene, spec), size)
 
 
 def build_cases(settings: Settings) -> Cases:
@@ -226,30 +237,22 @@ def build_cases(settings: Settings) -> Cases:
     if users:
         return _with_user_scenes(settings, [s for s in names if s not in users], users, sz)
     spec = settings.renderer
-    if spec is not None and spec.kind != "reference":
-        if settings.estimators:
+    if spec is not None:                          # one renderer (ours with a variant, or another) on every scene
+        if settings.estimators and not spec.adapter.capabilities.theory:
             raise FurnaceError("--estimators applies to the reference tracer only; drop --renderer or --estimators")
-        cases, comparisons = [], []
-        for s in names:
-            c = Case(s, spec, ("unbiased", "pixels"), sz, skip=renderer_skip(s, A.get(s).scene(sz, sz), spec))
-            cases.append(c)
-            if settings.against != "closed-form":
-                comparisons.append((c, _against(settings, s, sz)))
-        return Cases(cases, [], comparisons)
-    if spec is not None:                          # reference:<variant>[?options]: that estimator, this spec
-        v = spec.text.removeprefix("reference:") or "mis-power"
-        cases = [Case(s, spec, auto_checks(s, v), sz) for s in names]
+        cases = [Case(s, spec, spec.adapter.default_checks(s, spec), sz,
+                      skip=renderer_skip(s, A.get(s).scene(sz, sz), spec)) for s in names]
         comparisons = [(c, _against(settings, c.scene, sz)) for c in cases] \
             if settings.against != "closed-form" else []
         return Cases(cases, [], comparisons)
     estimators = settings.estimators
     if estimators:
-        cases = [Case(s, f"reference:{v}", auto_checks(s, v), sz) for s in names for v in estimators]
+        cases = [_ours(s, v, sz) for s in names for v in estimators]
         comparisons = [(c, _against(settings, c.scene, sz)) for c in cases] \
             if settings.against != "closed-form" else []
         return Cases(cases, [], comparisons)
     plan = QUICK_PLAN if settings.profile == "quick" else _full_plan()
-    cases = [Case(s, f"reference:{v}", auto_checks(s, v), sz) for s in names for v in plan.get(s, [])]
+    cases = [_ours(s, v, sz) for s in names for v in plan.get(s, [])]
     pairs = []
     if "open-furnace-diffuse" in names:
         cases.append(Case("open-furnace-diffuse", "reference:uniform", ("convergence",), sz,

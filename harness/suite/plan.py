@@ -36,13 +36,12 @@ import numpy as np
 from ..stats import checks
 from ..stats.distributions import chi2_isf, chi2_ppf
 from ..stats.power import t_isf
+from . import registry
+from .registry import LEVELS, level_purpose, level_spp
 
 __all__ = ["Plan", "pilot_variance", "plan_case", "render_cost", "expected_rows", "extension_reaches", "LEVELS",
            "level_purpose", "level_spp", "TIMING_FACTOR", "FIRST_LOOK_SHARE", "EXTEND_MAX", "LOOK_FRACTIONS",
            "obf_spending", "look_batches", "needed_spp"]
-
-LEVELS = (1, 2)
-"""Convergence levels: level k renders the main batches' spp / 4^k."""
 
 TIMING_FACTOR = 4
 """The timing batch renders this many times the pilot's spp."""
@@ -86,15 +85,6 @@ def look_batches(B: int, fractions=LOOK_FRACTIONS) -> list:
 POWER = 0.99
 
 
-def level_purpose(k: int) -> str:
-    """The batches' purpose for convergence level k (part of their seeds' key)."""
-    return f"level{k}"
-
-
-def level_spp(spp: int, k: int) -> int:
-    return max(1, spp // 4**k)
-
-
 @dataclass(frozen=True)
 class Plan:
     """``batches`` x ``spp`` for one case; ``capped``: the profile's limits stopped it short of
@@ -109,8 +99,7 @@ class Plan:
 
 def expected_rows(cases, pairs, comparisons) -> int:
     """An upper bound of the statistical rows of a run (Holm's m): the plan's threshold."""
-    per = {"unbiased": 1, "pixels": 2, "variance": 1, "convergence": 1}
-    return max(1, sum(per.get(chk, 0) for c in cases for chk in c.checks) + len(pairs) + 2 * len(comparisons))
+    return max(1, sum(registry.holm_rows(c.checks) for c in cases) + len(pairs) + 2 * len(comparisons))
 
 
 def _relative_scale(ref):
@@ -177,12 +166,11 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float) -
     var = pilot_variance(pilot, ref)
     pixels = int(ref.mask.size)
     overhead, per_sample = render_cost(pilot, timing, pixels)
-    floor = prof.min_spp
-    if "convergence" in case.checks:
-        floor = max(floor, 64)
+    floor = max([prof.min_spp] + [registry.get(n).min_spp for n in case.checks])
+    skew_floor = any(registry.get(n).skew_floor for n in case.checks)
     plans = []
     for B in prof.choices(case.spec):
-        if "pixels" in case.checks and pilot.skewness:
+        if skew_floor and pilot.skewness:
             floor_b = max(floor, int(math.ceil((pilot.skewness / checks.MAX_MEAN_SKEW) ** 2 / B)))
         else:
             floor_b = floor

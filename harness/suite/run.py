@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import time
 from pathlib import Path
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import analytic_scenes as A
 
@@ -20,6 +20,7 @@ from ..store import RunStore
 from .applicability import reference_for, skip_reason
 from .cases import PROFILES
 from .images import write_case_images
+from . import registry
 from .plan import (EXTEND_MAX, FIRST_LOOK_SHARE, LEVELS, TIMING_FACTOR, expected_rows, extension_reaches,
                    level_purpose, level_spp, look_batches, obf_spending, plan_case)
 from .settings import Settings
@@ -44,165 +45,181 @@ def _merge(cases, pairs, comparisons) -> list:
 def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: RunStore, run_id: str,
               workers: int | None = None, observer: Observer | None = None, diagnostics_dir=None,
               executor=None) -> Verdict:
-    """``executor``: where batches render (default: the local process pool of ``workers``)."""
+    """Pilot, plan, the main batches with their interim looks, the first look's decision, a second
+    look where the budget allows, then images and notes. ``executor``: where batches render
+    (default: the local process pool of ``workers``)."""
     t0 = time.perf_counter()
-    prof = PROFILES[settings.profile]
-    alpha, seed = settings.alpha, settings.seed
-    runner = Runner(store, run_id, workers=workers, observer=observer, executor=executor)
-    all_cases = _merge(cases, pairs, comparisons)
-    scenes = {c.key: A.get(c.scene).scene(c.size, c.size) for c in all_cases}
-    refs, skips = {}, {}
-    for c in all_cases:
-        skips[c.key] = c.skip or skip_reason(c, scenes[c.key])
-        if not skips[c.key]:
-            e = A.get(c.scene)
-            refs[c.key] = e, reference_for(e, scenes[c.key], c.spec.config(), c.spec.pixel_filter, c.depth)
-    live = [c for c in all_cases if not skips[c.key]]
-    two_sample_only = {x.key for ab in comparisons for x in ab if not getattr(A.get(x.scene), "closed_form", True)}
-    # ---- pilot, and for another renderer one timing batch at a larger spp (its render call's overhead)
-    tasks = []
-    for c in live:
-        n_pilot = prof.pilots(c.spec)
-        tasks += [Task(c.key, "pilot", i, c.spec, scenes[c.key], prof.pilot_spp, sd)
-                  for i, sd in enumerate(batch_seeds(seed, c.key, "pilot", n_pilot))]
-        if c.spec.kind != "reference":             # (our tracer plans from samples: see plan.py)
-            tasks.append(Task(c.key, "timing", 0, c.spec, scenes[c.key], TIMING_FACTOR * prof.pilot_spp,
-                              batch_seeds(seed, c.key, "timing", 1)[0]))
-    pil = runner.run(tasks, "pilot")
-    pilots, plans, notes = {}, {}, []
-    # Holm's strictest threshold at the first look (the plan aims at it)
-    alpha_thr = alpha * FIRST_LOOK_SHARE / expected_rows(live, pairs, comparisons)
-    for c in live:
-        got = [pil.get((c.key, "pilot", i)) for i in range(prof.pilots(c.spec))]
-        if any(b is None for b in got):
-            continue
-        pilots[c.key] = stack(got)
-        target = settings.tolerance or settings.target_bias
-        if c.key in two_sample_only:     # a scene without closed form: its Welch test carries both sides'
-            target /= math.sqrt(2.0)     # variances; each side plans for half of the squared target
-        plans[c.key] = plan_case(c, pilots[c.key], pil.get((c.key, "timing", 0)), refs[c.key][1], prof,
-                                 alpha_thr, target)
-        if c.spp is not None:            # a fixed spp (furnace diagnose's sample-count axis)
-            plans[c.key] = replace(plans[c.key], spp=c.spp, capped=False)
-        if plans[c.key].capped:
-            notes.append(f"{c.name}: the plan that reaches the target exceeds the profile's {prof.max_spp} spp "
-                         f"per batch; {plans[c.key].batches} batches at the cap")
-    # ---- main batches in stages, with interim looks (sequential stopping), then the first look's
-    # final decision; O'Brien-Fleming spending of the first look's alpha over its stages
-    look1 = alpha * FIRST_LOOK_SHARE
-    m = expected_rows(live, pairs, comparisons)
-    spend = obf_spending(look1)
-    stages = {c.key: look_batches(plans[c.key].batches) for c in live if c.key in plans}
-    running = set(stages)
-    run = _Run(settings, runner, skips, refs, scenes, pilots)
-    res, batches, stacks, final = run.res, run.batches, run.stacks, {}
-    saved = 0
-    for k, a_k in enumerate(spend):
-        last = k == len(spend) - 1
-        tasks = []
-        for c in live:
-            if c.key not in running:
-                continue
-            st_k = stages[c.key]
-            lo = batches.get(c.key, 0)
-            hi = st_k[min(k, len(st_k) - 1)] if not last else st_k[-1]
-            B, spp = plans[c.key].batches, plans[c.key].spp
-            seeds = batch_seeds(seed, c.key, "main", B)
-            tasks += [Task(c.key, "main", i, c.spec, scenes[c.key], spp, seeds[i]) for i in range(lo, hi)]
-            batches[c.key] = hi
-            if last and "convergence" in c.checks:
-                for lv in LEVELS:
-                    tasks += [Task(c.key, level_purpose(lv), i, c.spec, scenes[c.key], level_spp(spp, lv), sd)
-                              for i, sd in enumerate(batch_seeds(seed, c.key, level_purpose(lv), B))]
-        res.update(runner.run(tasks, "batches" if last else f"batches (look {k + 1})"))
-        look = [c for c in all_cases if c.key in running or (last and c.key not in final)]
-        rows_k = []
-        for c in look:
-            rows_k += _case_rows(c, run, notes if last else [])
-        if last:
-            rows_k += [pair_row(p, stacks, skips, refs, alpha) for p in pairs]
-            for a_case, b_case in comparisons:
-                st = stacks.get(a_case.key)
-                rows_k += [replace(r, spp=st.spp if st else None, batches=st.n if st else None)
-                           for r in comparison_rows(a_case, b_case, stacks, skips, refs, settings)]
-        rows_k = decide(rows_k, settings, alpha=a_k, m=m)
-        if last:
-            final["rest"] = rows_k
-            break
-        for key in list(running):
-            rs = [r for r in rows_k if r.key == key]
-            if _stops(rs, settings):
-                running.discard(key)
-                final[key] = rs
-                saved += plans[key].batches - batches[key]
-    rows = [r for key, rs in final.items() if key != "rest" for r in rs] + final["rest"]
-    order = {c.name: i for i, c in enumerate(all_cases)}
-    rows.sort(key=lambda r: order.get(r.case, len(order)))
-    if saved:
-        stopped = [k for k in final if k != "rest"]
-        notes.append(f"sequential looks stopped {len(stopped)} cases early: {saved} planned batches not rendered")
-    # ---- second look: more batches for the cases that could not see the target bias, if the
-    # budget allows; the look is paid for in alpha (Bonferroni over the two looks: FWER <= alpha)
-    extend = _extensions(rows, all_cases, batches, settings, prof, (alpha - look1) / max(m, 1))
-    extend = {k: v for k, v in extend.items() if k in running}
-    if extend:
-        tasks = [Task(c.key, "main", i, c.spec, scenes[c.key], plans[c.key].spp, sd)
-                 for c in all_cases if c.key in extend
-                 for i, sd in enumerate(batch_seeds(seed, c.key, "main", extend[c.key])) if i >= batches[c.key]]
-        res.update(runner.run(tasks, "second look"))
-        new_rows = []
-        for c in all_cases:
-            if c.key in extend:
-                batches[c.key] = extend[c.key]
-                new_rows += _case_rows(c, run, [])
-        new_rows = decide(new_rows, settings, alpha=alpha - look1, m=m)
-        keys = set(extend)
-        rows = [r for r in rows if r.key not in keys] + new_rows
-        notes.append(f"second look (alpha {alpha - look1:g}) for {len(extend)} cases: {len(tasks)} batches added")
+    run = _Run(settings, Runner(store, run_id, workers=workers, observer=observer, executor=executor),
+               _merge(cases, pairs, comparisons), list(pairs), list(comparisons))
+    run.pilot_and_plan()
+    rows = run.first_look()
+    rows = run.second_look(rows)
     images = {}
     if diagnostics_dir is not None:
         rows = write_diagnostics(rows, diagnostics_dir)
-        images = write_case_images(all_cases, run.stacks, refs, Path(diagnostics_dir) / "cases")
-    notes.append(f"{runner.rendered} batches rendered, {runner.reused} reused from the run store")
-    data = {c.name: (run.stacks[c.key], refs[c.key][1]) for c in all_cases if c.key in run.stacks and c.key in refs}
-    return Verdict(rows, alpha, settings.target_bias, run_id, time.perf_counter() - t0, notes, images, data)
+        images = write_case_images(run.cases, run.stacks, run.refs, Path(diagnostics_dir) / "cases")
+    run.notes.append(f"{run.runner.rendered} batches rendered, {run.runner.reused} reused from the run store")
+    data = {c.name: (run.stacks[c.key], run.refs[c.key][1]) for c in run.cases if c.key in run.stacks and c.key in run.refs}
+    return Verdict(rows, settings.alpha, settings.target_bias, run_id, time.perf_counter() - t0, run.notes, images, data)
 
 
-@dataclass
 class _Run:
-    """What a run knows about its cases as it goes, keyed by case key: skip reasons, (entry,
-    reference), scenes, pilot stacks, the main batches counted so far, every rendered batch,
-    and the stacks the checks used."""
-    settings: Settings
-    runner: Runner
-    skips: dict
-    refs: dict
-    scenes: dict
-    pilots: dict
-    batches: dict = field(default_factory=dict)
-    res: dict = field(default_factory=dict)
-    stacks: dict = field(default_factory=dict)
+    """One suite run as it goes, keyed by case key: the merged cases, their scenes, skip reasons,
+    (entry, reference), pilot stacks and plans; the main batches counted so far, every rendered
+    batch, and the stacks the checks used; the notes for the verdict."""
 
+    def __init__(self, settings: Settings, runner: Runner, cases: list, pairs: list, comparisons: list):
+        self.settings, self.runner, self.cases, self.pairs, self.comparisons = settings, runner, cases, pairs, comparisons
+        self.prof = PROFILES[settings.profile]
+        self.scenes = {c.key: A.get(c.scene).scene(c.size, c.size) for c in cases}
+        self.skips, self.refs = {}, {}
+        for c in cases:
+            self.skips[c.key] = c.skip or skip_reason(c, self.scenes[c.key])
+            if not self.skips[c.key]:
+                e = A.get(c.scene)
+                self.refs[c.key] = e, reference_for(e, self.scenes[c.key], c.spec.config(), c.spec.pixel_filter,
+                                                    c.depth)
+        self.live = [c for c in cases if not self.skips[c.key]]
+        self.m = expected_rows(self.live, pairs, comparisons)
+        self.pilots, self.plans, self.notes = {}, {}, []
+        self.batches, self.res, self.stacks = {}, {}, {}
+        self.running: set = set()
 
-def _case_rows(c, run: _Run, notes: list) -> list:
-    """The rows of one case from its main batches (the first ``run.batches[c.key]`` of them)."""
-    settings, runner, skips, refs, scenes, pilots, res, stacks, batches = (
-        run.settings, run.runner, run.skips, run.refs, run.scenes, run.pilots, run.res, run.stacks, run.batches)
-    alpha = settings.alpha
-    if skips[c.key]:
-        return [replace(skip_row(c.name, chk, skips[c.key], alpha), key=c.key) for chk in c.checks]
-    err = runner.errors.get(c.key)
-    got = [res.get((c.key, "main", i)) for i in range(batches[c.key])] if c.key in batches else [None]
-    if err or any(b is None for b in got):
-        return [Row(c.name, CheckResult("render", math.nan, 0.0, alpha, False,
-                                        f"renderer failed: {err or 'missing batches'}"), status="FAIL", key=c.key)]
-    st = stacks[c.key] = stack(got)
-    e, ref = refs[c.key]
-    truncated = sum(b.meta.get("truncated_paths", 0) for b in got)
-    if truncated:
-        notes.append(f"{c.name}: {truncated} paths reached the hard depth cap (reported as bias)")
-    return [replace(r, spp=st.spp, batches=st.n, key=c.key)
-            for r in case_rows(CaseData(c, st, e, ref, scenes[c.key], pilots.get(c.key), res), settings)]
+    def _tasks(self, c, purpose: str, n: int, spp: int, start: int = 0) -> list:
+        seeds = batch_seeds(self.settings.seed, c.key, purpose, n)
+        return [Task(c.key, purpose, i, c.spec, self.scenes[c.key], spp, seeds[i]) for i in range(start, n)]
+
+    # ---------------------------------------------------------------- pilot and plan
+    def pilot_and_plan(self) -> None:
+        """Each live case's pilot, and for a renderer whose cost is measured one timing batch at a
+        larger spp (its render call's overhead); then its plan, aimed at Holm's strictest threshold
+        at the first look."""
+        prof, settings = self.prof, self.settings
+        tasks = []
+        for c in self.live:
+            tasks += self._tasks(c, "pilot", prof.pilots(c.spec), prof.pilot_spp)
+            if c.spec.adapter.capabilities.cost == "measured":   # (a plan that counts samples needs none: plan.py)
+                tasks += self._tasks(c, "timing", 1, TIMING_FACTOR * prof.pilot_spp)
+        pil = self.runner.run(tasks, "pilot")
+        alpha_thr = settings.alpha * FIRST_LOOK_SHARE / self.m
+        two_sample_only = {x.key for ab in self.comparisons for x in ab if not A.get(x.scene).closed_form}
+        for c in self.live:
+            got = [pil.get((c.key, "pilot", i)) for i in range(prof.pilots(c.spec))]
+            if any(b is None for b in got):
+                continue
+            self.pilots[c.key] = stack(got)
+            target = settings.tolerance or settings.target_bias
+            if c.key in two_sample_only:     # a scene without closed form: its Welch test carries both sides'
+                target /= math.sqrt(2.0)     # variances; each side plans for half of the squared target
+            plan = plan_case(c, self.pilots[c.key], pil.get((c.key, "timing", 0)), self.refs[c.key][1], prof,
+                             alpha_thr, target)
+            if c.spp is not None:            # a fixed spp (furnace diagnose's sample-count axis)
+                plan = replace(plan, spp=c.spp, capped=False)
+            self.plans[c.key] = plan
+            if plan.capped:
+                self.notes.append(f"{c.name}: the plan that reaches the target exceeds the profile's {prof.max_spp} "
+                                  f"spp per batch; {plan.batches} batches at the cap")
+
+    # ---------------------------------------------------------------- the first look
+    def first_look(self) -> list:
+        """The main batches in stages, with interim looks (sequential stopping: O'Brien-Fleming
+        spending of the first look's alpha over its stages), then the first look's decision."""
+        settings = self.settings
+        spend = obf_spending(settings.alpha * FIRST_LOOK_SHARE)
+        stages = {c.key: look_batches(self.plans[c.key].batches) for c in self.live if c.key in self.plans}
+        self.running = set(stages)
+        final, saved = {}, 0
+        for k, a_k in enumerate(spend):
+            last = k == len(spend) - 1
+            tasks = []
+            for c in self.live:
+                if c.key not in self.running:
+                    continue
+                st_k = stages[c.key]
+                lo = self.batches.get(c.key, 0)
+                hi = st_k[min(k, len(st_k) - 1)] if not last else st_k[-1]
+                B, spp = self.plans[c.key].batches, self.plans[c.key].spp
+                tasks += self._tasks(c, "main", B, spp)[lo:hi]
+                self.batches[c.key] = hi
+                if last and any(registry.get(n).levels for n in c.checks):
+                    for lv in LEVELS:
+                        tasks += self._tasks(c, level_purpose(lv), B, level_spp(spp, lv))
+            self.res.update(self.runner.run(tasks, "batches" if last else f"batches (look {k + 1})"))
+            look = [c for c in self.cases if c.key in self.running or (last and c.key not in final)]
+            rows_k = []
+            for c in look:
+                rows_k += self.case_rows(c, self.notes if last else [])
+            if last:
+                rows_k += self._pair_and_comparison_rows()
+            rows_k = decide(rows_k, settings, alpha=a_k, m=self.m)
+            if last:
+                final["rest"] = rows_k
+                break
+            for key in list(self.running):
+                rs = [r for r in rows_k if r.key == key]
+                if _stops(rs, settings):
+                    self.running.discard(key)
+                    final[key] = rs
+                    saved += self.plans[key].batches - self.batches[key]
+        rows = [r for key, rs in final.items() if key != "rest" for r in rs] + final["rest"]
+        order = {c.name: i for i, c in enumerate(self.cases)}
+        rows.sort(key=lambda r: order.get(r.case, len(order)))
+        if saved:
+            stopped = [k for k in final if k != "rest"]
+            self.notes.append(f"sequential looks stopped {len(stopped)} cases early: {saved} planned batches not "
+                              "rendered")
+        return rows
+
+    def _pair_and_comparison_rows(self) -> list:
+        settings, stacks = self.settings, self.stacks
+        rows = [pair_row(p, stacks, self.skips, self.refs, settings.alpha) for p in self.pairs]
+        for a_case, b_case in self.comparisons:
+            st = stacks.get(a_case.key)
+            rows += [replace(r, spp=st.spp if st else None, batches=st.n if st else None)
+                     for r in comparison_rows(a_case, b_case, stacks, self.skips, self.refs, settings)]
+        return rows
+
+    # ---------------------------------------------------------------- the second look
+    def second_look(self, rows: list) -> list:
+        """More batches for the cases that could not see the target bias, if the budget allows; the
+        look is paid for in alpha (Bonferroni over the two looks: FWER <= alpha)."""
+        settings = self.settings
+        look1 = settings.alpha * FIRST_LOOK_SHARE
+        extend = _extensions(rows, self.cases, self.batches, settings, self.prof, (settings.alpha - look1) / max(self.m, 1))
+        extend = {k: v for k, v in extend.items() if k in self.running}
+        if not extend:
+            return rows
+        tasks = [t for c in self.cases if c.key in extend
+                 for t in self._tasks(c, "main", extend[c.key], self.plans[c.key].spp, start=self.batches[c.key])]
+        self.res.update(self.runner.run(tasks, "second look"))
+        new_rows = []
+        for c in self.cases:
+            if c.key in extend:
+                self.batches[c.key] = extend[c.key]
+                new_rows += self.case_rows(c, [])
+        new_rows = decide(new_rows, settings, alpha=settings.alpha - look1, m=self.m)
+        self.notes.append(f"second look (alpha {settings.alpha - look1:g}) for {len(extend)} cases: {len(tasks)} "
+                          "batches added")
+        return [r for r in rows if r.key not in set(extend)] + new_rows
+
+    # ---------------------------------------------------------------- a case's rows
+    def case_rows(self, c, notes: list) -> list:
+        """The rows of one case from its main batches (the first ``self.batches[c.key]`` of them)."""
+        alpha = self.settings.alpha
+        if self.skips[c.key]:
+            return [replace(skip_row(c.name, chk, self.skips[c.key], alpha), key=c.key) for chk in c.checks]
+        err = self.runner.errors.get(c.key)
+        got = [self.res.get((c.key, "main", i)) for i in range(self.batches[c.key])] if c.key in self.batches else [None]
+        if err or any(b is None for b in got):
+            return [Row(c.name, CheckResult("render", math.nan, 0.0, alpha, False,
+                                            f"renderer failed: {err or 'missing batches'}"), status="FAIL", key=c.key)]
+        st = self.stacks[c.key] = stack(got)
+        e, ref = self.refs[c.key]
+        truncated = sum(b.meta.get("truncated_paths", 0) for b in got)
+        if truncated:
+            notes.append(f"{c.name}: {truncated} paths reached the hard depth cap (reported as bias)")
+        d = CaseData(c, st, e, ref, self.scenes[c.key], self.pilots.get(c.key), self.res)
+        return [replace(r, spp=st.spp, batches=st.n, key=c.key) for r in case_rows(d, self.settings)]
 
 
 def _stops(rows, settings) -> bool:

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import analytic_scenes as A
 
 from ..errors import FurnaceError
-from ..spec import RendererSpec
+from ..renderers.spec import RendererSpec
 
 __all__ = ["Settings", "PROFILE_NAMES", "AGAINST"]
 

@@ -15,51 +15,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 
-from ..batch import stack
+from ..errors import EXIT_CODES
 from ..io.exr import write_zmap
 from ..stats import checks, multiple
 from ..stats.distributions import norm_isf, t_isf
 from ..stats.power import detectable_bias
-from ..stats.result import CheckResult
-from .plan import LEVELS, level_purpose
+from .registry import run_check
+from .rows import STATUSES, CaseData, Row, skip_row
 
 __all__ = ["STATUSES", "EXIT_CODES", "Row", "Verdict", "CaseData", "case_rows", "pair_row", "comparison_rows", "decide",
-           "write_diagnostics"]
-
-
-STATUSES = ("PASS", "FAIL", "INCONCLUSIVE", "SKIP")
-EXIT_CODES = {"pass": 0, "fail": 1, "usage": 2, "inconclusive": 3, "interrupted": 130}
-"""Exit status of a run: 0 every check passed (and could have seen the target bias), 1 a check
-failed, 2 bad usage or input, 3 nothing failed but some check was inconclusive, 130 interrupted."""
-
-
-@dataclass(frozen=True)
-class Row:
-    """One verdict row. ``detectable``: for a bias test, the smallest relative bias it detects with
-    99% power at Holm's strictest threshold, from the final data; ``needs_spp``: the spp per batch
-    (at the same number of batches) with which it would reach the target; ``spp``, ``batches``:
-    what the case rendered; ``reason``: why a row is INCONCLUSIVE."""
-    case: str
-    check: CheckResult
-    adjusted_p: float | None = None
-    status: str = "PASS"          # PASS / FAIL / INCONCLUSIVE / SKIP
-    diagnostics: str = ""
-    detectable: float | None = None
-    needs_spp: int | None = None
-    spp: int | None = None
-    batches: int | None = None
-    reason: str = ""
-    key: str = ""                 # the case's key (rows of one case are decided again at a second look)
-
-    @property
-    def promises_bias(self) -> bool:
-        """A test of the mean bias in relative units, which the run's target applies to."""
-        c = self.check
-        return c.bias_unit == "relative" and c.se is not None and self.status != "SKIP" and c.alpha > 0
+           "write_diagnostics", "skip_row"]
 
 
 @dataclass
@@ -106,29 +74,14 @@ class Verdict:
         return sum(1 for r in bias if r.detectable is not None and r.detectable <= self.target_bias), len(bias)
 
 
-class CaseData(NamedTuple):
-    """What the checks of one case read: the case, its main batches stacked, the catalogue
-    entry, the reference, the scene, the pilot stack, and every rendered batch of the run
-    (keyed (case, purpose, index): the convergence levels are there)."""
-    case: object
-    st: object
-    entry: object
-    ref: object
-    scene: object
-    pilot: object
-    batches: dict
-
-
-def skip_row(name: str, check: str, reason: str, alpha: float) -> Row:
-    return Row(name, CheckResult.skip(check, reason, alpha), status="SKIP")
-
-
 def case_rows(d: CaseData, settings) -> list:
-    """The rows of one rendered case: finite samples, seeds (other renderers), then its checks."""
+    """The rows of one rendered case: finite samples and their range (per sample where the renderer
+    audits them, else pixel values), seeds (a renderer not seeded by construction), then its checks."""
     c, st, ref = d.case, d.st, d.ref
     audit = st.audit
     above = d.scene.absurd_sample
-    if c.spec.kind == "reference":              # our tracer audits its samples, others are judged on pixels
+    caps = c.spec.adapter.capabilities
+    if caps.audit:                              # a renderer that audits its samples, others are judged on pixels
         total = st.n * st.spp * ref.mask.size
         first = (audit or {}).get("first", {})
         fin = checks.nonfinite_check(st.nonfinite, total, first=first.get("nonfinite"))
@@ -148,82 +101,12 @@ def case_rows(d: CaseData, settings) -> list:
         rng = checks.sample_range_check(neg, big, total, above, unit=unit, first_negative=fneg, first_huge=fbig,
                                         nonfinite=st.nonfinite, judge_negative=False)
     rows = [Row(c.name, fin), Row(c.name, rng, status="SKIP" if rng.skipped else "PASS")]
-    if c.spec.kind != "reference":
+    if caps.reproducible != "by construction":   # different seeds must give different images
         sc = checks.seed_check(st.means, st.seeds, ref.value, ref.mask)
         rows.append(Row(c.name, sc, status="SKIP" if sc.skipped else "PASS"))
     for chk in c.checks:
         rows += run_check(chk, d, settings)
     return rows
-
-
-def _filter_hint(res: CheckResult, st, ref) -> CheckResult:
-    """A renderer judged as filtering with a box whose error sits next to region boundaries and
-    not farther in: say so, and name the option (the hint shows where the row does not pass)."""
-    h = checks.boundary_concentration(st.means, ref.value, ref.mask)
-    if h is None or not h["concentrated"]:
-        return res
-    n, f = h["near"], h["far"]
-    hint = (f"; the error sits next to region boundaries ({n['bias']:+.3g}, t = {n['t']:.1f} on the {n['pixels']} "
-            f"pixels within {checks.BOUNDARY_REACH} of one; {f['bias']:+.3g}, t = {f['t']:.1f} on the {f['pixels']} "
-            "farther in): what a pixel filter wider than the box gives -- declare the renderer's with "
-            "--pixel-filter (e.g. gaussian:0.5, Mitsuba's default)")
-    return replace(res, message=res.message + hint, extra={**res.extra, "boundary": h})
-
-
-def run_check(chk: str, d: CaseData, settings) -> list:
-    c, st, e, ref, scene, pilot = d.case, d.st, d.entry, d.ref, d.scene, d.pilot
-    alpha, tolerance = settings.alpha, settings.tolerance
-    if chk == "unbiased":
-        cfg = c.spec.config() if c.spec.kind == "reference" else None
-        if cfg is not None and cfg.force_u is not None:
-            return [skip_row(c.name, "image-mean", "uniforms forced to an end of [0, 1) (force_u): the image's "
-                                                   "expectation is not the closed form; the sample checks judge it",
-                             alpha)]
-        res = checks.global_mean_test(st.means, ref.value, ref.mask, alpha, tolerance=tolerance)
-        if c.spec.kind != "reference" and c.spec.pixel_filter == "box" and ref.measurement == "box":
-            res = _filter_hint(res, st, ref)
-        return [Row(c.name, res)]
-    if chk == "pixels":
-        if pilot is None:
-            return [skip_row(c.name, "pixels", "no pilot", alpha)]
-        if c.spec.pixel_filter != "box":
-            return [skip_row(c.name, "pixels", f"a {c.spec.pixel_filter} pixel filter spreads each sample over "
-                                               "neighbouring pixels: the per-pixel tests need independent pixels",
-                             alpha)]
-        if not c.independent_pixels:
-            return [skip_row(c.name, "pixels", "the renderer does not guarantee independent pixels "
-                                               "(--independent-pixels to combine pixel tests)", alpha)]
-        skew = pilot.skewness
-        if skew is None:
-            # no third moments: the pooled skewness of standardised batch means of
-            # the main batches, scaled to one sample (a single number for the image)
-            skew = st.batch_mean_skewness() * math.sqrt(st.spp)
-        ok, why = checks.pixel_skew_ok(skew, st.n * st.spp)
-        if not ok:
-            return [skip_row(c.name, "pixels", why, alpha)]
-        testable = checks.testable_pixels(pilot.means, ref.value, ref.mask, pilot.variances, st.spp)
-        chi, mz = checks.pixel_tests(st.means, ref.value, ref.mask, alpha, testable=testable)
-        return [Row(c.name, chi), Row(c.name, mz)]
-    if chk == "variance":
-        sig = e.variance(c.variant, scene, ref.measurement)
-        if st.variances is None:
-            return [skip_row(c.name, "variance", "renderer reports no per-sample moments", alpha)]
-        if not np.any(sig[ref.mask] > 0):
-            return [Row(c.name, checks.zero_variance(st.means, st.variances, ref.value, ref.mask))]
-        return [Row(c.name, checks.variance_test(st.variances, sig, ref.mask, alpha))]
-    if chk == "zero-variance":
-        return [Row(c.name, checks.zero_variance(st.means, st.variances, ref.value, ref.mask))]
-    if chk == "convergence":
-        levels = []
-        for lv in reversed(LEVELS):
-            got = [d.batches.get((c.key, level_purpose(lv), i)) for i in range(st.n)]
-            if any(b is None for b in got):
-                return [skip_row(c.name, "convergence", "missing level batches", alpha)]
-            s = stack(got)
-            levels.append((s.spp, s.means))
-        levels.append((st.spp, st.means))
-        return [Row(c.name, checks.convergence_rate(levels, ref.value, ref.mask, alpha))]
-    raise ValueError(f"unknown check {chk!r}")
 
 
 def pair_row(p, stacks, skips, refs, alpha) -> Row:

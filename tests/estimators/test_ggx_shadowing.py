@@ -2,7 +2,7 @@
 own convention passes its closed form, the other convention is caught."""
 from dataclasses import replace
 
-import harness
+import furnace
 
 
 def _tracer_with(shadowing):
@@ -19,9 +19,9 @@ def _tracer_with(shadowing):
 
 def test_height_correlated_ggx_passes_and_the_separable_one_is_caught(tmp_path):
     kw = dict(store=tmp_path, target_bias=3e-4, independent_pixels=True)
-    ok = harness.validate(_tracer_with("correlated"), ["ggx-correlated-furnace"], **kw)
+    ok = furnace.validate(_tracer_with("correlated"), ["ggx-correlated-furnace"], **kw)
     assert ok.passed and ok.verified, ok.summary()
-    bad = harness.validate(_tracer_with("separable"), ["ggx-correlated-furnace"], **kw)
+    bad = furnace.validate(_tracer_with("separable"), ["ggx-correlated-furnace"], **kw)
     # the separable G2 is smaller away from normal incidence, by 1% at mu = 0.5 and 7% at mu = 0.05
     # but by only 0.09% on this image's mean: the grazing pixels show it, the mean's CI lies below 0
     assert not bad.passed, bad.summary()

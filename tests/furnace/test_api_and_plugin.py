@@ -1,4 +1,4 @@
-"""The Python API (harness.validate) and the pytest plugin, as a renderer author uses them."""
+"""The Python API (furnace.validate) and the pytest plugin, as a renderer author uses them."""
 import json
 import shutil
 from pathlib import Path
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import analytic_scenes as A
-import harness
+import furnace
 from harness.errors import FurnaceError
 
 pytest_plugins = ["pytester"]
@@ -25,10 +25,10 @@ def _closed_form_plus_noise(gain=1.0):
 
 def test_validate_passes_a_correct_renderer_and_fails_a_biased_one(tmp_path):
     scenes = ["closed-furnace-0.9", "sphere-light-plane"]
-    good = harness.validate(_closed_form_plus_noise(), scenes, store=tmp_path, independent_pixels=True)
+    good = furnace.validate(_closed_form_plus_noise(), scenes, store=tmp_path, independent_pixels=True)
     assert good.passed and good.exit_code == 0 and good.verified
     assert {r.case.split(" / ")[0] for r in good.rows} == set(scenes)
-    bad = harness.validate(_closed_form_plus_noise(1.03), scenes, store=tmp_path)
+    bad = furnace.validate(_closed_form_plus_noise(1.03), scenes, store=tmp_path)
     assert not bad.passed and bad.exit_code == 1
     text = bad.summary()
     assert "FAIL" in text and "relative bias +0.03" in text and "detectable bias" in text
@@ -52,11 +52,11 @@ def test_validate_takes_an_object_with_render_and_a_scene_object(tmp_path):
 
     base = A.get("sphere-light-plane").scene(16, 12)
     mine = A.Scene(base.camera, base.objects + (A.Object(A.Sphere((0.6, 0.3, 0.4), 0.4), A.Lambertian((0.8, 0.3, 0.2))),))
-    ok = harness.validate(MyRenderer(1.0), {"two-spheres": mine}, store=tmp_path)
+    ok = furnace.validate(MyRenderer(1.0), {"two-spheres": mine}, store=tmp_path)
     assert ok.passed and ok.verified, ok.summary()
     welch = [r for r in ok.rows if r.check.name == "welch-image-mean"]
     assert welch and "user:two-spheres" in welch[0].case and "reference:mis-power" in welch[0].case
-    bad = harness.validate(MyRenderer(1.03), {"two-spheres": mine}, store=tmp_path)
+    bad = furnace.validate(MyRenderer(1.03), {"two-spheres": mine}, store=tmp_path)
     assert any(r.status == "FAIL" and r.check.name == "welch-image-mean" for r in bad.rows)
 
 
@@ -70,9 +70,9 @@ def test_validate_takes_an_object_with_render_and_a_scene_object(tmp_path):
 def test_validate_refuses_bad_arguments_before_rendering(tmp_path, kw, msg):
     kw = {"scenes": ["closed-furnace-0.5"], **kw}
     with pytest.raises(FurnaceError, match=msg):
-        harness.validate(_closed_form_plus_noise(), store=tmp_path, **kw)
+        furnace.validate(_closed_form_plus_noise(), store=tmp_path, **kw)
     with pytest.raises(FurnaceError, match="no render"):
-        harness.validate(object(), ["closed-furnace-0.5"], store=tmp_path)
+        furnace.validate(object(), ["closed-furnace-0.5"], store=tmp_path)
 
 
 def test_the_documented_example_passes_for_a_correct_renderer_in_its_own_pytest(pytester):
@@ -115,7 +115,7 @@ def test_validate_takes_the_renderers_pixel_filter(tmp_path, monkeypatch):
     from pathlib import Path
     monkeypatch.syspath_prepend(str(Path(__file__).parents[1] / "fixtures"))
     import toy_renderers
-    ok = harness.validate(toy_renderers.gaussian, ["sphere-light-plane"], pixel_filter="gaussian:0.5", store=tmp_path)
+    ok = furnace.validate(toy_renderers.gaussian, ["sphere-light-plane"], pixel_filter="gaussian:0.5", store=tmp_path)
     assert ok.passed and ok.verified
-    bad = harness.validate(toy_renderers.gaussian, ["sphere-light-plane"], store=tmp_path)
+    bad = furnace.validate(toy_renderers.gaussian, ["sphere-light-plane"], store=tmp_path)
     assert not bad.passed and "--pixel-filter" in bad.summary()

@@ -55,9 +55,9 @@ def test_an_interrupt_during_a_batch_commit_is_delivered_after_it(tmp_path, monk
     410c648) and the batch was lost: the commit is now whole, the interrupt comes right after it."""
     import numpy as np
 
-    from furnace.cli import _terminate
     from harness.batch import Batch
     from harness.errors import Terminated
+    from harness.lifecycle import sigterm_as_interrupt
     real_savez = np.savez
 
     def savez_interrupted(f, **arrays):
@@ -67,15 +67,12 @@ def test_an_interrupt_during_a_batch_commit_is_delivered_after_it(tmp_path, monk
         real_savez(f, **arrays)
 
     monkeypatch.setattr(np, "savez", savez_interrupted)
-    previous = signal.signal(signal.SIGTERM, _terminate)
-    try:
+    with sigterm_as_interrupt():                       # (as the command line runs)
         store = RunStore(tmp_path)
         run = store.create_run("suite", {})
         b = Batch(mean=np.full((2, 2, 3), 0.5), spp=4, seed=7, second_moment=np.ones((2, 2, 3)))
         with pytest.raises(Terminated if signum == signal.SIGTERM else KeyboardInterrupt):
             store.put(run, "c", "main", 0, b)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
     got = store.get(run, "c", "main", 0)
     assert got is not None and np.array_equal(got.mean, b.mean) and got.spp == 4
 

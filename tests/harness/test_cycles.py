@@ -57,7 +57,7 @@ def test_cycles_at_clean_settings_passes_and_a_low_indirect_clamp_fails(tmp_path
 
 def test_cycles_skips_what_it_cannot_build_with_the_reason():
     """Decided before anything renders, so no bpy is needed."""
-    from harness.spec import RendererSpec
+    from harness.renderers.spec import RendererSpec
     from harness.suite.applicability import renderer_skip
     import analytic_scenes as A
     spec = RendererSpec.parse("cycles")

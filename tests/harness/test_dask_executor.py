@@ -30,7 +30,7 @@ def test_a_local_cluster_of_two_workers_gives_the_local_verdict(tmp_path):
 def test_an_api_object_renders_on_the_cluster_and_is_judged(tmp_path):
     import numpy as np
 
-    import harness
+    import furnace
     from harness.dask import DaskExecutor
 
     class Scaled:                                   # a local class: travels to the workers pickled
@@ -42,8 +42,8 @@ def test_an_api_object_renders_on_the_cluster_and_is_judged(tmp_path):
             return self.gain * np.asarray(self.inner.render(scene, spp, seed).mean)
 
     with DaskExecutor(workers=2) as ex:
-        ok = harness.validate(Scaled(1.0), ["closed-furnace-0.5"], store=tmp_path, executor=ex)
-        bad = harness.validate(Scaled(1.03), ["closed-furnace-0.5"], store=tmp_path, executor=ex)
+        ok = furnace.validate(Scaled(1.0), ["closed-furnace-0.5"], store=tmp_path, executor=ex)
+        bad = furnace.validate(Scaled(1.03), ["closed-furnace-0.5"], store=tmp_path, executor=ex)
     assert ok.passed and ok.verified, ok.summary()
     assert not bad.passed and any(r.check.name == "image-mean" and r.status == "FAIL" for r in bad.rows)
 

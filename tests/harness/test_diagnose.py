@@ -126,7 +126,7 @@ def test_cycles_light_tree_is_a_light_selection_variation_and_its_pattern_is_nam
     emitting object (many triangles to Cycles); the pattern 'biased with the tree, shown free of that
     bias without it' names the tree, and a tree-off step within noise of the biased one names nothing."""
     from harness.diagnose import conclude, plan_diagnosis
-    from harness.spec import RendererSpec
+    from harness.renderers.spec import RendererSpec
     _, steps, skipped = plan_diagnosis(RendererSpec.parse("cycles"), "closed-furnace-0.99", 12, ("light-selection",))
     assert "light-selection" not in skipped
     assert [(s.value, s.case.spec.option("light_tree")) for s in steps] == [("tree", True), ("power", False)]
@@ -143,7 +143,7 @@ def test_cycles_light_tree_is_a_light_selection_variation_and_its_pattern_is_nam
 
 def test_cycles_sample_pattern_is_an_axis_and_a_biased_pattern_is_named():
     from harness.diagnose import conclude, plan_diagnosis
-    from harness.spec import RendererSpec
+    from harness.renderers.spec import RendererSpec
     _, steps, skipped = plan_diagnosis(RendererSpec.parse("cycles"), "closed-furnace-0.99", 12, ("sampler",))
     assert [s.case.spec.option("sampling_pattern") for s in steps] == ["TABULATED_SOBOL", "BLUE_NOISE"]
     _, _, skipped = plan_diagnosis(RendererSpec.parse("reference:mis-power"), "closed-furnace-0.5", 12, ("sampler",))

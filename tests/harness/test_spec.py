@@ -7,7 +7,7 @@ import pytest
 
 from harness.errors import FurnaceError
 from harness.renderers import make_renderer
-from harness.spec import RendererSpec
+from harness.renderers.spec import RendererSpec
 
 ROOT = Path(__file__).resolve().parents[2]
 

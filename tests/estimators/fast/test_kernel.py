@@ -197,7 +197,9 @@ def test_memory_is_bounded_by_windows():
 
 
 # ---- the kernel's own samplers, drawn from float32 uniforms in both dtypes
-SAMPLER_ALPHA = 0.01 / 4          # Bonferroni over the four chi-square tests below: 1% family-wise
+DTYPES = ("float64", "float32")
+SAMPLER_TESTS = 2 * len(DTYPES)   # the two chi-square tests below, each in both dtypes: one family at 1%
+SAMPLER_ALPHA = 0.01 / SAMPLER_TESTS   # (Bonferroni)
 
 
 def _kernel(dtype):
@@ -210,7 +212,7 @@ def _u32(kern, seed, n=200_000):
     return kern.sampler.uniform(np.random.Generator(np.random.SFC64(seed)), 2, n, single=True)
 
 
-@pytest.mark.parametrize("dtype", ["float64", "float32"])
+@pytest.mark.parametrize("dtype", DTYPES)
 def test_unit_sphere_sampler_is_uniform_and_unit(dtype):
     from harness.stats import gof
     kern = _kernel(dtype)
@@ -225,7 +227,7 @@ def test_unit_sphere_sampler_is_uniform_and_unit(dtype):
     assert r.passed, r.message
 
 
-@pytest.mark.parametrize("dtype", ["float64", "float32"])
+@pytest.mark.parametrize("dtype", DTYPES)
 def test_cosine_direction_sampler_matches_its_pdf_and_cosine(dtype):
     """normalize(n + s) is cosine-distributed about n (chi-square in n's frame), and the cosine it
     returns -- the pdf's argument in the MIS weights -- is the float64 direction's own."""

@@ -9,7 +9,7 @@ import pytest
 
 from furnace.cli import main
 from harness.bench import BenchSettings, run_bench
-from harness.spec import RendererSpec
+from harness.renderers.spec import RendererSpec
 
 sys.path.insert(0, str(Path(__file__).parents[2] / "fixtures"))
 

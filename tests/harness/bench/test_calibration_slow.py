@@ -6,7 +6,7 @@ contradiction over 9 claims each; gain 1.03, a 6% variance error, was caught in 
 import pytest
 
 from harness.bench import BenchSettings, run_bench
-from harness.spec import RendererSpec
+from harness.renderers.spec import RendererSpec
 
 pytestmark = pytest.mark.slow
 

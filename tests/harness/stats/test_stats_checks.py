@@ -314,3 +314,17 @@ def test_johnson_p_rejects_a_large_bias_whatever_the_skew():
         ps = [_johnson_p(shift + 0.004 * base, 0.0) for shift in (-0.06, -0.02, -0.005, 0.005, 0.02, 0.06)]
         assert ps[0] < 1e-12 and ps[-1] < 1e-12, (sign, ps)
         assert ps[0] <= ps[1] <= ps[2] and ps[-1] <= ps[-2] <= ps[-3], (sign, ps)
+
+
+def test_chi2_gof_keeps_its_tables_and_writes_them_where_it_fails(tmp_path):
+    """A failing chi-square leaves its evidence: the observed and expected counts per cell and
+    their difference, as Mitsuba's chi2 writes its tables; the Sidak level comes from test_count."""
+    x = np.sqrt(np.random.default_rng(21).random(50_000))          # density 2t on [0, 1]
+    bad = gof.chi2_gof(x, lambda t: 1.0 + 0 * t, gof.Interval(), 0.01, res=10, test_count=5)
+    assert not bad.passed and bad.alpha == pytest.approx(1 - 0.99 ** (1 / 5))
+    assert bad.maps["observed"].sum() == 50_000 and bad.maps["expected"].sum() == pytest.approx(50_000)
+    from pathlib import Path
+    text = Path(gof.write_tables(bad, tmp_path / "t.txt")).read_text()
+    assert text.count("# expected") == 1 and text.count("# observed (") == 1 and "# observed - expected" in text
+    good = gof.chi2_gof(x, lambda t: 2 * t, gof.Interval(), 0.01, res=10, test_count=5)
+    assert good.passed

@@ -2,7 +2,7 @@
 import pytest
 
 from harness.errors import FurnaceError
-from harness.spec import RendererSpec
+from harness.renderers.spec import RendererSpec
 from harness.suite import Settings, build_cases
 
 

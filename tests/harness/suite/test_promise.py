@@ -168,7 +168,7 @@ def test_a_planted_bias_at_the_target_is_caught_and_a_correct_renderer_is_not_fl
     (held out: 101-120): with a planted gain of 1 + target every case FAILs, never PASSes; with
     gain 1 no run has a FAIL. Measured this way by benchmarks/calibrate_verdicts.py over seeds
     1-20 too (README, "Calibration")."""
-    from harness.spec import RendererSpec
+    from harness.renderers.spec import RendererSpec
     from harness.store import RunStore
     from harness.suite import build_cases, run_suite
     outcomes = {1.01: [], 1.0: []}

@@ -1,9 +1,9 @@
 """The Python API: validate a renderer from Python, with the command line's statistics.
 
-    import harness
+    import furnace
     def render(scene, spp, seed):            # -> (H, W, 3) array, or a harness.Batch
         ...
-    v = harness.validate(render, scenes=["closed-furnace-0.9", "sphere-light-plane"])
+    v = furnace.validate(render, scenes=["closed-furnace-0.9", "sphere-light-plane"])
     print(v.summary()); v.write_json("verdict.json"); assert v.passed
 
 ``renderer`` is a spec string (``"mitsuba"``, ``"cmd:..."``, ``"reference:brdf"``,
@@ -12,7 +12,9 @@ function. ``scenes`` are catalogue names, :class:`~analytic_scenes.model.Scene` 
 (no closed form: judged by the two-sample test against a second renderer, ``against``), or a
 dict of name -> Scene. The run is the one ``furnace validate`` makes of the same settings
 (same cases, plan, Holm over the run, INCONCLUSIVE where a test could not see
-``target_bias``), stored in a run store like the CLI's.
+``target_bias``), stored in a run store like the CLI's, through the same lifecycle
+(:class:`harness.lifecycle.RunLifecycle`). It sits above :mod:`reports` (the same layer as the
+command line), so ``Validation`` writes JSON, JUnit and the HTML report with the CLI's writers.
 """
 from __future__ import annotations
 
@@ -20,21 +22,20 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import analytic_scenes as A
-
-from .errors import FurnaceError, interrupt_behind
-from .renderers.callable import object_spec
-from .spec import RendererSpec
-from .store import RunStore
-from .suite import Settings, build_cases, run_suite
-from .suite.output import stored_result, write_json, write_junit
-from .suite.verdict import Verdict
+from harness.errors import FurnaceError
+from harness.lifecycle import RunLifecycle
+from harness.renderers import RendererSpec, make_renderer, object_spec
+from harness.store import RunStore
+from harness.suite import Settings, build_cases, registry, run_suite
+from harness.suite.verdict import Verdict
+from reports.record import clean, stored_result, write_json, write_junit
 
 __all__ = ["validate", "Validation", "CHECKS", "scene_names"]
 
-CHECKS = ("unbiased", "pixels", "convergence")
-"""Checks the API runs on a renderer other than ours: the image-mean test, the per-pixel tests
-(with ``independent_pixels``), error falling as N^-1/2. (Ours also has theory's variance checks:
-``checks=None`` runs every check that applies to each case.)"""
+CHECKS = registry.names(theory=False)
+"""Checks the API runs on any renderer: the image-mean test, the per-pixel tests (with
+``independent_pixels``), error falling as N^-1/2. (An estimator theory knows, ours, also has
+theory's variance checks: ``checks=None`` runs every check that applies to each case.)"""
 
 
 @dataclass
@@ -97,7 +98,7 @@ class Validation:
 
     def write_report(self, out_dir) -> Path:
         """The HTML report of this run (``furnace report RUN_ID``) in ``out_dir``; returns index.html."""
-        from reports.html import write_report       # the contract's one upward import (pyproject)
+        from reports.html import write_report
         return write_report([self.result], out_dir, store=self.store)
 
 
@@ -150,7 +151,6 @@ def _spec(renderer, name, independent_pixels, pixel_filter) -> RendererSpec:
     if isinstance(renderer, str):
         spec = RendererSpec.parse(renderer, display=name, independent_pixels=independent_pixels,
                                   pixel_filter=pixel_filter)
-        from .renderers import make_renderer
         make_renderer(spec)                        # a bad spec fails here, in one line
         return spec
     return object_spec(renderer, name=name, independent_pixels=independent_pixels, pixel_filter=pixel_filter)
@@ -173,7 +173,7 @@ def validate(renderer, scenes=None, *, checks=None, alpha: float = 0.01, target_
     ``diagnostics``: write z-maps and per-case EXRs into the store. A bad argument raises
     :class:`~harness.errors.FurnaceError` before anything renders."""
     spec = _spec(renderer, name, independent_pixels, pixel_filter)
-    settings = Settings(command="validate" if spec.kind != "reference" else "suite", renderer=spec,
+    settings = Settings(command="suite" if spec.adapter.capabilities.theory else "validate", renderer=spec,
                         scenes=scene_names(scenes), against=against, alpha=alpha, target_bias=target_bias,
                         tolerance=tolerance, profile=profile, seed=seed)
     plan = build_cases(settings)
@@ -182,20 +182,14 @@ def validate(renderer, scenes=None, *, checks=None, alpha: float = 0.01, target_
     if not plan:
         raise FurnaceError("nothing to run: no case matches the chosen scenes")
     st = RunStore(store)
-    run_id = st.create_run(settings.command, settings.key())
-    try:
+    life = RunLifecycle(st, settings.command, settings.key(), convert=False)
+    with life.running() as run_id:
         verdict = run_suite(plan.cases, plan.pairs, plan.comparisons, settings=settings, store=st, run_id=run_id,
                             workers=workers, executor=executor,
                             diagnostics_dir=st.root / "diagnostics" / run_id if diagnostics else None)
-    except BaseException as e:
-        st.finish_run(run_id, "interrupted" if interrupt_behind(e) is not None else "error")
-        raise
-    from .bench import machine
-    result = stored_result(verdict, settings, plan, f"harness.validate {spec.text}", machine())
-    from .suite.output import clean
-    st.save_result(run_id, clean(result))
-    st.finish_run(run_id, {0: "passed", 1: "failed", 3: "inconclusive"}.get(verdict.exit_code, "failed"),
-                  verdict.counts())
+    from harness.bench import machine
+    result = clean(stored_result(verdict, settings, plan, f"furnace.validate {spec.text}", machine()))
+    life.finish(result, verdict.exit_code, verdict.counts())
     return Validation(verdict, result, st, settings)
 
 
@@ -203,12 +197,12 @@ def _with_checks(plan, checks, spec):
     if isinstance(checks, str):
         checks = (checks,)
     checks = tuple(checks)
-    allowed = CHECKS if spec.kind != "reference" else CHECKS + ("variance", "zero-variance")
+    allowed = registry.names(theory=spec.adapter.capabilities.theory)
     bad = [c for c in checks if c not in allowed]
     if bad or not checks:
         raise FurnaceError(f"checks: unknown {bad or 'empty list'}; choose from {', '.join(allowed)}")
     def chosen(c):
-        return c if not getattr(A.get(c.scene), "closed_form", True) else replace(c, checks=checks)
+        return c if not A.get(c.scene).closed_form else replace(c, checks=checks)
     tested = {c.key for c in plan.cases}
     comparisons = [(chosen(a) if a.key in tested else a, b) for a, b in plan.comparisons]
     return type(plan)([chosen(c) for c in plan.cases], plan.pairs, comparisons)

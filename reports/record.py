@@ -1,7 +1,6 @@
 """A verdict as data: strict JSON, JUnit XML, and the record ``furnace report`` reads.
 
-Here rather than in :mod:`reports` so that the Python API (:mod:`harness.api`)
-writes the same files as the command line.
+The command line and the Python API (:mod:`furnace.api`) write the same files through these.
 """
 from __future__ import annotations
 
@@ -67,7 +66,8 @@ def write_junit(verdict, path) -> None:
 def stored_result(verdict, settings, plan, title: str, machine: dict) -> dict:
     """What ``furnace report`` reads of a suite or validate run: the verdict, each case's scene and
     renderer, the settings, the machine."""
-    cases = {c.name: {"scene": c.scene, "renderer": c.spec.text, "name": c.spec.display or c.spec.label}
+    cases = {c.name: {"scene": c.scene, "renderer": c.spec.text, "name": c.spec.display or c.spec.label,
+                      "group": c.spec.adapter.group(c.spec)}
              for c in list(plan.cases) + [x for p in plan.pairs for x in (p.lo, p.hi)]
              + [x for ab in plan.comparisons for x in ab]}
     return {"format": "furnace-verdict/1", "command": settings.command, "title": title, "created": time.time(),

@@ -1,32 +1,35 @@
 """``RendererSpec``: which renderer, parsed once at the edge (CLI or API).
 
-Written forms::
+A spec is written ``kind[:name][?key=value&...]``; each kind's adapter
+(:mod:`harness.renderers.registry`) says its written form, its default name,
+how a name is checked, whether it takes options, and how it is displayed::
 
     reference:<variant>[?key=value&...]     the NumPy reference tracer (EstimatorConfig options)
     mitsuba[:<integrator>][?key=value&...]  Mitsuba 3 (variant, max_depth, rr_depth, ...)
-    cycles[?key=value&...]                  Blender Cycles through bpy (harness.renderers.cycles)
+    cycles[?key=value&...]                  Blender Cycles through bpy
     cmd:<template>                          an external command writing an EXR
     python:<module>:<function>              a Python callable
 
+``furnace --help`` and :data:`harness.renderers.registry.ADAPTERS` list every kind.
 The spec's ``text`` is its identity: it names cases, keys their seeds and is
 stored with a run. Options of a ``cmd:`` renderer that are not part of its
 template (scene file format, time limit, display name) travel in the spec's
 fields, never through the environment. Every adapter is built from a spec
-(:func:`harness.renderers.make_renderer`).
+(:func:`harness.renderers.make_renderer`), and ``spec.adapter`` is its kind's
+declaration of what it can do.
 """
 from __future__ import annotations
 
 import math
-import os
-import shlex
 from dataclasses import dataclass, replace
 from urllib.parse import parse_qsl
 
-from .errors import FurnaceError
+from ..errors import FurnaceError
+from .base import VARIATION_DEFAULTS, VARIATION_FIELDS
+from .registry import ADAPTERS
 
-__all__ = ["RendererSpec", "KINDS", "SCENE_FORMATS", "typed", "VARIATION_FIELDS", "VARIATION_DEFAULTS"]
+__all__ = ["RendererSpec", "SCENE_FORMATS", "typed", "VARIATION_FIELDS", "VARIATION_DEFAULTS"]
 
-KINDS = ("reference", "mitsuba", "cmd", "python", "cycles")
 SCENE_FORMATS = ("mitsuba-xml", "json")
 
 
@@ -45,20 +48,20 @@ class RendererSpec:
     """A parsed renderer spec.
 
     kind, name, options
-        'reference' / 'mitsuba' / 'cmd' / 'python'; the variant, integrator, command template
-        or 'module:function'; ``key=value`` options in written order (values as strings).
+        a kind of :data:`~harness.renderers.registry.ADAPTERS` (``reference``, ``mitsuba``,
+        ``cycles``, ``cmd``, ``python``); the variant, integrator, command template or
+        'module:function'; ``key=value`` options in written order (values as strings).
     text
         the spec as written, canonical: the identity of the renderer in case names, seeds and
         run records.
     display
         a short name for tables (``--name``; derived when not given).
     independent_pixels
-        whether the renderer guarantees that pixels are independent (box filter): the per-pixel
-        tests may be combined. True for ours and Mitsuba (exported with a box filter); a
-        ``cmd:`` or ``python:`` renderer must declare it.
+        whether the renderer's pixels are independent (box filter): the per-pixel tests may be
+        combined. The adapter's ``Capabilities.independent_pixels`` (ours, Mitsuba, Cycles), or
+        declared (a ``cmd:`` or ``python:`` renderer), and never with a filter wider than a pixel.
     parallel
-        whether batches may render in parallel processes (ours and Python callables; Mitsuba's
-        LLVM backend and external commands thread by themselves).
+        whether batches may render in parallel processes (``Capabilities.parallel``).
     scene_format, timeout
         ``cmd:`` only: the scene file handed to the command, and seconds per render before it
         counts as hung.
@@ -106,8 +109,9 @@ class RendererSpec:
             return text
         if not isinstance(text, str) or not text:
             raise FurnaceError(f"renderer spec must be a non-empty string, got {text!r}")
-        if text.startswith("cmd:"):
-            kind, name, opts = "cmd", text[4:], ()
+        raw = next((a for a in ADAPTERS.values() if a.raw and text.startswith(a.kind + ":")), None)
+        if raw is not None:
+            kind, name, opts = raw.kind, text[len(raw.kind) + 1:], ()
         else:
             head, _, query = text.partition("?")
             kind, _, name = head.partition(":")
@@ -115,19 +119,13 @@ class RendererSpec:
                 opts = tuple(parse_qsl(query, strict_parsing=True)) if query else ()
             except ValueError:
                 raise FurnaceError(f"renderer options {query!r} are not key=value pairs joined by '&'") from None
-        if kind not in KINDS:
-            raise FurnaceError(f"unknown renderer kind {kind!r} in {text!r}; use reference:, mitsuba, cycles, cmd: or "
-                               "python:")
-        if kind == "reference":
-            name = name or "mis-power"
-        elif kind == "mitsuba":
-            name = name or "path"
-        elif kind == "cmd":
-            _check_template(name)
-        elif kind == "python":
-            mod, _, fn = name.rpartition(":")
-            if not mod or not fn:
-                raise FurnaceError(f"python renderer spec must be python:<module>:<function>, got {text!r}")
+        adapter = ADAPTERS.get(kind)
+        if adapter is None:
+            kinds = [a.usage for a in ADAPTERS.values()]
+            raise FurnaceError(f"unknown renderer kind {kind!r} in {text!r}; use {', '.join(kinds[:-1])} or "
+                               f"{kinds[-1]}")
+        name = name or adapter.default_name()
+        adapter.check_name(name, text)
         if scene_format is not None and scene_format not in SCENE_FORMATS:
             raise FurnaceError(f"scene format must be one of {', '.join(SCENE_FORMATS)}, got {scene_format!r}")
         if timeout is not None and not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
@@ -138,10 +136,11 @@ class RendererSpec:
             (math.nan if planted else (1.0 if gain is None else gain))
         if not (isinstance(g, (int, float)) and math.isfinite(g) and g > 0):
             raise FurnaceError(f"gain must be a number > 0, got {planted[-1] if planted else gain!r}")
-        pf = _pixel_filter(pixel_filter, kind, independent_pixels)
-        independent = kind in ("reference", "mitsuba", "cycles") if independent_pixels is None else bool(independent_pixels)
+        pf = _pixel_filter(pixel_filter, adapter, independent_pixels)
+        caps = adapter.capabilities
+        independent = bool(caps.independent_pixels) if independent_pixels is None else bool(independent_pixels)
         independent = independent and not pf.wider_than_a_pixel
-        spec = cls(kind, name, opts, text, display or "", independent, kind in ("reference", "python"),
+        spec = cls(kind, name, opts, text, display or "", independent, caps.parallel,
                    scene_format or "mitsuba-xml", float(timeout) if timeout is not None else 600.0, float(g),
                    pixel_filter=pf.text)
         return replace(spec, display=display or spec._derived_display())
@@ -151,8 +150,8 @@ class RendererSpec:
         extra = tuple((k, str(v)) for k, v in opts.items() if v is not None)
         if not extra:
             return self
-        if self.kind == "cmd":
-            raise FurnaceError("a cmd: renderer takes no key=value options; put them in its template")
+        if not self.adapter.capabilities.options:
+            raise FurnaceError(f"a {self.kind}: renderer takes no key=value options; put them in its template")
         options = self.options + extra
         written = options + ((("gain", repr(self.gain)),) if self.gain != 1.0 else ())
         head = f"{self.kind}:{self.name}" if self.name else self.kind
@@ -165,8 +164,9 @@ class RendererSpec:
         """The same ``cmd:`` / ``python:`` renderer told ``fields`` (max_depth, technique,
         light_pick, roulette) by furnace diagnose."""
         bad = [k for k in fields if k not in VARIATION_FIELDS]
-        if bad or self.kind not in ("cmd", "python"):
-            raise FurnaceError(f"variation {bad or list(fields)} applies to cmd: and python: renderers, with fields "
+        if bad or not self.adapter.capabilities.variation:
+            takers = " and ".join(a.usage for a in ADAPTERS.values() if a.capabilities.variation)
+            raise FurnaceError(f"variation {bad or list(fields)} applies to {takers} renderers, with fields "
                                f"{', '.join(VARIATION_FIELDS)}")
         var = tuple(sorted({**dict(self.variation), **{k: str(v) for k, v in fields.items()}}.items()))
         base = self.text.split(" [", 1)[0]
@@ -188,63 +188,36 @@ class RendererSpec:
 
     @property
     def label(self) -> str:
-        """The spec as shown in case names: the reference tracer's variant without its prefix."""
-        return self.text.removeprefix("reference:")
+        """The spec as shown in case names (our tracer's variant without its kind)."""
+        return self.adapter.label(self)
+
+    @property
+    def adapter(self):
+        """The kind's declaration: what the renderer can do (:class:`~harness.renderers.base.Adapter`)."""
+        return ADAPTERS[self.kind]
 
     def config(self):
-        """The EstimatorConfig of a reference-tracer spec (options applied), else None.
-        A bad variant or option raises FurnaceError."""
-        if self.kind != "reference":
-            return None
-        from estimators import ConfigError, UnknownVariantError, get_variant
-        try:
-            return get_variant(self.name).replace(**self.typed_options()) if self.options else get_variant(self.name)
-        except (UnknownVariantError, ConfigError) as e:
-            raise FurnaceError(str(e)) from None
-        except TypeError as e:
-            raise FurnaceError(f"bad reference renderer option in {self.text!r}: {e}") from None
+        """The EstimatorConfig of a spec of our tracer (options applied), else None. A bad variant
+        or option raises FurnaceError."""
+        return self.adapter.estimator_config(self)
+
+    def respec(self, text: str, **kw) -> "RendererSpec":
+        """Another spec, parsed from ``text`` with :meth:`parse`'s keywords (an adapter's variation
+        of itself)."""
+        return type(self).parse(text, **kw)
 
     def _derived_display(self) -> str:
-        if self.kind == "cmd":
-            words = shlex.split(self.name)
-            prog = next((os.path.basename(w) for w in words if not w.startswith("-")), "cmd")
-            return f"cmd:{prog}"
-        if self.kind == "python":
-            return f"python:{self.name.rpartition(':')[2]}"
-        return self.label
+        return self.adapter.display(self)
 
 
-def _pixel_filter(text, kind: str, independent_pixels):
+def _pixel_filter(text, adapter, independent_pixels):
     from analytic_scenes.filters import FilterError, parse_filter
     try:
         pf = parse_filter("box" if text is None else text)
     except FilterError as e:
         raise FurnaceError(str(e)) from None
-    if pf.text != "box" and kind == "reference":
-        raise FurnaceError("the reference tracer measures pixels with a box (or pixel=center): it takes no "
-                           f"--pixel-filter, got {pf.text}")
+    adapter.check_pixel_filter(pf)
     if pf.wider_than_a_pixel and independent_pixels:
         raise FurnaceError(f"a {pf.text} filter spreads each sample over several pixels: its pixels are not "
                            "independent (drop --independent-pixels)")
     return pf
-
-
-VARIATION_FIELDS = ("max_depth", "technique", "light_pick", "roulette")
-"""What furnace diagnose may vary in a cmd: or python: renderer that takes it: ``max_depth`` (vertices
-of a path; -1 outside a diagnosis: unbounded), ``technique`` (bsdf, light or mis), ``light_pick``
-(uniform, power or all), ``roulette`` (on or off); outside a diagnosis the last three are 'default'."""
-VARIATION_DEFAULTS = {"max_depth": "-1", "technique": "default", "light_pick": "default", "roulette": "default"}
-
-FIELDS = ("scene", "spp", "seed", "width", "height", "output") + VARIATION_FIELDS
-
-
-def _check_template(template: str) -> None:
-    if not template.strip():
-        raise FurnaceError("cmd: renderer needs a command template, e.g. 'cmd:myrender {scene} -o {output}'")
-    try:
-        shlex.split(template)
-        template.format(**{f: "x" for f in FIELDS})
-    except (ValueError, KeyError, IndexError) as e:
-        raise FurnaceError(f"bad cmd template {template!r}: {e} (fields: {', '.join(FIELDS)})") from None
-    if "{output}" not in template:
-        raise FurnaceError("cmd template must contain {output}: the EXR path the command writes")

@@ -1,0 +1,29 @@
+"""Statistical checks as pure functions returning :class:`~harness.stats.result.CheckResult`,
+by family: :mod:`.mean` (the image-mean test), :mod:`.pixels` (per-pixel tests),
+:mod:`.twosample` (a renderer against another), :mod:`.variance`, :mod:`.convergence`,
+:mod:`.samples` (seeds, non-finite and out-of-range samples), :mod:`.shape` (the normality
+guard) and :mod:`._base` (what they share).
+
+Inputs are stacks of independent batch means (B, H, W, 3), a reference image
+(H, W, 3) and a mask (H, W) of pixels where the reference is exact. Every
+decision comes from the data's own variance and a stated alpha; there is no
+fixed tolerance on a Monte Carlo estimate and no variance floor: a pixel or
+statistic with zero spread is handled explicitly (exact to rounding, or a
+failure that says so).
+"""
+from ._base import JOHNSON_MIN_BATCHES, MAX_MEAN_SKEW, MAX_REL_SPREAD, NORMALITY_ALPHA, ROUNDING, _tol_p
+from .convergence import convergence_rate
+from .mean import BOUNDARY_REACH, _johnson_p, boundary_concentration, global_mean_test, per_batch_relative, \
+    unseen_event_floor
+from .pixels import pixel_skew_ok, pixel_tests, testable_pixels
+from .samples import nonfinite_check, pixel_range, sample_range_check, seed_check
+from .shape import normality
+from .twosample import welch_global, welch_pixels
+from .variance import variance_ordering, variance_test, variance_test_samples, zero_variance
+
+__all__ = ["normality", "NORMALITY_ALPHA", "pixel_tests",
+           "testable_pixels", "pixel_skew_ok", "global_mean_test", "welch_global", "welch_pixels", "variance_test",
+           "variance_test_samples", "variance_ordering", "zero_variance", "convergence_rate",
+           "nonfinite_check", "seed_check", "ROUNDING",
+           "sample_range_check", "pixel_range", "unseen_event_floor", "per_batch_relative", "boundary_concentration",
+           "BOUNDARY_REACH", "JOHNSON_MIN_BATCHES", "MAX_MEAN_SKEW", "MAX_REL_SPREAD", "_johnson_p", "_tol_p"]

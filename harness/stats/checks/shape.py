@@ -1,0 +1,65 @@
+"""Whether batch values look normal enough for a t test: skewness and excess kurtosis against
+their simulated null distribution."""
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+
+__all__ = ["normality"]
+
+def _shape_stats(x):
+    """Bias-adjusted sample skewness G1 and excess kurtosis G2 along the last axis, and their
+    standard errors under normality for n values (the standard small-sample formulas)."""
+    n = x.shape[-1]
+    d = x - x.mean(-1, keepdims=True)
+    m2 = np.mean(d * d, -1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        g1 = np.mean(d**3, -1) / m2**1.5
+        g2 = np.mean(d**4, -1) / m2**2 - 3.0
+    G1 = g1 * math.sqrt(n * (n - 1)) / (n - 2)
+    G2 = ((n + 1) * g2 + 6.0) * (n - 1) / ((n - 2) * (n - 3))
+    ses = math.sqrt(6.0 * n * (n - 1) / ((n - 2) * (n + 1) * (n + 3)))
+    sek = 2.0 * ses * math.sqrt((n * n - 1.0) / ((n - 3) * (n + 5)))
+    return G1, G2, ses, sek
+
+
+@lru_cache(maxsize=64)
+def _normality_null(n: int, draws: int = 200_000) -> np.ndarray:
+    """Sorted null sample of the normality statistic max(|G1| / SES, G2 / SEK) for n normal values,
+    by simulation (seeded by n: reproducible). The z approximations of G1 and G2 are far off in
+    the tail at n = 8..64 (measured: ~10x too many rejections of normal data at a nominal 1e-3),
+    so the p-value is read from this sample instead."""
+    rng = np.random.default_rng([20261215, n])
+    out = []
+    for k in range(0, draws, 20_000):
+        G1, G2, ses, sek = _shape_stats(rng.standard_normal((20_000, n)))
+        out.append(np.maximum(np.abs(G1) / ses, G2 / sek))
+    return np.sort(np.concatenate(out))
+
+
+def normality(x) -> dict:
+    """Whether B batch values look normal enough for a t test. The statistic is the larger of the
+    standardised skewness |G1| / SES (both signs) and excess kurtosis G2 / SEK (heavy tails only:
+    light tails do not make a t test anti-conservative); its p-value comes from the statistic's
+    null distribution for n normal values, simulated (:func:`_normality_null`; resolution 5e-6).
+    ``batches``: how many batches would make the t test's error terms small, |skewness| / sqrt(B)
+    <= 0.1 and excess kurtosis / B <= 0.1 (Edgeworth: they shrink as 1/sqrt(B) and 1/B).
+    Fewer than 8 values, or no spread: not tested."""
+    x = np.asarray(x, float).ravel()
+    n = len(x)
+    if n < 8 or not np.all(np.isfinite(x)):
+        return {"tested": False, "p": 1.0}
+    top = float(np.max(np.abs(x)))
+    if top > 1e60 or 0.0 < top < 1e-60:
+        x = x / top                  # (the shape is scale-free; beyond ~1e77 the fourth powers overflow)
+    if float(np.var(x)) <= 0:
+        return {"tested": False, "p": 1.0}
+    G1, G2, ses, sek = (float(v) for v in _shape_stats(x))
+    stat = max(abs(G1) / ses, G2 / sek)
+    null = _normality_null(n)
+    p = (1.0 + null.size - np.searchsorted(null, stat, side="left")) / (null.size + 1.0)
+    need = max(n, int(math.ceil(100.0 * G1 * G1)), int(math.ceil(10.0 * max(G2, 0.0))))
+    return {"tested": True, "skewness": G1, "skewness_se": ses, "kurtosis": G2, "kurtosis_se": sek,
+            "p": float(p), "batches": need}

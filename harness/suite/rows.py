@@ -1,0 +1,57 @@
+"""A verdict's rows and what the checks of one case read.
+
+Here, below both the check registry (:mod:`.registry`, whose run functions make rows)
+and the verdict (:mod:`.verdict`, which decides them).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from ..stats.result import CheckResult
+
+__all__ = ["STATUSES", "Row", "CaseData", "skip_row"]
+
+STATUSES = ("PASS", "FAIL", "INCONCLUSIVE", "SKIP")
+
+
+@dataclass(frozen=True)
+class Row:
+    """One verdict row. ``detectable``: for a bias test, the smallest relative bias it detects with
+    99% power at Holm's strictest threshold, from the final data; ``needs_spp``: the spp per batch
+    (at the same number of batches) with which it would reach the target; ``spp``, ``batches``:
+    what the case rendered; ``reason``: why a row is INCONCLUSIVE."""
+    case: str
+    check: CheckResult
+    adjusted_p: float | None = None
+    status: str = "PASS"          # PASS / FAIL / INCONCLUSIVE / SKIP
+    diagnostics: str = ""
+    detectable: float | None = None
+    needs_spp: int | None = None
+    spp: int | None = None
+    batches: int | None = None
+    reason: str = ""
+    key: str = ""                 # the case's key (rows of one case are decided again at a second look)
+
+    @property
+    def promises_bias(self) -> bool:
+        """A test of the mean bias in relative units, which the run's target applies to."""
+        c = self.check
+        return c.bias_unit == "relative" and c.se is not None and self.status != "SKIP" and c.alpha > 0
+
+
+class CaseData(NamedTuple):
+    """What the checks of one case read: the case, its main batches stacked, the catalogue
+    entry, the reference, the scene, the pilot stack, and every rendered batch of the run
+    (keyed (case, purpose, index): the convergence levels are there)."""
+    case: object
+    st: object
+    entry: object
+    ref: object
+    scene: object
+    pilot: object
+    batches: dict
+
+
+def skip_row(name: str, check: str, reason: str, alpha: float) -> Row:
+    return Row(name, CheckResult.skip(check, reason, alpha), status="SKIP")
