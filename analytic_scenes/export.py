@@ -133,9 +133,14 @@ def to_json(scene: m.Scene, indent: int | None = 2) -> str:
 def from_json(text: str) -> m.Scene:
     try:
         data = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise m.SceneError(f"scene JSON is malformed: {e}") from None
-    return scene_from_data(data)
+    except RecursionError:
+        raise m.SceneError("scene JSON is nested too deeply to be a scene") from None
+    except ValueError as e:            # (JSONDecodeError, and an integer of more than 4300 digits)
+        raise m.SceneError(f"scene JSON is malformed: {str(e)[:200]}") from None
+    try:
+        return scene_from_data(data)
+    except RecursionError:
+        raise m.SceneError("scene JSON is nested too deeply to be a scene") from None
 
 
 # ---------------------------------------------------------------- Mitsuba

@@ -29,8 +29,8 @@ Vec3 = tuple[float, float, float]
 def _vec3(owner: str, name: str, value) -> Vec3:
     try:
         arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise SceneError(f"{owner}.{name} must be 3 numbers, got {value!r}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise SceneError(f"{owner}.{name} must be 3 numbers, got {str(value)[:60]!r}") from None
     if arr.shape != (3,):
         raise SceneError(f"{owner}.{name} must be 3 numbers, got {value!r}")
     if not np.all(np.isfinite(arr)):
@@ -41,33 +41,37 @@ def _vec3(owner: str, name: str, value) -> Vec3:
 
 
 MAX_COORD = 1e150
-"""Largest coordinate or vector component: beyond it a dot product overflows float64."""
+"""Largest coordinate, vector component or radius: beyond it a dot product overflows float64."""
+MAX_RADIANCE = 1e100
+"""Largest radiance or intensity: beyond it the third moment of a sample (its cube) overflows."""
 
 
-def _rgb(owner: str, name: str, value, *, lo=0.0, hi=math.inf) -> Vec3:
+def _rgb(owner: str, name: str, value, *, lo=0.0, hi=MAX_RADIANCE) -> Vec3:
     if np.isscalar(value):
         value = (value, value, value)
     try:
         arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise SceneError(f"{owner}.{name} must be an RGB triple, got {value!r}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise SceneError(f"{owner}.{name} must be an RGB triple, got {str(value)[:60]!r}") from None
     if arr.shape != (3,):
         raise SceneError(f"{owner}.{name} must be an RGB triple, got {value!r}")
     if not np.all(np.isfinite(arr)):
         raise SceneError(f"{owner}.{name} must be finite, got {value!r}")
     if np.any(arr < lo) or np.any(arr > hi):
-        rng = f"[{lo:g}, {hi:g}]" if math.isfinite(hi) else f">= {lo:g}"
+        rng = f"[{lo:g}, {hi:g}]" + (" (beyond, a sample's cube overflows)" if hi == MAX_RADIANCE else "")
         raise SceneError(f"{owner}.{name} must be {rng} per channel, got {tuple(arr.tolist())}")
     return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
-def _positive(owner: str, name: str, value) -> float:
+def _positive(owner: str, name: str, value, *, hi: float = math.inf) -> float:
     try:
         v = float(value)
-    except (TypeError, ValueError):
-        raise SceneError(f"{owner}.{name} must be a number, got {value!r}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise SceneError(f"{owner}.{name} must be a number, got {str(value)[:40]!r}") from None
     if not (math.isfinite(v) and v > 0):
         raise SceneError(f"{owner}.{name} must be > 0 and finite, got {value!r}")
+    if v > hi:
+        raise SceneError(f"{owner}.{name} must be at most {hi:g} (its square would overflow), got {value!r}")
     return v
 
 
@@ -153,7 +157,7 @@ class Sphere:
 
     def __post_init__(self):
         object.__setattr__(self, "center", _vec3("Sphere", "center", self.center))
-        object.__setattr__(self, "radius", _positive("Sphere", "radius", self.radius))
+        object.__setattr__(self, "radius", _positive("Sphere", "radius", self.radius, hi=MAX_COORD))
         if not isinstance(self.inward, (bool, np.bool_)):
             raise SceneError(f"Sphere.inward must be a bool, got {self.inward!r}")
         object.__setattr__(self, "inward", bool(self.inward))
@@ -194,7 +198,11 @@ class Rectangle:
 
     @property
     def area(self) -> float:
-        return float(np.linalg.norm(np.cross(self.edge0, self.edge1)))
+        # (in Python floats, in a fixed order: np.linalg.norm goes through BLAS, whose last bit
+        # depends on the CPU)
+        (a, b, c), (d, e, f) = (tuple(map(float, v)) for v in (self.edge0, self.edge1))
+        x, y, z = b * f - c * e, c * d - a * f, a * e - b * d
+        return math.sqrt(x * x + y * y + z * z)
 
     def vertices(self) -> np.ndarray:
         c, e0, e1 = (np.asarray(a) for a in (self.corner, self.edge0, self.edge1))
@@ -216,7 +224,7 @@ class Disk:
         if np.linalg.norm(n) == 0:
             raise SceneError(f"Disk.normal must be non-zero, got {self.normal!r}")
         object.__setattr__(self, "normal", tuple(float(x) for x in n / np.linalg.norm(n)))
-        object.__setattr__(self, "radius", _positive("Disk", "radius", self.radius))
+        object.__setattr__(self, "radius", _positive("Disk", "radius", self.radius, hi=MAX_COORD))
 
     @property
     def area(self) -> float:

@@ -220,9 +220,14 @@ def _ends_lights(k, w, h):
     """Every light kind over the plane, of different powers (a three-entry pick table): a
     rectangle and a disk in z = 1.5 facing down, a small sphere at x = 1.5, z = 0.5. The
     coplanar lights cannot shadow one another, and no segment from the plane to them passes
-    the sphere (at z <= 0.6 such a segment has x <= 1.12 < 1.4), so the irradiances add."""
+    the sphere (at z <= 0.6 such a segment has x <= 1.12 < 1.4), so the irradiances add.
+
+    The radiances are chosen so that the tracer's power pick table (pi A Le Y, normalised, its
+    running sum in a fixed order of IEEE operations: the same on every machine) ends at
+    1 - 2^-53, not 1: a uniform of 1 - 2^-53 then lies past the table, the case the family is for
+    (``tests/furnace/test_stress_edges.py`` checks it). With the disk at Le = 8 it ended at exactly 1."""
     rect = Object(Rectangle((-1.5, -0.3, 1.5), (0.0, 0.6, 0.0), (1.0, 0.0, 0.0)), Black(), AreaEmitter((2.0,) * 3))
-    disk = Object(Disk((-0.6, 1.0, 1.5), (0.0, 0.0, -1.0), 0.3), Black(), AreaEmitter((8.0,) * 3))
+    disk = Object(Disk((-0.6, 1.0, 1.5), (0.0, 0.0, -1.0), 0.3), Black(), AreaEmitter((7.5,) * 3))
     ball = Object(Sphere((1.5, 0.0, 0.5), 0.1), Black(), AreaEmitter((40.0,) * 3))
     return Scene(_plane_camera(w, h), (_plane(), rect, disk, ball))
 

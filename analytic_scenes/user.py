@@ -52,6 +52,13 @@ class UserScene:
         return None
 
 
+def _lit(scene: Scene) -> bool:
+    """Whether anything in the scene emits: its answer is zero everywhere otherwise."""
+    env = scene.environment is not None and max(scene.environment.radiance) > 0
+    return env or any(o.emitter is not None and max(o.emitter.radiance) > 0 for o in scene.objects) \
+        or any(max(p.intensity) > 0 for p in scene.point_lights)
+
+
 def _digest(scene: Scene) -> str:
     from .export import to_json
     return hashlib.sha1(to_json(scene, indent=None).encode()).hexdigest()[:12]
@@ -62,6 +69,9 @@ def register(scene: Scene, name: str | None = None, source: str = "") -> str:
     The same name for another scene is refused (SceneError)."""
     if not isinstance(scene, Scene):
         raise SceneError(f"a user scene must be a Scene, got {type(scene).__name__}")
+    if not _lit(scene):
+        raise SceneError("the scene has no light (no emitter, environment or point light with radiance > 0): its "
+                         "answer is zero everywhere, so no renderer can be verified on it")
     d = _digest(scene)
     label = name or f"scene-{d}"
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._@+-]*", label):
@@ -80,9 +90,11 @@ def load_scene_file(path) -> str:
     from .export import from_json
     p = Path(path)
     try:
-        text = p.read_text()
+        text = p.read_bytes().decode("utf-8")
     except OSError as e:
         raise SceneError(f"cannot read scene file {path}: {e.strerror or e}") from None
+    except UnicodeDecodeError as e:
+        raise SceneError(f"{path}: not UTF-8 text ({e.reason} at byte {e.start}): a scene file is JSON") from None
     try:
         scene = from_json(text)
     except SceneError as e:

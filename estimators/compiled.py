@@ -77,7 +77,11 @@ class Compiled:
 
 
 def _luminance(rgb) -> float:
-    return float(np.dot(S.luminance_weights(), rgb))
+    """Y of an RGB triple, summed in a fixed order in Python floats: every machine gets the same
+    last bit (``np.dot`` goes through BLAS, whose rounding depends on the CPU, and a light-pick
+    table built from it summed to exactly 1 on one machine and below 1 on another)."""
+    w = S.luminance_weights()
+    return float(w[0]) * float(rgb[0]) + float(w[1]) * float(rgb[1]) + float(w[2]) * float(rgb[2])
 
 
 def light_powers(C) -> list[float]:

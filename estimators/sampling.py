@@ -202,10 +202,13 @@ def invert_disk(p):
 def light_pick_pmf(powers, mode: str):
     """Selection probabilities: ``uniform`` 1/n each, ``power`` proportional to power."""
     powers = np.asarray(powers, dtype=float)
-    if mode == "uniform" or np.sum(powers) <= 0:
+    total = 0.0
+    for p in powers.tolist():                  # (a fixed order: the same last bit on every machine)
+        total += p
+    if mode == "uniform" or total <= 0:
         return np.full(len(powers), 1.0 / len(powers))
     if mode == "power":
-        return powers / np.sum(powers)
+        return powers / total
     raise ValueError(f"light pick mode must be 'uniform' or 'power', got {mode!r}")
 
 

@@ -186,7 +186,7 @@ def validate(renderer, scenes=None, *, checks=None, alpha: float = 0.01, target_
     with life.running() as run_id:
         verdict = run_suite(plan.cases, plan.pairs, plan.comparisons, settings=settings, store=st, run_id=run_id,
                             workers=workers, executor=executor,
-                            diagnostics_dir=st.root / "diagnostics" / run_id if diagnostics else None)
+                            diagnostics_dir=st.diagnostics_dir(run_id) if diagnostics else None)
     from harness.bench import machine
     result = clean(stored_result(verdict, settings, plan, f"furnace.validate {spec.text}", machine()))
     life.finish(result, verdict.exit_code, verdict.counts())

@@ -49,6 +49,18 @@ def int_at_least(name: str, lo: int):
     return conv
 
 
+def int_range(name: str, lo: int, hi: int):
+    def conv(s):
+        try:
+            v = int(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer in [{lo}, {hi}], got {s!r}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer in [{lo}, {hi}], got {s!r}")
+        return v
+    return conv
+
+
 seed = int_at_least("seed", 0)
 
 

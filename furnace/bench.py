@@ -26,7 +26,8 @@ def add_commands(sub):
     sp.add_argument("--spp", type=T.int_at_least("spp", 4), default=None,
                     help="a fixed top rung of the spp ladder instead of one sized from the budget (the renders "
                          "then depend on the seed alone: reproducible numbers but timing)")
-    sp.add_argument("--size", type=T.int_at_least("size", 4), default=32, help="image width and height (default 32)")
+    sp.add_argument("--size", type=T.int_range("size", 4, 1024), default=32,
+                    help="image width and height, 4 to 1024 (default 32)")
     sp.add_argument("--alpha", type=T.alpha, default=0.01, help="significance of the ranking and bias tests")
     sp.add_argument("--seed", type=T.seed, default=0, help="an integer >= 0 (default 0)")
     sp.add_argument("--workers", type=T.positive_int, default=None, help="processes for our tracer (default: all cores)")
@@ -106,13 +107,17 @@ def write_report_of(store, run_ids, out, cases=None) -> None:
         path = write_report(results, out, store=store, cases=cases)
     except OSError as e:
         raise FurnaceError(f"cannot write the report to {out}: {e.strerror}") from None
+    except (KeyError, TypeError, AttributeError, ValueError, IndexError) as e:
+        # a stored result whose structure is not what furnace wrote (edited, truncated by hand)
+        raise FurnaceError(f"a stored result of {', '.join(run_ids)} is not as furnace writes it "
+                           f"({type(e).__name__}: {e}); re-run it, or leave it out of the report") from None
     print(f"report: {path}")
 
 
 def cmd_report(args) -> int:
     from harness.store import RunStore
     T.check_outputs(dirs=(("-o", args.output),))
-    store = RunStore(args.store)
+    store = RunStore(args.store, create=False)
     ids = list(args.runs) or (_latest(store, ("suite", "validate")) + _latest(store, ("bench",))
                               + _latest(store, ("stress",)) + _latest(store, ("diagnose",)))
     if not ids:

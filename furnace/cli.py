@@ -159,9 +159,19 @@ EXAMPLES = {
 
 
 def main(argv=None) -> int:
+    """The command line; ``argv`` None: the program's own (``sys.argv``). Called with a list (from
+    Python, a test), the signal handlers it changes are put back when it returns."""
+    import signal
+    import threading
     from harness.lifecycle import sigterm_as_interrupt
-    with sigterm_as_interrupt():
-        return _main(argv)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.getsignal(signal.SIGINT) if argv is not None and main_thread else None
+    try:
+        with sigterm_as_interrupt():
+            return _main(argv)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
 
 
 def _main(argv) -> int:
@@ -173,9 +183,12 @@ def _main(argv) -> int:
             return EXIT_USAGE
         return int(args.func(args))
     except FurnaceError as e:
+        if e.code in (EXIT_CODES["interrupted"], EXIT_CODES["terminated"]):
+            _calm()
         print(f"furnace: error: {e}", file=sys.stderr)
         return e.code
     except KeyboardInterrupt as e:
+        _calm()
         return _interrupted(e)
     except BrokenPipeError:              # `furnace suite | head`: the reader left; results are written
         import os
@@ -186,6 +199,16 @@ def _main(argv) -> int:
         if cause is None:
             raise
         return _interrupted(cause)
+
+
+def _calm() -> None:
+    """After an interrupt is handled, a second Ctrl-C (or SIGTERM) must not interrupt the shutdown
+    that joins the pool's threads (it printed a threading traceback): the first one ends the run."""
+    import signal
+    import threading
+    if threading.current_thread() is threading.main_thread():
+        for s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(s, signal.SIG_IGN)
 
 
 def _interrupted(e: KeyboardInterrupt) -> int:

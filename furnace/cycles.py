@@ -36,13 +36,13 @@ def _bpy_version(py: Path) -> str | None:
     if not py.is_file():
         return None
     r = subprocess.run([str(py), "-c", "import bpy, sys; sys.stdout.write(bpy.app.version_string)"],
-                       capture_output=True, text=True, timeout=300)
+                       capture_output=True, text=True, encoding="utf-8", errors="replace", timeout=300)
     return r.stdout.strip() if r.returncode == 0 else None
 
 
 def _run(cmd, what: str) -> None:
     try:
-        r = subprocess.run(cmd, capture_output=True, text=True)
+        r = subprocess.run(cmd, capture_output=True, text=True, encoding="utf-8", errors="replace")
     except OSError as e:
         raise FurnaceError(f"{what} failed: {cmd[0]}: {e.strerror}") from None
     if r.returncode != 0:

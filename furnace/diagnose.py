@@ -48,7 +48,8 @@ def cmd_diagnose(args) -> int:
     def extra(verdict):
         d = analyse(base, steps, verdict, scene, args.alpha, args.tolerance or args.target_bias)
         d["skipped_axes"] = skipped
-        d["reproduce"] = {a: command_for(spec, args.scene, [a], args.seed) for a in axes if a not in skipped}
+        d["reproduce"] = {a: command_for(spec, args.scene, [a], args.seed, target_bias=args.target_bias,
+                                         alpha=args.alpha, tolerance=args.tolerance) for a in axes if a not in skipped}
         return "diagnosis", d, print_diagnosis
     rc = execute(options_from_args(args), settings, f"furnace diagnose {spec.text} on {args.scene}", plan=plan,
                  extra=extra)

@@ -11,6 +11,7 @@ import time
 from dataclasses import dataclass
 
 from harness.errors import FurnaceError
+from harness.renderers import ADAPTERS
 from harness.renderers.spec import RendererSpec
 
 from . import args as T
@@ -53,11 +54,12 @@ def _common_run_args(sp, scenes: bool = True):
     sp.add_argument("--name", default=None, help="the renderer's short name in case names (default: derived from "
                                                  "the spec; a cmd: renderer shows as cmd:PROGRAM)")
     sp.add_argument("--report", metavar="DIR", default=None, help="also write the HTML report of this run to DIR")
-    sp.add_argument("--scene-format", choices=["mitsuba-xml", "json"], default="mitsuba-xml",
-                    help="scene file handed to a cmd: renderer")
-    sp.add_argument("--timeout", type=float, default=600.0, help="seconds per cmd: render before it counts as hung")
+    sp.add_argument("--scene-format", choices=["mitsuba-xml", "json"], default=None,
+                    help="scene file handed to a cmd: renderer (default mitsuba-xml)")
+    sp.add_argument("--timeout", type=T.positive_float("timeout"), default=None,
+                    help="seconds per render of a cmd: or Cycles renderer before it counts as hung (default 600)")
     sp.add_argument("--independent-pixels", action="store_true",
-                    help="the renderer guarantees independent pixels: combine per-pixel tests")
+                    help="a cmd: or python: renderer guarantees independent pixels: combine per-pixel tests")
     sp.add_argument("--pixel-filter", metavar="FILTER", default=None,
                     help="the renderer's pixel filter: box (default), tent:R, gaussian:STDDEV[,RADIUS], "
                          "blackman-harris:WIDTH, mitchell:B,C[,RADIUS], each with @open for a support not cut by "
@@ -81,6 +83,8 @@ def add_commands(sub):
     sp = sub.add_parser("runs", help="list stored runs")
     sp.add_argument("--store", default=None)
     sp.add_argument("--json", action="store_true")
+    sp.add_argument("--rebuild-index", action="store_true",
+                    help="rebuild the store's index from its run and batch files (after the index was damaged)")
     sp.set_defaults(func=cmd_runs)
     sp = sub.add_parser("validate", help="validate another renderer against the closed forms")
     sp.add_argument("--renderer", required=True,
@@ -98,22 +102,49 @@ def add_commands(sub):
     sp.set_defaults(func=cmd_validate)
 
 
+RENDERER_OPTIONS = {"name": "--name", "planted_gain": "--planted-gain", "pixel_filter": "--pixel-filter",
+                    "timeout": "--timeout", "scene_format": "--scene-format", "independent_pixels": "--independent-pixels",
+                    "integrator": "--integrator", "emitter_samples": "--emitter-samples", "bsdf_samples": "--bsdf-samples",
+                    "mitsuba_variant": "--mitsuba-variant"}
+"""Options that say something about the renderer under test: refused without one (they would do nothing)."""
+
+
+def _given(args, dest: str) -> bool:
+    v = getattr(args, dest, None)
+    return v is not None and v is not False
+
+
 def renderer_spec(args) -> RendererSpec | None:
     """The renderer spec of the command line, parsed once: Mitsuba's shorthands become
-    options of a ``mitsuba:INTEGRATOR`` spec; cmd: options travel in the spec's fields."""
+    options of a ``mitsuba:INTEGRATOR`` spec; cmd: options travel in the spec's fields. An option
+    that would do nothing for this renderer (or without one) is refused, naming it."""
     text = getattr(args, "renderer", None)
     if text is None:
+        given = [flag for dest, flag in RENDERER_OPTIONS.items() if _given(args, dest)]
+        if given:
+            raise FurnaceError(f"{', '.join(given)} {'applies' if len(given) == 1 else 'apply'} to the renderer under "
+                               "test: give --renderer (our own estimators are --estimators)")
         return None
-    if args.timeout <= 0:
-        raise FurnaceError(f"--timeout must be > 0, got {args.timeout:g}")
     spec = RendererSpec.parse(text, display=getattr(args, "name", None), scene_format=args.scene_format,
                               timeout=args.timeout,
                               independent_pixels=True if args.independent_pixels else None, gain=args.planted_gain,
                               pixel_filter=getattr(args, "pixel_filter", None))
-    spec = spec.adapter.with_shorthands(spec, integrator=getattr(args, "integrator", None),
-                                        emitter_samples=getattr(args, "emitter_samples", None),
-                                        bsdf_samples=getattr(args, "bsdf_samples", None),
-                                        variant=getattr(args, "mitsuba_variant", None))
+    adapter = spec.adapter
+    for dest, flag in (("timeout", "--timeout"), ("scene_format", "--scene-format")):
+        if _given(args, dest) and dest not in adapter.run_options:
+            takers = " and ".join(a.usage for a in ADAPTERS.values() if dest in a.run_options)
+            raise FurnaceError(f"{flag} applies to {takers} renderers, not {spec.display}")
+    if args.independent_pixels and adapter.capabilities.independent_pixels is not None:
+        raise FurnaceError(f"--independent-pixels: {spec.display}'s pixels are "
+                           f"{'independent' if adapter.capabilities.independent_pixels else 'not independent'} by its "
+                           "adapter, not by declaration")
+    if getattr(args, "estimators", None):
+        raise FurnaceError("--estimators names our tracer's estimators for a run without --renderer; with --renderer "
+                           f"{text!r} it would do nothing (drop one)")
+    spec = adapter.with_shorthands(spec, integrator=getattr(args, "integrator", None),
+                                   emitter_samples=getattr(args, "emitter_samples", None),
+                                   bsdf_samples=getattr(args, "bsdf_samples", None),
+                                   variant=getattr(args, "mitsuba_variant", None))
     from harness.renderers import make_renderer
     make_renderer(spec)                           # a bad spec or option fails here, in one line
     return spec
@@ -201,7 +232,7 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
         with life.running() as run_id:
             verdict = run_suite(plan.cases, plan.pairs, plan.comparisons, settings=settings, store=life.store,
                                 run_id=run_id, workers=opts.workers, observer=ProgressBar() if opts.progress else None,
-                                diagnostics_dir=life.store.root / "diagnostics" / run_id, executor=executor)
+                                diagnostics_dir=life.store.diagnostics_dir(run_id), executor=executor)
     finally:
         if executor is not None:
             executor.close()
@@ -244,10 +275,9 @@ def _print_next_steps(verdict, plan, settings) -> None:
     for c in plan.cases:
         if c.name in failed and c.key not in seen and A.get(c.scene).closed_form:
             seen.add(c.key)
-            declared = c.spec.adapter.capabilities.independent_pixels is None     # (the user declares it)
-            extra = " --independent-pixels" if c.spec.independent_pixels and declared else ""
-            print(f"next: {command_for(c.spec, c.scene, seed=settings.seed)}{extra}   # where {c.name}'s bias "
-                  "comes from")
+            cmd = command_for(c.spec, c.scene, seed=settings.seed, target_bias=settings.target_bias,
+                              alpha=settings.alpha, tolerance=settings.tolerance)
+            print(f"next: {cmd}   # where {c.name}'s bias comes from")
 
 
 def stored_result(verdict, settings, plan, title: str) -> dict:
@@ -281,12 +311,25 @@ def cmd_validate(args) -> int:
 
 def cmd_runs(args) -> int:
     from harness.store import RunStore
-    runs = RunStore(args.store).runs()
+    if args.rebuild_index:
+        store = RunStore(args.store, open_index=False)
+        n_runs, n_batches = store.rebuild_index()
+        print(f"rebuilt {store.db_path}: {n_runs} runs, {n_batches} batches (the old index, if any: index.sqlite.bad)")
+        return 0
+    runs = RunStore(args.store, create=False).runs()
     if args.json:
         print(json.dumps(runs, indent=2))
         return 0
     from reports.console import table
     table("stored runs", ["run", "created", "command", "status", "batches", "render s", "verdict"],
           [[r["run_id"], time.strftime("%Y-%m-%d %H:%M", time.localtime(r["created"])), r["command"], r["status"],
-            r["batches"], f"{r['render_seconds']:.1f}", r["verdict"] or ""] for r in runs])
+            r["batches"], f"{r['render_seconds']:.1f}", _verdict_text(r["verdict"])] for r in runs], no_wrap=("run",))
     return 0
+
+
+def _verdict_text(v) -> str:
+    """A stored run's counts in words ("40 pass, 2 fail"), not a Python dict."""
+    if not isinstance(v, dict):
+        return ""
+    words = {"PASS": "pass", "FAIL": "fail", "INCONCLUSIVE": "inconclusive", "SKIP": "skip"}
+    return ", ".join(f"{n} {words.get(k, k)}" for k, n in v.items() if n)

@@ -91,6 +91,7 @@ class BatchStack:
     nonfinite: int
     skewness: float | None = None     # pooled per-sample skewness over all pixels, when third moments exist
     audit: dict | None = None         # merged sample audits (our tracer's meta "samples"): counts, first, seed
+    precision: float | None = None    # the largest unit roundoff of the batches' image formats (None: float64)
 
     @property
     def n(self) -> int:
@@ -152,4 +153,5 @@ def stack(batches) -> BatchStack:
         nonfinite=sum(b.nonfinite for b in batches),
         skewness=skew,
         audit=merge_audits(batches),
+        precision=max((b.meta["precision"] for b in batches if isinstance(b.meta.get("precision"), float)), default=None),
     )

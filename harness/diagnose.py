@@ -107,11 +107,26 @@ def plan_diagnosis(spec: RendererSpec, scene_name: str, size: int, axes=AXES) ->
     return base, steps, skipped
 
 
-def command_for(spec, scene: str, axes=None, seed: int = 0) -> str:
-    """The command line that runs (part of) a diagnosis."""
+def command_for(spec, scene: str, axes=None, seed: int = 0, *, target_bias: float = 0.01, alpha: float = 0.01,
+                tolerance: float = 0.0) -> str:
+    """The command line that runs (part of) a diagnosis of ``spec`` on ``scene``, with the spec's
+    run options (scene format, time limit, filter, independent pixels) and the run's statistics
+    (target, alpha, tolerance) where they are not the defaults: the same renderer, judged alike."""
     parts = ["furnace", "diagnose", "--renderer", spec.text, "--scene", scene]
     if spec.pixel_filter != "box":
         parts += ["--pixel-filter", spec.pixel_filter]
+    if "scene_format" in spec.adapter.run_options and spec.scene_format != "mitsuba-xml":
+        parts += ["--scene-format", spec.scene_format]
+    if "timeout" in spec.adapter.run_options and spec.timeout != 600.0:
+        parts += ["--timeout", f"{spec.timeout:g}"]
+    if spec.independent_pixels and spec.adapter.capabilities.independent_pixels is None:
+        parts += ["--independent-pixels"]
+    if spec.display != spec._derived_display():
+        parts += ["--name", spec.display]
+    for flag, v, default in (("--target-bias", target_bias, 0.01), ("--alpha", alpha, 0.01),
+                             ("--tolerance", tolerance, 0.0)):
+        if v != default:
+            parts += [flag, f"{v:g}"]
     if axes:
         parts += ["--axes", *axes]
     if seed:

@@ -53,7 +53,7 @@ def interrupt_message(e: KeyboardInterrupt, run_id: str | None = None, resumable
     if not resumable:
         return f"{what}: the bench stores its result only when it finishes"
     if run_id is None:
-        return f"{what} (finished batches are stored; resume with --resume)"
+        return f"{what} before a run was stored (nothing to resume)"
     return f"{what}; finished batches are stored: resume with --resume {run_id}"
 
 
@@ -93,8 +93,11 @@ class RunLifecycle:
     def running(self):
         """The run exists (created here unless resumed) for the block; an interrupt marks it
         interrupted, any other error marks it ``error``."""
+        self.store.check_writable()              # (a read-only store fails here, not after the rendering)
         if self.run_id is None:
             self.run_id = self.store.create_run(self.command, self.config)
+        else:
+            self.store.claim(self.run_id)        # this process owns the resumed run now
         try:
             yield self.run_id
         except BaseException as e:

@@ -91,15 +91,18 @@ def _render_task(task: Task, renderer=None):
         return f"{e}"
     except MemoryError:
         return f"{task.spec.text} ran out of memory at {task.spp} spp"
-    except Exception as e:  # a renderer bug must not kill the run
+    except (Exception, SystemExit) as e:  # a renderer bug (or its sys.exit) must not kill the run
         return f"{task.spec.text} failed: {type(e).__name__}: {e}"
 
 
 def default_signals() -> None:
     """A worker's initializer: SIGTERM back to its default (a worker forked from the CLI would
-    inherit the handler that turns SIGTERM into an exception, and live on)."""
+    inherit the handler that turns SIGTERM into an exception, and live on), and the worker dies
+    with the process that started it (killed with SIGKILL, that process could not end it)."""
     import signal
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    from .renderers.guard import die_with_parent
+    die_with_parent()
 
 
 def kill_pool(ex: ProcessPoolExecutor) -> None:
@@ -176,7 +179,8 @@ class Runner:
         todo = []
         for t in tasks:
             b = self.store.get(self.run_id, t.case_id, t.purpose, t.idx)
-            if b is not None and b.spp == t.spp and b.seed == t.seed:
+            cam = t.scene.camera
+            if b is not None and b.spp == t.spp and b.seed == t.seed and b.mean.shape == (cam.height, cam.width, 3):
                 out[(t.case_id, t.purpose, t.idx)] = b
                 self.reused += 1
             else:

@@ -5,6 +5,8 @@ import json
 import math
 from pathlib import Path
 
+from rich.markup import escape
+
 from .verdict import clean
 
 __all__ = ["print_bench", "write_bench_json", "fmt_seconds", "efficiency", "tte_text", "ttv_text"]
@@ -100,7 +102,7 @@ def print_bench(result: dict) -> None:
             name = sc["scene"] if first else ""
             first = False
             if r.get("error") and "variance" not in r:
-                t.add_row(name, r["name"], "", "", "", "", "", "", f"[bold red]failed[/] {r['error']}")
+                t.add_row(escape(name), escape(r["name"]), "", "", "", "", "", "", f"[bold red]failed[/] {escape(r['error'])}")
                 continue
             v = r["variance"]
             var = "0 (exact)" if v["exact"] else f"{v['value']:.3g}"
@@ -110,28 +112,28 @@ def print_bench(result: dict) -> None:
             if fl.get("significant"):
                 bias += f" [bold red]RMSE floor {fl['value']:.2g}[/]"
             if r.get("error"):
-                bias += f" [bold red]failed[/] {r['error']}"
-            t.add_row(name, r["name"], var, f"{r['paths_per_second'] / 1e6:.2f}", _eff_text(r), tte_text(r, "0.01"),
+                bias += f" [bold red]failed[/] {escape(r['error'])}"
+            t.add_row(escape(name), escape(r["name"]), var, f"{r['paths_per_second'] / 1e6:.2f}", _eff_text(r), tte_text(r, "0.01"),
                       tte_text(r, "0.001"), ttv_text(r, "0.01"), bias)
     con.print(t)
     skipped = [(sc["scene"], sk) for sc in result["scenes"] for sk in sc["skipped"]]
     if skipped:
-        con.print(f"skipped ({len(skipped)}):")
+        con.print(f"skipped ({len(skipped)}):", markup=False)
         for scene, sk in skipped:
-            con.print(f"  {scene} / {sk['name']}: {sk['reason']}")
+            con.print(f"  {scene} / {sk['name']}: {sk['reason']}", markup=False)
     con.print("* extrapolated along N^-1/2 past the top rung; 'verdict 1%': the wall time the suite needs to "
               "detect a 1% bias at 99% power (its planner, from these measurements)")
     con.print("cheapest per unit error (> significant at alpha, Holm over the scene's pairs; ~ within noise):")
     for sc in result["scenes"]:
         if sc["ranking"]["text"]:
-            con.print(f"  {sc['scene']}: {sc['ranking']['text']}")
+            con.print(f"  {sc['scene']}: {sc['ranking']['text']}", markup=False)
     if result.get("theory"):
         con.print("where theory orders the variances:")
         for th in result["theory"]:
             style = {"agrees": "green", "contradicts": "bold red"}.get(th["result"], "yellow")
-            con.print(f"  [{style}]{th['result']}[/] {th['scene']}: {th['claim']}")
+            con.print(f"  [{style}]{th['result']}[/] {escape(th['scene'])}: {escape(th['claim'])}")
     m = result["machine"]
     mits = result.get("mitsuba")
     con.print(f"machine: {m['cpu']}, {m['usable_cores']} of {m['cores']} cores; numpy {m['versions']['numpy']}"
               + (f"; Mitsuba {m['versions']['mitsuba']} variant {mits['variant']}" if mits else "")
-              + f"; seed {s['seed']}; {result['seconds']:.0f} s; run {result.get('run_id', '-')}")
+              + f"; seed {s['seed']}; {result['seconds']:.0f} s; run {result.get('run_id', '-')}", markup=False)

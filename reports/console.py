@@ -27,12 +27,15 @@ def console(stderr: bool = False) -> Console:
     return Console(stderr=stderr, soft_wrap=False, width=width(), **({"color_system": None} if plain else {}))
 
 
-def table(title: str, columns, rows, *, styles=None) -> None:
-    t = Table(title=title, show_lines=False)
+def table(title: str, columns, rows, *, styles=None, no_wrap=()) -> None:
+    """A table of plain text (cells are never read as rich markup: a name may hold '['); the
+    columns in ``no_wrap`` are never folded (run ids)."""
+    from rich.markup import escape
+    t = Table(title=escape(title), show_lines=False)
     for c in columns:
-        t.add_column(c, overflow="fold")
+        t.add_column(escape(c), overflow="fold", no_wrap=c in no_wrap)
     for i, r in enumerate(rows):
-        t.add_row(*[str(x) for x in r], style=(styles[i] if styles else None))
+        t.add_row(*[escape(str(x)) for x in r], style=(styles[i] if styles else None))
     console().print(t)
 
 

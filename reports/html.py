@@ -144,12 +144,23 @@ def _flip(layers):
     return (m[..., 0] if m.ndim == 3 else m), float(out[1])
 
 
-def _case_images(res: dict, out: Path, patterns) -> str:
+def _image_path(stored: str, store) -> Path:
+    """A stored image path: absolute (since 2026-12-17), or relative to the folder a run was
+    started from (before), which is the store's parent for the default store ``.furnace``."""
+    path = Path(stored)
+    if not path.is_absolute() and not path.exists() and store is not None:
+        for base in (Path(store.root).absolute().parent, Path(store.root).absolute()):
+            if (base / path).exists():
+                return base / path
+    return path
+
+
+def _case_images(res: dict, out: Path, patterns, store=None) -> str:
     from harness.io.exr import read_layers
     parts = []
     failing = {r["case"] for r in res["results"] if r["status"] == "FAIL"}
     for c in _chosen_cases(res, patterns):
-        path = Path(res["images"][c])
+        path = _image_path(res["images"][c], store)
         if not path.exists():
             parts.append(f"<p class=muted>{_e(c)}: image file {_e(path)} is gone</p>")
             continue
@@ -344,7 +355,7 @@ def write_report(results: list, out_dir, *, store=None, cases=None) -> Path:
     for v in verdicts:
         body.append(f"<h2>Verdict: {_e(v.get('title', ''))}</h2>"
                     + (_diagnosis(v["diagnosis"]) if v.get("diagnosis") else "")   # the answer before the rows
-                    + _verdict_rows(v) + _case_images(v, out, cases))
+                    + _verdict_rows(v) + _case_images(v, out, cases, store))
         if v.get("stress"):
             body.append(_stress(v, out))
     for b in benches:

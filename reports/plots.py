@@ -26,7 +26,12 @@ def srgb_preview(img, exposure_from=None) -> np.ndarray:
     """An (H, W, 3) linear image as 8-bit-ready sRGB in [0, 1]: scaled so that the 99th
     percentile of ``exposure_from`` (default the image) maps to 0.8, clipped, then sRGB-encoded
     by colour-science. NaN (untested pixels) shows as mid grey."""
-    import colour
+    import warnings
+    with warnings.catch_warnings():
+        # colour-science announces, on import, that its SciPy-based features are off: we chose
+        # not to need SciPy, and a newcomer's first line of output must not be that warning
+        warnings.filterwarnings("ignore", message=".*SciPy.*")
+        import colour
     src = np.asarray(img if exposure_from is None else exposure_from, float)
     finite = src[np.isfinite(src)]
     top = float(np.percentile(finite, 99)) if finite.size else 1.0

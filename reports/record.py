@@ -6,11 +6,24 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import time
 from pathlib import Path
 from xml.sax.saxutils import escape, quoteattr
 
-__all__ = ["clean", "verdict_dict", "write_json", "write_junit", "stored_result"]
+__all__ = ["clean", "verdict_dict", "write_json", "write_junit", "stored_result", "xml_text"]
+
+_ANSI = re.compile(r"\x1b\[[0-?]*[ -/]*[@-~]|\x1b\][^\x07\x1b]*(?:\x07|\x1b\\)|\x1b[@-Z\\-_]")
+"""Terminal escape sequences (colours, cursor moves, titles) a renderer's log may carry."""
+_NOT_XML = re.compile("[^\x09\x0a\x0d\x20-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
+"""Characters XML 1.0 forbids (NUL and the other C0 controls, lone surrogates, U+FFFE, U+FFFF)."""
+
+
+def xml_text(x) -> str:
+    """Text that XML 1.0 can carry: terminal escape sequences removed, every other character XML
+    forbids replaced by U+FFFD (so that a renderer's coloured stderr or a name with control
+    characters cannot make a JUnit file that CI refuses)."""
+    return _NOT_XML.sub("\ufffd", _ANSI.sub("", str(x)))
 
 
 def clean(x):
@@ -48,19 +61,21 @@ def write_junit(verdict, path) -> None:
     lines = ['<?xml version="1.0" encoding="utf-8"?>',
              f'<testsuite name="furnace" tests="{len(verdict.rows)}" failures="{n["FAIL"]}" '
              f'skipped="{n["SKIP"] + n["INCONCLUSIVE"]}" time="{verdict.seconds:.3f}">']
+    def attr(x):
+        return quoteattr(xml_text(x))
     for r in verdict.rows:
         c = r.check
-        lines.append(f'  <testcase classname={quoteattr(r.case)} name={quoteattr(c.name)}>')
+        lines.append(f'  <testcase classname={attr(r.case)} name={attr(c.name)}>')
         if r.status == "FAIL":
-            lines.append(f'    <failure message={quoteattr(c.message)}>'
-                         f'{escape(f"p={c.p_value} adjusted={r.adjusted_p} statistic={c.statistic}")}</failure>')
+            lines.append(f'    <failure message={attr(c.message)}>'
+                         f'{escape(xml_text(f"p={c.p_value} adjusted={r.adjusted_p} statistic={c.statistic}"))}</failure>')
         elif r.status == "SKIP":
-            lines.append(f'    <skipped message={quoteattr(c.message)}/>')
+            lines.append(f'    <skipped message={attr(c.message)}/>')
         elif r.status == "INCONCLUSIVE":      # JUnit has no such status: skipped, and says why
-            lines.append(f'    <skipped type="inconclusive" message={quoteattr("INCONCLUSIVE: " + r.reason)}/>')
+            lines.append(f'    <skipped type="inconclusive" message={attr("INCONCLUSIVE: " + r.reason)}/>')
         lines.append("  </testcase>")
     lines.append("</testsuite>")
-    Path(path).write_text("\n".join(lines) + "\n")
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
 def stored_result(verdict, settings, plan, title: str, machine: dict) -> dict:

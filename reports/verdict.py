@@ -98,7 +98,8 @@ def print_verdict(verdict, *, title: str = "furnace suite", verbose: bool = Fals
     import shutil
     con = console()
     cols = width() or shutil.get_terminal_size((100, 24)).columns
-    con.print(f"[bold]{title}[/]: Holm-Bonferroni over the suite at alpha = {verdict.alpha:g}", highlight=False)
+    from rich.markup import escape as esc
+    con.print(f"[bold]{esc(title)}[/]: Holm-Bonferroni over the suite at alpha = {verdict.alpha:g}", highlight=False)
     for case, status, ok, n, skipped, p, det in case_summaries(verdict):
         text = f"{ok}/{n} checks passed" + (f", {skipped} skipped" if skipped else "")
         if p is not None:
@@ -113,8 +114,8 @@ def print_verdict(verdict, *, title: str = "furnace suite", verbose: bool = Fals
         for r in shown:
             _line(con, r.status, r.case, _row_text(r), cols)
     for note in verdict.notes:
-        con.print(f"note: {note}", highlight=False)
-    con.print(summary_line(verdict), highlight=False)
+        con.print(f"note: {esc(note)}", highlight=False)
+    con.print(esc(summary_line(verdict)), highlight=False)
 
 
 def summary_line(verdict) -> str:

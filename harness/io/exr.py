@@ -20,21 +20,25 @@ def write_exr(path, image) -> Path:
     return path
 
 
-def read_exr(path) -> np.ndarray:
-    """(H, W, 3) float64 from an EXR with RGB (or R, G, B, or Y) channels."""
+def read_exr(path, *, native: bool = False) -> np.ndarray:
+    """(H, W, 3) from an EXR with RGB (or R, G, B, or Y) channels: float64, or with ``native`` in
+    the file's own precision (half or float: what the values could represent)."""
     import OpenEXR
     with OpenEXR.File(str(path)) as f:
         ch = f.channels()
         if "RGB" in ch:
-            return np.asarray(ch["RGB"].pixels, dtype=np.float64)[..., :3]
-        if "RGBA" in ch:
-            return np.asarray(ch["RGBA"].pixels, dtype=np.float64)[..., :3]
-        if all(k in ch for k in "RGB"):
-            return np.stack([np.asarray(ch[k].pixels, dtype=np.float64) for k in "RGB"], axis=-1)
-        if "Y" in ch:
-            y = np.asarray(ch["Y"].pixels, dtype=np.float64)
-            return np.repeat(y[..., None], 3, axis=-1)
-        raise ValueError(f"{path}: no RGB or Y channels (found {sorted(ch)})")
+            out = np.asarray(ch["RGB"].pixels)[..., :3]
+        elif "RGBA" in ch:
+            out = np.asarray(ch["RGBA"].pixels)[..., :3]
+        elif all(k in ch for k in "RGB"):
+            parts = [np.asarray(ch[k].pixels) for k in "RGB"]
+            out = np.stack(parts, axis=-1).astype(np.result_type(*parts))
+        elif "Y" in ch:
+            y = np.asarray(ch["Y"].pixels)
+            out = np.repeat(y[..., None], 3, axis=-1)
+        else:
+            raise ValueError(f"{path}: no RGB or Y channels (found {sorted(ch)})")
+    return out if native else np.asarray(out, dtype=np.float64)
 
 
 def write_zmap(z, path) -> Path:
@@ -79,4 +83,14 @@ def read_layers(path) -> dict:
             out[n] = np.stack([ch[f"{n}.{c}"] for c in "RGB"], axis=-1)
         elif f"{n}.Y" in ch:
             out[n] = ch[f"{n}.Y"]
+    return out
+
+
+def safe_name(text: str, limit: int = 120) -> str:
+    """A file name for ``text``: letters, digits, '-', '_', '.'; a long one cut to ``limit``
+    characters with a digest of the whole (names stay distinct, and within a file system's 255)."""
+    import hashlib
+    out = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in text)
+    if len(out.encode()) > limit:
+        out = out.encode()[:limit - 13].decode(errors="ignore") + "-" + hashlib.sha1(text.encode()).hexdigest()[:12]
     return out

@@ -41,12 +41,16 @@ class Renderer(Protocol):
 
 def batch_from_image(img, scene, spp, seed, seconds, name, meta: dict | None = None) -> Batch:
     """Validate a renderer's image: shape (H, W, 3) of the scene's camera (an alpha channel is
-    dropped); NaN/Inf counted. ``meta``: what the adapter adds to the batch's record."""
+    dropped); NaN/Inf counted. ``meta``: what the adapter adds to the batch's record. An image of
+    float32 or float16 values records the unit roundoff of its format (``meta["precision"]``: 2^-24,
+    2^-11): a bias below what the format can represent is not evidence of one."""
     cam = scene.camera
     try:
-        arr = np.asarray(img, dtype=np.float64)
+        src = np.asarray(img)
+        arr = np.asarray(src, dtype=np.float64)
     except (TypeError, ValueError):
         raise RendererError(f"{name} returned {type(img).__name__}, not an image array") from None
+    precision = float(np.finfo(src.dtype).eps) / 2 if src.dtype in (np.float32, np.float16) else None
     if arr.ndim == 3 and arr.shape[2] == 4:
         arr = arr[..., :3]
     if arr.shape != (cam.height, cam.width, 3):
@@ -54,7 +58,8 @@ def batch_from_image(img, scene, spp, seed, seconds, name, meta: dict | None = N
     bad = ~np.isfinite(arr)
     nonfinite = int(np.any(bad, axis=2).sum())
     return Batch(mean=arr, spp=spp, seed=seed, seconds=seconds, nonfinite=nonfinite,
-                 meta={"renderer": name, "nonfinite_pixels": nonfinite, **(meta or {})})
+                 meta={"renderer": name, "nonfinite_pixels": nonfinite, **({"precision": precision} if precision else {}),
+                       **(meta or {})})
 
 
 class Gained:
@@ -196,6 +201,9 @@ class Adapter:
     """True: everything after ``kind:`` is the renderer's name as written (a command template,
     which may hold '?'), with no options."""
     capabilities = Capabilities()
+    run_options = ()
+    """The run options of a spec it honours (``timeout``, ``scene_format``); the command line
+    refuses them for any other renderer."""
 
     # ------------------------------------------------------------------ the spec
     def default_name(self) -> str:
@@ -277,8 +285,11 @@ class Adapter:
     def with_shorthands(self, spec, **given):
         """The spec with a command line's shorthands for this kind's options applied
         (``--integrator``, ``--emitter-samples`` ...; None: not given)."""
-        if any(given.get(k) is not None for k in ("integrator", "emitter_samples", "bsdf_samples")):
-            raise FurnaceError("--integrator, --emitter-samples and --bsdf-samples apply to Mitsuba only")
+        named = [f"--{k.replace('_', '-')}" for k in ("integrator", "emitter_samples", "bsdf_samples") if given.get(k) is not None]
+        if given.get("variant") is not None:
+            named.append("--mitsuba-variant")
+        if named:
+            raise FurnaceError(f"{', '.join(named)} {'applies' if len(named) == 1 else 'apply'} to Mitsuba only")
         return spec
 
     def note(self, spec) -> str | None:

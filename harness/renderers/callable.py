@@ -50,6 +50,8 @@ class CallableRenderer:
         t0 = time.perf_counter()
         try:
             out = self.fn(scene, spp, seed, **self.variation)
+        except SystemExit as e:  # a renderer that calls sys.exit ends its render, not furnace
+            raise RendererError(f"{self.name} called sys.exit({e.code!r})") from None
         except Exception as e:  # a user's renderer crashing is a finding, not our traceback
             raise RendererError(f"{self.name} raised {type(e).__name__}: {e}") from None
         dt = time.perf_counter() - t0
@@ -64,8 +66,10 @@ def import_callable(spec):
     spec = spec.text
     try:
         m = importlib.import_module(mod)
-    except ImportError as e:
-        raise FurnaceError(f"cannot import {mod!r} for {spec!r}: {e}") from None
+    except SystemExit as e:
+        raise FurnaceError(f"importing {mod!r} for {spec!r} called sys.exit({e.code!r})") from None
+    except Exception as e:  # ImportError, a SyntaxError in it, anything its import raises, a relative name
+        raise FurnaceError(f"cannot import {mod!r} for {spec!r}: {type(e).__name__}: {e}") from None
     f = getattr(m, fn, None)
     if f is None:
         raise FurnaceError(f"module {mod!r} has no attribute {fn!r}")
@@ -96,9 +100,11 @@ class CallableAdapter(Adapter):
                                 reproducible="probed", pixel_filters="any", cost="measured", variation=True)
 
     def check_name(self, name: str, text: str) -> None:
+        import re
         mod, _, fn = name.rpartition(":")
-        if not mod or not fn:
-            raise FurnaceError(f"python renderer spec must be python:<module>:<function>, got {text!r}")
+        dotted = r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*"
+        if not mod or not fn or not re.fullmatch(dotted, mod) or not re.fullmatch(dotted, fn):
+            raise FurnaceError(f"python renderer spec must be python:<module>:<function> (dotted names), got {text!r}")
 
     def display(self, spec) -> str:
         return f"python:{spec.name.rpartition(':')[2]}"

@@ -27,6 +27,7 @@ from pathlib import Path
 
 from ..errors import FurnaceError
 from ..io.exr import read_exr
+from .guard import die_with_parent, guard
 from .base import VARIATION_DEFAULTS, VARIATION_FIELDS, Adapter, Capabilities, RendererError, batch_from_image, \
     vary_by_fields
 
@@ -50,9 +51,17 @@ def _kill_group(p: subprocess.Popen) -> None:
     except (ProcessLookupError, PermissionError):
         pass
     try:
-        p.communicate(timeout=10)
-    except (subprocess.TimeoutExpired, ValueError):
+        p.wait(timeout=10)
+    except subprocess.TimeoutExpired:
         pass
+
+
+def _text(f, limit: int = 1 << 20) -> str:
+    """The last ``limit`` bytes a command wrote to the file ``f``, as UTF-8 with replacement."""
+    f.seek(0, os.SEEK_END)
+    n = f.tell()
+    f.seek(max(0, n - limit))
+    return f.read().decode("utf-8", errors="replace")
 
 
 class CommandRenderer:
@@ -65,11 +74,14 @@ class CommandRenderer:
         self.scene_format = spec.scene_format
         self.timeout = spec.timeout
         self.pixel_filter = spec.pixel_filter
-        self.variation = {**VARIATION_DEFAULTS, **dict(spec.variation)}
+        # (typed as the template check tries them: max_depth an int, the others strings)
+        self.variation = {k: int(v) if k == "max_depth" else v for k, v in {**VARIATION_DEFAULTS, **dict(spec.variation)}.items()}
         self._dir = tempfile.mkdtemp(prefix="furnace-cmd-")
         self._scene_files: dict = {}
-        # the scene files go with the adapter (they were left behind in the system's temp dir)
+        # the scene files go with the adapter (they were left behind in the system's temp dir), and
+        # with this process if it is killed (the guard)
         weakref.finalize(self, shutil.rmtree, self._dir, ignore_errors=True)
+        guard.folder(self._dir)
 
     def _scene_file(self, scene, spp, seed) -> str:
         from analytic_scenes import export as X
@@ -99,31 +111,46 @@ class CommandRenderer:
         args = [a.format(scene=self._scene_file(scene, spp, seed), spp=spp, seed=command_seed(seed), width=cam.width,
                          height=cam.height, output=str(out), **self.variation) for a in shlex.split(self.template)]
         t0 = time.perf_counter()
+        # its output goes to files, not pipes: a background child that keeps a pipe open would make
+        # a command that has exited look hung; read back as UTF-8 with replacement (a renderer may
+        # print any bytes)
+        logs = [tempfile.TemporaryFile(dir=self._dir) for _ in range(2)]
         try:
-            # its own process group: a timeout or an interrupt ends what the command started too
-            # (a wrapper script's renderer), not only the command
-            p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                 stdin=subprocess.DEVNULL, start_new_session=True)
-        except FileNotFoundError:
-            raise RendererError(f"{self.name}: command not found: {args[0]}") from None
-        except PermissionError:
-            raise RendererError(f"{self.name}: not executable: {args[0]}") from None
-        try:
-            _, stderr = p.communicate(timeout=self.timeout)
-        except subprocess.TimeoutExpired:
-            _kill_group(p)
-            raise RendererError(f"{self.name}: timed out after {self.timeout:g} s (spp {spp}, seed {seed})") from None
-        except BaseException:
-            _kill_group(p)
-            raise
-        dt = time.perf_counter() - t0
+            try:
+                # its own process group: a timeout or an interrupt ends what the command started too
+                # (a wrapper script's renderer), not only the command
+                p = subprocess.Popen(args, stdout=logs[0], stderr=logs[1], stdin=subprocess.DEVNULL,
+                                     start_new_session=True, preexec_fn=die_with_parent)
+                guard.group(p.pid)
+            except FileNotFoundError:
+                raise RendererError(f"{self.name}: command not found: {args[0]}") from None
+            except PermissionError:
+                raise RendererError(f"{self.name}: not executable: {args[0]}") from None
+            except OSError as e:
+                raise RendererError(f"{self.name}: cannot start {args[0]}: {e.strerror}") from None
+            try:
+                p.wait(timeout=self.timeout)
+            except subprocess.TimeoutExpired:
+                _kill_group(p)
+                raise RendererError(f"{self.name}: timed out after {self.timeout:g} s (spp {spp}, seed "
+                                    f"{command_seed(seed)})") from None
+            except BaseException:
+                _kill_group(p)
+                raise
+            _kill_group(p)                       # what it left running in its group ends with it
+            guard.ended(p.pid)
+            dt = time.perf_counter() - t0
+            stderr = _text(logs[1])
+        finally:
+            for f in logs:
+                f.close()
         if p.returncode != 0:
             tail = (stderr.strip().splitlines() or [""])[-1][:200]
             raise RendererError(f"{self.name}: exit status {p.returncode}" + (f": {tail}" if tail else ""))
         if not out.exists():
             raise RendererError(f"{self.name}: exited 0 but wrote no EXR at {{output}}")
         try:
-            img = read_exr(out)
+            img = read_exr(out, native=True)
         except Exception as e:
             raise RendererError(f"{self.name}: output is not a readable EXR with RGB channels: {e}") from None
         finally:
@@ -138,15 +165,38 @@ FIELDS = ("scene", "spp", "seed", "width", "height", "output") + VARIATION_FIELD
 """A template's fields."""
 
 
+_SAMPLE = {"scene": "/tmp/scene.xml", "spp": 16, "seed": 1234, "width": 12, "height": 12, "output": "/tmp/out.exr",
+           "max_depth": -1, "technique": "default", "light_pick": "default", "roulette": "default"}
+"""A value of each field's type, to try the template's format specs on."""
+
+
 def check_template(template: str) -> None:
+    """A template's fields are :data:`FIELDS`, with format specs (``{seed:08d}``) but no attribute
+    or index access (``{spp.real}``, ``{spp[0]}``); it must name ``{output}``."""
+    import string
     if not template.strip():
         raise FurnaceError("cmd: renderer needs a command template, e.g. 'cmd:myrender {scene} -o {output}'")
     try:
-        shlex.split(template)
-        template.format(**{f: "x" for f in FIELDS})
-    except (ValueError, KeyError, IndexError) as e:
-        raise FurnaceError(f"bad cmd template {template!r}: {e} (fields: {', '.join(FIELDS)})") from None
-    if "{output}" not in template:
+        words = shlex.split(template)
+    except ValueError as e:
+        raise FurnaceError(f"bad cmd template {template!r}: {e}") from None
+    for w in words:
+        try:
+            parts = list(string.Formatter().parse(w))
+        except ValueError as e:
+            raise FurnaceError(f"bad cmd template {template!r}: {e}") from None
+        for _, field, spec, conv in parts:
+            if field is None:
+                continue
+            if field not in FIELDS:
+                raise FurnaceError(f"bad cmd template {template!r}: field {{{field}}} is not one of "
+                                   f"{', '.join(FIELDS)} (no attribute or index access)")
+            try:
+                format(str(_SAMPLE[field]) if conv == "s" else repr(_SAMPLE[field]) if conv == "r" else _SAMPLE[field],
+                       spec or "")
+            except (ValueError, TypeError) as e:
+                raise FurnaceError(f"bad cmd template {template!r}: {{{field}:{spec}}}: {e}") from None
+    if "{output}" not in template and not any(f == "output" for w in words for _, f, _, _ in string.Formatter().parse(w)):
         raise FurnaceError("cmd template must contain {output}: the EXR path the command writes")
 
 
@@ -159,6 +209,7 @@ class CommandAdapter(Adapter):
     capabilities = Capabilities(moments=False, audit=False, independent_pixels=None, parallel=False,
                                 reproducible="probed", pixel_filters="any", cost="measured", options=False,
                                 variation=True)
+    run_options = ("timeout", "scene_format")
 
     def check_name(self, name: str, text: str) -> None:
         check_template(name)

@@ -53,6 +53,7 @@ from analytic_scenes.mesh import SEGMENTS
 
 from ..errors import FurnaceError
 from ..io.exr import read_exr
+from .guard import die_with_parent, guard
 from .base import DEPTHS, PICKS, Adapter, Capabilities, RendererError, Variation, batch_from_image
 
 __all__ = ["CyclesRenderer", "ADAPTER", "cycles_python", "OPTIONS"]
@@ -127,13 +128,16 @@ class CyclesRenderer:
         self._dir = tempfile.mkdtemp(prefix="furnace-cycles-")
         self.version = None
         weakref.finalize(self, shutil.rmtree, self._dir, ignore_errors=True)
+        guard.folder(self._dir)
         self._box = [None]
         weakref.finalize(self, _stop, self._box)
 
     def _worker(self):
         if self._proc is None or self._proc.poll() is not None:
             self._proc = subprocess.Popen([self.python, str(WORKER)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                          stderr=subprocess.DEVNULL, text=True, bufsize=1, start_new_session=True)
+                                          stderr=subprocess.DEVNULL, text=True, encoding="utf-8", errors="replace",
+                                          bufsize=1, start_new_session=True, preexec_fn=die_with_parent)
+            guard.group(self._proc.pid)
             self._box[0] = self._proc
             self._lines = queue.Queue()
             # a thread reads the worker's stdout (Blender prints there too) and keeps the protocol's replies
@@ -157,7 +161,7 @@ class CyclesRenderer:
             raise RendererError(f"{self.name}: {reply['error']}")
         self.version = reply.get("version")
         try:
-            img = read_exr(out)
+            img = read_exr(out, native=True)
         except Exception as e:
             raise RendererError(f"{self.name}: Cycles wrote no readable EXR: {e}") from None
         finally:
@@ -233,6 +237,7 @@ class CyclesAdapter(Adapter):
     usage = "cycles"
     capabilities = Capabilities(moments=False, audit=False, independent_pixels=True, parallel=False,
                                 reproducible="probed", pixel_filters="any", cost="measured", geometry="triangles")
+    run_options = ("timeout",)
 
     def make(self, spec):
         return CyclesRenderer(spec)

@@ -83,7 +83,8 @@ def probe_llvm() -> tuple[str | None, str]:
     for path in _llvm_candidates():
         env = dict(os.environ, DRJIT_LIBLLVM_PATH=path)
         try:
-            r = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=180)
+            r = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, encoding="utf-8",
+                               errors="replace", timeout=180)
         except subprocess.TimeoutExpired:
             tried.append(f"{path}: probe timed out")
             continue
@@ -218,7 +219,7 @@ class MitsubaRenderer:
         mi, _, _ = _mitsuba(self.variant_request)
         t0 = time.perf_counter()
         try:
-            img = np.array(mi.render(mscene, spp=int(spp), seed=int(seed) % 2**32), dtype=np.float64)
+            img = np.array(mi.render(mscene, spp=int(spp), seed=int(seed) % 2**32))   # (float32: its precision is kept)
         except Exception as e:
             raise RendererError(f"{self.name} failed to render: {e}") from None
         dt = time.perf_counter() - t0

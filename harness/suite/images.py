@@ -13,13 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.exr import write_layers
+from ..io.exr import safe_name, write_layers
 
 __all__ = ["case_layers", "write_case_images", "safe_name"]
-
-
-def safe_name(text: str) -> str:
-    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in text)
 
 
 def case_layers(st, ref) -> dict:

@@ -88,7 +88,8 @@ def _filter_hint(res, st, ref):
     hint = (f"; the error sits next to region boundaries ({n['bias']:+.3g}, t = {n['t']:.1f} on the {n['pixels']} "
             f"pixels within {checks.BOUNDARY_REACH} of one; {f['bias']:+.3g}, t = {f['t']:.1f} on the {f['pixels']} "
             "farther in): what a pixel filter wider than the box gives -- declare the renderer's with "
-            "--pixel-filter (e.g. gaussian:0.5, Mitsuba's default)")
+            "--pixel-filter (e.g. gaussian:0.5, Mitsuba's default); a renderer that loses or adds energy where the "
+            "radiance changes sharply (a clamp of bright contributions, a bias at edges or silhouettes) shows so too")
     return replace(res, message=res.message + hint, extra={**res.extra, "boundary": h})
 
 
@@ -101,6 +102,8 @@ def _unbiased(d: CaseData, settings) -> list:
                                                "expectation is not the closed form; the sample checks judge it",
                          alpha)]
     res = checks.global_mean_test(st.means, ref.value, ref.mask, alpha, tolerance=settings.tolerance)
+    if st.precision:                 # images in float32 (or half): what their format can represent
+        res = replace(res, extra={**res.extra, "format_floor": checks.FORMAT_FLOOR_ROUNDOFFS * st.precision})
     # a renderer whose filter is declared may have another one: say so where its error sits at the boundaries
     if c.spec.adapter.capabilities.pixel_filters == "any" and c.spec.pixel_filter == "box" and ref.measurement == "box":
         res = _filter_hint(res, st, ref)

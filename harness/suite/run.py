@@ -11,6 +11,8 @@ import time
 from pathlib import Path
 from dataclasses import replace
 
+import numpy as np
+
 import analytic_scenes as A
 
 from ..batch import stack
@@ -56,8 +58,9 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
     rows = run.second_look(rows)
     images = {}
     if diagnostics_dir is not None:
-        rows = write_diagnostics(rows, diagnostics_dir)
-        images = write_case_images(run.cases, run.stacks, run.refs, Path(diagnostics_dir) / "cases")
+        # (absolute: a stored path must not depend on the folder the run was started from)
+        rows = write_diagnostics(rows, Path(diagnostics_dir).absolute())
+        images = write_case_images(run.cases, run.stacks, run.refs, Path(diagnostics_dir).absolute() / "cases")
     run.notes.append(f"{run.runner.rendered} batches rendered, {run.runner.reused} reused from the run store")
     data = {c.name: (run.stacks[c.key], run.refs[c.key][1]) for c in run.cases if c.key in run.stacks and c.key in run.refs}
     return Verdict(rows, settings.alpha, settings.target_bias, run_id, time.perf_counter() - t0, run.notes, images, data)
@@ -79,6 +82,10 @@ class _Run:
                 e = A.get(c.scene)
                 self.refs[c.key] = e, reference_for(e, self.scenes[c.key], c.spec.config(), c.spec.pixel_filter,
                                                     c.depth)
+                if not e.closed_form and not np.any(self.refs[c.key][1].value > 0):
+                    self.skips[c.key] = ("the scene's answer is zero everywhere (our tracer's estimate of it is black): "
+                                         "nothing to verify")
+                    del self.refs[c.key]
         self.live = [c for c in cases if not self.skips[c.key]]
         self.m = expected_rows(self.live, pairs, comparisons)
         self.pilots, self.plans, self.notes = {}, {}, []

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import EXIT_CODES
-from ..io.exr import write_zmap
+from ..io.exr import safe_name, write_zmap
 from ..stats import checks, multiple
 from ..stats.distributions import norm_isf, t_isf
 from ..stats.power import detectable_bias
@@ -199,13 +199,28 @@ def _promise(r: Row, a: float, settings) -> Row:
                                f"positive (a black region, or contributions rarer than the {r.spp} x {r.batches} "
                                f"samples per pixel drawn: the data cannot tell), and the other pixels agree with the "
                                f"answer (bias {dark['bias_rest']:+.3g}, p = {dark['p_rest']:.2g})"))
+    floor = c.extra.get("format_floor")
+    if r.status == "FAIL" and floor and _within_floor(c, floor, a):
+        # a bias the images' own format cannot represent is not evidence of one (float32: 2.4e-7)
+        r = replace(r, status="PASS", check=replace(c, message=c.message + (
+            f"; within the rounding floor of the renderer's image format ({floor:.2g} relative, "
+            f"{checks.FORMAT_FLOOR_ROUNDOFFS} unit roundoffs): not evidence of a bias")))
+        c = r.check
     if r.status == "FAIL" and norm.get("p", 1.0) <= checks.NORMALITY_ALPHA:
+        why = _shape_free(c, a)
+        if why:
+            # the t test's calibration is in doubt, the data are not: a test that assumes nothing of
+            # their shape rejects at the threshold too
+            return replace(r, check=replace(c, message=c.message + "; " + why))
         # a rejection by a t test whose batch means are far from normal is not calibrated
+        factor = max((norm["skewness"] / (0.1 * math.sqrt(r.batches))) ** 2 if r.batches else 1.0,
+                     max(norm["kurtosis"], 0.0) / (0.1 * r.batches) if r.batches else 1.0, 1.0)
         return replace(r, status="INCONCLUSIVE",
                        reason=(f"batch means not near-normal (skewness {norm['skewness']:+.2f} +- "
                                f"{norm['skewness_se']:.2f}, excess kurtosis {norm['kurtosis']:+.2f} +- "
                                f"{norm['kurtosis_se']:.2f}, p = {norm['p']:.1e}): the t test is not calibrated "
-                               f"with {r.batches} batches; needs ~{norm['batches']} batches"))
+                               f"with {r.batches} batches; needs ~{norm['batches']} batches, or ~{factor:.0f}x the spp "
+                               "per batch (which makes each batch mean nearer normal)"))
     if r.status != "PASS":
         return r
     if tol > 0:
@@ -222,6 +237,43 @@ def _promise(r: Row, a: float, settings) -> Row:
                    reason=f"could detect {det:.4g} at the Holm threshold (alpha {a:.2g}), not the target {target:g}")
 
 
+def _within_floor(c, floor: float, a: float) -> bool:
+    """Whether |bias| <= floor is not rejected at level ``a`` (the tolerance test at the floor)."""
+    se = float(c.se or 0.0)
+    if not math.isfinite(c.bias):
+        return False
+    if se <= 0:
+        return abs(c.bias) <= floor
+    return checks._tol_p(c.bias, se, c.dof, floor) > a
+
+
+SHAPE_FREE_GAP = 4
+"""How many times their own range the batches must lie from the answer for the shape-free rule."""
+
+
+def _shape_free(c, a: float) -> str:
+    """For a rejected bias test whose batch means are far from normal: a reason to keep the FAIL
+    that assumes nothing about their shape, or ''. Every batch lies beyond the null interval on the
+    side of the bias (the sign test: p = 2^(1-B), at Holm's threshold ``a``), and the nearest one
+    lies farther from it than ``SHAPE_FREE_GAP`` times the batches' own range: a skewed but correct
+    renderer's batches straddle the answer, or spread over more than their distance to it, once
+    its tail is drawn at all. (Measured, tests/harness/suite/test_shape_free.py: 0 such FAILs in
+    20,000 runs of each correct skewed fixture, lognormal sigma up to 2 and Pareto tails down to
+    alpha 1.2; with a factor of 1 instead of 4, 1 in 20,000 at lognormal sigma 2.)"""
+    s = c.extra.get("signs")
+    if not s or not s["batches"] or c.bias is None or not math.isfinite(c.bias):
+        return ""
+    side, gap = ("below", s["gap_below"]) if c.bias < 0 else ("above", s["gap_above"])
+    k, n = s[side], s["batches"]
+    p = checks.sign_test_p(k, n)
+    if k == n and p <= a and gap > SHAPE_FREE_GAP * s["range"]:
+        return (f"the batch means are not near-normal, but all {n} lie {side} the closed form"
+                + (" +- the tolerance" if c.tolerance else "") + f", the nearest {gap:.3g} from it, more than "
+                f"{SHAPE_FREE_GAP} times their own range {s['range']:.3g} (sign test p = {p:.1e} <= the Holm threshold "
+                f"{a:.2g}): biased whatever their shape")
+    return ""
+
+
 def _needs(r: Row, ratio: float) -> int | None:
     """spp per batch (same batches) that shrinks the standard error by ``ratio``."""
     if r.spp is None or not np.isfinite(ratio):
@@ -236,8 +288,7 @@ def write_diagnostics(rows, out_dir) -> list:
     for r in rows:
         if r.status == "FAIL" and "z" in r.check.maps:
             d.mkdir(parents=True, exist_ok=True)
-            safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in f"{r.case}-{r.check.name}")
-            path = write_zmap(r.check.maps["z"], d / f"{safe}.exr")
+            path = write_zmap(r.check.maps["z"], d / f"{safe_name(f'{r.case}-{r.check.name}')}.exr")
             r = replace(r, diagnostics=str(path))
         out.append(r)
     return out

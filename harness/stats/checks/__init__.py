@@ -11,10 +11,11 @@ fixed tolerance on a Monte Carlo estimate and no variance floor: a pixel or
 statistic with zero spread is handled explicitly (exact to rounding, or a
 failure that says so).
 """
-from ._base import JOHNSON_MIN_BATCHES, MAX_MEAN_SKEW, MAX_REL_SPREAD, NORMALITY_ALPHA, ROUNDING, _tol_p
+from ._base import FORMAT_FLOOR_ROUNDOFFS, JOHNSON_MIN_BATCHES, MAX_MEAN_SKEW, MAX_REL_SPREAD, NORMALITY_ALPHA, \
+    ROUNDING, _tol_p
 from .convergence import convergence_rate
-from .mean import BOUNDARY_REACH, _johnson_p, boundary_concentration, global_mean_test, per_batch_relative, \
-    unseen_event_floor
+from .mean import BOUNDARY_REACH, _johnson_p, batch_signs, boundary_concentration, global_mean_test, \
+    per_batch_relative, sign_test_p, unseen_event_floor
 from .pixels import pixel_skew_ok, pixel_tests, testable_pixels
 from .samples import nonfinite_check, pixel_range, sample_range_check, seed_check
 from .shape import normality
@@ -26,4 +27,5 @@ __all__ = ["normality", "NORMALITY_ALPHA", "pixel_tests",
            "variance_test_samples", "variance_ordering", "zero_variance", "convergence_rate",
            "nonfinite_check", "seed_check", "ROUNDING",
            "sample_range_check", "pixel_range", "unseen_event_floor", "per_batch_relative", "boundary_concentration",
-           "BOUNDARY_REACH", "JOHNSON_MIN_BATCHES", "MAX_MEAN_SKEW", "MAX_REL_SPREAD", "_johnson_p", "_tol_p"]
+           "BOUNDARY_REACH", "JOHNSON_MIN_BATCHES", "batch_signs", "sign_test_p",
+           "FORMAT_FLOOR_ROUNDOFFS", "MAX_MEAN_SKEW", "MAX_REL_SPREAD", "_johnson_p", "_tol_p"]

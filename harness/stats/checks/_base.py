@@ -8,12 +8,15 @@ import numpy as np
 
 from .. import distributions as D
 
-__all__ = ["ROUNDING", "MAX_REL_SPREAD", "MAX_MEAN_SKEW", "NORMALITY_ALPHA", "JOHNSON_MIN_BATCHES"]
+__all__ = ["ROUNDING", "MAX_REL_SPREAD", "MAX_MEAN_SKEW", "NORMALITY_ALPHA", "JOHNSON_MIN_BATCHES",
+           "FORMAT_FLOOR_ROUNDOFFS"]
 
 ROUNDING = 64 * np.finfo(np.float64).eps  # "exact to rounding": relative slack for float64 sums
 MAX_REL_SPREAD = 0.3  # pixel tests need batch means whose sd is at most this fraction of their value
 MAX_MEAN_SKEW = 0.1   # ... and a tested mean whose skewness gamma / sqrt(B spp) is at most this
 NORMALITY_ALPHA = 1e-3  # batch means significantly skewed or heavy-tailed at this level: a t test is not calibrated
+FORMAT_FLOOR_ROUNDOFFS = 4  # a bias within this many unit roundoffs of the images' format is not evidence (float32:
+                            # 4 x 2^-24 = 2.4e-7 relative: one rounding of the value, one of its sum, each up to 1 ulp)
 JOHNSON_MIN_BATCHES = 24  # from here on the image-mean p-value is Johnson's skewness-corrected one (below, its own
                           # noise inflates the rate on normal data: 1.27% at alpha 1% with 12 batches, measured)
 

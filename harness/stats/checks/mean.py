@@ -14,7 +14,7 @@ from ._base import JOHNSON_MIN_BATCHES, ROUNDING, _masked, _t_crit, _tol_p
 from .shape import normality
 
 __all__ = ["per_batch_relative", "boundary_concentration", "BOUNDARY_REACH", "unseen_event_floor",
-           "global_mean_test"]
+           "global_mean_test", "batch_signs", "sign_test_p"]
 
 def _johnson_p(g, delta: float) -> float:
     """p-value of H0: |mean| <= delta from the values g by Johnson's skewness-corrected t
@@ -190,4 +190,24 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
     return CheckResult(name, t, p, alpha, p > alpha, msg, dof=B - 1, detectable_bias=det, bias=b, ci=ci,
                        bias_unit=unit, tolerance=tolerance, se=se, assumes_independent_pixels=False,
                        extra={"channel_bias": per.mean(0).tolist(), "normality": normality(g / s0 if s0 > 0 else g),
-                              "all_zero": black, "pixels": int(np.count_nonzero(mask)), "dark": dark})
+                              "all_zero": black, "pixels": int(np.count_nonzero(mask)), "dark": dark,
+                              "signs": batch_signs(g, tolerance)})
+
+
+def batch_signs(g, tolerance: float = 0.0) -> dict:
+    """Where the per-batch errors lie against the null interval [-tolerance, tolerance]: how many
+    below and above it, how far the nearest batch is beyond each end (positive where every batch is
+    beyond it), and the batches' own range. What a verdict reads when the batch means' shape puts
+    the t test in doubt (:func:`sign_test_p`)."""
+    g = np.asarray(g, float)
+    return {"batches": int(g.size), "below": int(np.sum(g < -tolerance)), "above": int(np.sum(g > tolerance)),
+            "gap_below": float(-tolerance - g.max()), "gap_above": float(g.min() - tolerance),
+            "range": float(g.max() - g.min())}
+
+
+def sign_test_p(k: int, n: int) -> float:
+    """Two-sided p-value of k of n on one side under a fair coin: 2 P(X >= k), X ~ Bin(n, 1/2),
+    exact (it assumes nothing about the shape of what was counted)."""
+    k = max(k, n - k)
+    tail = sum(math.comb(n, i) for i in range(k, n + 1)) / 2.0 ** n
+    return float(min(1.0, 2.0 * tail))

@@ -90,13 +90,16 @@ def test_the_cost_fit_recovers_a_known_cost():
 
 
 def test_command_line_errors_are_one_line(capsys, tmp_path):
+    from harness.store import RunStore
+    RunStore(tmp_path / "s")                       # an empty store (a store that does not exist: below)
     for argv, msg in ((["bench", "--scenes", "no-such-scene"], "no-such-scene"),
                       (["bench", "--budget", "0"], "budget must be a number > 0"),
                       (["bench", "--rounds", "2"], "rounds must be an integer >= 3"),
                       (["bench", "--renderer", "nope:x"], "unknown renderer kind"),
                       (["report", "-o", str(tmp_path / "r"), "--store", str(tmp_path / "s")], "no stored run"),
                       (["report", "nosuchrun", "-o", str(tmp_path / "r"), "--store", str(tmp_path / "s")],
-                       "no such run")):
+                       "no such run"),
+                      (["report", "-o", str(tmp_path / "r"), "--store", str(tmp_path / "typo")], "no run store")):
         assert main(argv) == 2, argv
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and msg in err[0], (argv, err)
