@@ -8,7 +8,9 @@ uses from 24 batches on, and the plain t) rejects a correct renderer at alpha 1e
 
     python benchmarks/needs_batches.py [RUNS]      (default 20000 per cell)
 """
-import numpy as np, math, sys
+import numpy as np
+import math
+import sys
 from harness.stats.checks import _johnson_p
 from harness.stats.distributions import t_sf
 rng=np.random.default_rng(2)
