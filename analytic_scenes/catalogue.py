@@ -398,6 +398,20 @@ _register(AnalyticScene(
     tags=("furnace", "environment", "glossy", "microfacet"),
 ))
 
+_register(AnalyticScene(
+    name="schlick-furnace",
+    summary="GGX rough conductor (alpha 0.3, F = 1, Schlick's shadowing G) in a constant environment",
+    derivation="""As ggx-furnace, with Schlick's separable shadowing term
+    G1(mu) = mu / (mu (1 - alpha^2) + alpha^2) in place of Smith's (LuxCore's metal2:
+    its "Schlick distribution" is GGX's D with alpha^2 = u v, and its G this one; read
+    from src/slg/materials/material.cpp). At normal incidence G1 = 1 for both, so the
+    albedo is 0.8773 for alpha 0.3 as for ggx-furnace; towards grazing Schlick's G
+    shadows less (closed_forms.ggx_albedo with shadowing "schlick").""",
+    build=_furnace(RoughConductor(0.3, shadowing="schlick")),
+    radiance=_albedo_radiance("ggx-schlick", 0.3),
+    tags=("furnace", "environment", "glossy", "microfacet"),
+))
+
 # ========================================================= lights over a plane
 PLANE_ALBEDO = (0.8, 0.6, 0.4)
 

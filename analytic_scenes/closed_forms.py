@@ -144,13 +144,23 @@ def ggx_lambda(cos_t, alpha):
     return 0.5 * (np.sqrt(1.0 + alpha**2 * (1 - c2) / c2) - 1.0)
 
 
+def schlick_g1(cos_t, alpha):
+    """Schlick's approximation of a shadowing term, mu / (mu (1 - k) + k) with k = alpha^2
+    (LuxCore's ``SchlickDistribution_SchlickG``, given its roughness alpha^2)."""
+    k = alpha * alpha
+    return cos_t / (cos_t * (1.0 - k) + k)
+
+
 def ggx_g2(cos_o, cos_i, alpha, shadowing: str = "separable"):
-    """Smith shadowing-masking: separable G1(wo) G1(wi), or height-correlated
-    1 / (1 + Lambda(wo) + Lambda(wi)) (Heitz 2014, eq. 99)."""
+    """Shadowing-masking: separable Smith G1(wo) G1(wi), height-correlated Smith
+    1 / (1 + Lambda(wo) + Lambda(wi)) (Heitz 2014, eq. 99), or Schlick's separable
+    approximation (:func:`schlick_g1`, LuxCore's metal2)."""
     if shadowing == "separable":
         return ggx_g1(cos_o, alpha) * ggx_g1(cos_i, alpha)
     if shadowing == "correlated":
         return 1.0 / (1.0 + ggx_lambda(cos_o, alpha) + ggx_lambda(cos_i, alpha))
+    if shadowing == "schlick":
+        return schlick_g1(cos_o, alpha) * schlick_g1(cos_i, alpha)
     raise ValueError(f"unknown shadowing {shadowing!r}")
 
 
@@ -186,6 +196,10 @@ def ggx_albedo(mu_o, alpha: float, n_theta: int = 256, n_phi: int = 256, shadowi
     return out
 
 
+GGX_KINDS = {"separable": "ggx", "correlated": "ggx-correlated", "schlick": "ggx-schlick"}
+"""The albedo table's kind of a rough conductor, by its shadowing."""
+
+
 @lru_cache(maxsize=32)
 def albedo_table(kind: str, param: float, n: int = 2049) -> tuple[np.ndarray, np.ndarray]:
     """Tabulated directional albedo on a grid in mu_o = cos(theta_o) (0, 1]."""
@@ -198,13 +212,15 @@ def albedo_table(kind: str, param: float, n: int = 2049) -> tuple[np.ndarray, np
         return mu, ggx_albedo(mu, param)
     if kind == "ggx-correlated":
         return mu, ggx_albedo(mu, param, shadowing="correlated")
+    if kind == "ggx-schlick":
+        return mu, ggx_albedo(mu, param, shadowing="schlick")
     raise ValueError(kind)
 
 
 def lobe_albedo_kind(material) -> tuple[str, float]:
     """The ``albedo_table`` kind and parameter of a glossy material of the scene model."""
     if material.kind == "roughconductor":
-        return ("ggx" if material.shadowing == "separable" else "ggx-correlated"), float(material.alpha)
+        return GGX_KINDS[material.shadowing], float(material.alpha)
     if material.kind == "phong":
         return "phong", float(material.exponent)
     raise ValueError(f"no directional albedo table for {material.kind!r}")

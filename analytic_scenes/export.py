@@ -179,7 +179,8 @@ def _bsdf(mat) -> dict:
     if k == "roughconductor":
         if mat.shadowing != "separable":
             raise UnsupportedExport("Mitsuba 3's roughconductor has the separable Smith G only: a GGX with "
-                                    "height-correlated shadowing cannot be exported to Mitsuba")
+                                    f"{'height-correlated' if mat.shadowing == 'correlated' else mat.shadowing} "
+                                    "shadowing cannot be exported to Mitsuba")
         return {"type": "twosided", "bsdf": {"type": "roughconductor", "material": "none", "distribution": "ggx",
                                               "alpha": float(mat.alpha), "sample_visible": True,
                                               "specular_reflectance": _rgb(mat.reflectance)}}

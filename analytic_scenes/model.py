@@ -294,24 +294,31 @@ class Dielectric:
         object.__setattr__(self, "ior", _positive("Dielectric", "ior", self.ior))
 
 
+SHADOWINGS = ("separable", "correlated", "schlick")
+"""The shadowing-masking terms of a rough conductor (:class:`RoughConductor`)."""
+
+
 @dataclass(frozen=True)
 class RoughConductor:
-    """GGX microfacet reflection with Fresnel = 1 and Smith shadowing-masking, either
-    ``separable`` G1(wo) G1(wi) (Mitsuba's ``roughconductor`` with ``material="none"``) or
-    ``correlated``, the height-correlated 1 / (1 + Lambda(wo) + Lambda(wi)) (Cycles 4 and later,
-    Glossy BSDF "GGX"). The two differ away from normal incidence, so a scene says which it means."""
+    """GGX microfacet reflection with Fresnel = 1 and a shadowing-masking term, one of
+    ``separable`` Smith G1(wo) G1(wi) (Mitsuba's ``roughconductor`` with ``material="none"``),
+    ``correlated``, the height-correlated Smith 1 / (1 + Lambda(wo) + Lambda(wi)) (Cycles 4 and
+    later, Glossy BSDF "GGX"), or ``schlick``, Schlick's separable approximation
+    G1(mu) = mu / (mu (1 - alpha^2) + alpha^2) (LuxCore's ``metal2``, whose "Schlick distribution"
+    D is GGX's with alpha^2 = u v, its two roughnesses). They differ away from normal incidence,
+    so a scene says which it means."""
 
     alpha: float = 0.3
     reflectance: Vec3 = (1.0, 1.0, 1.0)
-    shadowing: Literal["separable", "correlated"] = "separable"
+    shadowing: Literal["separable", "correlated", "schlick"] = "separable"
     kind: Literal["roughconductor"] = field(default="roughconductor", init=False)
 
     def __post_init__(self):
         a = _positive("RoughConductor", "alpha", self.alpha)
         if a > 4.0:
             raise SceneError(f"RoughConductor.alpha must be in (0, 4], got {self.alpha!r}")
-        if self.shadowing not in ("separable", "correlated"):
-            raise SceneError(f"RoughConductor.shadowing must be 'separable' or 'correlated', got {self.shadowing!r}")
+        if self.shadowing not in SHADOWINGS:
+            raise SceneError(f"RoughConductor.shadowing must be one of {', '.join(SHADOWINGS)}, got {self.shadowing!r}")
         object.__setattr__(self, "alpha", a)
         object.__setattr__(self, "reflectance", _rgb("RoughConductor", "reflectance", self.reflectance, hi=1.0))
 

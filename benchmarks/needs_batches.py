@@ -16,10 +16,12 @@ from harness.stats.distributions import t_sf
 rng=np.random.default_rng(2)
 def rate(sig,B,a,reps):
     F=np.exp(rng.normal(-sig**2/2,sig,(reps,B)))-1
-    n=0; nt=0
+    n = 0
+    nt = 0
     for g in F:
         n+= _johnson_p(g,0.0)<=a
-        x=g.mean(); s=g.std(ddof=1)
+        x = g.mean()
+        s = g.std(ddof=1)
         nt+= 2*t_sf(abs(x)/(s/math.sqrt(B)),B-1)<=a
     return n/reps, nt/reps
 for sig in (0.3, 0.6):

@@ -15,7 +15,7 @@ from . import sampling as S
 
 @dataclass(frozen=True)
 class Component:
-    kind: str                 # lambertian | phong | ggx | ggx-correlated | mirror | dielectric
+    kind: str                 # lambertian | phong | ggx | ggx-correlated | ggx-schlick | mirror | dielectric
     rgb: tuple                # albedo / ks / reflectance (1,1,1 for dielectric)
     param: float = 0.0        # phong exponent, ggx alpha, dielectric ior
     weight: float = 1.0       # selection probability within the material
@@ -45,8 +45,7 @@ def flatten(material) -> tuple[Component, ...]:
     if k == "phong":
         return (Component("phong", material.ks, material.exponent),)
     if k == "roughconductor":
-        kind = "ggx" if material.shadowing == "separable" else "ggx-correlated"
-        return (Component(kind, material.reflectance, material.alpha),)
+        return (Component(GGX_KINDS[material.shadowing], material.reflectance, material.alpha),)
     if k == "mirror":
         return (Component("mirror", material.reflectance),)
     if k == "dielectric":
@@ -59,10 +58,21 @@ def _reflect_z(w):
 
 
 # ------------------------------------------------------------------ eval
+GGX_KINDS = {"separable": "ggx", "correlated": "ggx-correlated", "schlick": "ggx-schlick"}
+GGX = tuple(GGX_KINDS.values())
+
+
+def _schlick_g1(cos_t, alpha):
+    """Schlick's shadowing term mu / (mu (1 - alpha^2) + alpha^2) (LuxCore's metal2)."""
+    k = alpha * alpha
+    return cos_t / (cos_t * (1.0 - k) + k)
+
+
 def _ggx_g2(kind, g1o, g1i):
     """Smith G2 from the two G1 = 1 / (1 + Lambda): separable G1o G1i, or height-correlated
-    1 / (1 + Lambda_o + Lambda_i) = 1 / (1 / G1o + 1 / G1i - 1)."""
-    if kind == "ggx":
+    1 / (1 + Lambda_o + Lambda_i) = 1 / (1 / G1o + 1 / G1i - 1); for ``ggx-schlick`` the two
+    arguments are Schlick's G1s and G2 is their product."""
+    if kind in ("ggx", "ggx-schlick"):
         return g1o * g1i
     with np.errstate(divide="ignore"):          # (a G1 of 0, below the horizon, gives G2 = 0)
         return 1.0 / (1.0 / g1o + 1.0 / g1i - 1.0)
@@ -79,12 +89,13 @@ def eval_fr(c: Component, wo, wi):
         ca = np.maximum(np.einsum("...i,...i->...", wi, r), 0.0)
         v = (c.param + 2.0) * S.INV_TWO_PI * ca**c.param
         return np.where(ok, v, 0.0)[..., None] * rgb
-    if c.kind in ("ggx", "ggx-correlated"):
+    if c.kind in GGX:
         h = wo + wi
         h = h / np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-300)
         a = c.param
         d = S.ggx_d(h[..., 2], a)
-        g = _ggx_g2(c.kind, S.ggx_g1(wo[..., 2], a), S.ggx_g1(wi[..., 2], a))
+        g1 = _schlick_g1 if c.kind == "ggx-schlick" else S.ggx_g1
+        g = _ggx_g2(c.kind, g1(wo[..., 2], a), g1(wi[..., 2], a))
         v = d * g / np.maximum(4.0 * wo[..., 2] * wi[..., 2], 1e-300)
         return np.where(ok, v, 0.0)[..., None] * rgb
     raise ValueError(f"eval of delta component {c.kind}")
@@ -101,7 +112,7 @@ def pdf_sa(c: Component, wo, wi, mode: str):
     if c.kind == "phong":
         ca = np.einsum("...i,...i->...", wi, _reflect_z(wo))
         return np.where(ok, S.pdf_phong_lobe_sa(ca, c.param), 0.0)
-    if c.kind in ("ggx", "ggx-correlated"):
+    if c.kind in GGX:
         h = wo + wi
         h = h / np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-300)
         woh = np.einsum("...i,...i->...", wo, h)
@@ -140,7 +151,7 @@ def sample(c: Component, wo, u1, u2, mode: str):
         up = wi[..., 2] > 0
         w = np.where(up, (c.param + 2.0) / (c.param + 1.0) * wi[..., 2], 0.0)
         return wi, w[..., None] * rgb, pdf, np.zeros(n, bool)
-    if c.kind in ("ggx", "ggx-correlated"):
+    if c.kind in GGX:
         m = S.sample_ggx_visible_normal(wo, u1, u2, c.param)
         wom = np.einsum("...i,...i->...", wo, m)
         wi = 2.0 * wom[..., None] * m - wo
@@ -150,6 +161,8 @@ def sample(c: Component, wo, u1, u2, mode: str):
         if c.kind == "ggx-correlated":
             g1o = S.ggx_g1(wo[..., 2], c.param)
             g = _ggx_g2(c.kind, g1o, g) / g1o
+        elif c.kind == "ggx-schlick":        # Schlick's G2 over the Smith G1(wo) the visible normals carry
+            g = _schlick_g1(wo[..., 2], c.param) * _schlick_g1(wi[..., 2], c.param) / S.ggx_g1(wo[..., 2], c.param)
         w = np.where(wi[..., 2] > 0, g, 0.0)
         return wi, w[..., None] * rgb, pdf, np.zeros(n, bool)
     raise ValueError(c.kind)

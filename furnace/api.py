@@ -159,7 +159,7 @@ def _spec(renderer, name, independent_pixels, pixel_filter) -> RendererSpec:
 def validate(renderer, scenes=None, *, checks=None, alpha: float = 0.01, target_bias: float = 0.01,
              tolerance: float = 0.0, against: str = "closed-form", profile: str = "quick", seed: int = 0,
              name: str | None = None, independent_pixels: bool | None = None, pixel_filter: str | None = None,
-             store=None,
+             consistent: bool = False, store=None,
              workers: int | None = None, executor=None, diagnostics: bool = True) -> Validation:
     """Runs ``renderer`` through the checks on ``scenes`` (default: every catalogue scene) and
     decides them together (Holm at ``alpha``). ``checks``: a subset of :data:`CHECKS` (default
@@ -168,14 +168,16 @@ def validate(renderer, scenes=None, *, checks=None, alpha: float = 0.01, target_
     ``against``: 'closed-form', or 'reference' / 'mitsuba' for two-sample tests too;
     ``independent_pixels``: the renderer's pixels are independent (a box filter), so the per-pixel
     tests combine; ``pixel_filter``: how the renderer filters pixels (``"gaussian:0.5"``, ...; see
-    :mod:`analytic_scenes.filters`; default box); ``store``: the run store's directory (default ``$FURNACE_HOME`` or
+    :mod:`analytic_scenes.filters`; default box); ``consistent``: the estimator is consistent
+    rather than unbiased, judged by the consistency check (UNBIASED, CONSISTENT with its rate,
+    INCONSISTENT); ``store``: the run store's directory (default ``$FURNACE_HOME`` or
     ``.furnace``); ``executor``: a :class:`harness.dask.DaskExecutor` or None (local processes);
     ``diagnostics``: write z-maps and per-case EXRs into the store. A bad argument raises
     :class:`~harness.errors.FurnaceError` before anything renders."""
     spec = _spec(renderer, name, independent_pixels, pixel_filter)
     settings = Settings(command="suite" if spec.adapter.capabilities.theory else "validate", renderer=spec,
                         scenes=scene_names(scenes), against=against, alpha=alpha, target_bias=target_bias,
-                        tolerance=tolerance, profile=profile, seed=seed)
+                        tolerance=tolerance, profile=profile, seed=seed, consistent=consistent)
     plan = build_cases(settings)
     if checks is not None:
         plan = _with_checks(plan, checks, spec)

@@ -119,7 +119,8 @@ def cmd_report(args) -> int:
     T.check_outputs(dirs=(("-o", args.output),))
     store = RunStore(args.store, create=False)
     ids = list(args.runs) or (_latest(store, ("suite", "validate")) + _latest(store, ("bench",))
-                              + _latest(store, ("stress",)) + _latest(store, ("diagnose",)))
+                              + _latest(store, ("stress",)) + _latest(store, ("diagnose",))
+                              + _latest(store, ("compare",)))
     if not ids:
         raise FurnaceError("no stored run with a result: run 'furnace suite', 'furnace bench', 'furnace stress' or "
                            "'furnace diagnose' first")

@@ -14,6 +14,7 @@ from harness.errors import EXIT_CODES, FurnaceError, interrupt_behind, interrupt
 
 from . import args as T
 from .bench import add_commands as add_bench_commands
+from .compare import add_commands as add_compare_commands
 from .cycles import add_commands as add_cycles_commands
 from .diagnose import add_commands as add_diagnose_commands
 from .stress import add_commands as add_stress_commands
@@ -123,11 +124,18 @@ def build_parser() -> argparse.ArgumentParser:
     add_stress_commands(sub)
     add_diagnose_commands(sub)
     add_cycles_commands(sub)
+    add_compare_commands(sub)
     for name, sp in sub.choices.items():
         sp.formatter_class = argparse.RawDescriptionHelpFormatter
-        sp.epilog = "\n".join(("examples:",) + tuple("  " + x for x in EXAMPLES[name])) + "\n\n" + EXIT_STATUS
+        sp.epilog = "\n".join(("examples:",) + tuple("  " + x for x in EXAMPLES[name])) + "\n\n" + (
+            COMPARE_EXIT_STATUS if name in ("compare", "baseline") else EXIT_STATUS)
     return p
 
+
+COMPARE_EXIT_STATUS = textwrap.fill(
+    "exit status: 0 nothing got worse and every case could be judged; 1 a case got worse (or newly fails its own "
+    "checks); 2 bad usage or input; 3 nothing got worse but some case was inconclusive (it says what it would "
+    "need); 130 interrupted (Ctrl-C); 143 terminated (SIGTERM)", 79)
 
 EXIT_STATUS = textwrap.fill(
     "exit status: 0 every check passed and could see the target bias; 1 a check failed; 2 bad usage or input; "
@@ -154,6 +162,11 @@ EXAMPLES = {
                  "furnace diagnose --renderer mitsuba --scene closed-furnace-0.5 --axes depth technique --report r/"],
     "setup-cycles": ["furnace setup-cycles && furnace validate --renderer cycles",
                      "furnace setup-cycles --prefix /opt/cycles   # then FURNACE_CYCLES_PYTHON=/opt/cycles/bin/python"],
+    "compare": ["furnace compare BASE_RUN NEW_RUN --markdown summary.md",
+                "furnace compare furnace-baseline.json latest --compare-time",
+                "furnace compare --render mitsuba:path mitsuba:direct --scenes closed-furnace-0.5 sphere-light-plane"],
+    "baseline": ["furnace baseline save latest -o furnace-baseline.json",
+                 "furnace validate --renderer 'cmd:...' --baseline furnace-baseline.json --markdown summary.md"],
     "stress": ["furnace stress --list", "furnace stress --families sphere-light-shrink --renderer mitsuba --report r/"],
 }
 

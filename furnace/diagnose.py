@@ -18,7 +18,7 @@ def add_commands(sub):
     sp.add_argument("--scene", required=True, help="a catalogue scene")
     sp.add_argument("--axes", nargs="+", metavar="AXIS", default=None,
                     help="axes to run (default: all that apply): depth technique roulette light-selection "
-                         "precision sample-count region")
+                         "precision sampler engine sample-count region")
     _common_run_args(sp, scenes=False)
     sp.set_defaults(func=cmd_diagnose)
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 from harness.errors import FurnaceError
 from harness.renderers import ADAPTERS
@@ -19,6 +20,19 @@ from . import args as T
 
 def _common(sp):
     _common_run_args(sp)
+    sp.add_argument("--baseline", metavar="FILE", default=None,
+                    help="compare this run with a baseline (furnace baseline save) or a stored run: same, better, "
+                         "worse, inconclusive per case; the exit status is the comparison's (1: something worse)")
+    from .compare import add_compare_options
+    add_compare_options(sp, sides=False)
+    sp.add_argument("--plan", action="store_true",
+                    help="render the pilots only and print each case's plan (batches x spp, the check that sets "
+                         "the spp, predicted seconds, samples over the information limit) and the total; no run is "
+                         "stored (with --json: the plan as JSON)")
+    sp.add_argument("--consistent", action="store_true",
+                    help="the renderer's estimator is consistent, not unbiased (progressive photon mapping, "
+                         "Metropolis, a clamp that rises with N): judge whether its bias vanishes as N grows (a "
+                         "ladder of 4 sample counts, 4x apart: UNBIASED, CONSISTENT with its rate, INCONSISTENT)")
 
 
 def _common_run_args(sp, scenes: bool = True):
@@ -105,7 +119,7 @@ def add_commands(sub):
 RENDERER_OPTIONS = {"name": "--name", "planted_gain": "--planted-gain", "pixel_filter": "--pixel-filter",
                     "timeout": "--timeout", "scene_format": "--scene-format", "independent_pixels": "--independent-pixels",
                     "integrator": "--integrator", "emitter_samples": "--emitter-samples", "bsdf_samples": "--bsdf-samples",
-                    "mitsuba_variant": "--mitsuba-variant"}
+                    "mitsuba_variant": "--mitsuba-variant", "consistent": "--consistent"}
 """Options that say something about the renderer under test: refused without one (they would do nothing)."""
 
 
@@ -132,7 +146,8 @@ def renderer_spec(args) -> RendererSpec | None:
     adapter = spec.adapter
     for dest, flag in (("timeout", "--timeout"), ("scene_format", "--scene-format")):
         if _given(args, dest) and dest not in adapter.run_options:
-            takers = " and ".join(a.usage for a in ADAPTERS.values() if dest in a.run_options)
+            names = [a.usage for a in ADAPTERS.values() if dest in a.run_options]
+            takers = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
             raise FurnaceError(f"{flag} applies to {takers} renderers, not {spec.display}")
     if args.independent_pixels and adapter.capabilities.independent_pixels is not None:
         raise FurnaceError(f"--independent-pixels: {spec.display}'s pixels are "
@@ -163,6 +178,8 @@ class RunOptions:
     report: str | None = None
     executor: str = "local"
     scheduler: str | None = None
+    baseline: str | None = None      # compare the run with this baseline (furnace validate --baseline)
+    compare_args: object = None      # the comparison's options (the parsed command line)
 
     def make_executor(self):
         """None (the local pool) or a started :class:`harness.dask.DaskExecutor`."""
@@ -176,7 +193,8 @@ class RunOptions:
 
 def options_from_args(args) -> RunOptions:
     return RunOptions(args.store, args.resume, args.workers, not args.no_progress, args.json, args.junit,
-                      args.verbose, args.report, getattr(args, "executor", "local"), getattr(args, "scheduler", None))
+                      args.verbose, args.report, getattr(args, "executor", "local"), getattr(args, "scheduler", None),
+                      getattr(args, "baseline", None), args)
 
 
 def scenes_from_args(args):
@@ -199,7 +217,7 @@ def settings_from_args(args, command: str):
     return Settings(command=command, renderer=renderer_spec(args), scenes=scenes_from_args(args),
                     estimators=getattr(args, "estimators", None), against=getattr(args, "against", "closed-form"),
                     alpha=args.alpha, target_bias=args.target_bias, tolerance=args.tolerance, profile=args.profile,
-                    seed=args.seed)
+                    seed=args.seed, consistent=bool(getattr(args, "consistent", False)))
 
 
 def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> int:
@@ -211,10 +229,26 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
     from harness.suite import build_cases, run_suite
     from reports.console import ProgressBar
     from reports.verdict import print_verdict, write_json, write_junit
-    T.check_outputs(files=(("--json", opts.json), ("--junit", opts.junit)), dirs=(("--report", opts.report),))
+    ca = opts.compare_args
+    T.check_outputs(files=(("--json", opts.json), ("--junit", opts.junit),
+                           ("--markdown", getattr(ca, "markdown", None)),
+                           ("--compare-junit", getattr(ca, "compare_junit", None))), dirs=(("--report", opts.report),))
+    if opts.baseline is None:
+        given = [f for f, d in (("--markdown", "markdown"), ("--compare-junit", "compare_junit"),
+                                ("--compare-time", "compare_time"), ("--ignore-time", "ignore_time"))
+                 if getattr(ca, d, None)]
+        if given:
+            raise FurnaceError(f"{', '.join(given)} applies to a comparison: give --baseline FILE")
     plan = plan if plan is not None else build_cases(settings)
+    plan_notes = []
+    if opts.baseline is not None:
+        from .compare import load_side, plan_against_baseline
+        base_doc = load_side(opts.baseline, opts.store)   # (a missing or unreadable baseline fails before rendering)
+        plan, plan_notes = plan_against_baseline(plan, base_doc, settings.alpha, settings.tolerance or settings.target_bias)
     if not plan:
         raise FurnaceError("nothing to run: no case matches the chosen scenes and estimators")
+    if getattr(ca, "plan", False):
+        return _print_plan(opts, settings, plan, title)
     life = RunLifecycle(RunStore(opts.store), settings.command, settings.key())
     life.resume(opts.resume)
     repro = None
@@ -238,6 +272,7 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
             executor.close()
     if executor is not None:
         verdict.notes.append(f"batches rendered on {executor.description}")
+    verdict.notes.extend(plan_notes)
     if repro is not None:
         verdict.notes.append(f"{settings.renderer.display}: {_repro_text(repro)} (probe)")
     result = {**stored_result(verdict, settings, plan, title), "reproducibility": repro}
@@ -263,7 +298,41 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
         printer(result[key])
     if settings.command in ("suite", "validate"):
         _print_next_steps(verdict, plan, settings)
+    if opts.baseline is not None:
+        from .compare import compare_with_baseline
+        return compare_with_baseline(clean(result), opts.compare_args)
     return verdict.exit_code
+
+
+def _print_plan(opts: RunOptions, settings, plan, title: str) -> int:
+    """``--plan``: the pilots rendered in a throwaway store, each case's plan printed; nothing stored."""
+    import tempfile
+    from harness.store import RunStore
+    from harness.suite import plan_suite
+    from reports.console import ProgressBar
+    from reports.verdict import clean, plan_lines
+    if opts.resume or opts.baseline or opts.junit or opts.report:
+        given = [f for f, v in (("--resume", opts.resume), ("--baseline", opts.baseline), ("--junit", opts.junit),
+                                ("--report", opts.report)) if v]
+        raise FurnaceError(f"--plan renders no verdict: {', '.join(given)} does not apply")
+    executor = opts.make_executor()
+    try:
+        with tempfile.TemporaryDirectory(prefix="furnace-plan-") as d:
+            store = RunStore(d)
+            rid = store.create_run(f"{settings.command} --plan", settings.key())
+            out = plan_suite(plan.cases, plan.pairs, plan.comparisons, settings=settings, store=store, run_id=rid,
+                             workers=opts.workers, observer=ProgressBar() if opts.progress else None, executor=executor)
+    finally:
+        if executor is not None:
+            executor.close()
+    if opts.json:
+        try:
+            Path(opts.json).write_text(json.dumps(clean({"format": "furnace-plan/1", **out}), indent=2, allow_nan=False))
+        except OSError as e:
+            raise FurnaceError(f"cannot write {opts.json}: {e}") from None
+    for line in plan_lines(out, title=title):
+        print(line)
+    return 0
 
 
 def _print_next_steps(verdict, plan, settings) -> None:

@@ -54,7 +54,7 @@ from .suite.applicability import renderer_skip
 
 __all__ = ["AXES", "Step", "plan_diagnosis", "analyse", "conclude", "command_for", "DEPTHS", "SPPS"]
 
-AXES = ("depth", "technique", "roulette", "light-selection", "precision", "sampler", "sample-count", "region")
+AXES = ("depth", "technique", "roulette", "light-selection", "precision", "sampler", "engine", "sample-count", "region")
 SPPS = (4, 32, 256)
 
 
@@ -436,6 +436,17 @@ def _sampler_clue(d) -> list:
     return []
 
 
+def _engine_clue(d) -> list:
+    engines = _statuses(_by_axis(d, "engine"))
+    bad = sorted(k for k, v in engines.items() if v == "biased")
+    good = sorted(k for k, v in engines.items() if v == "unbiased")
+    if bad and good:
+        return [(f"biased with the {', '.join(bad)} engine and not with {', '.join(good)} on the same scene: in what "
+                 f"the {', '.join(bad)} algorithm does differently (its connections, its light paths, its weights)",
+                 "engine:" + ",".join(bad))]
+    return []
+
+
 def _precision_clue(d) -> list:
     prec = _statuses(_by_axis(d, "precision"))
     if prec.get("float32") == "biased" and prec.get("float64") == "unbiased":
@@ -481,7 +492,7 @@ def _region_clue(d) -> list:
 
 
 _CLUES = (_seeds_clue, _technique_clue, _roulette_clue, _depth_clue, _selection_clue, _sampler_clue,
-          _precision_clue, _trend_clue, _region_clue)
+          _engine_clue, _precision_clue, _trend_clue, _region_clue)
 """What each axis's pattern says, in the order the conclusion says it."""
 
 _TECHNIQUE_PARTS = ("biased with every sampling technique", "biased with BSDF", "biased when lights",

@@ -328,7 +328,8 @@ class RunStore:
                                "'furnace runs')")) from None
         except (OSError, ValueError) as e:
             raise FurnaceError(f"stored result {path} is unreadable: {e}") from None
-        if not isinstance(result, dict) or not str(result.get("format", "")).startswith(("furnace-verdict", "furnace-bench")):
+        if not isinstance(result, dict) or not str(result.get("format", "")).startswith(
+                ("furnace-verdict", "furnace-bench", "furnace-compare")):
             raise FurnaceError(f"stored result {path} is not a furnace result (no 'format' of a verdict or a bench): "
                                "it was edited or written by something else")
         return result

@@ -89,8 +89,13 @@ def print_bench(result: dict) -> None:
     from reports.console import console
     con = console()
     s = result["settings"]
+    mits = result.get("mitsuba")
+    peer = ""
+    if mits:
+        peer = f"; Mitsuba {mits['variant']}" + (" (no working libLLVM here: the scalar variant, much slower than LLVM)"
+                                                 if "scalar" in str(mits["variant"]) else "")
     t = Table(title=f"furnace bench: {s['size']}x{s['size']} px, {s['rounds']} interleaved rounds, "
-                    f"CIs at {1 - s['alpha']:.0%}", show_lines=False)
+                    f"CIs at {1 - s['alpha']:.0%}{peer}", show_lines=False)
     for col, kw in (("scene", {"no_wrap": True}), ("renderer", {"no_wrap": True}),
                     ("variance/sample", {}), ("Mpaths/s", {"justify": "right"}),
                     ("efficiency 1/s [CI]", {}), ("to 1%", {"justify": "right"}), ("to 0.1%", {"justify": "right"}),
@@ -126,14 +131,17 @@ def print_bench(result: dict) -> None:
     con.print("cheapest per unit error (> significant at alpha, Holm over the scene's pairs; ~ within noise):")
     for sc in result["scenes"]:
         if sc["ranking"]["text"]:
-            con.print(f"  {sc['scene']}: {sc['ranking']['text']}", markup=False)
+            # a contestant with a significant mean bias is cheap at the wrong answer: marked, never a fair winner
+            biased = [f"{r['name']} {r['bias']['value']:+.2%}" for r in sc["contestants"]
+                      if (r.get("bias") or {}).get("significant") and not (r.get("variance") or {}).get("exact")]
+            con.print(f"  {sc['scene']}: {sc['ranking']['text']}"
+                      + (f"  [biased, so not comparable: {', '.join(biased)}]" if biased else ""), markup=False)
     if result.get("theory"):
         con.print("where theory orders the variances:")
         for th in result["theory"]:
             style = {"agrees": "green", "contradicts": "bold red"}.get(th["result"], "yellow")
             con.print(f"  [{style}]{th['result']}[/] {escape(th['scene'])}: {escape(th['claim'])}")
     m = result["machine"]
-    mits = result.get("mitsuba")
     con.print(f"machine: {m['cpu']}, {m['usable_cores']} of {m['cores']} cores; numpy {m['versions']['numpy']}"
               + (f"; Mitsuba {m['versions']['mitsuba']} variant {mits['variant']}" if mits else "")
               + f"; seed {s['seed']}; {result['seconds']:.0f} s; run {result.get('run_id', '-')}", markup=False)

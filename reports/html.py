@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .bench import efficiency, fmt_seconds, tte_text, ttv_text
-from .plots import case_figure, convergence_figure, efficiency_figure
+from .plots import case_figure, consistency_figure, convergence_figure, efficiency_figure, zmap_pair_figure
 from .verdict import fmt_number
 
 __all__ = ["write_report"]
@@ -115,7 +115,97 @@ def _verdict_rows(res: dict) -> str:
     if res.get("notes"):
         out.append("<details><summary>notes</summary><ul>" + "".join(f"<li>{_e(n)}</li>" for n in res["notes"])
                    + "</ul></details>")
+    if res.get("plans"):
+        out.append(_plans(res))
     return "".join(out)
+
+
+def _plans(res: dict) -> str:
+    """The cost of each case's verdict: its plan, what set its spp, and the samples the image-mean
+    test used over the information limit n* (a z test's with known variance at the same promise)."""
+    used = {r["case"]: r.get("samples_over_limit") for r in res["results"]
+            if r.get("name") == "image-mean" and r.get("samples_over_limit") is not None}
+    rows = []
+    for name, p in res["plans"].items():
+        rows.append(f"<tr><td>{_e(name)}</td><td class=num>{p['batches']} x {p['spp']}</td><td>{_e(p['set_by'])}</td>"
+                    f"<td class=num>{fmt_number(p.get('planned_over_limit'), '.3g')}</td>"
+                    f"<td class=num>{fmt_number(used.get(name), '.3g')}</td></tr>")
+    return ("<details><summary>the cost of each verdict: the plan, what set its samples, samples over the "
+            "information limit</summary><table><tr><th>case</th><th>batches x spp</th><th>set by</th>"
+            "<th>planned / n*</th><th>used / n*</th></tr>" + "".join(rows) + "</table>"
+            "<p class=muted>n* = ((z<sub>1-a/2</sub> + z<sub>0.99</sub>) &sigma; / target)<sup>2</sup>: the fewest "
+            "samples per pixel a z test with known variance needs to see the target at Holm's strictest threshold "
+            "a with 99% power; used / n* from the final data (se, batches, spp).</p></details>")
+
+
+def _zmap(images: dict, case: str | None, store):
+    from harness.io.exr import read_layers
+    if not case or case not in images:
+        return None
+    path = _image_path(images[case], store)
+    if not path.exists():
+        return None
+    try:
+        return read_layers(path)["z"]
+    except Exception:  # noqa: BLE001 - a damaged image leaves the figure out, not the report
+        return None
+
+
+def _comparison(c: dict, out: Path, store) -> str:
+    """A comparison: the verdict per case with its bias difference, variance, time and efficiency
+    ratios and their intervals; the two runs' z-maps side by side for each case that got worse."""
+    n = c["counts"]
+    head = ", ".join(f"{v} {k}" for k, v in n.items() if v)
+    rows = []
+    for case in c["cases"]:
+        by = {m["name"]: m for m in case["measures"]}
+
+        def cell(name, fmt=".3g"):
+            m = by.get(name)
+            if m is None or m.get("estimate") is None:
+                return _e((m or {}).get("reason") or "-")
+            txt = (f"{fmt_number(m['estimate'], fmt)} [{fmt_number(m['ci'][0], fmt)}, {fmt_number(m['ci'][1], fmt)}]")
+            return _e(txt + ("" if name == "efficiency" else f" {m['verdict'] if m['judged'] else 'not judged'}"))
+        cls = {"worse": "FAIL", "inconclusive": "INCONCLUSIVE", "same": "PASS", "better": "PASS"}.get(case["verdict"], "")
+        rows.append(f"<tr><td>{_e(case['case'])}</td><td class='{cls}'>{_e(case['verdict'])}</td>"
+                    f"<td class=num>{cell('bias', '+.2e')}</td><td class=num>{cell('variance')}</td>"
+                    f"<td class=num>{cell('time')}</td><td class=num>{cell('efficiency')}</td>"
+                    f"<td>{_e(case.get('note', ''))}</td></tr>")
+    figs = []
+    for case in c["cases"]:
+        if case["verdict"] != "worse":
+            continue
+        zb = _zmap(c["images"]["base"], (case.get("base") or {}).get("case"), store)
+        zn = _zmap(c["images"]["new"], (case.get("new") or {}).get("case"), store)
+        if zb is None and zn is None:
+            figs.append(f"<p class=muted>{_e(case['case'])}: no stored images of either run to draw</p>")
+            continue
+        fig = zmap_pair_figure(case["case"], {"base": zb, "new": zn}, out / f"compare-{_slug(case['case'])}.png")
+        figs.append(_img(Path(fig), f"z-maps {case['case']}"))
+    src = c.get("sources", {})
+    return (f"<h2>Comparison: {_e(src.get('base'))} against {_e(src.get('new'))}</h2>"
+            f"<p>{_e(head)}; Holm at alpha = {c['alpha']:g}; time per sample: {_e(c['time'])}"
+            + (f" ({_e(c['time_note'])})" if c.get("time_note") else "") + "</p>"
+            "<table><tr><th>case</th><th>verdict</th><th>bias difference [CI]</th><th>variance ratio [CI]</th>"
+            "<th>time ratio [CI]</th><th>efficiency ratio [CI]</th><th>note</th></tr>" + "".join(rows) + "</table>"
+            + "".join(figs))
+
+
+def _ladders(res: dict, out: Path) -> str:
+    """The bias ladder of every consistency row (its figure, with the fit and its band)."""
+    rows = [r for r in res["results"] if r.get("name") == "consistency" and r["status"] != "SKIP"
+            and (r.get("extra") or {}).get("rungs")]
+    if not rows:
+        return ""
+    parts = ["<h3>Consistency: the bias against N</h3>"]
+    for r in rows:
+        x = r["extra"]
+        fig = consistency_figure(r, out / f"consistency-{_slug(r['case'])}.png")
+        parts.append(f"<p><b>{_e(r['case'])}</b>: {_e(x.get('verdict', r['status']))}, rate "
+                     f"{fmt_number(x.get('rate'), '.2f')} (allowed {fmt_number(x['rate_range'][0], '.2f')} to "
+                     f"{fmt_number(x['rate_range'][1], '.2f')}), limit {fmt_number(r.get('bias'), '+.3g')}</p>"
+                     + _img(Path(fig), f"bias ladder {r['case']}"))
+    return "".join(parts)
 
 
 def _chosen_cases(res: dict, patterns) -> list:
@@ -245,12 +335,20 @@ def _winners(bench: dict) -> str:
         rk = sc["ranking"]
         if not rk["order"]:
             continue
-        order = rk["order"]
+        # a contestant with a significant mean bias is cheap at the wrong answer: never the winner
+        biased = {r["name"]: r["bias"]["value"] for r in sc["contestants"]
+                  if (r.get("bias") or {}).get("significant") and not (r.get("variance") or {}).get("exact")}
+        order = [n for n in rk["order"] if n not in biased]
+        note = ("; biased, so not comparable: " + ", ".join(f"{n} {v:+.2%}" for n, v in biased.items())) if biased else ""
+        if not order:
+            rows.append(f"<tr><td>{_e(sc['scene'])}</td><td class=big><b>none unbiased</b></td>"
+                        f"<td>{_e(rk['text'] + note)}</td></tr>")
+            continue
         # those the best is not shown to beat (each pair's own test, not the chain of neighbours)
         beaten = {p["worse"] for p in rk["pairs"] if p["better"] == order[0] and p.get("significant")}
         level = [order[0]] + [n for n in order[1:] if n not in beaten]
         win = _e(order[0]) if len(level) == 1 else "within noise: " + ", ".join(_e(t) for t in level)
-        rows.append(f"<tr><td>{_e(sc['scene'])}</td><td class=big><b>{win}</b></td><td>{_e(rk['text'])}</td></tr>")
+        rows.append(f"<tr><td>{_e(sc['scene'])}</td><td class=big><b>{win}</b></td><td>{_e(rk['text'] + note)}</td></tr>")
     return ("<table><tr><th>scene</th><th>cheapest per unit error</th><th>full ranking (&gt; significant, "
             "~ within noise)</th></tr>" + "".join(rows) + "</table>")
 
@@ -307,11 +405,18 @@ def _bench(bench: dict, out: Path) -> str:
         if not any("variance" in r for r in sc["contestants"]):
             continue
         slug = _slug(sc["scene"])
+        head = f"<h3 id='bench-{slug}'>{_e(sc['scene'])}</h3><p><b>{_e(sc['ranking']['text'])}</b></p>" + _bench_table(sc)
+        measured = [r for r in sc["contestants"] if "variance" in r]
+        exact = [r["name"] for r in measured if r["variance"]["exact"]]
+        if len(exact) == len(measured):
+            # nothing converges: every render is the answer (zero variance), so there is no curve to draw
+            parts.append(head + f"<p class=muted>every contestant is exact here (zero variance: {_e(', '.join(exact))}): "
+                                "each render is the answer, so there is no convergence or efficiency to plot.</p>")
+            continue
         conv = convergence_figure(sc, out / f"convergence-{slug}.png")
         eff = efficiency_figure(sc, out / f"efficiency-{slug}.png")
-        parts.append(f"<h3 id='bench-{slug}'>{_e(sc['scene'])}</h3><p><b>{_e(sc['ranking']['text'])}</b></p>"
-                     + _bench_table(sc) + _img(Path(eff), f"efficiency {sc['scene']}")
-                     + _img(Path(conv), f"convergence {sc['scene']}"))
+        note = (f"<p class=muted>exact (zero variance, not plotted): {_e(', '.join(exact))}</p>" if exact else "")
+        parts.append(head + note + _img(Path(eff), f"efficiency {sc['scene']}") + _img(Path(conv), f"convergence {sc['scene']}"))
     return "".join(parts)
 
 
@@ -342,6 +447,7 @@ def write_report(results: list, out_dir, *, store=None, cases=None) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     verdicts = [r for r in results if r.get("format", "").startswith("furnace-verdict")]
     benches = [r for r in results if r.get("format", "").startswith("furnace-bench")]
+    comparisons = [r for r in results if r.get("format", "").startswith("furnace-compare")]
     body = ["<h1>furnace report</h1>",
             f"<p class=muted>written {time.strftime('%Y-%m-%d %H:%M:%S')} from runs "
             + ", ".join(_e(r.get("run_id", "-")) for r in results) + "</p>", "<h2>Answers</h2><div class=box>"]
@@ -355,11 +461,13 @@ def write_report(results: list, out_dir, *, store=None, cases=None) -> Path:
     for v in verdicts:
         body.append(f"<h2>Verdict: {_e(v.get('title', ''))}</h2>"
                     + (_diagnosis(v["diagnosis"]) if v.get("diagnosis") else "")   # the answer before the rows
-                    + _verdict_rows(v) + _case_images(v, out, cases, store))
+                    + _verdict_rows(v) + _ladders(v, out) + _case_images(v, out, cases, store))
         if v.get("stress"):
             body.append(_stress(v, out))
     for b in benches:
         body.append(_bench(b, out))
+    for c in comparisons:
+        body.append(_comparison(c, out, store))
     body.append(_reproduce(results))
     page = ("<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>furnace report</title>"
             f"<style>{CSS}</style></head><body>" + "".join(body) + "</body></html>\n")

@@ -12,7 +12,8 @@ import math
 
 import numpy as np
 
-__all__ = ["convergence_figure", "efficiency_figure", "case_figure", "srgb_preview"]
+__all__ = ["convergence_figure", "efficiency_figure", "case_figure", "srgb_preview", "consistency_figure",
+           "zmap_pair_figure"]
 
 
 def _plt():
@@ -103,6 +104,61 @@ def convergence_figure(scene: dict, path) -> str:
         handles.append(plt.Line2D([], [], color="none"))
     if handles:
         fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=4, fontsize=8, frameon=False)
+    return _save(fig, path)
+
+
+def consistency_figure(row: dict, path) -> str:
+    """A consistency row's bias ladder: each rung's relative bias with its interval (t on its
+    batches, at the check's level), the power-law fit c0 + c1 N^-a at the best rate, the band of
+    every rate the data allow, the limit c0, the target and the N from which the fit stays
+    within it. Linear bias axis (biases are signed), logarithmic N."""
+    from harness.stats.distributions import t_isf
+    plt = _plt()
+    x, fit = row["extra"], row["extra"]["fit"]
+    level = fit["band"]["level"]
+    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    band = fit["band"]
+    n = np.array(band["n"], float)
+    lo = np.array([np.nan if v is None else v for v in band["lo"]], float)
+    hi = np.array([np.nan if v is None else v for v in band["hi"]], float)
+    ax.fill_between(n, lo, hi, color="C0", alpha=0.18, lw=0,
+                    label=f"{level:.0%} band over the rates allowed ({x['rate_range'][0]:.2f} to {x['rate_range'][1]:.2f})")
+    c0, c1, a = fit["c0"], fit["c1"], fit["a"]
+    ax.plot(n, c0 + c1 * n ** -a, "-", color="C0", lw=1.4, label=f"fit {c0:+.2g} {c1:+.3g} N^-{a:.2f}")
+    spp = np.array([r["spp"] for r in x["rungs"]], float)
+    b = np.array([r["bias"] for r in x["rungs"]], float)
+    err = np.array([t_isf((1 - level) / 2, max(1, r["batches"] - 1)) * (r["se"] or 0.0) for r in x["rungs"]], float)
+    ax.errorbar(spp, b, yerr=err, fmt="o", color="C3", ms=4, capsize=3, label="bias at each rung")
+    t = x["target"]
+    ax.axhline(0.0, color="0.3", lw=0.8)
+    ax.axhspan(-t, t, color="C2", alpha=0.08, lw=0, label=f"target +-{t:g}")
+    if x.get("n_below_target") and math.isfinite(x["n_below_target"]):
+        ax.axvline(x["n_below_target"], color="C2", ls=":", lw=1.0,
+                   label=f"|b| < target from N ~ {x['n_below_target']:.3g}")
+    ax.set_xscale("log")
+    ax.set_xlabel("samples per pixel N (per batch)")
+    ax.set_ylabel("relative bias of the image mean")
+    ax.set_title(f"{row['case']}: {x.get('verdict', row['status'])}", fontsize=10)
+    ax.grid(True, which="both", alpha=0.25)
+    ax.legend(fontsize=7, loc="best")
+    return _save(fig, path)
+
+
+def zmap_pair_figure(name: str, zs: dict, path) -> str:
+    """Two runs' z-score maps of one case side by side, on one symmetric scale (``zs``: label ->
+    map; a side without images is left out)."""
+    plt = _plt()
+    live = {k: v for k, v in zs.items() if v is not None}
+    fig, axes = plt.subplots(1, max(len(live), 1), figsize=(3.4 * max(len(live), 1), 3.3), squeeze=False)
+    finite = [np.nanmax(np.abs(v)) for v in live.values() if np.isfinite(v).any()]
+    zl = max([4.0] + [float(x) for x in finite])
+    for ax, (label, z) in zip(axes[0], live.items()):
+        im = ax.imshow(z, cmap="RdBu_r", vmin=-zl, vmax=zl, interpolation="nearest")
+        ax.set_title(f"{label}: z-score", fontsize=9)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
+    fig.suptitle(name, fontsize=10)
     return _save(fig, path)
 
 

@@ -45,7 +45,11 @@ def verdict_dict(verdict) -> dict:
             "results": [{"case": r.case, "status": r.status, "adjusted_p": r.adjusted_p,
                          "diagnostics": r.diagnostics, "detectable_at_threshold": r.detectable,
                          "needs_spp": r.needs_spp, "spp": r.spp, "batches": r.batches, "reason": r.reason,
-                         **r.check.to_dict()} for r in verdict.rows]})
+                         **({"samples_over_limit": r.over_limit, "threshold": r.threshold}
+                            if getattr(r, "over_limit", None) is not None else {}),
+                         **r.check.to_dict()} for r in verdict.rows],
+            **({"case_stats": verdict.stats} if getattr(verdict, "stats", None) else {}),
+            **({"plans": verdict.plans} if getattr(verdict, "plans", None) else {})})
 
 
 def write_json(verdict, path, extra: dict | None = None) -> None:

@@ -6,7 +6,7 @@ import math
 
 from .record import clean, verdict_dict, write_json, write_junit
 
-__all__ = ["fmt_number", "case_summaries", "print_verdict", "summary_line", "clean", "verdict_dict", "write_json",
+__all__ = ["fmt_number", "case_summaries", "print_verdict", "summary_line", "plan_lines", "clean", "verdict_dict", "write_json",
            "write_junit"]
 
 
@@ -100,12 +100,18 @@ def print_verdict(verdict, *, title: str = "furnace suite", verbose: bool = Fals
     cols = width() or shutil.get_terminal_size((100, 24)).columns
     from rich.markup import escape as esc
     con.print(f"[bold]{esc(title)}[/]: Holm-Bonferroni over the suite at alpha = {verdict.alpha:g}", highlight=False)
+    ladders: dict = {}
+    for r in verdict.rows:
+        if r.status != "SKIP" and r.check.extra.get("verdict"):
+            ladders.setdefault(r.case, []).append(r)
     for case, status, ok, n, skipped, p, det in case_summaries(verdict):
         text = f"{ok}/{n} checks passed" + (f", {skipped} skipped" if skipped else "")
         if p is not None:
             text += f"; worst p (Holm) {fmt_number(p, '.2g')}"
         if det is not None:
             text += f"; detectable bias {fmt_number(det, '.2e')}"
+        for r in ladders.get(case, []):
+            text += "; " + ladder_text(r)
         _line(con, status, case, text, cols)
     shown = verdict.rows if verbose else [r for r in verdict.rows if r.status != "PASS"]
     if shown:
@@ -118,6 +124,23 @@ def print_verdict(verdict, *, title: str = "furnace suite", verbose: bool = Fals
     con.print(esc(summary_line(verdict)), highlight=False)
 
 
+def ladder_text(r) -> str:
+    """A consistency row in a few words: its verdict, the rate with its range, the limit and the N
+    from which the bias stays within the target."""
+    x = r.check.extra
+    word = x["verdict"]
+    if word == "UNBIASED":
+        return "UNBIASED at every rung"
+    lo, hi = x["rate_range"]
+    text = f"{word}: limit {fmt_number(r.check.bias, '+.2g')}"
+    if word in ("CONSISTENT", "INCONCLUSIVE"):
+        text += f", bias ~ N^-{fmt_number(x['rate'], '.2f')} (rate {fmt_number(lo, '.2f')} to {fmt_number(hi, '.2f')})"
+    n = x.get("n_below_target")
+    if word == "CONSISTENT" and n is not None and math.isfinite(n):
+        text += f", within the target from N ~ {n:.3g} spp"
+    return text
+
+
 def summary_line(verdict) -> str:
     """What the run achieved: counts, and in how many bias tests the target was reached."""
     n = verdict.counts()
@@ -128,3 +151,32 @@ def summary_line(verdict) -> str:
     return (f"{n['PASS']} passed, {n['FAIL']} failed, {n['INCONCLUSIVE']} inconclusive, {n['SKIP']} skipped in "
             f"{verdict.seconds:.1f} s (run {verdict.run_id}); detectable bias <= {verdict.target_bias:g} (relative, "
             f"99% power, Holm threshold) in {reached} of {bias} bias tests")
+
+
+def plan_lines(plan: dict, *, title: str) -> list:
+    """The lines of ``--plan`` (see :func:`harness.suite.plan_suite`): per case batches x spp, what
+    set the spp, the predicted seconds and the plan's samples over the information limit n*; the
+    total, the skipped cases, the notes."""
+    ps = plan["plans"]
+    out = [f"{title} --plan: {len(ps)} cases planned at Holm's strictest threshold {plan['threshold']:.2g} "
+           "(the first look's), before any main batch renders"]
+    w = max([len(k) for k in ps] + [4])
+    out.append(f"{'case':{w}s}  {'batches x spp':>15s}  {'set by':22s}  {'predicted':>10s}  {'samples / n*':>12s}")
+    total = 0.0
+    for name, p in ps.items():
+        sec = p.get("predicted_seconds")
+        total += sec or 0.0
+        q = p.get("planned_over_limit")
+        over = "-" if q is None else f"{q:.3g}x"
+        pred = "?" if sec is None else f"{sec:.3g}s"
+        out.append(f"{name:{w}s}  {p['batches']:>5d} x {p['spp']:<7d}  {p['set_by']:22s}  {pred:>10s}  {over:>12s}")
+    out.append(f"total: {sum(p['batches'] * p['spp'] for p in ps.values())} batch-spp over {len(ps)} cases, predicted "
+               f"{total:.0f} s of rendering in one process (ours: one batch timed at each case's planned spp; "
+               "other renderers: their pilot and timing batch)")
+    for name, why in plan.get("skips", {}).items():
+        out.append(f"skipped: {name}: {why}")
+    for note in plan.get("notes", []):
+        out.append(f"note: {note}")
+    out.append("samples / n*: the plan's samples over the fewest a z test with known variance would need for the "
+               "image-mean promise (\"-\": the pilot saw no variance in the image mean, so n* = 0)")
+    return out

@@ -149,7 +149,7 @@ or mis), ``light_pick`` (uniform, power or all), ``roulette`` (on or off); outsi
 last three are 'default'."""
 VARIATION_DEFAULTS = {"max_depth": "-1", "technique": "default", "light_pick": "default", "roulette": "default"}
 
-AXES_VARIED = ("depth", "technique", "roulette", "light-selection", "precision", "sampler")
+AXES_VARIED = ("depth", "technique", "roulette", "light-selection", "precision", "sampler", "engine")
 """The diagnose axes an adapter varies (:meth:`Adapter.vary`); the sample-count and region axes
 are the same for every renderer."""
 DEPTHS = (1, 2, 3, 4)
@@ -270,6 +270,17 @@ class Adapter:
         shapes (a second renderer of a two-sample comparison), or None if it cannot take them."""
         return None
 
+    def answer(self, spec) -> str:
+        """What the renderer draws of the answer: "all", or "indirect" -- the answer less the
+        emission the camera sees directly (a light tracer that never connects an emitter's own
+        points to the camera); its cases are judged against that part of the closed form."""
+        return "all"
+
+    def consistent(self, spec) -> str:
+        """Why the renderer's estimator is consistent rather than unbiased (its bias vanishes as the
+        samples grow: Metropolis, vertex merging, a shrinking clamp), or '' for an unbiased one."""
+        return ""
+
     def with_tracer_options(self, spec, options: dict):
         """The spec with options of our tracer's configuration (a stress family forcing its
         uniforms), or None where the renderer has no such configuration."""
@@ -320,6 +331,8 @@ def _cannot(axis: str, spec, ctx: DiagnoseContext) -> str:
         return f"{spec.display}: one precision"
     if axis == "sampler":
         return f"{spec.display}: furnace cannot choose its sample pattern"
+    if axis == "engine":
+        return f"{spec.display}: one rendering algorithm"
     raise FurnaceError(f"unknown diagnosis axis {axis!r}")
 
 

@@ -37,23 +37,17 @@ build (Phong; a GGX with the separable G), and how ``furnace diagnose`` varies i
 from __future__ import annotations
 
 import importlib.util
-import json
 import os
-import queue
 import shutil
-import subprocess
 import sys
-import tempfile
-import threading
 import time
-import weakref
 from pathlib import Path
 
 from analytic_scenes.mesh import SEGMENTS
 
 from ..errors import FurnaceError
 from ..io.exr import read_exr
-from .guard import die_with_parent, guard
+from .worker import WorkerProcess
 from .base import DEPTHS, PICKS, Adapter, Capabilities, RendererError, Variation, batch_from_image
 
 __all__ = ["CyclesRenderer", "ADAPTER", "cycles_python", "OPTIONS"]
@@ -120,45 +114,22 @@ class CyclesRenderer:
         if seg < 8 or seg % 2:
             raise FurnaceError(f"Cycles option segments must be an even number >= 8, got {seg!r}")
         self.segments = int(seg)
-        self._mesh_scene, self._mesh_paths = None, []
         self.python = cycles_python(opts.pop("python", None))
         self.options = {"shading": "flat", **opts}
         self.timeout = spec.timeout
-        self._proc = None
-        self._dir = tempfile.mkdtemp(prefix="furnace-cycles-")
         self.version = None
-        weakref.finalize(self, shutil.rmtree, self._dir, ignore_errors=True)
-        guard.folder(self._dir)
-        self._box = [None]
-        weakref.finalize(self, _stop, self._box)
-
-    def _worker(self):
-        if self._proc is None or self._proc.poll() is not None:
-            self._proc = subprocess.Popen([self.python, str(WORKER)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                          stderr=subprocess.DEVNULL, text=True, encoding="utf-8", errors="replace",
-                                          bufsize=1, start_new_session=True, preexec_fn=die_with_parent)
-            guard.group(self._proc.pid)
-            self._box[0] = self._proc
-            self._lines = queue.Queue()
-            # a thread reads the worker's stdout (Blender prints there too) and keeps the protocol's replies
-            threading.Thread(target=_pump, args=(self._proc.stdout, self._lines), daemon=True).start()
-        return self._proc
+        # (Blender prints on the worker's stdout too: the protocol's replies carry the marker)
+        self.worker = WorkerProcess([self.python, str(WORKER)], "FURNACE-CYCLES ", f"the Cycles worker ({self.python})",
+                                    self.name, "furnace-cycles-")
 
     def render(self, scene, spp: int, seed: int):
         from analytic_scenes.export import scene_to_data
-        p = self._worker()
-        out = Path(self._dir) / f"out-{seed}-{spp}.exr"
-        req = {"scene": scene_to_data(scene), "meshes": self._meshes(scene), "spp": int(spp),
+        out = Path(self.worker.folder) / f"out-{seed}-{spp}.exr"
+        req = {"scene": scene_to_data(scene), "meshes": self.worker.meshes(scene, self.segments), "spp": int(spp),
                "seed": int(seed) % 2**31, "options": self.options, "output": str(out)}
         t0 = time.perf_counter()
-        try:
-            p.stdin.write(json.dumps(req) + "\n")
-            p.stdin.flush()
-        except BrokenPipeError:
-            raise RendererError(f"{self.name}: the Cycles worker ({self.python}) exited") from None
-        reply = self._reply(p, START_TIMEOUT + self.timeout if self.version is None else self.timeout, spp, seed)
-        if "error" in reply:
-            raise RendererError(f"{self.name}: {reply['error']}")
+        reply = self.worker.request(req, START_TIMEOUT + self.timeout if self.version is None else self.timeout,
+                                    f"spp {spp}, seed {seed}")
         self.version = reply.get("version")
         try:
             img = read_exr(out, native=True)
@@ -169,52 +140,6 @@ class CyclesRenderer:
         b = batch_from_image(img, scene, spp, seed, time.perf_counter() - t0, self.name)
         b.meta["cycles"] = self.version
         return b
-
-    def _meshes(self, scene) -> list:
-        """Each object's triangles as a PLY in the adapter's folder (analytic_scenes.mesh), written
-        once per scene: the geometry Cycles renders, and the one a second renderer is given."""
-        from analytic_scenes.mesh import write_scene
-        if self._mesh_scene != scene:
-            self._mesh_paths, self._mesh_scene = write_scene(scene, self._dir, self.segments), scene
-        return self._mesh_paths
-
-    def _reply(self, p, timeout: float, spp: int, seed: int) -> dict:
-        try:
-            line = self._lines.get(timeout=timeout)
-        except queue.Empty:
-            _stop([p])
-            raise RendererError(f"{self.name}: timed out after {timeout:g} s (spp {spp}, seed {seed})") from None
-        if line is None:
-            raise RendererError(f"{self.name}: the Cycles worker exited (status {p.wait()})")
-        return json.loads(line)
-
-
-def _pump(stream, lines: queue.Queue) -> None:
-    try:
-        for line in stream:
-            if line.startswith("FURNACE-CYCLES "):
-                lines.put(line[len("FURNACE-CYCLES "):])
-    except ValueError:                  # (closed under us when the adapter stops the worker)
-        pass
-    finally:
-        lines.put(None)
-        stream.close()
-
-
-def _stop(box) -> None:
-    """End the worker: its stdin closed (it exits at end of input), killed if it does not."""
-    p = box[0]
-    if p is None:
-        return
-    try:
-        p.stdin.close()
-    except Exception:  # noqa: BLE001 - already closed or broken
-        pass
-    try:
-        p.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        p.wait(timeout=10)
 
 
 def cycles_skip(scene) -> str:

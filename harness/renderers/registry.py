@@ -6,9 +6,10 @@ the order in which messages list the kinds.
 """
 from __future__ import annotations
 
-from . import callable, command, cycles, mitsuba, reference
+from . import callable, command, cycles, luxcore, mitsuba, reference
 
 __all__ = ["ADAPTERS"]
 
-ADAPTERS = {a.kind: a for a in (reference.ADAPTER, mitsuba.ADAPTER, cycles.ADAPTER, command.ADAPTER, callable.ADAPTER)}
+ADAPTERS = {a.kind: a for a in (reference.ADAPTER, mitsuba.ADAPTER, cycles.ADAPTER, luxcore.ADAPTER, command.ADAPTER,
+                                 callable.ADAPTER)}
 """Every adapter by its spec's kind."""

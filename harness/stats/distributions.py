@@ -143,10 +143,48 @@ def _betacf(a, b, x, itmax=500, eps=1e-16):
     return h
 
 
+def _betacf_scalar(a, b, x, itmax=500, eps=1e-16):
+    """:func:`_betacf` for one point, in plain floats (the same continued fraction and steps; a
+    scalar call of the array version spends its time in NumPy's per-call overhead)."""
+    qab, qap, qam = a + b, a + 1.0, a - 1.0
+    c = 1.0
+    d = 1.0 - qab * x / qap
+    d = 1.0 / (_TINY if abs(d) < _TINY else d)
+    h = d
+    for m in range(1, itmax + 1):
+        m2 = 2 * m
+        for aa in (m * (b - m) * x / ((qam + m2) * (a + m2)), -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))):
+            d = 1.0 + aa * d
+            d = 1.0 / (_TINY if abs(d) < _TINY else d)
+            c = 1.0 + aa / c
+            c = _TINY if abs(c) < _TINY else c
+            de = d * c
+            h *= de
+        if abs(de - 1.0) <= eps:
+            break
+    return h
+
+
+def _betainc_scalar(a: float, b: float, x: float) -> tuple[float, float]:
+    if x <= 0:
+        return 0.0, 1.0
+    if x >= 1:
+        return 1.0, 0.0
+    logfront = math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x)
+    if x > (a + 1) / (a + b + 2):
+        val = math.exp(logfront) * _betacf_scalar(b, a, 1 - x) / b
+        return 1 - val, val
+    val = math.exp(logfront) * _betacf_scalar(a, b, x) / a
+    return val, 1 - val
+
+
 def betainc(a, b, x):
     """Regularised incomplete beta: returns (I_x(a, b), 1 - I_x(a, b)), each
     computed on the side where it is accurate."""
     a, b, x = np.broadcast_arrays(_f(a), _f(b), _f(x))
+    if x.size == 1 and np.all(np.isfinite(a)) and np.all(np.isfinite(b)) and np.all(np.isfinite(x)):
+        i, j = _betainc_scalar(float(a.flat[0]), float(b.flat[0]), float(x.flat[0]))
+        return np.full(x.shape, i), np.full(x.shape, j)
     a, b, x = a.astype(float).copy(), b.astype(float).copy(), x.astype(float).copy()
     i = np.zeros(x.shape)
     j = np.ones(x.shape)

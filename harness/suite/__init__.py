@@ -11,9 +11,9 @@
 """
 from .applicability import exact_by_theory, reference_for
 from .cases import PROFILES, Case, Cases, Pair, Profile, build_cases
-from .run import run_suite
+from .run import plan_suite, run_suite
 from .settings import Settings
 from .verdict import Row, Verdict
 
-__all__ = ["Settings", "Case", "Cases", "Pair", "Profile", "PROFILES", "build_cases", "run_suite", "Verdict", "Row",
+__all__ = ["Settings", "Case", "Cases", "Pair", "Profile", "PROFILES", "build_cases", "run_suite", "plan_suite", "Verdict", "Row",
            "exact_by_theory", "reference_for"]

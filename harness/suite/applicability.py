@@ -64,11 +64,24 @@ def truncated_reference(entry, scene, ref, depth: int, measurement):
     return None
 
 
-def reference_for(entry, scene, cfg, pixel_filter: str = "box", depth: int | None = None):
+def reference_for(entry, scene, cfg, pixel_filter: str = "box", depth: int | None = None, part: str = "all"):
     """The closed form an estimator must match: the pixel measurement it
     uses, truncated at max_depth for estimators without RR where known. A user scene has none: an
     estimate by our tracer (``ESTIMATE_SPP``, fixed seed) gives the scale, and every pixel counts.
-    Another renderer's pixels are measured through its ``pixel_filter``."""
+    Another renderer's pixels are measured through its ``pixel_filter``. ``part``: what the
+    renderer draws of the answer (``Adapter.answer``): "all", or "indirect", the answer less the
+    emission the camera sees directly (a light tracer that never connects an emitter's own points
+    to the camera), in the pixels where both are exact."""
+    if part not in ("all", "indirect"):
+        raise ValueError(f"unknown part of the answer {part!r}")
+    ref = _reference(entry, scene, cfg, pixel_filter, depth)
+    if part == "indirect" and entry.closed_form:
+        em = entry.emission_reference(scene, cfg.pixel if cfg is not None else pixel_filter)
+        ref = replace(ref, value=ref.value - em.value, mask=ref.mask & em.mask)
+    return ref
+
+
+def _reference(entry, scene, cfg, pixel_filter, depth):
     if not entry.closed_form:
         from ..renderers import make_renderer
         mean = make_renderer("reference:mis-power").render(scene, ESTIMATE_SPP, 20261216).mean

@@ -17,9 +17,10 @@ from ..errors import FurnaceError
 from ..renderers.spec import RendererSpec
 from ..runner import case_key
 from .applicability import renderer_skip, skip_reason
+from . import registry
 from .settings import Settings
 
-__all__ = ["Case", "Pair", "Profile", "PROFILES", "Cases", "build_cases", "check_names"]
+__all__ = ["Case", "Pair", "Profile", "PROFILES", "Cases", "build_cases", "check_names", "default_checks"]
 
 
 @dataclass(frozen=True)
@@ -32,6 +33,7 @@ class Case:
     skip: str = ""                     # a reason known before rendering (e.g. not expressible)
     depth: int | None = None           # judged against the closed form truncated at this many vertices
     spp: int | None = None             # every batch at this spp (the planner chooses the number of batches)
+    target: float | None = None        # the detectable bias its plan aims at (None: the run's target)
 
     def __post_init__(self):
         if not isinstance(self.spec, RendererSpec):
@@ -121,6 +123,7 @@ QUICK_PLAN = {
     "phong-furnace": ["mis-power"],
     "ggx-furnace": ["mis-power", "brdf"],
     "ggx-correlated-furnace": ["brdf"],
+    "schlick-furnace": ["brdf", "mis-power"],
     "sphere-light-plane": ["light", "mis-balance", "mis-power-solid-angle"],
     "rect-lights-plane": ["light-power-pick", "light-uniform-pick", "mis-balance-all-lights"],
     "disk-light-plane": ["mis-power"],
@@ -162,10 +165,23 @@ USER_SCENE_ESTIMATORS = ("brdf", "light", "mis-balance")
 AGAINST_SPECS = {"reference": "reference:mis-power", "mitsuba": "mitsuba:path"}
 
 
-def _against(settings: Settings, scene: str, size: int) -> Case:
+def _against(settings: Settings, scene: str, size: int, tested_skip: str = "") -> Case:
     """The second renderer of a two-sample comparison on ``scene``. It must render the tested
     renderer's geometry (given the same triangles where that one renders triangles) and measure
-    pixels with its filter: a second renderer that cannot is refused, naming those that can."""
+    pixels with its filter: a second renderer that cannot is refused, naming those that can. A
+    scene the second renderer cannot express is a skip with its reason, and so is one the renderer
+    under test does not render (``tested_skip``): nothing is rendered for a comparison that
+    cannot be made."""
+    case = _against_case(settings, scene, size)
+    if not A.get(scene).closed_form:
+        return case                      # (user scenes: _with_user_scenes refuses what cannot be compared)
+    why = renderer_skip(scene, A.get(scene).scene(size, size), case.spec)
+    if not why and tested_skip:
+        why = f"nothing to compare: the renderer under test does not render this scene ({tested_skip})"
+    return replace(case, skip=why) if why else case
+
+
+def _against_case(settings: Settings, scene: str, size: int) -> Case:
     tested = settings.renderer
     pf = tested.pixel_filter if tested is not None else "box"
     other = RendererSpec.parse(AGAINST_SPECS.get(settings.against, "reference:mis-power"))
@@ -216,6 +232,14 @@ def _with_user_scenes(settings: Settings, catalogue: list, users: list, sz: int)
     return Cases(cases, list(rest.pairs), comparisons)
 
 
+def default_checks(settings: Settings, scene: str, spec) -> tuple:
+    """A catalogue case's checks: the adapter's, or the consistency check for an estimator
+    declared consistent (by ``--consistent`` or by its adapter)."""
+    if settings.consistent or spec.adapter.consistent(spec):
+        return registry.CONSISTENT_CHECKS
+    return spec.adapter.default_checks(scene, spec)
+
+
 def _ours(scene: str, variant: str, size: int) -> Case:
     """A case of our tracer's ``variant`` with the checks its adapter runs by default (theory's)."""
     spec = RendererSpec.parse(f"reference:{variant}")
@@ -240,9 +264,9 @@ def build_cases(settings: Settings) -> Cases:
     if spec is not None:                          # one renderer (ours with a variant, or another) on every scene
         if settings.estimators and not spec.adapter.capabilities.theory:
             raise FurnaceError("--estimators applies to the reference tracer only; drop --renderer or --estimators")
-        cases = [Case(s, spec, spec.adapter.default_checks(s, spec), sz,
+        cases = [Case(s, spec, default_checks(settings, s, spec), sz,
                       skip=renderer_skip(s, A.get(s).scene(sz, sz), spec)) for s in names]
-        comparisons = [(c, _against(settings, c.scene, sz)) for c in cases] \
+        comparisons = [(c, _against(settings, c.scene, sz, c.skip)) for c in cases] \
             if settings.against != "closed-form" else []
         return Cases(cases, [], comparisons)
     estimators = settings.estimators

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..stats import checks
-from ..stats.distributions import chi2_isf, chi2_ppf
+from ..stats.distributions import chi2_isf, chi2_ppf, norm_isf
 from ..stats.power import t_isf
 from . import registry
 from .registry import LEVELS, level_purpose, level_spp
@@ -95,6 +95,13 @@ class Plan:
     capped: bool
     variance: float
     seconds: float
+    set_by: str = "image-mean"
+    """What set the spp: "image-mean" (the bias test's need), "<check> minimum" (a check's floor
+    of samples per batch), "pixel skew floor" (near-normal pixel means for the per-pixel tests),
+    "profile cap" (the profile's most spp per batch), "fixed spp", or "tied" (a compared pair)."""
+    limit_spp: float = math.nan
+    """The information limit of the image-mean test, in samples per pixel over all batches: a z
+    test's with known variance, n* = ((z_{1-a/2} + z_{0.99}) sigma / target)^2."""
 
 
 def expected_rows(cases, pairs, comparisons) -> int:
@@ -164,21 +171,28 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float) -
     for a convergence check and enough per pixel for near-normal pixel means where the pilot's
     samples are skewed. If none reaches the target, the most batches at the cap (``capped``)."""
     var = pilot_variance(pilot, ref)
+    target = target / registry.target_scale(case.checks)
     pixels = int(ref.mask.size)
     overhead, per_sample = render_cost(pilot, timing, pixels)
-    floor = max([prof.min_spp] + [registry.get(n).min_spp for n in case.checks])
+    floors = [(prof.min_spp, "profile minimum")] + [(registry.get(n).min_spp, f"{n} minimum") for n in case.checks]
+    floor, floor_by = max(floors, key=lambda f: f[0])
     skew_floor = any(registry.get(n).skew_floor for n in case.checks)
+    k = float(norm_isf(alpha_thr / 2) + norm_isf(1 - POWER))
+    limit = k * k * var / (target * target) if math.isfinite(var) else math.inf
     plans = []
     for B in prof.choices(case.spec):
+        floor_b, by = floor, floor_by
         if skew_floor and pilot.skewness:
-            floor_b = max(floor, int(math.ceil((pilot.skewness / checks.MAX_MEAN_SKEW) ** 2 / B)))
-        else:
-            floor_b = floor
+            skew_b = int(math.ceil((pilot.skewness / checks.MAX_MEAN_SKEW) ** 2 / B))
+            if skew_b > floor:
+                floor_b, by = skew_b, "pixel skew floor"
         need = needed_spp(var, B, alpha_thr, target)
         spp = max(floor_b, int(math.ceil(need)) if math.isfinite(need) else prof.max_spp)
+        if spp > floor_b:
+            by = "image-mean"
         capped = spp > prof.max_spp
         spp = min(spp, prof.max_spp)
         seconds = B * (overhead + spp * pixels * per_sample)
-        plans.append(Plan(B, spp, capped, var, seconds))
+        plans.append(Plan(B, spp, capped, var, seconds, "profile cap" if capped else by, limit))
     # a plan that reaches the target before one that does not; the quickest of those; else most batches
     return min(plans, key=lambda p: (p.capped, -p.batches if p.capped else p.seconds))

@@ -23,10 +23,13 @@ from ..stats import checks
 from .rows import CaseData, Row, skip_row
 
 __all__ = ["Check", "CHECKS", "get", "names", "holm_rows", "needs_finite_variance", "run_check", "LEVELS",
-           "level_purpose", "level_spp"]
+           "level_purpose", "level_spp", "LADDER", "CONSISTENT_CHECKS", "levels_of"]
 
 LEVELS = (1, 2)
 """Convergence levels: level k renders the main batches' spp / 4^k."""
+
+LADDER = (1, 2, 3)
+"""The consistency check's rungs below the main batches (spp / 4, / 16, / 64): four rungs, 4x apart."""
 
 
 def level_purpose(k: int) -> str:
@@ -61,7 +64,11 @@ class Check:
     skew_floor
         the plan keeps the pixel means near-normal (enough spp per batch for skewed samples).
     levels
-        it renders the convergence levels (spp / 4^k) beside the main batches.
+        the levels k it renders beside the main batches, each B batches at spp / 4^k (independent
+        seeds: the level is part of their key).
+    target_scale
+        the plan aims at the target divided by this (the consistency check's limit is an
+        extrapolation, its standard error ~1.5x the main batches' at a decay rate of 1/2).
     run
         (CaseData, Settings) -> its rows.
     """
@@ -75,7 +82,8 @@ class Check:
     run: Callable
     min_spp: int = 0
     skew_floor: bool = False
-    levels: bool = False
+    levels: tuple = ()
+    target_scale: float = 1.0
 
 
 def _filter_hint(res, st, ref):
@@ -150,17 +158,38 @@ def _zero_variance(d: CaseData, settings) -> list:
     return [Row(d.case.name, checks.zero_variance(st.means, st.variances, ref.value, ref.mask))]
 
 
-def _convergence(d: CaseData, settings) -> list:
-    c, st, ref = d.case, d.st, d.ref
-    levels = []
-    for lv in reversed(LEVELS):
+def _levels(d: CaseData, ks) -> list | None:
+    """[(spp, batch means)] of the levels ``ks`` (the main batches' count each) and the main
+    batches, in increasing spp; None if a level's batches are missing."""
+    c, st = d.case, d.st
+    out = []
+    for lv in sorted(ks, reverse=True):
         got = [d.batches.get((c.key, level_purpose(lv), i)) for i in range(st.n)]
         if any(b is None for b in got):
-            return [skip_row(c.name, "convergence", "missing level batches", settings.alpha)]
+            return None
         s = stack(got)
-        levels.append((s.spp, s.means))
-    levels.append((st.spp, st.means))
+        out.append((s.spp, s.means))
+    return out + [(st.spp, st.means)]
+
+
+def _convergence(d: CaseData, settings) -> list:
+    c, ref = d.case, d.ref
+    levels = _levels(d, LEVELS)
+    if levels is None:
+        return [skip_row(c.name, "convergence", "missing level batches", settings.alpha)]
     return [Row(c.name, checks.convergence_rate(levels, ref.value, ref.mask, settings.alpha))]
+
+
+def _consistency(d: CaseData, settings) -> list:
+    c, ref = d.case, d.ref
+    levels = _levels(d, LADDER)
+    if levels is None:
+        return [skip_row(c.name, "consistency", "missing rung batches", settings.alpha)]
+    res = checks.consistency_test(levels, ref.value, ref.mask, settings.alpha,
+                                  target=settings.tolerance or settings.target_bias)
+    if d.st.precision:               # images in float32 (or half): what their format can represent
+        res = replace(res, extra={**res.extra, "format_floor": checks.FORMAT_FLOOR_ROUNDOFFS * d.st.precision})
+    return [Row(c.name, res)]
 
 
 CHECKS = {c.name: c for c in (
@@ -170,13 +199,31 @@ CHECKS = {c.name: c for c in (
           ("pixels-chi2", "pixels-max-z"), 2, theory=False, finite_variance=True, bias_unit=None, run=_pixels,
           skew_floor=True),
     Check("convergence", "the error falls as N^-1/2 (the slope of log error against log spp)", ("convergence",), 1,
-          theory=False, finite_variance=True, bias_unit="slope", run=_convergence, min_spp=64, levels=True),
+          theory=False, finite_variance=True, bias_unit="slope", run=_convergence, min_spp=64, levels=LEVELS),
+    Check("consistency", "a consistent estimator's bias vanishes as N grows (a ladder of N, 4x apart, fit by "
+                         "c0 + c1 N^-a: UNBIASED, CONSISTENT, INCONSISTENT)", ("consistency",), 1, theory=False,
+          finite_variance=True, bias_unit="relative-limit", run=_consistency, min_spp=256, levels=LADDER,
+          target_scale=1.5),
     Check("variance", "the per-sample variance matches theory's closed form", ("variance",), 1, theory=True,
           finite_variance=True, bias_unit="variance-ratio", run=_variance),
     Check("zero-variance", "an estimator theory says is exact renders the closed form in every sample",
           ("zero-variance",), 0, theory=True, finite_variance=False, bias_unit=None, run=_zero_variance),
 )}
 """Every check by name, in the order the API lists them."""
+
+
+CONSISTENT_CHECKS = ("consistency",)
+"""The checks of an estimator declared consistent (its bias at one N is expected): the bias ladder
+replaces the image-mean and per-pixel tests, which would fail it at every finite N."""
+
+
+def levels_of(case_checks) -> tuple:
+    """The levels a case's checks render beside its main batches."""
+    return tuple(sorted({k for n in case_checks for k in get(n).levels}))
+
+
+def target_scale(case_checks) -> float:
+    return max([get(n).target_scale for n in case_checks] + [1.0])
 
 
 def get(name: str) -> Check:

@@ -32,6 +32,8 @@ class Row:
     batches: int | None = None
     reason: str = ""
     key: str = ""                 # the case's key (rows of one case are decided again at a second look)
+    over_limit: float | None = None   # a bias test's samples over the information limit n* (verdict._promise)
+    threshold: float | None = None    # the level its promise was judged at (Holm's strictest, that look's)
 
     @property
     def promises_bias(self) -> bool:

@@ -16,6 +16,7 @@ import numpy as np
 import analytic_scenes as A
 
 from ..batch import stack
+from ..compare import case_stats
 from ..runner import Observer, Runner, Task, batch_seeds
 from ..stats.result import CheckResult
 from ..store import RunStore
@@ -23,7 +24,7 @@ from .applicability import reference_for, skip_reason
 from .cases import PROFILES
 from .images import write_case_images
 from . import registry
-from .plan import (EXTEND_MAX, FIRST_LOOK_SHARE, LEVELS, TIMING_FACTOR, expected_rows, extension_reaches,
+from .plan import (EXTEND_MAX, FIRST_LOOK_SHARE, TIMING_FACTOR, expected_rows, extension_reaches,
                    level_purpose, level_spp, look_batches, obf_spending, plan_case)
 from .settings import Settings
 from .verdict import CaseData, Row, Verdict, case_rows, comparison_rows, decide, pair_row, skip_row, write_diagnostics
@@ -46,13 +47,17 @@ def _merge(cases, pairs, comparisons) -> list:
 
 def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: RunStore, run_id: str,
               workers: int | None = None, observer: Observer | None = None, diagnostics_dir=None,
-              executor=None) -> Verdict:
+              executor=None, ties=(), interleave: bool = False) -> Verdict:
     """Pilot, plan, the main batches with their interim looks, the first look's decision, a second
     look where the budget allows, then images and notes. ``executor``: where batches render
-    (default: the local process pool of ``workers``)."""
+    (default: the local process pool of ``workers``). ``ties``: pairs of cases that render the same
+    plan (the larger of their two) so that their batches pair up; ``interleave``: each stage's
+    tasks ordered by batch index across cases (batch i of every case, then i + 1: what
+    ``furnace compare --render`` times as pairs)."""
     t0 = time.perf_counter()
     run = _Run(settings, Runner(store, run_id, workers=workers, observer=observer, executor=executor),
-               _merge(cases, pairs, comparisons), list(pairs), list(comparisons))
+               _merge(cases, pairs, comparisons), list(pairs), list(comparisons), ties=list(ties),
+               interleave=interleave)
     run.pilot_and_plan()
     rows = run.first_look()
     rows = run.second_look(rows)
@@ -63,7 +68,32 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
         images = write_case_images(run.cases, run.stacks, run.refs, Path(diagnostics_dir).absolute() / "cases")
     run.notes.append(f"{run.runner.rendered} batches rendered, {run.runner.reused} reused from the run store")
     data = {c.name: (run.stacks[c.key], run.refs[c.key][1]) for c in run.cases if c.key in run.stacks and c.key in run.refs}
-    return Verdict(rows, settings.alpha, settings.target_bias, run_id, time.perf_counter() - t0, run.notes, images, data)
+    worst = {}
+    for r in rows:
+        if r.status != "SKIP":
+            worst[r.case] = min(worst.get(r.case, "PASS"), r.status, key=("FAIL", "INCONCLUSIVE", "PASS").index)
+    stats = {c.name: {**case_stats(c, run.stacks[c.key], run.refs[c.key][1]), "status": worst.get(c.name, "PASS")}
+             for c in run.cases if c.key in run.stacks and c.key in run.refs}
+    return Verdict(rows, settings.alpha, settings.target_bias, run_id, time.perf_counter() - t0, run.notes, images, data,
+                   stats, run.plan_summary())
+
+
+def plan_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: RunStore, run_id: str,
+               workers: int | None = None, observer: Observer | None = None, executor=None) -> dict:
+    """The plan of a run without its main batches: each case's pilot (and timing batch) rendered,
+    then ``{"plans": case name -> plan (run.plan_summary), "skips": case name -> reason,
+    "threshold": Holm's strictest alpha the plan aims at, "notes": [...]}``."""
+    run = _Run(settings, Runner(store, run_id, workers=workers, observer=observer, executor=executor),
+               _merge(cases, pairs, comparisons), list(pairs), list(comparisons))
+    run.pilot_and_plan()
+    # a renderer whose plan counts samples (ours) has no timing batch: one batch at each case's
+    # planned spp times it (a pilot's few samples are mostly the call's overhead)
+    probe = [t for c in run.live if c.key in run.plans and c.spec.adapter.capabilities.cost != "measured"
+             for t in run._tasks(c, "timing", 1, run.plans[c.key].spp)]
+    got = run.runner.run(probe, "timing") if probe else {}
+    run.timings = {c.key: got.get((c.key, "timing", 0)) for c in run.live}
+    return {"plans": run.plan_summary(), "skips": {c.name: run.skips[c.key] for c in run.cases if run.skips[c.key]},
+            "threshold": settings.alpha * FIRST_LOOK_SHARE / run.m, "notes": run.notes}
 
 
 class _Run:
@@ -71,8 +101,10 @@ class _Run:
     (entry, reference), pilot stacks and plans; the main batches counted so far, every rendered
     batch, and the stacks the checks used; the notes for the verdict."""
 
-    def __init__(self, settings: Settings, runner: Runner, cases: list, pairs: list, comparisons: list):
+    def __init__(self, settings: Settings, runner: Runner, cases: list, pairs: list, comparisons: list, *,
+                 ties=(), interleave: bool = False):
         self.settings, self.runner, self.cases, self.pairs, self.comparisons = settings, runner, cases, pairs, comparisons
+        self.ties, self.interleave = list(ties), interleave
         self.prof = PROFILES[settings.profile]
         self.scenes = {c.key: A.get(c.scene).scene(c.size, c.size) for c in cases}
         self.skips, self.refs = {}, {}
@@ -81,14 +113,18 @@ class _Run:
             if not self.skips[c.key]:
                 e = A.get(c.scene)
                 self.refs[c.key] = e, reference_for(e, self.scenes[c.key], c.spec.config(), c.spec.pixel_filter,
-                                                    c.depth)
+                                                    c.depth, c.spec.adapter.answer(c.spec))
                 if not e.closed_form and not np.any(self.refs[c.key][1].value > 0):
                     self.skips[c.key] = ("the scene's answer is zero everywhere (our tracer's estimate of it is black): "
                                          "nothing to verify")
                     del self.refs[c.key]
         self.live = [c for c in cases if not self.skips[c.key]]
         self.m = expected_rows(self.live, pairs, comparisons)
-        self.pilots, self.plans, self.notes = {}, {}, []
+        self.pilots, self.plans, self.notes, self.timings = {}, {}, [], {}
+        partial = sorted({c.spec.display or c.spec.label for c in self.live if c.spec.adapter.answer(c.spec) != "all"})
+        if partial:
+            self.notes.append(f"{', '.join(partial)}: judged against the answer less the emission the camera sees "
+                              "directly (what a light tracer draws), in the pixels where both are exact")
         self.batches, self.res, self.stacks = {}, {}, {}
         self.running: set = set()
 
@@ -115,17 +151,48 @@ class _Run:
             if any(b is None for b in got):
                 continue
             self.pilots[c.key] = stack(got)
-            target = settings.tolerance or settings.target_bias
+            target = c.target or settings.tolerance or settings.target_bias
             if c.key in two_sample_only:     # a scene without closed form: its Welch test carries both sides'
                 target /= math.sqrt(2.0)     # variances; each side plans for half of the squared target
             plan = plan_case(c, self.pilots[c.key], pil.get((c.key, "timing", 0)), self.refs[c.key][1], prof,
                              alpha_thr, target)
             if c.spp is not None:            # a fixed spp (furnace diagnose's sample-count axis)
-                plan = replace(plan, spp=c.spp, capped=False)
+                plan = replace(plan, spp=c.spp, capped=False, set_by="fixed spp")
             self.plans[c.key] = plan
-            if plan.capped:
+        for a, b in self.ties:                  # the same plan for both: their batches pair up
+            if a.key in self.plans and b.key in self.plans:
+                pa, pb = self.plans[a.key], self.plans[b.key]
+                for x, px, py in ((a, pa, pb), (b, pb, pa)):
+                    self.plans[x.key] = replace(px, batches=max(pa.batches, pb.batches), spp=max(pa.spp, pb.spp),
+                                                capped=pa.capped or pb.capped,
+                                                set_by=px.set_by if (px.batches, px.spp) >= (py.batches, py.spp)
+                                                else f"tied ({py.set_by} of the other side)")
+        for c in self.live:
+            plan = self.plans.get(c.key)
+            if plan is not None and plan.capped:
                 self.notes.append(f"{c.name}: the plan that reaches the target exceeds the profile's {prof.max_spp} "
                                   f"spp per batch; {plan.batches} batches at the cap")
+
+    def plan_summary(self) -> dict:
+        """Each planned case's plan as JSON: batches x spp, what set the spp, the predicted seconds
+        (a renderer whose cost is measured: its plan's; ours: one batch timed at the planned spp
+        where ``--plan`` rendered it, else None), and the information limit n* with the plan's
+        samples over it (None where n* is zero or unknown)."""
+        out = {}
+        for c in self.live:
+            p = self.plans.get(c.key)
+            if p is None:
+                continue
+            if c.spec.adapter.capabilities.cost == "measured":
+                seconds = p.seconds
+            else:                               # (one batch at the planned spp, where --plan rendered it)
+                timing = self.timings.get(c.key)
+                seconds = None if timing is None else p.batches * float(timing.seconds)
+            out[c.name] = {"batches": p.batches, "spp": p.spp, "set_by": p.set_by, "capped": p.capped,
+                           "predicted_seconds": seconds, "limit_spp": p.limit_spp,
+                           "planned_over_limit": p.batches * p.spp / p.limit_spp if 0 < p.limit_spp < math.inf
+                           else None}
+        return out
 
     # ---------------------------------------------------------------- the first look
     def first_look(self) -> list:
@@ -148,9 +215,11 @@ class _Run:
                 B, spp = self.plans[c.key].batches, self.plans[c.key].spp
                 tasks += self._tasks(c, "main", B, spp)[lo:hi]
                 self.batches[c.key] = hi
-                if last and any(registry.get(n).levels for n in c.checks):
-                    for lv in LEVELS:
+                if last:
+                    for lv in registry.levels_of(c.checks):
                         tasks += self._tasks(c, level_purpose(lv), B, level_spp(spp, lv))
+            if self.interleave:
+                tasks.sort(key=lambda t: t.idx)     # (stable: the cases' order within an index)
             self.res.update(self.runner.run(tasks, "batches" if last else f"batches (look {k + 1})"))
             look = [c for c in self.cases if c.key in self.running or (last and c.key not in final)]
             rows_k = []

@@ -35,6 +35,10 @@ class Settings:
     alpha, target_bias, tolerance, profile, seed
         family-wise false-positive rate; relative bias each verdict plans to detect with 99%
         power; practical tolerance of the bias tests; sample-size profile; run seed.
+    consistent
+        the renderer's estimator is declared consistent rather than unbiased (``--consistent``;
+        an adapter may declare it too): its cases run the consistency check (a ladder of N)
+        instead of the tests of one N, which its expected bias at every finite N would fail.
     """
 
     command: str = "suite"
@@ -47,6 +51,7 @@ class Settings:
     tolerance: float = 0.0
     profile: str = "quick"
     seed: int = 0
+    consistent: bool = False
 
     def __post_init__(self):
         if self.command not in ("suite", "validate", "stress", "diagnose"):
@@ -67,6 +72,10 @@ class Settings:
             raise FurnaceError(f"profile must be one of {', '.join(PROFILE_NAMES)}, got {self.profile!r}")
         if self.against not in AGAINST:
             raise FurnaceError(f"against must be one of {', '.join(AGAINST)}, got {self.against!r}")
+        if not isinstance(self.consistent, bool):
+            raise FurnaceError(f"consistent must be True or False, got {self.consistent!r}")
+        if self.consistent and self.renderer is None:
+            raise FurnaceError("--consistent declares the renderer under test consistent: give --renderer")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise FurnaceError(f"seed must be an integer >= 0, got {self.seed!r}")
 
@@ -89,4 +98,6 @@ class Settings:
                 **self._user_scene_digests(),
                 "estimators": list(self.estimators) if self.estimators else None,
                 "against": self.against, "alpha": self.alpha, "target_bias": self.target_bias,
-                "tolerance": self.tolerance, "profile": self.profile, "seed": self.seed}
+                "tolerance": self.tolerance, "profile": self.profile, "seed": self.seed,
+                # (absent when not declared, so that the keys of earlier runs stay as they were)
+                **({"consistent": True} if self.consistent else {})}

@@ -42,6 +42,10 @@ class Verdict:
     # case name -> (the BatchStack its checks read, its Reference): in memory only, for a command's
     # own analysis of the run (furnace diagnose's regions); never stored
     data: dict = field(default_factory=dict, repr=False, compare=False)
+    # case name -> its summary for comparisons (harness.compare.case_stats): stored, a baseline's content
+    stats: dict = field(default_factory=dict, repr=False, compare=False)
+    # case name -> its plan (batches, spp, what set the spp, predicted seconds, the information limit)
+    plans: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def passed(self) -> bool:
@@ -69,8 +73,9 @@ class Verdict:
         return out
 
     def reached(self) -> tuple[int, int]:
-        """(bias tests whose detectable bias is within the target, bias tests)."""
-        bias = [r for r in self.rows if r.promises_bias]
+        """(bias tests whose detectable bias is within the target, bias tests); a consistency row
+        counts with its detectable limit (or, UNBIASED, its largest N's detectable bias)."""
+        bias = [r for r in self.rows if r.promises_bias or (r.status != "SKIP" and r.check.extra.get("rungs"))]
         return sum(1 for r in bias if r.detectable is not None and r.detectable <= self.target_bias), len(bias)
 
 
@@ -162,7 +167,91 @@ def decide(rows: list, settings, *, alpha: float | None = None, m: int | None = 
         if r.status != "SKIP" and r.check.alpha == 0:
             rows[i] = replace(r, status="PASS" if r.check.passed else "FAIL")
     threshold = alpha / max(m, 1)
-    return [_promise(r, threshold, settings) if r.promises_bias else r for r in rows]
+    return [_promise(r, threshold, settings) if r.promises_bias else
+            _consistency(r, threshold, settings) if r.check.extra.get("rungs") and r.status != "SKIP" else r
+            for r in rows]
+
+
+CONSISTENCY_WORDS = ("UNBIASED", "CONSISTENT", "INCONSISTENT", "INCONCLUSIVE")
+"""The consistency check's verdicts: UNBIASED and CONSISTENT are a PASS, INCONSISTENT a FAIL."""
+
+
+def _labelled(r: Row, word: str, text: str, **kw) -> Row:
+    c = r.check
+    return replace(r, check=replace(c, message=f"{word}: {text}; {c.message}", extra={**c.extra, "verdict": word}),
+                   **kw)
+
+
+def _consistency(r: Row, a: float, settings) -> Row:
+    """The consistency check's verdict (:mod:`harness.stats.checks.consistency`), its limit test
+    decided by Holm over the run and the rest at Holm's strictest threshold ``a``:
+
+    * INCONSISTENT (FAIL): the limit c0 = 0 rejected at every rate the data allow;
+    * UNBIASED (PASS): no rung biased (each at ``a`` / rungs), no trend, and the top rung could
+      have seen the target with 99% power;
+    * CONSISTENT (PASS): the bias falls with N (the trend significant at ``a``, |b| shrinking)
+      and the limit test could have seen a limit at the target with 99% power -- so the limit is
+      within the target at 99% confidence (|c0| + z_0.99 se < the detectable limit <= target);
+    * INCONCLUSIVE otherwise: the rungs do not follow c0 + c1 N^-a (goodness of fit at ``a``), a
+      bias that neither stays nor is seen to fall, or too few samples for the power, with the spp
+      per batch that would give it."""
+    c, x = r.check, r.check.extra
+    target = settings.tolerance or settings.target_bias
+    rungs, dof = x["rungs"], c.dof
+    det0 = detectable_bias(c.se, dof, a)
+    r = replace(r, detectable=det0)
+    floor = x.get("format_floor")
+    def within(g):                   # |b| <= floor not rejected (a zero-variance rung: |b| <= floor itself)
+        if not g["se"] > 0:
+            return abs(g["bias"]) <= floor
+        return checks._tol_p(g["bias"], g["se"], g["batches"] - 1, floor) > a / len(rungs)
+    if floor and all(within(g) for g in rungs):
+        # every rung within the rounding floor of the images' format (float32: 2.4e-7): an exact
+        # estimator whose last bits are not evidence of anything, neither a bias nor a misfit
+        return _labelled(replace(r, status="PASS"), "UNBIASED",
+                         f"every rung within the rounding floor of the renderer's image format ({floor:.2g} relative, "
+                         f"{checks.FORMAT_FLOOR_ROUNDOFFS} unit roundoffs): not evidence of a bias")
+    misfit = x["p_fit"] <= a
+    if misfit and (r.status == "FAIL" or x["p_trend"] <= a or any(g["p"] <= a / len(rungs) for g in rungs)):
+        # (only where the verdict would extrapolate: a ladder of unbiased rungs without a trend needs no fit)
+        return _labelled(r, "INCONCLUSIVE", f"the biases at the rungs do not follow c0 + c1 N^-a (goodness of fit "
+                                            f"p = {x['p_fit']:.2g}): the limit cannot be extrapolated",
+                         status="INCONCLUSIVE", reason="the bias ladder does not follow a power law in N")
+    if r.status == "FAIL":
+        return _labelled(r, "INCONSISTENT", f"the bias does not vanish as N grows (c0 = 0 rejected at every decay "
+                                            f"rate from N^-{x['rate_min']:g} up that the ladder allows)")
+    biased = [g for g in rungs if g["p"] <= a / len(rungs)]
+    falling = x["p_trend"] <= a and x["falling"]
+    top = rungs[-1]
+    if not biased and x["p_trend"] > a:
+        det = detectable_bias(top["se"], top["batches"] - 1, a)
+        r = replace(r, detectable=det)
+        if det <= target:
+            return _labelled(r, "UNBIASED", f"no rung biased and no trend; the largest N could detect {det:.3g} "
+                                            f"at the Holm threshold")
+        return _labelled(r, "INCONCLUSIVE", f"no rung biased, but the largest N could detect only {det:.3g}",
+                         status="INCONCLUSIVE", needs_spp=_needs(r, det / target),
+                         reason=f"the largest N could detect {det:.4g} at the Holm threshold (alpha {a:.2g}), not "
+                                f"the target {target:g}")
+    r = replace(r, detectable=det0)
+    if falling and det0 <= target:
+        lo, hi = x["rate_range"]
+        n_star = x["n_below_target"]
+        when = (f"|b(N)| below the target {target:g} from N ~ {n_star:.3g} spp" if math.isfinite(n_star)
+                else f"|b(N)| within the target {target:g}")
+        return _labelled(r, "CONSISTENT", f"the bias falls as N^-{x['rate']:.2f} (rate {lo:.2f} to {hi:.2f}) toward "
+                                          f"a limit within the target (detectable limit {det0:.3g}); {when}")
+    if not falling:
+        why = ("the rungs are biased and the ladder does not show the bias falling" if x["p_trend"] > a else
+               "the bias grows with N")
+        return _labelled(r, "INCONCLUSIVE", why + ", nor its limit away from zero at every rate it allows",
+                         status="INCONCLUSIVE", needs_spp=_needs(r, det0 / max(abs(c.bias), 1e-300))
+                         if abs(c.bias) > 0 else None,
+                         reason=f"{why}: the limit {c.bias:+.3g} +- {c.se:.2g} is not shown away from zero")
+    return _labelled(r, "INCONCLUSIVE", f"the bias falls, but the limit could be as large as {det0:.3g}",
+                     status="INCONCLUSIVE", needs_spp=_needs(r, det0 / target),
+                     reason=f"the limit test could detect {det0:.4g} at the Holm threshold (alpha {a:.2g}), not "
+                            f"the target {target:g}")
 
 
 def _promise(r: Row, a: float, settings) -> Row:
@@ -175,6 +264,10 @@ def _promise(r: Row, a: float, settings) -> Row:
     se, dof = float(c.se), c.dof
     det = detectable_bias(se, dof, a) + tol
     r = replace(r, detectable=det)
+    if tol == 0 and c.name == "image-mean" and se > 0 and math.isfinite(se):
+        # samples used over the fewest any test could use for this promise: a z test's with known
+        # variance, n* = ((z_{1-a/2} + z_{0.99}) sigma / target)^2, sigma^2 = se^2 x (samples used)
+        r = replace(r, over_limit=(target / ((norm_isf(a / 2) + norm_isf(0.01)) * se)) ** 2, threshold=a)
     norm = c.extra.get("normality", {})
     if r.status == "FAIL" and c.extra.get("all_zero"):
         return replace(r, status="INCONCLUSIVE",

@@ -140,6 +140,23 @@ def test_height_correlated_ggx_albedo_matches_direction_quadrature_and_bounds():
     assert e.scene().objects[0].material.shadowing == "correlated"
 
 
+def test_schlick_shadowed_ggx_albedo_matches_direction_quadrature():
+    """LuxCore's metal2 convention: GGX D with Schlick's G1 = mu / (mu (1 - k) + k), k = alpha^2
+    (SchlickDistribution_SchlickG with roughness u v = alpha^2), written out here and integrated
+    over directions; G1 is 1 at normal incidence."""
+    a = 0.3
+    k = a * a
+
+    def g1(c):
+        return c / (c * (1 - k) + k)
+    for mu in (0.9, 0.4, 0.15):
+        brute = _direction_quadrature(mu, a, lambda mo, mi: g1(mo) * g1(mi))
+        assert cf.ggx_albedo(mu, a, shadowing="schlick")[0] == pytest.approx(brute, rel=2e-4)
+    assert cf.schlick_g1(1.0, a) == pytest.approx(1.0, rel=1e-15)
+    e = A.get("schlick-furnace")
+    assert e.scene().objects[0].material.shadowing == "schlick"
+
+
 def test_sphere_light_irradiance_matches_area_integration():
     rng = np.random.default_rng(RNG_SEED)
     c, r = np.array(A.catalogue.SPHERE_LIGHT["center"]), A.catalogue.SPHERE_LIGHT["radius"]

@@ -1,5 +1,6 @@
-"""GGX with height-correlated Smith shadowing (Cycles' convention) in our tracer: the scene's
-own convention passes its closed form, the other convention is caught."""
+"""GGX with height-correlated Smith shadowing (Cycles' convention) and with Schlick's shadowing
+(LuxCore's metal2) in our tracer: the scene's own convention passes its closed form, another
+convention is caught."""
 from dataclasses import replace
 
 import furnace
@@ -28,3 +29,11 @@ def test_height_correlated_ggx_passes_and_the_separable_one_is_caught(tmp_path):
     pix = next(r for r in bad.rows if r.check.name == "pixels-chi2")
     mean = next(r for r in bad.rows if r.check.name == "image-mean")
     assert pix.status == "FAIL" and mean.check.ci[1] < 0, bad.summary()
+
+
+def test_schlick_shadowed_ggx_passes_and_the_smith_one_is_caught(tmp_path):
+    kw = dict(store=tmp_path, target_bias=1e-3, independent_pixels=True)
+    ok = furnace.validate(_tracer_with("schlick"), ["schlick-furnace"], **kw)
+    assert ok.passed and ok.verified, ok.summary()
+    bad = furnace.validate(_tracer_with("separable"), ["schlick-furnace"], **kw)
+    assert not bad.passed, bad.summary()

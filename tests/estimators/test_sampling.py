@@ -123,7 +123,8 @@ def test_discrete_light_selection():
 
 
 COMPONENTS = [M.Component("lambertian", (0.7, 0.5, 0.2)), M.Component("phong", (0.9, 0.9, 0.9), 12.0),
-              M.Component("ggx", (1.0, 1.0, 1.0), 0.3), M.Component("ggx", (0.8, 0.8, 0.8), 0.7)]
+              M.Component("ggx", (1.0, 1.0, 1.0), 0.3), M.Component("ggx", (0.8, 0.8, 0.8), 0.7),
+              M.Component("ggx-schlick", (1.0, 1.0, 1.0), 0.3)]
 
 
 @pytest.mark.parametrize("comp", COMPONENTS, ids=lambda c: f"{c.kind}-{c.param:g}")
@@ -193,4 +194,4 @@ def test_the_family_counts_every_chi_square_of_this_module():
     calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "_chi2"]
     # two _chi2 calls in the area test, one per parametrised direction and material case, and the
     # light-selection test's own chi-square
-    assert len(calls) == 4 and len(CHI2_TESTS) == len(DIRECTION_SAMPLERS) + 2 + 1 + len(CHI2_COMPONENTS) == 11
+    assert len(calls) == 4 and len(CHI2_TESTS) == len(DIRECTION_SAMPLERS) + 2 + 1 + len(CHI2_COMPONENTS) == 12

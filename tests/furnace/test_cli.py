@@ -69,7 +69,9 @@ def test_every_subcommand_has_help_with_an_example_and_the_exit_codes(capsys):
         out = capsys.readouterr().out
         assert e.value.code == 0
         assert f"examples:\n  furnace {name}" in out, name
-        assert "exit status: 0 every check passed" in out and "143" in out.replace("\n", " "), name
+        # a comparison's status is its own (0: nothing got worse), every other command's a verdict's
+        first = "exit status: 0 nothing got worse" if name in ("compare", "baseline") else "exit status: 0 every check passed"
+        assert first in out.replace("\n", " ") and "143" in out.replace("\n", " "), name
 
 
 def test_no_color_means_no_escape_sequences(tmp_path):

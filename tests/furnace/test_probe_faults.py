@@ -108,7 +108,7 @@ def test_an_exact_float32_renderer_is_judged_against_its_formats_floor_and_float
     (["suite", "--timeout", "0"], "timeout must be a number > 0"),
     (["suite", "--timeout", "nan"], "timeout must be a number > 0"),
     (["suite", "--name", "x"], "--name applies"),
-    (["validate", "--renderer", "reference:brdf", "--timeout", "5"], "--timeout applies to cycles and cmd:"),
+    (["validate", "--renderer", "reference:brdf", "--timeout", "5"], "--timeout applies to cycles, luxcore and cmd:"),
     (["validate", "--renderer", "mitsuba", "--scene-format", "json"], "--scene-format applies to cmd:"),
     (["validate", "--renderer", "reference:brdf", "--mitsuba-variant", "scalar_rgb"], "to Mitsuba only"),
     (["validate", "--renderer", "mitsuba", "--independent-pixels"], "by its adapter"),
@@ -155,10 +155,19 @@ def test_a_run_whose_process_was_killed_is_stale_and_leaves_no_workers(tmp_path)
                           "mis-power", "light", "--profile", "full", "--store", str(store), "--no-progress",
                           "--workers", "2"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
+        def children():
+            try:
+                return [int(c) for c in Path(f"/proc/{p.pid}/task/{p.pid}/children").read_text().split()]
+            except OSError:
+                return []
+
+        # A slow machine may write the pilot's first batch before the pool is up, so wait for both.
         t0 = time.time()
-        while time.time() - t0 < 60 and not list((store / "batches").rglob("*.npz")):
+        while time.time() - t0 < 120 and p.poll() is None and not (
+                list((store / "batches").rglob("*.npz")) and children()):
             time.sleep(0.2)
-        children = [int(c) for c in Path(f"/proc/{p.pid}/task/{p.pid}/children").read_text().split()]
+        assert p.poll() is None, "the run ended before it could be killed"
+        children = children()
         assert children, "the pool's workers should be up"
         p.send_signal(signal.SIGKILL)
         p.wait(10)
@@ -171,6 +180,7 @@ def test_a_run_whose_process_was_killed_is_stale_and_leaves_no_workers(tmp_path)
     finally:
         if p.poll() is None:
             p.kill()
+        p.wait(30)
     runs = RunStore(store).runs()
     assert [r["status"] for r in runs] == ["stale"]
     rc = subprocess.run([sys.executable, "-m", "furnace", "runs", "--store", str(store)], cwd=ROOT,

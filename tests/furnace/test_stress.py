@@ -61,7 +61,7 @@ def test_mitsuba_export_widens_its_clip_range_to_the_scene_and_only_then():
     assert big["far_clip"] > 1e5 and "near_clip" not in big
     for name in A.names():
         s = mitsuba_tree(A.get(name).scene(4, 4)) \
-            if name not in ("phong-furnace", "ggx-correlated-furnace") else {"sensor": {}}
+            if name not in ("phong-furnace", "ggx-correlated-furnace", "schlick-furnace") else {"sensor": {}}
         assert "near_clip" not in s["sensor"] and "far_clip" not in s["sensor"], name   # as before
 
 

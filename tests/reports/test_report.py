@@ -75,3 +75,10 @@ def test_bench_report_includes_the_latest_verdict(store):
     root, _ = store
     page = (root / "r1" / "index.html").read_text()
     assert "Is every renderer unbiased?" in page and "<h2>Bench" in page
+
+
+def test_an_exact_contestant_gets_a_note_not_an_empty_curve(store):
+    root, _ = store
+    page = (root / "r1" / "index.html").read_text()
+    # brdf is exact on the open furnace (cosine sampling of a Lambertian under a uniform sky)
+    assert "exact (zero variance, not plotted): brdf" in page

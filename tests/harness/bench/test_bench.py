@@ -5,6 +5,7 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from furnace.cli import main
@@ -77,16 +78,16 @@ def test_the_result_is_strict_json_with_machine_and_seeds(bench, tmp_path):
 
 
 def test_the_cost_fit_recovers_a_known_cost():
-    """A renderer that sleeps 20 ms per call + 0.2 ms per spp: the fit finds both (a sleep is
-    never shorter than asked; the upper margin allows for a busy machine)."""
-    res = run_bench(BenchSettings(scenes=("open-furnace-diffuse",), specs=(
-        RendererSpec.parse("python:bench_renderers:sleepy"),), budget=3, rounds=3, size=8, mitsuba=False))
-    r = res["scenes"][0]["contestants"][0]
-    fit = r["cost_fit"]
-    assert 0.018 <= fit["overhead_s"] <= 0.05, fit
-    assert 1.9e-4 <= fit["seconds_per_spp"] <= 4e-4, fit
-    top = r["rungs"][-1]
-    assert top["seconds"] >= 0.020 + 2e-4 * top["spp"]
+    """The fit of seconds = overhead + spp x per_spp over a ladder finds both (here from exact
+    seconds, so that no machine's load can fail it; a sleeping renderer timed for real is
+    benchmarks/cost_fit_sleepy.py, whose noise is a benchmark's, not a test's)."""
+    from harness.bench.analysis import _fit_cost
+    spp = [4, 16, 64, 256]
+    overhead, per = _fit_cost(spp, np.array([0.020 + 2e-4 * n for n in spp]))
+    assert overhead == pytest.approx(0.020, rel=1e-9) and per == pytest.approx(2e-4, rel=1e-9)
+    # times that fall with spp (a noisy machine): never a negative cost, the fit through the origin
+    overhead, per = _fit_cost(spp, np.array([0.6, 0.5, 0.5, 0.4]))
+    assert overhead == 0.0 and per == pytest.approx((0.6 * 4 + 0.5 * 16 + 0.5 * 64 + 0.4 * 256) / (16 + 256 + 4096 + 65536))
 
 
 def test_command_line_errors_are_one_line(capsys, tmp_path):
@@ -127,3 +128,22 @@ def test_an_error_that_does_not_fall_with_n_is_an_rmse_floor_even_without_a_mean
     assert bad["floor"]["significant"] and bad["floor"]["value"] == pytest.approx(0.02, rel=0.25)
     assert not bad["bias"]["significant"]                      # the checkerboard averages out
     assert bad["time_to_error"]["0.01"]["how"] == "never: error floor"
+
+
+def test_a_biased_contestant_is_marked_in_the_ranking(tmp_path, capsys):
+    """The cheapest per unit error at the wrong answer is no winner: a contestant with a significant
+    mean bias is named as biased beside the scene's ranking."""
+    rc = main(["bench", "--scenes", "open-furnace-diffuse", "--renderer", "python:toy_renderers:biased",
+               "--renderer", "reference:mis-power", "--budget", "2", "--rounds", "7", "--size", "8",
+               "--store", str(tmp_path), "--no-progress", "--json", str(tmp_path / "b.json")])
+    out = capsys.readouterr().out
+    d = json.loads((tmp_path / "b.json").read_text())
+    rows = {r["renderer"]: r for r in d["scenes"][0]["contestants"]}
+    assert rows["python:toy_renderers:biased"]["bias"]["significant"]
+    assert not rows["reference:mis-power"]["bias"]["significant"]
+    line = next(ln for ln in out.splitlines() if ln.strip().startswith("open-furnace-diffuse:"))
+    assert "biased, so not comparable: python:biased +3" in line and "mis-power" not in line.split("[")[1], line
+    assert rc in (0, 1, 3)
+    from reports.html import _winners
+    page = _winners(d)      # the report's answer to "which is cheapest per unit error?"
+    assert "<b>mis-power</b>" in page and "biased, so not comparable: python:biased +3" in page

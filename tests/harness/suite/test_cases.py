@@ -14,14 +14,16 @@ def test_suite_and_validate_build_the_same_cases_for_a_renderer():
     spec = RendererSpec.parse("mitsuba:path")
     a = _cases(command="suite", renderer=spec)
     b = _cases(command="validate", renderer=spec)
-    assert a == b and len(a) == 14
-    # phong has no Mitsuba BSDF, and Mitsuba's GGX has the separable G only: skipped up front,
-    # with the reason, by both
+    import analytic_scenes as A
+    assert a == b and len(a) == len(A.names()) == 15
+    # phong has no Mitsuba BSDF, and Mitsuba's GGX has the separable G only (not the
+    # height-correlated or Schlick's): skipped up front, with the reason, by both
     phong = [c for c in a if c.scene == "phong-furnace"]
     assert phong and "no Phong" in phong[0].skip
-    hc = [c for c in a if c.scene == "ggx-correlated-furnace"]
-    assert hc and "separable Smith G only" in hc[0].skip
-    assert all(not c.skip for c in a if c.scene not in ("phong-furnace", "ggx-correlated-furnace"))
+    for scene in ("ggx-correlated-furnace", "schlick-furnace"):
+        hc = [c for c in a if c.scene == scene]
+        assert hc and "separable Smith G only" in hc[0].skip
+    assert all(not c.skip for c in a if c.scene not in ("phong-furnace", "ggx-correlated-furnace", "schlick-furnace"))
 
 
 def test_integrator_rules_decide_skips_up_front():
@@ -81,3 +83,17 @@ def test_the_renderers_spec_reaches_its_cases_whole():
     assert [c.spec.gain for c in cs] == [1.01]
     spec = RendererSpec.parse("cmd:r {scene} {output}", gain=1.02, independent_pixels=True)
     assert all(c.spec == spec for c in _cases(renderer=spec))
+
+
+def test_a_second_renderer_that_cannot_express_a_scene_is_a_skip_not_a_failure():
+    """--against mitsuba on a Phong scene: Mitsuba has no Phong BSDF, so the comparison is skipped
+    with the reason before anything renders (it used to render and FAIL); and a scene the renderer
+    under test skips renders nothing on the other side either."""
+    cs = build_cases(Settings(renderer=RendererSpec.parse("reference:mis-power"), scenes=("phong-furnace",),
+                              against="mitsuba"))
+    (_, other), = cs.comparisons
+    assert "no Phong BSDF" in other.skip
+    cs = build_cases(Settings(renderer=RendererSpec.parse("mitsuba:direct"), scenes=("closed-furnace-0.5",),
+                              against="reference"))
+    (tested, other), = cs.comparisons
+    assert tested.skip and other.skip.startswith("nothing to compare")
