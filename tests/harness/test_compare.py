@@ -103,6 +103,7 @@ def test_holm_covers_the_whole_comparison():
     assert all(a >= p for a, p in zip(adjusted, raw))
 
 
+@pytest.mark.slow        # (2 x 1000 comparisons: about 30 s; a rate over many draws, run in CI's slow step)
 @pytest.mark.parametrize("moments", [True, False])
 def test_the_false_worse_rate_is_at_most_alpha_with_skewed_batch_means(moments):
     """1000 comparisons of one renderer with itself, batch means lognormal-skewed (sigma 0.5), at
