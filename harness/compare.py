@@ -44,6 +44,7 @@ from .errors import FurnaceError
 from .stats import multiple
 from .stats import distributions as D
 from .stats.checks import per_batch_relative
+from .stats.checks._base import _welch as _welch_arrays
 from .stats.power import detectable_bias
 
 __all__ = ["case_stats", "compare", "Comparison", "CaseComparison", "Measure", "WORDS", "BASELINE_FORMAT",
@@ -151,11 +152,9 @@ class Comparison:
 
 
 def _welch(a, b):
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
-    se = math.sqrt(va + vb)
-    dof = (va + vb) ** 2 / (va * va / (len(a) - 1) + vb * vb / (len(b) - 1)) if va + vb > 0 else math.inf
-    return float(a.mean() - b.mean()), se, dof
+    """(difference of means, its standard error, Welch's dof; inf where both sides are constant)."""
+    d, se, dof = _welch_arrays(np.asarray(a, float), np.asarray(b, float))
+    return float(d), float(se), float(dof) if math.isfinite(dof) else math.inf
 
 
 def _p_two(z, dof=None) -> float:

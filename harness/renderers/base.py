@@ -20,7 +20,8 @@ import numpy as np
 from ..batch import Batch
 from ..errors import EXIT_CODES, FurnaceError
 
-__all__ = ["Renderer", "RendererError", "batch_from_image", "Gained", "Adapter", "Capabilities", "Variation",
+__all__ = ["Renderer", "RendererError", "batch_from_image", "typed_option", "upper_choice", "mesh_segments",
+           "Gained", "Adapter", "Capabilities", "Variation",
            "DiagnoseContext", "DEPTHS", "ROULETTE_DEPTH", "TECHNIQUES", "PICKS", "VARIATION_FIELDS",
            "VARIATION_DEFAULTS", "AXES_VARIED"]
 
@@ -37,6 +38,36 @@ class Renderer(Protocol):
     name: str
 
     def render(self, scene, spp: int, seed: int) -> Batch: ...
+
+
+def typed_option(title: str, key: str, value, conv):
+    """An adapter option of declared type ``conv`` (bool, int, float or str), converted; a
+    one-line FurnaceError naming the renderer (``title``) and the option otherwise."""
+    if conv is bool:
+        if not isinstance(value, bool):
+            raise FurnaceError(f"{title} option {key} must be true or false, got {value!r}")
+        return value
+    if conv in (int, float) and (isinstance(value, bool) or not isinstance(value, (int, float))):
+        raise FurnaceError(f"{title} option {key} must be a number, got {value!r}")
+    return conv(value)
+
+
+def upper_choice(title: str, what: str, value, choices) -> str:
+    """``value`` upper-cased if it is one of ``choices`` (a renderer's enumerated setting); a
+    one-line FurnaceError listing them otherwise."""
+    v = str(value).upper()
+    if v not in choices:
+        raise FurnaceError(f"{title} {what} must be one of {', '.join(choices)}, got {value!r}")
+    return v
+
+
+def mesh_segments(title: str, opts: dict, default: int) -> int:
+    """The ``segments`` option of a renderer given the scene's triangles (popped from ``opts``):
+    an even number of at least 8."""
+    seg = opts.pop("segments", default)
+    if seg < 8 or seg % 2:
+        raise FurnaceError(f"{title} option segments must be an even number >= 8, got {seg!r}")
+    return int(seg)
 
 
 def batch_from_image(img, scene, spp, seed, seconds, name, meta: dict | None = None) -> Batch:

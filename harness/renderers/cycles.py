@@ -48,7 +48,8 @@ from analytic_scenes.mesh import SEGMENTS
 from ..errors import FurnaceError
 from ..io.exr import read_exr
 from .worker import WorkerProcess
-from .base import DEPTHS, PICKS, Adapter, Capabilities, RendererError, Variation, batch_from_image
+from .base import (DEPTHS, PICKS, Adapter, Capabilities, RendererError, Variation, batch_from_image, mesh_segments,
+                   typed_option, upper_choice)
 
 __all__ = ["CyclesRenderer", "ADAPTER", "cycles_python", "OPTIONS"]
 
@@ -92,28 +93,15 @@ class CyclesRenderer:
         for k, v in spec.typed_options().items():
             if k not in OPTIONS:
                 raise FurnaceError(f"Cycles has no option {k!r}; options: {', '.join(sorted(OPTIONS))}")
-            conv = OPTIONS[k]
-            if conv is bool and not isinstance(v, bool):
-                raise FurnaceError(f"Cycles option {k} must be true or false, got {v!r}")
-            if conv in (int, float) and (isinstance(v, bool) or not isinstance(v, (int, float))):
-                raise FurnaceError(f"Cycles option {k} must be a number, got {v!r}")
-            opts[k] = conv(v) if conv is not bool else v
+            opts[k] = typed_option("Cycles", k, v, OPTIONS[k])
         if opts.get("shading", "flat") not in ("flat", "smooth"):
             raise FurnaceError(f"Cycles option shading must be flat or smooth, got {opts['shading']!r}")
         if str(opts.get("pixel_filter_type", "BOX")).upper() not in ("BOX", "GAUSSIAN", "BLACKMAN_HARRIS"):
             raise FurnaceError("Cycles option pixel_filter_type must be BOX, GAUSSIAN or BLACKMAN_HARRIS")
-        if "glossy_distribution" in opts:
-            opts["glossy_distribution"] = str(opts["glossy_distribution"]).upper()
-            if opts["glossy_distribution"] not in GLOSSY_DISTRIBUTIONS:
-                raise FurnaceError(f"Cycles option glossy_distribution must be one of {', '.join(GLOSSY_DISTRIBUTIONS)}")
-        if "sampling_pattern" in opts:
-            opts["sampling_pattern"] = str(opts["sampling_pattern"]).upper()
-            if opts["sampling_pattern"] not in SAMPLING_PATTERNS:
-                raise FurnaceError(f"Cycles option sampling_pattern must be one of {', '.join(SAMPLING_PATTERNS)}")
-        seg = opts.pop("segments", SEGMENTS)
-        if seg < 8 or seg % 2:
-            raise FurnaceError(f"Cycles option segments must be an even number >= 8, got {seg!r}")
-        self.segments = int(seg)
+        for key, choices in (("glossy_distribution", GLOSSY_DISTRIBUTIONS), ("sampling_pattern", SAMPLING_PATTERNS)):
+            if key in opts:
+                opts[key] = upper_choice("Cycles", f"option {key}", opts[key], choices)
+        self.segments = mesh_segments("Cycles", opts, SEGMENTS)
         self.python = cycles_python(opts.pop("python", None))
         self.options = {"shading": "flat", **opts}
         self.timeout = spec.timeout

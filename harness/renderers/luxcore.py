@@ -39,7 +39,8 @@ from pathlib import Path
 from analytic_scenes.mesh import SEGMENTS
 
 from ..errors import FurnaceError
-from .base import DEPTHS, ROULETTE_DEPTH, TECHNIQUES, Adapter, Capabilities, RendererError, Variation, batch_from_image
+from .base import (DEPTHS, ROULETTE_DEPTH, TECHNIQUES, Adapter, Capabilities, RendererError, Variation, batch_from_image,
+                   mesh_segments, typed_option, upper_choice)
 from .worker import WorkerProcess
 
 __all__ = ["LuxCoreRenderer", "ADAPTER", "ENGINES", "SAMPLERS", "luxcore_available"]
@@ -109,32 +110,20 @@ class LuxCoreRenderer:
             if k not in OPTIONS:
                 raise FurnaceError(f"LuxCore has no option {k!r}; options: {', '.join(sorted(OPTIONS))}, or any LuxCore "
                                    "render property by its dotted name (path.russianroulette.depth=5)")
-            conv = OPTIONS[k]
-            if conv is bool and not isinstance(v, bool):
-                raise FurnaceError(f"LuxCore option {k} must be true or false, got {v!r}")
-            if conv in (int, float) and (isinstance(v, bool) or not isinstance(v, (int, float))):
-                raise FurnaceError(f"LuxCore option {k} must be a number, got {v!r}")
-            opts[k] = conv(v) if conv is not bool else v
+            opts[k] = typed_option("LuxCore", k, v, OPTIONS[k])
         if opts.get("engine", "path") not in ENGINES:
             raise FurnaceError(f"LuxCore engine must be one of {', '.join(ENGINES)}, got {opts['engine']!r}")
         if opts.get("sampler", "sobol") not in SAMPLERS:
             raise FurnaceError(f"LuxCore sampler must be one of {', '.join(SAMPLERS)}, got {opts['sampler']!r}")
-        if "lightstrategy" in opts:
-            opts["lightstrategy"] = str(opts["lightstrategy"]).upper()
-            if opts["lightstrategy"] not in LIGHT_STRATEGIES:
-                raise FurnaceError(f"LuxCore lightstrategy must be one of {', '.join(LIGHT_STRATEGIES)}")
-        if "filter" in opts:
-            opts["filter"] = str(opts["filter"]).upper()
-            if opts["filter"] not in FILTERS:
-                raise FurnaceError(f"LuxCore filter must be one of {', '.join(FILTERS)}, got {opts['filter']!r}")
+        for key, choices in (("lightstrategy", LIGHT_STRATEGIES), ("filter", FILTERS)):
+            if key in opts:
+                opts[key] = upper_choice("LuxCore", key, opts[key], choices)
         if opts.get("maxdepth", DEPTH) < 1 or opts.get("maxdepth", DEPTH) > DEPTH:
             raise FurnaceError(f"LuxCore option maxdepth must be in [1, {DEPTH}], got {opts['maxdepth']!r}")
-        seg = opts.pop("segments", SEGMENTS)
-        if seg < 8 or seg % 2:
-            raise FurnaceError(f"LuxCore option segments must be an even number >= 8, got {seg!r}")
+        segments = mesh_segments("LuxCore", opts, SEGMENTS)
         if not luxcore_available():
             raise FurnaceError("LuxCore needs pyluxcore: pip install -e '.[luxcore]'")
-        self.segments = int(seg)
+        self.segments = segments
         self.dls = opts.pop("direct_light_sampling", None)
         self.config = _config(opts)
         self.timeout = spec.timeout
