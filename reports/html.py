@@ -127,8 +127,10 @@ def _plans(res: dict) -> str:
             if r.get("name") == "image-mean" and r.get("samples_over_limit") is not None}
     rows = []
     for name, p in res["plans"].items():
+        q = p.get("planned_over_limit")
+        planned = fmt_number(q, ".3g") if q is not None else "n* = 0 in the pilot"
         rows.append(f"<tr><td>{_e(name)}</td><td class=num>{p['batches']} x {p['spp']}</td><td>{_e(p['set_by'])}</td>"
-                    f"<td class=num>{fmt_number(p.get('planned_over_limit'), '.3g')}</td>"
+                    f"<td class=num>{planned}</td>"
                     f"<td class=num>{fmt_number(used.get(name), '.3g')}</td></tr>")
     return ("<details><summary>the cost of each verdict: the plan, what set its samples, samples over the "
             "information limit</summary><table><tr><th>case</th><th>batches x spp</th><th>set by</th>"
@@ -424,6 +426,11 @@ def _bench(bench: dict, out: Path) -> str:
 def _reproduce(results) -> str:
     parts = ["<h2>Reproduce</h2>"]
     for res in results:
+        if res.get("format", "").startswith("furnace-compare"):
+            src = res.get("sources") or {}
+            parts.append(f"<h3>compare run {_e(res.get('run_id', '-'))}</h3><p>base: {_e(src.get('base'))}; new: "
+                         f"{_e(src.get('new'))}; time per sample: {_e(res.get('time'))} ({_e(res.get('time_note'))})</p>")
+            continue
         m = res.get("machine", {})
         vers = ", ".join(f"{k} {v}" for k, v in m.get("versions", {}).items() if v)
         cmd = res.get("command", "bench" if res.get("format", "").startswith("furnace-bench") else "?")
@@ -457,6 +464,11 @@ def write_report(results: list, out_dir, *, store=None, cases=None) -> Path:
     if benches:
         body.append("<div class=card><b>Which estimator is cheapest per unit error?</b>"
                     + "".join(_winners(b) for b in benches) + "</div>")
+    if comparisons:
+        body.append("<div class=card><b>Did anything get worse?</b><ul>" + "".join(
+            f"<li>{_e((c.get('sources') or {}).get('new'))} against {_e((c.get('sources') or {}).get('base'))}: "
+            + ", ".join(f"{n} {w}" for w, n in (c.get("counts") or {}).items() if n) + "</li>" for c in comparisons)
+            + "</ul></div>")
     body.append("</div>")
     for v in verdicts:
         body.append(f"<h2>Verdict: {_e(v.get('title', ''))}</h2>"

@@ -164,6 +164,10 @@ def test_baseline_save_then_validate_against_it(tmp_path, capsys, monkeypatch):
         in (0, 3)
     cmp = json.loads((tmp_path / "cmp.json").read_text())
     assert cmp["format"] == "furnace-compare/1" and cmp["cases"][0]["verdict"] in ("same", "inconclusive")
+    # the report of the stored comparison answers its question and names what was compared
+    assert main(["report", "-o", str(tmp_path / "r"), "--store", str(tmp_path / "store")]) == 0
+    page = (tmp_path / "r" / "index.html").read_text()
+    assert "Did anything get worse?" in page and "compare run" in page and "machine: None" not in page
 
 
 def test_a_planted_bias_against_a_baseline_is_worse_and_exits_1(tmp_path, capsys):
