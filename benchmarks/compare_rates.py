@@ -9,6 +9,7 @@ per case and per measure.
     biased    planted biased (+1%)                                          (worse in bias)
     slowed-unpaired  planted slowed (+20% time), time not compared          (not worse)
     slowed    compare --render correct slowed: interleaved, time paired     (worse in time)
+    twins     compare --render correct twin: one renderer under two names, time paired (never worse)
     heuristic compare --render mis-balance mis-power on the open furnace (closed forms: power's
               variance 0.026 against balance's 0.049) and the three light-over-plane scenes
 
@@ -69,14 +70,16 @@ def seed_runs(seed: int, scenarios) -> list:
                         "--baseline", f"{d}/baseline.json", "--json", f"{d}/{name}-new.json", "--workers", "1",
                         store=store, env=env)
                 furnace("compare", f"{d}/baseline.json", f"{d}/{name}-new.json", "--json", cmp, store=None, env=env)
-            elif name == "slowed":
-                furnace("compare", "--render", PLANTED.format("correct"), PLANTED.format("slowed"), "--scenes",
+            elif name in ("slowed", "twins"):
+                furnace("compare", "--render", PLANTED.format("correct"),
+                        PLANTED.format("slowed" if name == "slowed" else "twin"), "--scenes",
                         *SCENES, "--seed", str(seed), "--workers", "1", "--json", cmp, store=store, env=env)
             elif name == "heuristic":
                 furnace("compare", "--render", "reference:mis-balance", "reference:mis-power", "--scenes", *LIGHTS,
                         "--seed", str(seed), "--workers", "1", "--json", cmp, store=store, env=env)
             doc = json.loads(Path(cmp).read_text())
-            out.append({"scenario": name, "seed": seed, "time": doc["time"], "cases": _cases(doc)})
+            out.append({"scenario": name, "seed": seed, "time": doc["time"], "cases": _cases(doc),
+                        "notes": doc.get("notes", [])})
     return out
 
 
@@ -88,7 +91,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--scenarios", nargs="+",
-                    default=["same", "noisier", "biased", "slowed", "slowed-unpaired", "heuristic"])
+                    default=["same", "noisier", "biased", "slowed", "twins", "slowed-unpaired", "heuristic"])
     ap.add_argument("--jobs", type=int, default=os.cpu_count())
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)

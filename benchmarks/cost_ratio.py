@@ -38,6 +38,7 @@ def ratios(doc: dict) -> list:
 
 
 def main(argv) -> int:
+    pooled = []
     for path in argv:
         doc = json.load(open(path))
         rs = ratios(doc)
@@ -48,6 +49,13 @@ def main(argv) -> int:
         if qs:
             med = qs[len(qs) // 2]
             print(f"  where the image-mean test binds ({len(qs)}): median {med:.2f}x, range {qs[0]:.2f}x to {qs[-1]:.2f}x")
+        pooled += qs
+    if len(argv) > 1 and pooled:
+        pooled.sort()
+        q = [pooled[int(f * (len(pooled) - 1))] for f in (0.5, 0.9)]
+        print(f"all {len(argv)} files, where the image-mean test binds ({len(pooled)} rows): median {q[0]:.2f}x, "
+              f"90th percentile {q[1]:.2f}x, {sum(x <= 1.3 for x in pooled)} of {len(pooled)} at most 1.3x, "
+              f"range {pooled[0]:.2f}x to {pooled[-1]:.2f}x")
     return 0
 
 

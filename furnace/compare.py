@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 
@@ -147,6 +148,8 @@ def run_comparison(base_doc: dict, new_doc: dict, args, *, paired: bool = False)
     cmp = compare(base, new, alpha=args.alpha, target=args.target_bias, variance_tolerance=args.variance_tolerance,
                   time_tolerance=args.time_tolerance, time=mode, time_note=note)
     cmp.notes.append(f"base: {base_doc.get('source', '?')}; new: {new_doc.get('source', '?')}")
+    if paired:
+        cmp.notes += new_doc.get("time_notes", [])
     return cmp
 
 
@@ -279,7 +282,8 @@ def cmd_baseline_save(args) -> int:
 
 def _render_interleaved(args) -> tuple[dict, dict]:
     """Both renderers on the scenes in one run, each case's plan the larger of the two (so that the
-    batches pair up), their batches interleaved: paired time per sample."""
+    batches pair up), their batches interleaved: paired time per sample; then timing pairs until a
+    slowdown of twice the time tolerance would be worse with 99% power."""
     from harness.bench import machine
     from harness.lifecycle import RunLifecycle
     from harness.renderers.spec import RendererSpec
@@ -289,18 +293,23 @@ def _render_interleaved(args) -> tuple[dict, dict]:
     specs = [RendererSpec.parse(t) for t in args.render]
     if specs[0].text == specs[1].text:
         raise FurnaceError("compare --render: the two renderer specs are the same")
+    # each side planned for target / sqrt(2): the two-sample difference carries both sides' variances
+    side_target = args.target_bias / math.sqrt(2.0)
     plans = [build_cases(Settings(command="validate", renderer=s, scenes=tuple(args.scenes) if args.scenes else None,
-                                  alpha=args.alpha, target_bias=args.target_bias, profile=args.profile,
+                                  alpha=args.alpha, target_bias=side_target, profile=args.profile,
                                   seed=args.seed)) for s in specs]
     cases = plans[0].cases + plans[1].cases
     ties = [(a, b) for a in plans[0].cases for b in plans[1].cases if a.scene == b.scene and a.size == b.size]
     settings = Settings(command="validate", renderer=specs[1], scenes=tuple(args.scenes) if args.scenes else None,
-                        alpha=args.alpha, target_bias=args.target_bias, profile=args.profile, seed=args.seed)
+                        alpha=args.alpha, target_bias=side_target, profile=args.profile, seed=args.seed)
     store = RunStore(args.store)
     life = RunLifecycle(store, "compare-render", {"render": [s.text for s in specs], **settings.key()})
     with life.running() as run_id:
+        # the time promise at the comparison's strictest Holm threshold (three measures a case, at most)
+        a = args.alpha / max(3 * len(ties), 1)
         verdict = run_suite(cases, settings=settings, store=store, run_id=run_id, workers=args.workers,
-                            observer=None if args.no_progress else ProgressBar(), ties=ties, interleave=True)
+                            observer=None if args.no_progress else ProgressBar(), ties=ties, interleave=True,
+                            time_pairs=(a, args.time_tolerance))
     from reports.record import verdict_dict
     m = machine()
     stats = verdict.stats
@@ -309,7 +318,8 @@ def _render_interleaved(args) -> tuple[dict, dict]:
         names = {c.name for c in plan.cases}
         sides.append({"format": "furnace-verdict/1", "machine": m, "run_id": run_id,
                       "case_stats": {k: v for k, v in stats.items() if k in names},
-                      "source": f"{plan.cases[0].spec.text if plan.cases else '?'} in run {run_id}"})
+                      "source": f"{plan.cases[0].spec.text if plan.cases else '?'} in run {run_id}",
+                      "time_notes": [n for n in verdict.notes if "timing pairs" in n or "time ratio" in n]})
     life.finish({"format": "furnace-verdict/1", "command": "compare-render", **verdict_dict(verdict), "machine": m},
                 verdict.exit_code, verdict.counts())
     return sides[0], sides[1]

@@ -23,9 +23,10 @@ variance
     Holm threshold lies within both, else *inconclusive*.
 time
     the ratio of seconds per sample (per pixel), Welch on the logs of the batches' times; the same
-    words with ``time_tolerance``. Paired where the two sides rendered interleaved (one run,
-    :func:`harness.compare.interleaved_cases`); otherwise flagged, and not judged at all when the
-    machines differ unless asked.
+    words with ``time_tolerance``. Paired where the two sides rendered interleaved (one run:
+    ``furnace compare --render``, which renders batch pairs until a slowdown of twice the
+    tolerance is worse with 99% power, :func:`time_pairs_needed`); otherwise flagged, and not
+    judged at all when the machines differ unless asked.
 efficiency
     1 / (variance x seconds per sample), its ratio with the interval of the two it combines.
 
@@ -48,7 +49,7 @@ from .stats.checks._base import _welch as _welch_arrays
 from .stats.power import detectable_bias
 
 __all__ = ["case_stats", "compare", "Comparison", "CaseComparison", "Measure", "WORDS", "BASELINE_FORMAT",
-           "baseline", "load_stats", "machine_matches"]
+           "baseline", "load_stats", "machine_matches", "time_pairs_needed", "TIME_PROMISE"]
 
 WORDS = ("worse", "inconclusive", "better", "same")
 """A case's and a measure's verdicts, worst first."""
@@ -185,16 +186,46 @@ def _log_ratio(vn, sn, vb, sb) -> dict:
     return {"log": lr, "se": se, "dof": None}
 
 
+def _per_sample(x: dict) -> np.ndarray:
+    return np.asarray(x["seconds"], float) / (x["spp"] * x["pixels"])
+
+
+def _pair_logs(base: dict, new: dict) -> np.ndarray:
+    """log(new / base) seconds per sample of each interleaved pair of batches (both timed)."""
+    tb, tn = _per_sample(base), _per_sample(new)
+    n = min(len(tb), len(tn))
+    ok = (tb[:n] > 0) & (tn[:n] > 0)
+    return np.log(tn[:n][ok]) - np.log(tb[:n][ok])
+
+
+TIME_PROMISE = 2.0
+"""An interleaved comparison's time promise: a slowdown of TIME_PROMISE x the time tolerance
+(x1.2 at the default 10%) is *worse* with 99% power at the comparison's Holm threshold."""
+
+
+def time_pairs_needed(base: dict, new: dict, alpha_thr: float, tol: float) -> int | None:
+    """The fewest interleaved batch pairs with which the paired time ratio, at the spread of the
+    pairs so far, keeps the time promise (:data:`TIME_PROMISE`) at ``alpha_thr``; None with fewer
+    than two timed pairs. Precision-based: it reads the pairs' spread, never their mean."""
+    d = _pair_logs(base, new)
+    if len(d) < 2:
+        return None
+    sd = float(d.std(ddof=1))
+    room = math.log1p(TIME_PROMISE * tol) - math.log1p(tol)
+    if sd == 0.0 or room <= 0.0:
+        return len(d)
+    n = max(2, int(((D.norm_isf(alpha_thr / 2) + D.norm_isf(0.01)) * sd / room) ** 2))   # z, then t
+    while detectable_bias(sd / math.sqrt(n), n - 1, alpha_thr) > room:
+        n = max(n + 1, int(n * 1.02))
+    return n
+
+
 def _time(base: dict, new: dict, paired: bool = False) -> dict:
     """The log ratio of seconds per sample: Welch on the batches' logs, or, for batches rendered
     interleaved (batch i of each side one after the other), the mean of the pairs' differences."""
-    def per_sample(x):
-        return np.asarray(x["seconds"], float) / (x["spp"] * x["pixels"])
-    tb, tn = per_sample(base), per_sample(new)
+    tb, tn = _per_sample(base), _per_sample(new)
     if paired:
-        n = min(len(tb), len(tn))
-        ok = (tb[:n] > 0) & (tn[:n] > 0)
-        d = np.log(tn[:n][ok]) - np.log(tb[:n][ok])
+        d = _pair_logs(base, new)
         if len(d) < 2:
             return {"skip": "fewer than 2 timed pairs of batches"}
         return {"log": float(d.mean()), "se": float(d.std(ddof=1) / math.sqrt(len(d))), "dof": len(d) - 1}

@@ -477,9 +477,12 @@ def _region_clue(d) -> list:
     concentrated = []
     for r in regs:
         other = by_name.get(_complement(r["region"]))
-        # the rest is shown free of the region's bias: not significant, and the two differ
+        # the rest is shown free of the region's bias: not significant, the two differ, and the rest's
+        # bias is bounded (CONTRAST_Z standard errors) below a third of the region's: a rest that is
+        # merely not significant, with too few samples to say more, does not confine the bias
         if r["significant"] and other is not None and not other["significant"] and _differs(r, other) \
-                and abs(r["bias"]) > 3 * abs(other["bias"]):
+                and other.get("se") is not None \
+                and abs(other["bias"]) + CONTRAST_Z * other["se"] < abs(r["bias"]) / 3:
             concentrated.append(r)
     if concentrated:
         c = min(concentrated, key=lambda r: r["pixels"])

@@ -158,8 +158,8 @@ def plan_lines(plan: dict, *, title: str) -> list:
     set the spp, the predicted seconds and the plan's samples over the information limit n*; the
     total, the skipped cases, the notes."""
     ps = plan["plans"]
-    out = [f"{title} --plan: {len(ps)} cases planned at Holm's strictest threshold {plan['threshold']:.2g} "
-           "(the first look's), before any main batch renders"]
+    out = [f"{title} --plan: {len(ps)} cases planned at Holm's strictest threshold {plan['threshold']:.2g}, "
+           "before any main batch renders (a case whose final spread is wider than planned renders more)"]
     w = max([len(k) for k in ps] + [4])
     out.append(f"{'case':{w}s}  {'batches x spp':>15s}  {'set by':22s}  {'predicted':>10s}  {'samples / n*':>12s}")
     total = 0.0
@@ -173,6 +173,11 @@ def plan_lines(plan: dict, *, title: str) -> list:
     out.append(f"total: {sum(p['batches'] * p['spp'] for p in ps.values())} batch-spp over {len(ps)} cases, predicted "
                f"{total:.0f} s of rendering in one process (ours: one batch timed at each case's planned spp; "
                "other renderers: their pilot and timing batch)")
+    from harness.suite.plan import PIXEL_FLOOR_MAX
+    for name, p in ps.items():
+        if p.get("pixel_tests_would_need_spp"):
+            out.append(f"per-pixel tests skipped: {name}: near-normal pixel means would need "
+                       f"{p['pixel_tests_would_need_spp']} spp per batch (over {PIXEL_FLOOR_MAX}x the case's other need)")
     for name, why in plan.get("skips", {}).items():
         out.append(f"skipped: {name}: {why}")
     for note in plan.get("notes", []):

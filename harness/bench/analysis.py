@@ -50,7 +50,7 @@ from ..stats.distributions import t_sf
 from ..stats.multiple import holm
 from ..stats.power import t_isf
 from ..suite.cases import PROFILES, Case
-from ..suite.plan import FIRST_LOOK_SHARE, expected_rows, needed_spp, pilot_variance
+from ..suite.plan import expected_rows, needed_spp, pilot_variance
 from .contestants import theory_variant
 
 __all__ = ["summarise", "rank", "theory_checks", "EXACT", "BUDGETS", "ERRORS"]
@@ -274,7 +274,7 @@ def _time_to_verdict(tr, overhead, per_spp, alpha, deltas, exact) -> dict:
     var = pilot_variance(pil, tr.ref)
     checks = tr.spec.adapter.default_checks(tr.scene, tr.spec)
     m = expected_rows([Case(tr.scene, tr.spec, checks)], (), ())
-    a = alpha * FIRST_LOOK_SHARE / m
+    a = alpha / m
     prof = PROFILES["quick"]
     for d in deltas:
         best = None

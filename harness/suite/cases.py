@@ -100,9 +100,9 @@ class Profile:
 
 
 PROFILES = {
-    "quick": Profile("quick", batch_choices=(12, 16, 24, 32), batch_choices_means=(24, 32, 48), pilot_batches=4,
+    "quick": Profile("quick", batch_choices=(12, 16, 24, 32, 48, 64), batch_choices_means=(24, 32, 48, 64), pilot_batches=4,
                      pilot_batches_means=8, pilot_spp=8, max_spp=4096, min_spp=8, size=12),
-    "full": Profile("full", batch_choices=(24, 32, 48, 64), batch_choices_means=(32, 48, 64), pilot_batches=4,
+    "full": Profile("full", batch_choices=(24, 32, 48, 64, 96, 128), batch_choices_means=(32, 48, 64, 96), pilot_batches=4,
                     pilot_batches_means=8, pilot_spp=32, max_spp=8192, min_spp=32, size=24),
     # furnace stress: many members, some with 10^4 bounces a path; smaller caps (a member that needs
     # more says so: INCONCLUSIVE with the samples it would need)

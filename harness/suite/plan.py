@@ -6,25 +6,35 @@ A bias test reaches its promise when its detectable bias, recomputed from the
     det = (t_{1-a/2, B-1} + t_{0.99, B-1}) s / sqrt(B),
 
 is within the target delta (s: standard deviation of the B per-batch errors).
-The plan makes that likely whatever the pilot's luck:
+The fewest samples any test could use for that promise are a z test's with
+known variance, n* = ((z_{1-a/2} + z_{0.99}) sigma / delta)^2. The plan aims
+near it in three ways:
 
 * the per-sample variance sigma^2 of the tested statistic comes from the
   pilot's per-sample moments where the renderer reports them (many degrees of
   freedom), guarded by the pilot's batch means (a heavy tail that the moments
   of a few samples miss shows there), and otherwise from the batch means
   alone, through their 90% upper confidence bound (n - 1) s^2 / chi2_{0.10, n-1};
-* s itself scatters around sigma / sqrt(spp): the plan asks for det <= delta
-  at the 99% upper quantile of s^2 (chi2_{0.99, B-1} / (B - 1)), so a correct
-  renderer ends INCONCLUSIVE about 1% of the time (given the variance);
+* the plan aims det at delta for the *expected* final spread, s^2 = sigma^2 /
+  spp, with no margin: after its last batch, a case whose final spread is
+  wider renders more batches until det <= delta (:func:`batches_to_reach`,
+  up to EXTEND_MAX times the plan). That rule reads the spread of the batch
+  means, never their mean, so the test's level is kept (a two-stage sample
+  size in the manner of Stein's; measured in tests/harness/suite/test_promise.py
+  and benchmarks/calibrate_verdicts.py). With a tolerance the stopping rule
+  would read the bias too, so there the plan keeps a margin instead: det <=
+  delta at the 99% upper quantile of s^2 (chi2_{0.99, B-1} / (B - 1));
 * batches and spp are chosen together: more batches buy t degrees of freedom
-  at the threshold (t_{1-a/2, 11} is 1.5x t_{1-a/2, 47} at a = 1e-4), each
-  render call costs an overhead, and the plan of least predicted cost among
-  the profile's batch counts wins. For another renderer the overhead is
-  measured in the pilot (a timing batch at 4x the pilot's spp beside the
-  pilot's own; a resumed run reads the same stored seconds and plans the
-  same, a fresh repeat may not); our tracer's is negligible (milliseconds
-  against its samples), and its plan counts samples only, so that a seed
-  gives the same plan, batches and verdict on every run.
+  at the threshold (t_{1-a/2, 11} is 1.5x t_{1-a/2, 47} at a = 1e-4; at 64
+  batches the t quantiles cost 1.12x n*), each render call costs an overhead,
+  and the plan of least predicted cost among the profile's batch counts wins.
+  For another renderer the overhead is measured in the pilot (a timing batch
+  at 4x the pilot's spp beside the pilot's own; a resumed run reads the same
+  stored seconds and plans the same, a fresh repeat may not); our tracer's
+  plan counts samples only (a call costs it 1.5-3 ms at 12 x 12 pixels, 12-34
+  samples per pixel's worth, yet the quick suite took 38.5 s counting samples
+  only against 38.9 s with that overhead counted: the long cases dominate), so
+  that a seed gives the same plan, batches and verdict on every run.
 """
 from __future__ import annotations
 
@@ -39,19 +49,23 @@ from ..stats.power import t_isf
 from . import registry
 from .registry import LEVELS, level_purpose, level_spp
 
-__all__ = ["Plan", "pilot_variance", "plan_case", "render_cost", "expected_rows", "extension_reaches", "LEVELS",
-           "level_purpose", "level_spp", "TIMING_FACTOR", "FIRST_LOOK_SHARE", "EXTEND_MAX", "LOOK_FRACTIONS",
+__all__ = ["Plan", "pilot_variance", "plan_case", "render_cost", "expected_rows", "batches_to_reach", "LEVELS",
+           "level_purpose", "level_spp", "TIMING_FACTOR", "EXTEND_MAX", "LOOK_FRACTIONS", "PIXEL_FLOOR_MAX",
            "obf_spending", "look_batches", "needed_spp"]
 
 TIMING_FACTOR = 4
 """The timing batch renders this many times the pilot's spp."""
 
-FIRST_LOOK_SHARE = 0.5
-"""The share of the run's alpha spent at the first look; the rest is the second look's, where
-cases that could not see the target render more batches (Bonferroni over the two looks)."""
-
 EXTEND_MAX = 4
-"""A second look renders at most this many times the first look's batches."""
+"""A case whose final spread is wider than its plan's renders more batches, up to this many
+times its plan's (:func:`batches_to_reach`)."""
+
+PIXEL_FLOOR_MAX = 8
+"""The per-pixel tests' calibration needs near-normal pixel means (:func:`checks.pixel_skew_ok`);
+for heavy-tailed samples that can be hundreds of times what the image-mean test needs (a
+closed furnace under MIS: 565x). A plan grants it up to this many times the case's other need;
+beyond, the per-pixel tests are skipped with the samples they would need (they cannot be
+calibrated with fewer), and the plan says so."""
 
 LOOK_FRACTIONS = (0.25, 0.5, 1.0)
 """The main batches render in stages; after each but the last, an interim look stops the cases
@@ -98,10 +112,14 @@ class Plan:
     set_by: str = "image-mean"
     """What set the spp: "image-mean" (the bias test's need), "<check> minimum" (a check's floor
     of samples per batch), "pixel skew floor" (near-normal pixel means for the per-pixel tests),
-    "profile cap" (the profile's most spp per batch), "fixed spp", or "tied" (a compared pair)."""
+    "profile cap" (the profile's most spp per batch), "fixed spp", "tied" (a compared pair), or
+    "exact: one batch" (theory's exact estimators: only deterministic checks)."""
     limit_spp: float = math.nan
     """The information limit of the image-mean test, in samples per pixel over all batches: a z
     test's with known variance, n* = ((z_{1-a/2} + z_{0.99}) sigma / target)^2."""
+    pixel_spp: int = 0
+    """Where the per-pixel tests' skew floor was not granted (more than PIXEL_FLOOR_MAX x the
+    case's other need): the spp per batch they would need; they are skipped, saying so."""
 
 
 def expected_rows(cases, pairs, comparisons) -> int:
@@ -144,36 +162,51 @@ def render_cost(pilot, timing, pixels: int) -> tuple[float, float]:
     return max(t1 - per_sample * s1, 0.0), per_sample
 
 
-def _factor(B: int, a: float) -> float:
-    """k^2 q for B batches at threshold a: k = t_{1-a/2, B-1} + t_{power, B-1} (the detectable
-    bias per standard error) and q = chi2_{0.99, B-1} / (B - 1) (the 99% upper quantile of the
-    final s^2 / sigma^2). The plan and the second look both ask det <= target with it."""
+def _factor(B: int, a: float, margin: bool = False) -> float:
+    """k^2 (x q with ``margin``) for B batches at threshold a: k = t_{1-a/2, B-1} + t_{power, B-1}
+    (the detectable bias per standard error) and q = chi2_{0.99, B-1} / (B - 1) (the 99% upper
+    quantile of the final s^2 / sigma^2)."""
     k = t_isf(a / 2, B - 1) + t_isf(1 - POWER, B - 1)
-    return k * k * float(chi2_isf(0.01, B - 1)) / (B - 1)
+    return k * k * (float(chi2_isf(0.01, B - 1)) / (B - 1) if margin else 1.0)
 
 
-def needed_spp(var: float, B: int, a: float, target: float) -> float:
+def needed_spp(var: float, B: int, a: float, target: float, margin: bool = False) -> float:
     """Samples per pixel per batch at which B batches of a statistic with per-sample variance
-    ``var`` reach ``target`` at threshold ``a`` with 99% power and the plan's margin for the
-    final spread (the plan's rule; ``furnace bench`` predicts a verdict's cost with it too)."""
-    return var * _factor(B, a) / (B * target * target) if math.isfinite(var) else math.inf
+    ``var`` reach ``target`` at threshold ``a`` with 99% power, for the expected final spread (or
+    its 99% upper quantile with ``margin``): the plan's rule; ``furnace bench`` predicts a
+    verdict's cost with it too."""
+    return var * _factor(B, a, margin) / (B * target * target) if math.isfinite(var) else math.inf
 
 
-def extension_reaches(sd: float, B: int, a: float, target: float) -> bool:
-    """Whether B batches with per-batch spread ``sd`` reach ``target`` at threshold ``a`` with the
-    plan's margin for the final spread."""
-    return sd * math.sqrt(_factor(B, a) / B) <= target
+def batches_to_reach(sd: float, B: int, a: float, target: float, most: int) -> int | None:
+    """The fewest batches, at least B, with which a per-batch spread ``sd`` gives a detectable bias
+    within ``target`` at threshold ``a`` (99% power); None if more than ``most`` would be needed."""
+    if not (math.isfinite(sd) and sd > 0):
+        return B if sd == 0 else None
+    n = max(B, 2)
+    while n <= most:
+        if (t_isf(a / 2, n - 1) + t_isf(1 - POWER, n - 1)) * sd / math.sqrt(n) <= target:
+            return n
+        n += max(1, n // 32)
+    return None
 
 
-def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float) -> Plan:
+def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float, margin: bool = False) -> Plan:
     """The plan of least predicted time among the profile's batch counts whose detectable
-    bias reaches ``target`` (see the module), within the profile's spp cap; at least 64 spp
-    for a convergence check and enough per pixel for near-normal pixel means where the pilot's
-    samples are skewed. If none reaches the target, the most batches at the cap (``capped``)."""
+    bias reaches ``target`` (see the module; ``margin``: for the 99% upper quantile of the final
+    spread, where no batches follow), within the profile's spp cap; at least 64 spp for a
+    convergence check and enough per pixel for near-normal pixel means where the pilot's samples
+    are skewed (up to PIXEL_FLOOR_MAX x the rest). If none reaches the target, the most batches at
+    the cap (``capped``)."""
     var = pilot_variance(pilot, ref)
     target = target / registry.target_scale(case.checks)
     pixels = int(ref.mask.size)
     overhead, per_sample = render_cost(pilot, timing, pixels)
+    if case.checks and all(registry.get(n).deterministic for n in case.checks):
+        # exactness decides from any batch: one, at the profile's least spp (n* = 0: theory says
+        # the estimator has no variance)
+        return Plan(1, prof.min_spp, False, var, overhead + prof.min_spp * pixels * per_sample, "exact: one batch",
+                    0.0)
     floors = [(prof.min_spp, "profile minimum")] + [(registry.get(n).min_spp, f"{n} minimum") for n in case.checks]
     floor, floor_by = max(floors, key=lambda f: f[0])
     skew_floor = any(registry.get(n).skew_floor for n in case.checks)
@@ -181,18 +214,22 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float) -
     limit = k * k * var / (target * target) if math.isfinite(var) else math.inf
     plans = []
     for B in prof.choices(case.spec):
-        floor_b, by = floor, floor_by
+        need = needed_spp(var, B, alpha_thr, target, margin)
+        spp = max(floor, int(math.ceil(need)) if math.isfinite(need) else prof.max_spp)
+        by = "image-mean" if spp > floor else floor_by
+        pixel_spp = 0
         if skew_floor and pilot.skewness:
+            # near-normal pixel means for the per-pixel tests: granted up to PIXEL_FLOOR_MAX x what the
+            # case needs otherwise; beyond, those tests are skipped with the samples they would need
             skew_b = int(math.ceil((pilot.skewness / checks.MAX_MEAN_SKEW) ** 2 / B))
-            if skew_b > floor:
-                floor_b, by = skew_b, "pixel skew floor"
-        need = needed_spp(var, B, alpha_thr, target)
-        spp = max(floor_b, int(math.ceil(need)) if math.isfinite(need) else prof.max_spp)
-        if spp > floor_b:
-            by = "image-mean"
+            if skew_b > spp:
+                if skew_b <= PIXEL_FLOOR_MAX * spp:
+                    spp, by = skew_b, "pixel skew floor"
+                else:
+                    pixel_spp = skew_b
         capped = spp > prof.max_spp
         spp = min(spp, prof.max_spp)
         seconds = B * (overhead + spp * pixels * per_sample)
-        plans.append(Plan(B, spp, capped, var, seconds, "profile cap" if capped else by, limit))
+        plans.append(Plan(B, spp, capped, var, seconds, "profile cap" if capped else by, limit, pixel_spp))
     # a plan that reaches the target before one that does not; the quickest of those; else most batches
     return min(plans, key=lambda p: (p.capped, -p.batches if p.capped else p.seconds))

@@ -69,6 +69,9 @@ class Check:
     target_scale
         the plan aims at the target divided by this (the consistency check's limit is an
         extrapolation, its standard error ~1.5x the main batches' at a decay rate of 1/2).
+    deterministic
+        it decides without a p-value from any number of batches (exactness): a case with only
+        such checks renders one batch.
     run
         (CaseData, Settings) -> its rows.
     """
@@ -84,6 +87,7 @@ class Check:
     skew_floor: bool = False
     levels: tuple = ()
     target_scale: float = 1.0
+    deterministic: bool = False
 
 
 def _filter_hint(res, st, ref):
@@ -207,7 +211,8 @@ CHECKS = {c.name: c for c in (
     Check("variance", "the per-sample variance matches theory's closed form", ("variance",), 1, theory=True,
           finite_variance=True, bias_unit="variance-ratio", run=_variance),
     Check("zero-variance", "an estimator theory says is exact renders the closed form in every sample",
-          ("zero-variance",), 0, theory=True, finite_variance=False, bias_unit=None, run=_zero_variance),
+          ("zero-variance",), 0, theory=True, finite_variance=False, bias_unit=None, run=_zero_variance,
+          deterministic=True),
 )}
 """Every check by name, in the order the API lists them."""
 

@@ -31,7 +31,7 @@ class Row:
     spp: int | None = None
     batches: int | None = None
     reason: str = ""
-    key: str = ""                 # the case's key (rows of one case are decided again at a second look)
+    key: str = ""                 # the case's key (a case's rows are found by it at the interim looks)
     over_limit: float | None = None   # a bias test's samples over the information limit n* (verdict._promise)
     threshold: float | None = None    # the level its promise was judged at (Holm's strictest, that look's)
 

@@ -16,20 +16,28 @@ import numpy as np
 import analytic_scenes as A
 
 from ..batch import stack
-from ..compare import case_stats
+from ..compare import TIME_PROMISE, case_stats, time_pairs_needed
 from ..runner import Observer, Runner, Task, batch_seeds
+from ..stats import checks
 from ..stats.result import CheckResult
 from ..store import RunStore
 from .applicability import reference_for, skip_reason
 from .cases import PROFILES
 from .images import write_case_images
 from . import registry
-from .plan import (EXTEND_MAX, FIRST_LOOK_SHARE, TIMING_FACTOR, expected_rows, extension_reaches,
-                   level_purpose, level_spp, look_batches, obf_spending, plan_case)
+from .plan import (EXTEND_MAX, TIMING_FACTOR, batches_to_reach, expected_rows, level_purpose, level_spp,
+                   look_batches, obf_spending, plan_case)
 from .settings import Settings
 from .verdict import CaseData, Row, Verdict, case_rows, comparison_rows, decide, pair_row, skip_row, write_diagnostics
 
 __all__ = ["run_suite"]
+
+PRECISION_ROUNDS = 6
+"""Rounds of batches added for precision (each reads the spread of all batches so far)."""
+TIME_ROUNDS = 6
+"""Rounds of timing pairs (each reads the spread of all pairs so far)."""
+TIME_PAIRS_MAX = 16
+"""Timing pairs stop at this multiple of a comparison's main batch pairs."""
 
 
 def _merge(cases, pairs, comparisons) -> list:
@@ -47,20 +55,24 @@ def _merge(cases, pairs, comparisons) -> list:
 
 def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: RunStore, run_id: str,
               workers: int | None = None, observer: Observer | None = None, diagnostics_dir=None,
-              executor=None, ties=(), interleave: bool = False) -> Verdict:
-    """Pilot, plan, the main batches with their interim looks, the first look's decision, a second
-    look where the budget allows, then images and notes. ``executor``: where batches render
+              executor=None, ties=(), interleave: bool = False, time_pairs: tuple | None = None) -> Verdict:
+    """Pilot, plan, the main batches with their interim looks, more batches where the final spread
+    is wider than planned, the decision, then images and notes. ``executor``: where batches render
     (default: the local process pool of ``workers``). ``ties``: pairs of cases that render the same
     plan (the larger of their two) so that their batches pair up; ``interleave``: each stage's
     tasks ordered by batch index across cases (batch i of every case, then i + 1: what
-    ``furnace compare --render`` times as pairs)."""
+    ``furnace compare --render`` times as pairs; the side that goes first alternates);
+    ``time_pairs``: (Holm threshold, time tolerance) of a comparison of the tied cases: after the
+    looks, more interleaved batch pairs, timed only, until their paired time ratio keeps the
+    comparison's time promise (:func:`harness.compare.time_pairs_needed`)."""
     t0 = time.perf_counter()
     run = _Run(settings, Runner(store, run_id, workers=workers, observer=observer, executor=executor),
                _merge(cases, pairs, comparisons), list(pairs), list(comparisons), ties=list(ties),
                interleave=interleave)
     run.pilot_and_plan()
-    rows = run.first_look()
-    rows = run.second_look(rows)
+    rows = run.main_batches()
+    if time_pairs is not None:
+        run.time_pairs(*time_pairs)
     images = {}
     if diagnostics_dir is not None:
         # (absolute: a stored path must not depend on the folder the run was started from)
@@ -74,6 +86,10 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
             worst[r.case] = min(worst.get(r.case, "PASS"), r.status, key=("FAIL", "INCONCLUSIVE", "PASS").index)
     stats = {c.name: {**case_stats(c, run.stacks[c.key], run.refs[c.key][1]), "status": worst.get(c.name, "PASS")}
              for c in run.cases if c.key in run.stacks and c.key in run.refs}
+    for c in run.cases:                         # the timing pairs' seconds follow the main batches'
+        if c.name in stats and run.time_seconds.get(c.key):
+            stats[c.name]["seconds"] += run.time_seconds[c.key]
+            stats[c.name]["time_pairs"] = len(run.time_seconds[c.key])
     return Verdict(rows, settings.alpha, settings.target_bias, run_id, time.perf_counter() - t0, run.notes, images, data,
                    stats, run.plan_summary())
 
@@ -93,7 +109,7 @@ def plan_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Ru
     got = run.runner.run(probe, "timing") if probe else {}
     run.timings = {c.key: got.get((c.key, "timing", 0)) for c in run.live}
     return {"plans": run.plan_summary(), "skips": {c.name: run.skips[c.key] for c in run.cases if run.skips[c.key]},
-            "threshold": settings.alpha * FIRST_LOOK_SHARE / run.m, "notes": run.notes}
+            "threshold": settings.alpha / run.m, "notes": run.notes}
 
 
 class _Run:
@@ -127,6 +143,13 @@ class _Run:
                               "directly (what a light tracer draws), in the pixels where both are exact")
         self.batches, self.res, self.stacks = {}, {}, {}
         self.running: set = set()
+        self.time_seconds: dict = {}
+        self.side = {b.key: 1 for _, b in self.ties}
+
+    def _interleaved(self, tasks: list) -> list:
+        """Tasks by batch index across cases; of a tied pair, the side that goes first alternates
+        with the index (a machine that slows or speeds within a pair favours neither side)."""
+        return sorted(tasks, key=lambda t: (t.idx, self.side.get(t.case_id, 0) ^ (t.idx & 1)))
 
     def _tasks(self, c, purpose: str, n: int, spp: int, start: int = 0) -> list:
         seeds = batch_seeds(self.settings.seed, c.key, purpose, n)
@@ -135,8 +158,7 @@ class _Run:
     # ---------------------------------------------------------------- pilot and plan
     def pilot_and_plan(self) -> None:
         """Each live case's pilot, and for a renderer whose cost is measured one timing batch at a
-        larger spp (its render call's overhead); then its plan, aimed at Holm's strictest threshold
-        at the first look."""
+        larger spp (its render call's overhead); then its plan, aimed at Holm's strictest threshold."""
         prof, settings = self.prof, self.settings
         tasks = []
         for c in self.live:
@@ -144,7 +166,7 @@ class _Run:
             if c.spec.adapter.capabilities.cost == "measured":   # (a plan that counts samples needs none: plan.py)
                 tasks += self._tasks(c, "timing", 1, TIMING_FACTOR * prof.pilot_spp)
         pil = self.runner.run(tasks, "pilot")
-        alpha_thr = settings.alpha * FIRST_LOOK_SHARE / self.m
+        alpha_thr = settings.alpha / self.m
         two_sample_only = {x.key for ab in self.comparisons for x in ab if not A.get(x.scene).closed_form}
         for c in self.live:
             got = [pil.get((c.key, "pilot", i)) for i in range(prof.pilots(c.spec))]
@@ -154,8 +176,11 @@ class _Run:
             target = c.target or settings.tolerance or settings.target_bias
             if c.key in two_sample_only:     # a scene without closed form: its Welch test carries both sides'
                 target /= math.sqrt(2.0)     # variances; each side plans for half of the squared target
+            # the plan's 99% margin where no precision rounds follow: with a tolerance (its promise reads
+            # the bias) and for the consistency ladder (its limit's spread is not a bias row's)
+            margin = settings.tolerance > 0 or any(registry.get(n).bias_unit == "relative-limit" for n in c.checks)
             plan = plan_case(c, self.pilots[c.key], pil.get((c.key, "timing", 0)), self.refs[c.key][1], prof,
-                             alpha_thr, target)
+                             alpha_thr, target, margin=margin)
             if c.spp is not None:            # a fixed spp (furnace diagnose's sample-count axis)
                 plan = replace(plan, spp=c.spp, capped=False, set_by="fixed spp")
             self.plans[c.key] = plan
@@ -189,17 +214,19 @@ class _Run:
                 timing = self.timings.get(c.key)
                 seconds = None if timing is None else p.batches * float(timing.seconds)
             out[c.name] = {"batches": p.batches, "spp": p.spp, "set_by": p.set_by, "capped": p.capped,
+                           "pixel_tests_would_need_spp": p.pixel_spp or None,
                            "predicted_seconds": seconds, "limit_spp": p.limit_spp,
                            "planned_over_limit": p.batches * p.spp / p.limit_spp if 0 < p.limit_spp < math.inf
                            else None}
         return out
 
-    # ---------------------------------------------------------------- the first look
-    def first_look(self) -> list:
+    # ---------------------------------------------------------------- the main batches and their looks
+    def main_batches(self) -> list:
         """The main batches in stages, with interim looks (sequential stopping: O'Brien-Fleming
-        spending of the first look's alpha over its stages), then the first look's decision."""
+        spending of the run's alpha over its stages), the precision rounds after the last stage,
+        then the decision."""
         settings = self.settings
-        spend = obf_spending(settings.alpha * FIRST_LOOK_SHARE)
+        spend = obf_spending(settings.alpha)
         stages = {c.key: look_batches(self.plans[c.key].batches) for c in self.live if c.key in self.plans}
         self.running = set(stages)
         final, saved = {}, 0
@@ -219,8 +246,10 @@ class _Run:
                     for lv in registry.levels_of(c.checks):
                         tasks += self._tasks(c, level_purpose(lv), B, level_spp(spp, lv))
             if self.interleave:
-                tasks.sort(key=lambda t: t.idx)     # (stable: the cases' order within an index)
+                tasks = self._interleaved(tasks)
             self.res.update(self.runner.run(tasks, "batches" if last else f"batches (look {k + 1})"))
+            if last:
+                self.precision_rounds(a_k / self.m)
             look = [c for c in self.cases if c.key in self.running or (last and c.key not in final)]
             rows_k = []
             for c in look:
@@ -252,31 +281,117 @@ class _Run:
         for a_case, b_case in self.comparisons:
             st = stacks.get(a_case.key)
             rows += [replace(r, spp=st.spp if st else None, batches=st.n if st else None)
-                     for r in comparison_rows(a_case, b_case, stacks, self.skips, self.refs, settings)]
+                     for r in comparison_rows(a_case, b_case, stacks, self.skips, self.refs, settings, self.pilots)]
         return rows
 
-    # ---------------------------------------------------------------- the second look
-    def second_look(self, rows: list) -> list:
-        """More batches for the cases that could not see the target bias, if the budget allows; the
-        look is paid for in alpha (Bonferroni over the two looks: FWER <= alpha)."""
+    # ---------------------------------------------------------------- precision
+    def precision_rounds(self, a: float) -> None:
+        """After a case's planned batches: if the spread of its batch means is wider than its plan
+        expected, so that a bias test could not see the target at threshold ``a``, more main
+        batches at its spp, in rounds, up to EXTEND_MAX x its plan (the rule reads the spread and
+        the shape of the batch means, never their mean: the test's level stays; see plan.py). A
+        two-sample comparison extends both its sides alike. Not with a tolerance (its promise
+        reads the bias), nor at a fixed spp."""
         settings = self.settings
-        look1 = settings.alpha * FIRST_LOOK_SHARE
-        extend = _extensions(rows, self.cases, self.batches, settings, self.prof, (settings.alpha - look1) / max(self.m, 1))
-        extend = {k: v for k, v in extend.items() if k in self.running}
-        if not extend:
-            return rows
-        tasks = [t for c in self.cases if c.key in extend
-                 for t in self._tasks(c, "main", extend[c.key], self.plans[c.key].spp, start=self.batches[c.key])]
-        self.res.update(self.runner.run(tasks, "second look"))
-        new_rows = []
-        for c in self.cases:
-            if c.key in extend:
-                self.batches[c.key] = extend[c.key]
-                new_rows += self.case_rows(c, [])
-        new_rows = decide(new_rows, settings, alpha=settings.alpha - look1, m=self.m)
-        self.notes.append(f"second look (alpha {settings.alpha - look1:g}) for {len(extend)} cases: {len(tasks)} "
-                          "batches added")
-        return [r for r in rows if r.key not in set(extend)] + new_rows
+        if settings.tolerance > 0:
+            return
+        target = settings.target_bias
+
+        def need(rows, B, most, tgt):
+            n = B
+            for r in rows:
+                if not (r.promises_bias and r.check.se is not None) or \
+                        r.check.extra.get("normality", {}).get("p", 1.0) <= checks.NORMALITY_ALPHA:
+                    continue                # (skewed batch means need their own batch count: the row says it)
+                got = batches_to_reach(float(r.check.se) * math.sqrt(B), B, a, tgt, most)
+                n = max(n, most if got is None else got)
+            return n
+        added = {}
+        for _ in range(PRECISION_ROUNDS):
+            open_ = {c.key: c for c in self.live if c.key in self.running and c.spp is None
+                     and not self.runner.errors.get(c.key)}
+            want = {}
+            for c in open_.values():
+                B = self.batches[c.key]
+                n = need(self.case_rows(c, []), B, EXTEND_MAX * self.plans[c.key].batches,
+                         (c.target or target) / registry.target_scale(c.checks))
+                if n > B:
+                    want[c.key] = n
+            for x, y in self.comparisons:
+                if x.key in open_ and y.key in open_ and x.key in self.stacks and y.key in self.stacks:
+                    # Welch's se^2 = s_x^2 / B_x + s_y^2 / B_y: both sides' batches grow by one factor f,
+                    # found on the pooled count (about Welch's degrees of freedom)
+                    Bv = self.batches[x.key] + self.batches[y.key]
+                    n = need(comparison_rows(x, y, self.stacks, self.skips, self.refs, settings, self.pilots), Bv,
+                             EXTEND_MAX * Bv, target)
+                    f = n / Bv
+                    for c in (x, y):
+                        n_c = min(int(math.ceil(self.batches[c.key] * f)), EXTEND_MAX * self.plans[c.key].batches)
+                        if n_c > self.batches[c.key]:
+                            want[c.key] = max(want.get(c.key, 0), n_c)
+            for x, y in self.ties:              # tied cases keep one batch count (their batches pair up)
+                if x.key in want or y.key in want:
+                    n = max(want.get(x.key, self.batches.get(x.key, 0)), want.get(y.key, self.batches.get(y.key, 0)))
+                    for c in (x, y):
+                        if c.key in open_ and n > self.batches[c.key]:
+                            want[c.key] = n
+            if not want:
+                break
+            tasks = [t for key, n in want.items()
+                     for t in self._tasks(open_[key], "main", n, self.plans[key].spp, start=self.batches[key])]
+            self.res.update(self.runner.run(self._interleaved(tasks) if self.interleave else tasks,
+                                            "batches (precision)"))
+            for key, n in want.items():
+                added[key] = added.get(key, 0) + n - self.batches[key]
+                self.batches[key] = n
+        if added:
+            self.notes.append(f"{len(added)} cases' final spread was wider than planned: {sum(added.values())} "
+                              "batches added until their bias tests could see the target")
+
+    # ---------------------------------------------------------------- timing pairs
+    def time_pairs(self, alpha_thr: float, tol: float) -> None:
+        """Interleaved batch pairs of the tied cases at their spp, timed only (their images are not
+        judged), in rounds until every tie's paired time ratio keeps its promise at ``alpha_thr``
+        or has TIME_PAIRS_MAX x its main pairs. Each round reads the spread of all pairs so far
+        (precision only: the rule never looks at the ratio itself)."""
+        def timed(c):
+            st, ref = self.stacks[c.key], self.refs[c.key][1]
+            return {"seconds": [float(s) for s in st.seconds] + self.time_seconds.get(c.key, []),
+                    "spp": st.spp, "pixels": ref.mask.size}
+        ties = [(a, b) for a, b in self.ties if a.key in self.stacks and b.key in self.stacks and a.key in self.refs
+                and b.key in self.refs and (self.stacks[a.key].n, self.stacks[a.key].spp)
+                == (self.stacks[b.key].n, self.stacks[b.key].spp)]    # (pairs after the main ones line up)
+        added = {}
+        for _ in range(TIME_ROUNDS):
+            tasks = []
+            for a, b in ties:
+                main = min(self.stacks[a.key].n, self.stacks[b.key].n)
+                done = len(self.time_seconds.get(a.key, []))
+                need = time_pairs_needed(timed(a), timed(b), alpha_thr, tol)
+                if need is None or need <= main + done or main + done >= TIME_PAIRS_MAX * main:
+                    continue
+                upto = min(need, TIME_PAIRS_MAX * main) - main
+                for c in (a, b):
+                    tasks += self._tasks(c, "time", upto, self.stacks[c.key].spp, start=done)
+                added[a.key] = upto
+            if not tasks:
+                break
+            got = self.runner.run(self._interleaved(tasks), "timing pairs")
+            if any((t.case_id, "time", t.idx) not in got for t in tasks):   # a batch failed: keep what is whole
+                self.notes.append("timing pairs: a batch failed; the time ratio uses the pairs before it")
+                break
+            for t in sorted(tasks, key=lambda t: t.idx):
+                self.time_seconds.setdefault(t.case_id, []).append(float(got[(t.case_id, "time", t.idx)].seconds))
+        if added:
+            self.notes.append(f"timing pairs: {sum(added.values())} more interleaved batch pairs over {len(added)} "
+                              f"comparisons, so that a time ratio of {1 + TIME_PROMISE * tol:g} is worse with 99% power")
+        for a, b in ties:
+            need = time_pairs_needed(timed(a), timed(b), alpha_thr, tol)
+            have = self.stacks[a.key].n + len(self.time_seconds.get(a.key, []))
+            if need is not None and need > have:
+                self.notes.append(f"{a.name} / {b.spec.display or b.spec.label}: the time ratio's spread would need "
+                                  f"{need} batch pairs for the promise, {have} rendered (at most {TIME_PAIRS_MAX}x the "
+                                  "main pairs): its time verdict may be inconclusive")
 
     # ---------------------------------------------------------------- a case's rows
     def case_rows(self, c, notes: list) -> list:
@@ -306,33 +421,3 @@ def _stops(rows, settings) -> bool:
     stat = [r for r in rows if r.status != "SKIP" and r.check.alpha > 0]
     return settings.tolerance > 0 and bool(stat) and all(r.status == "PASS" for r in stat) \
         and any(r.promises_bias for r in stat)
-
-
-def _extensions(rows, cases, batches, settings, prof, a2: float) -> dict:
-    """Cases to render more batches for at the second look, and their new batch counts: a case
-    none of whose rows failed, with a bias row that was INCONCLUSIVE for want of samples (not for
-    non-normal batch means: those need their own, larger number of batches, which they report),
-    gets the fewest batches (at its spp, up to EXTEND_MAX times its first look's) with which its
-    current spread would reach the target at the second look's threshold ``a2`` (the same margin
-    for the final spread as the plan)."""
-    by_case: dict = {}
-    for r in rows:
-        by_case.setdefault(r.key, []).append(r)
-    target = settings.tolerance or settings.target_bias
-    out = {}
-    for c in cases:
-        rs = by_case.get(c.key, [])
-        if not rs or any(r.status == "FAIL" for r in rs) or c.key not in batches:
-            continue
-        inc = [r for r in rs if r.status == "INCONCLUSIVE" and r.promises_bias and r.needs_spp is not None]
-        if not inc:
-            continue
-        r = inc[0]
-        B1 = batches[c.key]
-        sd = float(r.check.se) * math.sqrt(B1)
-        for B in range(B1 + 1, EXTEND_MAX * B1 + 1):
-            if extension_reaches(sd, B, a2, target):
-                out[c.key] = B
-                break
-    return out
-

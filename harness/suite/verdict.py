@@ -131,8 +131,12 @@ def pair_row(p, stacks, skips, refs, alpha) -> Row:
     return Row(p.name, r)
 
 
-def comparison_rows(a_case, b_case, stacks, skips, refs, settings) -> list:
-    """Two-sample tests of a case against a second renderer on the same scene."""
+def comparison_rows(a_case, b_case, stacks, skips, refs, settings, pilots=None) -> list:
+    """Two-sample tests of a case against a second renderer on the same scene. The per-pixel
+    Welch tests, like the one-sample ones, need near-normal pixel means on both sides (each
+    side's per-sample skewness from its pilot, else from its batch means): where they are not,
+    the row is a SKIP with the samples it would need (a max-|z| over many pixels is where a
+    skewed t's heavy tail shows first)."""
     alpha = settings.alpha
     a, b = stacks.get(a_case.key), stacks.get(b_case.key)
     label = f"{a_case.name}  vs  {b_case.renderer}"
@@ -142,14 +146,22 @@ def comparison_rows(a_case, b_case, stacks, skips, refs, settings) -> list:
     mask = refs[a_case.key][1].mask
     rows = [Row(label, checks.welch_global(a.means, b.means, mask, alpha, tolerance=settings.tolerance))]
     if a_case.independent_pixels:
-        rows.append(Row(label, checks.welch_pixels(a.means, b.means, mask, alpha)))
+        why = ""
+        for case, st in ((a_case, a), (b_case, b)):
+            pilot = (pilots or {}).get(case.key)
+            skew = pilot.skewness if pilot is not None and pilot.skewness is not None else \
+                st.batch_mean_skewness() * math.sqrt(st.spp)
+            ok, w = checks.pixel_skew_ok(skew, st.n * st.spp)
+            why = why or ("" if ok else f"{case.renderer}: {w}")
+        rows.append(skip_row(label, "welch-pixels", why, alpha) if why else
+                    Row(label, checks.welch_pixels(a.means, b.means, mask, alpha)))
     return rows
 
 
 def decide(rows: list, settings, *, alpha: float | None = None, m: int | None = None) -> list:
     """Holm at ``alpha`` (default the run's) over every statistical p-value (a check with alpha
     > 0) of ``rows``, as one family of ``m`` tests (default: these; more when ``rows`` are the
-    cases decided again at a second look, the others counting as p = 1); deterministic checks
+    cases decided at an interim look, the others counting as p = 1); deterministic checks
     (alpha 0) decide on their own; then each bias test that did not reject is held to its
     promise at Holm's strictest threshold alpha / m (:func:`_promise`)."""
     alpha = settings.alpha if alpha is None else alpha
@@ -168,8 +180,22 @@ def decide(rows: list, settings, *, alpha: float | None = None, m: int | None = 
             rows[i] = replace(r, status="PASS" if r.check.passed else "FAIL")
     threshold = alpha / max(m, 1)
     return [_promise(r, threshold, settings) if r.promises_bias else
-            _consistency(r, threshold, settings) if r.check.extra.get("rungs") and r.status != "SKIP" else r
+            _consistency(r, threshold, settings) if r.check.extra.get("rungs") and r.status != "SKIP" else
+            _pixel_promise(r, threshold) if r.check.extra.get("pixel_rel_se") and r.status != "SKIP" else r
             for r in rows]
+
+
+def _pixel_promise(r: Row, a: float) -> Row:
+    """The per-pixel test's promise at Holm's strictest threshold ``a``: the relative bias in one
+    pixel (of the median tested pixel's spread) that its largest-|z| test detects with 99% power
+    (Sidak over the tested pixels: each at 1 - (1 - a)^(1/K))."""
+    c = r.check
+    k, dof = max(int(c.extra.get("tested") or 1), 1), c.dof
+    a_px = -math.expm1(math.log1p(-a) / k)
+    det = detectable_bias(float(c.extra["pixel_rel_se"]), dof, a_px)
+    return replace(r, detectable=det, check=replace(c, message=(
+        f"{c.message}; detects a relative bias of {det:.3g} in one pixel (the median tested pixel's spread) "
+        "with 99% power at the Holm threshold")))
 
 
 CONSISTENCY_WORDS = ("UNBIASED", "CONSISTENT", "INCONSISTENT", "INCONCLUSIVE")

@@ -62,7 +62,7 @@ def test_a_uniform_image_is_unchanged_by_any_filter():
         assert r.mask.all() and np.allclose(r.value, e.reference(s).value, rtol=1e-12)
 
 
-@pytest.mark.parametrize("filt, wrong", [("gaussian:0.5", "gaussian:0.55"),
+@pytest.mark.parametrize("filt, wrong", [pytest.param("gaussian:0.5", "gaussian:0.55", marks=pytest.mark.slow),  # (30-50 s)
                                          ("mitchell:0.3333333333333333,0.3333333333333333", "mitchell:1,0"),
                                          ("tent:1@open", "tent:1.1@open")])
 def test_the_filtered_measurement_is_what_splatting_samples_converges_to(filt, wrong):

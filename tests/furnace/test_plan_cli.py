@@ -46,14 +46,20 @@ def test_the_plan_is_the_one_the_run_uses(runs):
 
 
 def test_what_sets_the_spp_is_named(runs):
-    plan, _, _ = runs
-    # the light over a plane: the image-mean test's need; the closed furnace: the per-pixel tests'
-    # floor for near-normal pixel means (what issue 26 will replace by the pixel tests' own promise)
+    from harness.suite.plan import PIXEL_FLOOR_MAX
+    plan, run, _ = runs
+    # the light over a plane: the image-mean test's need. The closed furnace under MIS: its mean
+    # needs little, and near-normal pixel means for the per-pixel tests would need far more than
+    # PIXEL_FLOOR_MAX x that: the plan does not grant it, says so, and the run skips those tests
+    # with the samples they would need
     assert plan["plans"]["sphere-light-plane / mis-power"]["set_by"] == "image-mean"
-    assert plan["plans"]["closed-furnace-0.5 / mis-power"]["set_by"] == "pixel skew floor"
+    cf = plan["plans"]["closed-furnace-0.5 / mis-power"]
+    assert cf["set_by"] == "profile minimum" and cf["pixel_tests_would_need_spp"] > PIXEL_FLOOR_MAX * cf["spp"]
+    px = [r for r in run["results"] if r["case"] == "closed-furnace-0.5 / mis-power" and r["name"] == "pixels"]
+    assert px and px[0]["status"] == "SKIP" and "needs ~" in px[0]["message"]
     for p in plan["plans"].values():
-        if p["set_by"] == "image-mean":    # the plan's own need, above the limit by the t and margin factors
-            assert 1.0 < p["planned_over_limit"] < 4.0
+        if p["set_by"] == "image-mean":    # the plan's own need, above the limit by the t factors
+            assert 1.0 < p["planned_over_limit"] < 2.5
 
 
 def test_samples_over_the_limit_is_recomputable_from_se(runs):

@@ -200,3 +200,82 @@ def test_a_file_that_is_not_a_baseline_is_one_line(tmp_path, capsys):
     p.write_text(json.dumps({"format": "something"}))
     assert main(["compare", str(p), str(p)]) == 2
     assert "not a furnace baseline" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- the time promise of --render
+def _pairs(rng, n, ratio, sd):
+    """Two sides' statistics of n interleaved batch pairs: the new side ``ratio`` x slower, each
+    pair's log difference with spread ``sd`` (a common per-pair factor cancels)."""
+    common = np.exp(rng.normal(0, 0.3, n))
+    tb = common * np.exp(rng.normal(0, sd / math.sqrt(2), n))
+    tn = ratio * common * np.exp(rng.normal(0, sd / math.sqrt(2), n))
+    side = {"spp": 16, "pixels": 144}
+    return {**side, "seconds": (tb * 16 * 144).tolist()}, {**side, "seconds": (tn * 16 * 144).tolist()}
+
+
+def test_time_pairs_needed_is_the_fewest_that_keep_the_promise():
+    from harness.compare import TIME_PROMISE, time_pairs_needed
+    from harness.stats.power import detectable_bias
+    rng = np.random.default_rng(7)
+    b, n = _pairs(rng, 24, 1.0, 0.15)
+    d = np.log(np.array(n["seconds"])) - np.log(np.array(b["seconds"]))
+    sd, a, tol = d.std(ddof=1), 0.01 / 6, 0.10
+    need = time_pairs_needed(b, n, a, tol)
+    room = math.log1p(TIME_PROMISE * tol) - math.log1p(tol)
+    assert detectable_bias(sd / math.sqrt(need), need - 1, a) <= room
+    assert detectable_bias(sd / math.sqrt(need - 2), need - 3, a) > room      # (the search steps by ~2%)
+    assert time_pairs_needed({**b, "seconds": b["seconds"][:1]}, n, a, tol) is None
+    # twice the spread, about four times the pairs (the squared ratio of the spreads drawn, to the
+    # t quantiles' change)
+    b2, n2 = _pairs(rng, 24, 1.0, 0.30)
+    d2 = np.log(np.array(n2["seconds"])) - np.log(np.array(b2["seconds"]))
+    assert time_pairs_needed(b2, n2, a, tol) / need == pytest.approx((d2.std(ddof=1) / sd) ** 2, rel=0.15)
+
+
+@pytest.mark.parametrize("ratio, worse_at_least, worse_at_most", [(1.2, 0.97, 1.0), (1.0, 0.0, 0.01)])
+def test_pairs_planned_by_their_spread_keep_the_promise_and_the_level(ratio, worse_at_least, worse_at_most):
+    """The rule of compare --render on draws of known truth: 24 pairs, then rounds of as many as
+    time_pairs_needed asks from the spread of all pairs so far. A slowdown of twice the tolerance
+    (x1.2) is worse in at least 97% of 400 draws (the promise is 99%: 398 here; the 24 pairs
+    alone give 61); a renderer of the same speed is worse in at most 1% (the level, 0.01: 0)."""
+    from harness.compare import time_pairs_needed
+    from harness.suite.run import TIME_ROUNDS
+    rng = np.random.default_rng(8)
+    worse = 0
+    for _ in range(400):
+        b, n = _pairs(rng, 24, ratio, 0.2)
+        for _ in range(TIME_ROUNDS):
+            need, have = time_pairs_needed(b, n, 0.01 / 3, 0.10), len(b["seconds"])
+            if need <= have:
+                break
+            b2, n2 = _pairs(rng, need - have, ratio, 0.2)
+            b["seconds"] += b2["seconds"]
+            n["seconds"] += n2["seconds"]
+        base, new = _stats(rng), _stats(rng)          # (bias and variance: the two other measures of Holm's 3)
+        base["seconds"], new["seconds"] = b["seconds"], n["seconds"]
+        base["spp"] = new["spp"] = 16
+        c = compare({"c": base}, {"c": new}, time="paired")
+        worse += {m.name: m for m in c.cases[0].measures}["time"].word == "worse"
+    assert worse_at_least * 400 <= worse <= worse_at_most * 400, worse
+
+
+@pytest.mark.slow           # (30 s: some hundreds of timing pairs on a busy machine)
+def test_compare_render_times_a_slower_renderer_as_worse_and_its_twin_not(tmp_path, capsys, monkeypatch):
+    """compare --render, interleaved: the planted 20% slower renderer is worse in time (and the same
+    in bias), timing pairs added where the main pairs could not keep the promise; the same renderer
+    under another name is not worse."""
+    from pathlib import Path
+    monkeypatch.syspath_prepend(str(Path(__file__).parents[1] / "fixtures"))
+    out = {}
+    for new in ("slowed", "twin"):
+        rc = main(["compare", "--render", "python:planted:correct", f"python:planted:{new}", "--scenes",
+                   "closed-furnace-0.5", "--workers", "1", "--store", str(tmp_path / "s"), "--no-progress",
+                   "--json", str(tmp_path / f"{new}.json")])
+        out[new] = rc, json.loads((tmp_path / f"{new}.json").read_text())
+    rc, doc = out["slowed"]
+    m = {x["name"]: x for x in doc["cases"][0]["measures"]}
+    assert rc == 1 and m["time"]["verdict"] == "worse" and m["bias"]["verdict"] == "same", m
+    assert any("timing pairs" in n for n in doc["notes"]), doc["notes"]      # (24 main pairs cannot keep it)
+    rc, doc = out["twin"]
+    m = {x["name"]: x for x in doc["cases"][0]["measures"]}
+    assert rc != 1 and m["time"]["verdict"] != "worse", m

@@ -22,25 +22,30 @@ def _diagnose(tmp_path, renderer, scene, *extra):
     return json.loads(out.read_text())["diagnosis"]
 
 
-# (renderer, scene, the one component the diagnosis must name, a phrase of its conclusion)
+# (renderer, scene, the components the diagnosis must name, a phrase of its conclusion). The MIS
+# weights that leave out the light-selection probability are wrong in two places the axes see: the
+# MIS weights (each technique alone is right) and the light selection (one light picked at random)
 PLANTED = [
-    ("reference:broken:light-pdf-x2", "disk-light-plane", "light-sampling", "light sampling"),
-    ("reference:broken:mis-ignores-pick", "rect-lights-plane", "light-selection", "one light is picked at random"),
-    ("reference:broken:no-rr-division", "closed-furnace-0.5", "russian-roulette", "with Russian roulette and right"),
-    ("python:planted:one_quadrant", "closed-furnace-0.5", "region:top-left quadrant", "top-left quadrant"),
-    ("python:planted:from_depth_3", "closed-furnace-0.5", "depth>=3", "from vertex 3 on"),
-    ("python:planted:several_lights", "rect-lights-plane", "light-selection", "one light is picked at random"),
+    ("reference:broken:light-pdf-x2", "disk-light-plane", {"light-sampling"}, "light sampling"),
+    ("reference:broken:mis-ignores-pick", "rect-lights-plane", {"light-selection", "mis-weights"},
+     "one light is picked at random"),
+    ("reference:broken:no-rr-division", "closed-furnace-0.5", {"russian-roulette"}, "with Russian roulette and right"),
+    ("python:planted:one_quadrant", "closed-furnace-0.5", {"region:top-left quadrant"}, "top-left quadrant"),
+    ("python:planted:from_depth_3", "closed-furnace-0.5", {"depth>=3"}, "from vertex 3 on"),
+    ("python:planted:several_lights", "rect-lights-plane", {"light-selection", "mis-weights"},
+     "one light is picked at random"),
 ]
 # components that are not a place in the renderer but a description of where the bias shows
 DESCRIPTIVE = {"shared", "1/N"}
 
 
-@pytest.mark.parametrize("renderer, scene, component, phrase", PLANTED, ids=[p[0].split(":")[-1] for p in PLANTED])
-def test_a_planted_defect_is_named_and_nothing_else(tmp_path, renderer, scene, component, phrase):
+@pytest.mark.parametrize("renderer, scene, components, phrase", PLANTED, ids=[p[0].split(":")[-1] for p in PLANTED])
+def test_a_planted_defect_is_named_and_nothing_else(tmp_path, renderer, scene, components, phrase):
     d = _diagnose(tmp_path, renderer, scene)
+    depth = any(c.startswith("depth") for c in components)
     named = [c for c in d["components"] if c not in DESCRIPTIVE and not c.startswith("depth>=")] \
-        + [c for c in d["components"] if c.startswith("depth>=") and component.startswith("depth")]
-    assert component in d["components"] and set(named) == {component}, (d["components"], d["conclusion"])
+        + [c for c in d["components"] if c.startswith("depth>=") and depth]
+    assert components <= set(d["components"]) and set(named) == components, (d["components"], d["conclusion"])
     assert phrase in d["conclusion"]
     assert d["base"]["status"] == "FAIL"
 
@@ -95,13 +100,13 @@ def test_mitsubas_closed_furnace_bias_is_traced_to_its_mis_weights(tmp_path):
 def test_every_broken_variant_is_diagnosed_to_its_component(tmp_path, name):
     """The README's table: each broken variant on each of its target scenes."""
     from estimators.variants import BROKEN
-    expect = {"no-rr-division": "russian-roulette", "no-cos": "shared", "light-pdf-x2": "light-sampling",
-              "mis-ignores-pick": "light-selection", "cosine-as-uniform": "bsdf-sampling",
-              "no-env-weight": "light-sampling"}[name]
+    expect = {"no-rr-division": {"russian-roulette"}, "no-cos": {"shared"}, "light-pdf-x2": {"light-sampling"},
+              "mis-ignores-pick": {"light-selection", "mis-weights"}, "cosine-as-uniform": {"bsdf-sampling"},
+              "no-env-weight": {"light-sampling"}}[name]
     for scene in BROKEN[name].targets:
         d = _diagnose(tmp_path, f"reference:broken:{name}", scene)
         named = {c for c in d["components"] if not c.startswith("depth>=") and c not in DESCRIPTIVE - {"shared"}}
-        assert named == {expect}, (scene, d["components"], d["conclusion"])
+        assert named == expect, (scene, d["components"], d["conclusion"])
 
 
 @pytest.mark.slow

@@ -137,8 +137,12 @@ def _pixel_tests(means, reference, mask, alpha, testable, variances, spp, name):
     p_max = sidak(p_min, m_tests)
     zt = np.abs(z[random_px])
     zmax = float(np.max(zt)) if zt.size else 0.0
+    # the promise's scale: the median tested pixel's standard error relative to its value
+    rel = np.abs(se[random_px] / np.where(r[random_px] != 0, r[random_px], np.nan))
+    rel = rel[np.isfinite(rel)]
     res_max = CheckResult(
         f"{name}-max-z", zmax, p_max, alpha, p_max > alpha,
         f"largest |z| = {zmax:.3g} over {m_tests} pixels (Sidak){where}",
-        dof=B - 1, assumes_independent_pixels=True, maps={"z": zmap})
+        dof=B - 1, assumes_independent_pixels=True, maps={"z": zmap},
+        extra={"pixel_rel_se": float(np.median(rel)) if rel.size else None, "tested": k})
     return res_chi, res_max

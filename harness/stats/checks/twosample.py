@@ -55,19 +55,29 @@ def welch_global(means_a, means_b, mask, alpha: float, *, tolerance: float = 0.0
 def welch_pixels(means_a, means_b, mask, alpha: float, *, name: str = "welch-pixels") -> CheckResult:
     """Per-pixel Welch tests on channel averages, combined by the largest |z|
     (Sidak; assumes independent pixels). Pixels identical in every batch of
-    both renderers are untestable (see :func:`pixel_tests`)."""
+    both renderers are untestable (see :func:`pixel_tests`), and so are pixels
+    where one side is constant and the other is not."""
     a, b = means_a[:, mask, :].mean(2), means_b[:, mask, :].mean(2)
     diff, se, dof = _welch(a, b)
-    zero = se <= ROUNDING * np.maximum(np.abs(a.mean(0)), np.abs(b.mean(0)))
+    scale = np.maximum(np.abs(a.mean(0)), np.abs(b.mean(0)))
+    zero = se <= ROUNDING * scale
+    # a side constant in every batch where the other varies (all its samples zero: contributions
+    # rarer than the samples it drew) is no sample of a t statistic: the z would rest on the other
+    # side's spread alone and call a rare event a bias. Untested, and counted in the message.
+    const = ~zero & ((a.std(0, ddof=1) <= ROUNDING * scale) | (b.std(0, ddof=1) <= ROUNDING * scale))
+    off = zero | const
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(zero, 0.0, diff / np.where(zero, 1.0, se))
-    z, p = _t_to_z(t, np.where(np.isfinite(dof) & ~zero, dof, 1e6))
-    p = np.where(zero, 1.0, p)
+        t = np.where(off, 0.0, diff / np.where(off, 1.0, se))
+    z, p = _t_to_z(t, np.where(np.isfinite(dof) & ~off, dof, 1e6))
+    p = np.where(off, 1.0, p)
     zmap = np.full(mask.shape, np.nan)
-    zmap[mask] = np.where(zero, np.nan, z)
-    m = max(int((~zero).sum()), 1)
+    zmap[mask] = np.where(off, np.nan, z)
+    m = max(int((~off).sum()), 1)
     pm = sidak(float(p.min()), m) if p.size else 1.0
-    zmax = float(np.nanmax(np.abs(zmap))) if np.any(~zero) else 0.0
+    zmax = float(np.nanmax(np.abs(zmap))) if np.any(~off) else 0.0
+    nc = int(const.sum())
     return CheckResult(name, zmax, pm, alpha, pm > alpha,
-                       f"largest per-pixel Welch |z| = {zmax:.3g} over {m} pixels (Sidak)",
-                       assumes_independent_pixels=True, maps={"z": zmap})
+                       f"largest per-pixel Welch |z| = {zmax:.3g} over {m} pixels (Sidak)"
+                       + (f"; {nc} pixels untested (one side constant in every batch, the other not: contributions "
+                          "rarer than its samples)" if nc else ""),
+                       assumes_independent_pixels=True, maps={"z": zmap}, extra={"untested": nc})

@@ -260,6 +260,24 @@ def test_welch_pixels_fails_on_one_shifted_pixel():
     assert not r.passed and np.nanargmax(np.abs(r.maps["z"])) == np.ravel_multi_index((2, 3), (6, 6))
 
 
+def test_welch_pixels_leave_out_a_pixel_one_side_never_reached():
+    """A pixel whose samples were all zero on one side (a light that side's technique reaches
+    too rarely for its samples: found on a user scene, brdf against mis-power, 6 of 16 seeds
+    failing on one such pixel) is untested and counted, not a |z| from the other side's spread;
+    a shifted pixel that both sides reach still fails."""
+    rng = np.random.default_rng(33)
+    mask = np.ones((6, 6), bool)
+    a = 1 + rng.normal(0, 0.1, (32, 6, 6, 3))
+    b = 1 + rng.normal(0, 0.1, (32, 6, 6, 3))
+    a[:, 1, 1, :] = 0.0
+    b[:, 1, 1, :] = np.abs(rng.normal(0, 1e-3, (32, 3)))
+    r = checks.welch_pixels(a, b, mask, ALPHA)
+    assert r.passed and r.extra["untested"] == 1 and "1 pixels untested" in r.message
+    assert np.isnan(r.maps["z"][1, 1])
+    a[:, 4, 4, :] += 0.2
+    assert not checks.welch_pixels(a, b, mask, ALPHA).passed
+
+
 def test_seed_check_pass_exact_and_fail():
     rng = np.random.default_rng(32)
     ref = np.ones((3, 3, 3))

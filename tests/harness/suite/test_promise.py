@@ -10,7 +10,7 @@ import pytest
 from harness.stats import checks
 from harness.stats.power import detectable_bias
 from harness.suite import Settings
-from harness.suite.plan import extension_reaches, plan_case
+from harness.suite.plan import EXTEND_MAX, batches_to_reach, plan_case
 from harness.suite.cases import PROFILES, Case
 from harness.suite.verdict import EXIT_CODES, Row, Verdict, decide
 
@@ -116,27 +116,88 @@ class _Ref:
     mask = np.ones((1, 1), bool)
 
 
+def _rounds(rng, plan, true_var, a, target, bias=0.0, rounds=None, skew=0.0):
+    """Per-batch errors of a case run as the suite runs it: the plan's batches, then rounds of
+    batches_to_reach from the spread so far (never the mean), up to EXTEND_MAX x the plan."""
+    sd = math.sqrt(true_var / plan.spp)
+
+    def draw(n):
+        if skew:
+            z = rng.lognormal(0, skew, n)
+            z = (z - math.exp(skew ** 2 / 2)) / math.sqrt((math.exp(skew ** 2) - 1) * math.exp(skew ** 2))
+        else:
+            z = rng.normal(0, 1, n)
+        return bias + sd * z
+    from harness.suite.run import PRECISION_ROUNDS
+    g = draw(plan.batches)
+    for _ in range(PRECISION_ROUNDS if rounds is None else rounds):
+        n = batches_to_reach(g.std(ddof=1), len(g), a, target, EXTEND_MAX * plan.batches)
+        n = EXTEND_MAX * plan.batches if n is None else n
+        if n <= len(g):
+            break
+        g = np.concatenate([g, draw(n - len(g))])
+    return g
+
+
 @pytest.mark.parametrize("var", [0.02, 0.5])
-def test_the_plan_reaches_the_target_on_the_final_data(var):
-    """Batches drawn with the planned B x spp and the true variance: the detectable bias at the
-    threshold is within the target in >= 98% of runs; with the variance underestimated 4x (a
-    wrong plan) it is not, and the rows say INCONCLUSIVE instead of a PASS."""
+def test_the_plan_and_its_precision_rounds_reach_the_target_on_the_final_data(var):
+    """Batches drawn with the planned B x spp and the true variance: the plan alone aims at the
+    expected spread (about half the runs reach the target with its batches alone); with the
+    batches the precision rule adds, the detectable bias at the threshold is within the target
+    in >= 98% of 400 runs. With the variance underestimated 2x, the rounds still reach it."""
     a, target = 0.01 / 50, 0.01
     case = Case("open-furnace-diffuse", "reference:light", ("unbiased",), 1)
     p = plan_case(case, _Pilot(var), None, _Ref(), PROFILES["full"], a, target)
     assert not p.capped
     rng = np.random.default_rng(5)
 
-    def reached(plan, true_var):
-        g = rng.normal(0, math.sqrt(true_var / plan.spp), (400, plan.batches))
-        se = g.std(1, ddof=1) / math.sqrt(plan.batches)
-        return np.mean([detectable_bias(s, plan.batches - 1, a) <= target for s in se])
-    assert reached(p, var) >= 0.98
-    wrong = plan_case(case, _Pilot(var / 4), None, _Ref(), PROFILES["full"], a, target)
-    assert reached(wrong, var) < 0.5
-    # and the second look's rule agrees with the plan's: enough batches reach, fewer do not
+    def det(g):
+        return detectable_bias(g.std(ddof=1) / math.sqrt(len(g)), len(g) - 1, a)
+    alone = np.mean([det(_rounds(rng, p, var, a, target, rounds=0)) <= target for _ in range(400)])
+    assert 0.2 < alone < 0.8
+    assert np.mean([det(_rounds(rng, p, var, a, target)) <= target for _ in range(400)]) >= 0.98
+    wrong = plan_case(case, _Pilot(var / 2), None, _Ref(), PROFILES["full"], a, target)
+    assert np.mean([det(_rounds(rng, wrong, var, a, target)) <= target for _ in range(400)]) >= 0.98
+    # the rule asks for no batches where the spread is within the plan, more where it is wider
     sd = math.sqrt(var / p.spp)
-    assert extension_reaches(sd, p.batches, a, target) and not extension_reaches(sd, max(2, p.batches // 4), a, target)
+    assert batches_to_reach(0.9 * sd, p.batches, a, target, 4 * p.batches) == p.batches
+    assert batches_to_reach(1.3 * sd, p.batches, a, target, 4 * p.batches) > p.batches
+    assert batches_to_reach(3 * sd, p.batches, a, target, 4 * p.batches) is None
+
+
+@pytest.mark.parametrize("skew", [0.0, 0.5])
+def test_precision_rounds_keep_the_level_and_the_power(skew):
+    """The rule reads the spread only, so the t test after it keeps its level: a correct case (no
+    bias) rejects at a = 0.05 in at most 5% of 4000 runs (plus three binomial sd), normal or
+    lognormal-skewed batch means (a rule that reads the mean does not: 0.15); a bias at the target
+    rejects at the Holm threshold in >= 97% of 1000 runs (the promise is 99%)."""
+    from harness.stats.distributions import t_sf
+    var = 0.5
+    case = Case("open-furnace-diffuse", "reference:light", ("unbiased",), 1)
+    rng = np.random.default_rng(11)
+
+    def rejects(g, a):
+        t = g.mean() / (g.std(ddof=1) / math.sqrt(len(g)))
+        return 2 * float(t_sf(abs(t), len(g) - 1)) <= a
+    a = 0.05
+    p = plan_case(case, _Pilot(var), None, _Ref(), PROFILES["quick"], a, 0.01)
+    fp = np.mean([rejects(_rounds(rng, p, var, a, 0.01, skew=skew), a) for _ in range(4000)])
+    assert fp <= a + 3 * math.sqrt(a * (1 - a) / 4000), fp
+    if not skew:
+        # the test has teeth: a rule that reads the mean (more batches while the test does not reject)
+        # breaks the level (measured 0.15)
+        def peeking():
+            g = rng.normal(0, math.sqrt(var / p.spp), p.batches)
+            for _ in range(6):
+                if rejects(g, a) or len(g) >= EXTEND_MAX * p.batches:
+                    break
+                g = np.concatenate([g, rng.normal(0, math.sqrt(var / p.spp), p.batches // 2)])
+            return rejects(g, a)
+        assert np.mean([peeking() for _ in range(4000)]) > a + 3 * math.sqrt(a * (1 - a) / 4000)
+    a = 0.01 / 50
+    p = plan_case(case, _Pilot(var), None, _Ref(), PROFILES["quick"], a, 0.01)
+    power = np.mean([rejects(_rounds(rng, p, var, a, 0.01, bias=0.01, skew=skew), a) for _ in range(1000)])
+    assert power >= 0.97, power
 
 
 def test_spending_sums_to_the_looks_alpha_and_early_looks_spend_little():
@@ -158,7 +219,9 @@ def test_a_failing_case_stops_at_an_interim_look(tmp_path):
     rows = {r.case: r for r in v.rows if r.check.name == "image-mean"}
     bad, good = rows["disk-light-plane / broken:light-pdf-x2"], rows["disk-light-plane / light"]
     assert bad.status == "FAIL" and good.status == "PASS"
-    assert bad.batches == 8 < good.batches
+    from harness.suite.plan import look_batches
+    first = look_batches(v.plans["disk-light-plane / broken:light-pdf-x2"]["batches"])[0]
+    assert bad.batches == first < good.batches and first <= v.plans["disk-light-plane / light"]["batches"] // 4 + 1
     assert any("stopped 1 cases early" in n for n in v.notes)
 
 
