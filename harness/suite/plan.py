@@ -63,7 +63,7 @@ times its plan's (:func:`batches_to_reach`)."""
 PIXEL_FLOOR_MAX = 8
 """The per-pixel tests' calibration needs near-normal pixel means (:func:`checks.pixel_skew_ok`);
 for heavy-tailed samples that can be hundreds of times what the image-mean test needs (a
-closed furnace under MIS: 565x). A plan grants it up to this many times the case's other need;
+closed furnace under MIS: 1585 spp per batch against the profile's 8). A plan grants it up to this many times the case's other need;
 beyond, the per-pixel tests are skipped with the samples they would need (they cannot be
 calibrated with fewer), and the plan says so."""
 
