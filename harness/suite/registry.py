@@ -122,6 +122,17 @@ def _unbiased(d: CaseData, settings) -> list:
     return [Row(c.name, res)]
 
 
+def pixel_skew_problem(st, pilot) -> str:
+    """Why per-pixel t tests on these batches would not be calibrated ("" if they would): the
+    per-sample skewness from the pilot's third moments, or without them the pooled skewness of
+    standardised batch means of the main batches scaled to one sample, against the samples behind
+    each pixel mean (:func:`checks.pixel_skew_ok`)."""
+    skew = pilot.skewness if pilot is not None and pilot.skewness is not None else \
+        st.batch_mean_skewness() * math.sqrt(st.spp)
+    ok, why = checks.pixel_skew_ok(skew, st.n * st.spp)
+    return "" if ok else why
+
+
 def _pixels(d: CaseData, settings) -> list:
     c, st, ref, pilot = d.case, d.st, d.ref, d.pilot
     alpha = settings.alpha
@@ -133,13 +144,8 @@ def _pixels(d: CaseData, settings) -> list:
     if not c.independent_pixels:
         return [skip_row(c.name, "pixels", "the renderer does not guarantee independent pixels "
                                            "(--independent-pixels to combine pixel tests)", alpha)]
-    skew = pilot.skewness
-    if skew is None:
-        # no third moments: the pooled skewness of standardised batch means of
-        # the main batches, scaled to one sample (a single number for the image)
-        skew = st.batch_mean_skewness() * math.sqrt(st.spp)
-    ok, why = checks.pixel_skew_ok(skew, st.n * st.spp)
-    if not ok:
+    why = pixel_skew_problem(st, pilot)
+    if why:
         return [skip_row(c.name, "pixels", why, alpha)]
     testable = checks.testable_pixels(pilot.means, ref.value, ref.mask, pilot.variances, st.spp)
     chi, mz = checks.pixel_tests(st.means, ref.value, ref.mask, alpha, testable=testable)

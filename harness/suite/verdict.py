@@ -23,7 +23,7 @@ from ..io.exr import safe_name, write_zmap
 from ..stats import checks, multiple
 from ..stats.distributions import norm_isf, t_isf
 from ..stats.power import detectable_bias
-from .registry import run_check
+from .registry import pixel_skew_problem, run_check
 from .rows import STATUSES, CaseData, Row, skip_row
 
 __all__ = ["STATUSES", "EXIT_CODES", "Row", "Verdict", "CaseData", "case_rows", "pair_row", "comparison_rows", "decide",
@@ -148,11 +148,8 @@ def comparison_rows(a_case, b_case, stacks, skips, refs, settings, pilots=None) 
     if a_case.independent_pixels:
         why = ""
         for case, st in ((a_case, a), (b_case, b)):
-            pilot = (pilots or {}).get(case.key)
-            skew = pilot.skewness if pilot is not None and pilot.skewness is not None else \
-                st.batch_mean_skewness() * math.sqrt(st.spp)
-            ok, w = checks.pixel_skew_ok(skew, st.n * st.spp)
-            why = why or ("" if ok else f"{case.renderer}: {w}")
+            w = pixel_skew_problem(st, (pilots or {}).get(case.key))
+            why = why or (f"{case.renderer}: {w}" if w else "")
         rows.append(skip_row(label, "welch-pixels", why, alpha) if why else
                     Row(label, checks.welch_pixels(a.means, b.means, mask, alpha)))
     return rows
