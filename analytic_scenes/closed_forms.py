@@ -181,18 +181,23 @@ def ggx_albedo(mu_o, alpha: float, n_theta: int = 256, n_phi: int = 256, shadowi
     # d omega_m = sin(theta_m) d theta_m dphi; d theta_m = cos^2 dtan
     jac = sin_m * cos_m**2 * dtan
     phi, wp = gauss_legendre(n_phi, 0.0, 2 * math.pi)
+    # the integrand depends on phi through cos(phi) alone, and the Gauss-Legendre nodes on
+    # [0, 2 pi] pair up as phi and 2 pi - phi with equal weights: half of them, weighted twice
+    half = n_phi // 2
+    if n_phi % 2 == 0:
+        phi, wp = phi[:half], 2.0 * wp[:half]
+    # wo = (sin theta_o, 0, cos theta_o): wo . m = sin_m cos(phi) sin_o + cos_m mu_o
+    sx = sin_m[:, None] * np.cos(phi)[None, :]
+    cz = np.broadcast_to(cos_m[:, None], sx.shape)
+    dj = (ggx_d(cos_m, alpha) * jac)[:, None]
     out = np.empty(len(mu_o))
     for k, mo in enumerate(mu_o):
         so = math.sqrt(max(0.0, 1 - mo * mo))
-        wo = np.array([so, 0.0, mo])
-        m = np.stack([sin_m[:, None] * np.cos(phi)[None, :], sin_m[:, None] * np.sin(phi)[None, :],
-                      np.broadcast_to(cos_m[:, None], (n_theta, n_phi))], axis=-1)
-        wom = m @ wo
-        wi_z = 2 * wom * m[..., 2] - mo
+        wom = sx * so + cz * mo
+        wi_z = 2 * wom * cz - mo
         ok = (wi_z > 0) & (wom > 0)
-        val = ggx_d(cos_m, alpha)[:, None] * ggx_g2(mo, np.where(ok, wi_z, 1.0), alpha, shadowing) * wom / mo
-        val = np.where(ok, val, 0.0) * jac[:, None]
-        out[k] = wu @ val @ wp
+        val = dj * ggx_g2(mo, np.where(ok, wi_z, 1.0), alpha, shadowing) * wom / mo
+        out[k] = wu @ np.where(ok, val, 0.0) @ wp
     return out
 
 

@@ -26,8 +26,13 @@ def add_commands(sub):
     sp.add_argument("--spp", type=T.int_at_least("spp", 4), default=None,
                     help="a fixed top rung of the spp ladder instead of one sized from the budget (the renders "
                          "then depend on the seed alone: reproducible numbers but timing)")
-    sp.add_argument("--size", type=T.int_range("size", 4, 1024), default=32,
-                    help="image width and height, 4 to 1024 (default 32)")
+    sp.add_argument("--measure-cap", type=T.nonneg_float, default=1.0, metavar="SECONDS",
+                    help="a contestant's ladder reaches the spp where its relative RMSE is 1%% (so its time to 1%% "
+                         "is measured, not extrapolated) where one render there takes at most SECONDS (default 1; "
+                         "0: the budget alone sizes the ladders)")
+    sp.add_argument("--size", type=T.int_range("size", 4, 1024), default=16,
+                    help="image width and height, 4 to 1024 (default 16: the relative RMSE is per pixel, so a "
+                         "smaller image reaches 1%% sooner and more contestants' times to it are measured)")
     sp.add_argument("--alpha", type=T.alpha, default=0.01, help="significance of the ranking and bias tests")
     sp.add_argument("--seed", type=T.seed, default=0, help="an integer >= 0 (default 0)")
     sp.add_argument("--workers", type=T.positive_int, default=None, help="processes for our tracer (default: all cores)")
@@ -74,7 +79,7 @@ def cmd_bench(args) -> int:
     settings = BenchSettings(scenes=tuple(args.scenes) if args.scenes else None, specs=_specs(args),
                              budget=args.budget, rounds=args.rounds, size=args.size, seed=args.seed,
                              alpha=args.alpha, mitsuba=not args.no_mitsuba, workers=args.workers,
-                             spp=args.spp)
+                             spp=args.spp, measure_cap=args.measure_cap)
     T.check_outputs(files=(("--json", args.json),), dirs=(("--report", args.report),))
     life = RunLifecycle(RunStore(args.store), "bench", settings.to_dict(), resumable=False)
     with life.running() as run_id:

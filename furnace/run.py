@@ -29,6 +29,11 @@ def _common(sp):
                     help="render the pilots only and print each case's plan (batches x spp, the check that sets "
                          "the spp, predicted seconds, samples over the information limit) and the total; no run is "
                          "stored (with --json: the plan as JSON)")
+    sp.add_argument("--budget", type=T.positive_float("budget"), default=None, metavar="SECONDS",
+                    help="fit the run into SECONDS of wall time: after the pilots, say which cases the budget can "
+                         "verify at the target (cheapest first) and leave the rest out whole, each a SKIP row with "
+                         "what it would need; no case gets fewer samples than its plan (with --plan: the same choice, "
+                         "printed)")
     sp.add_argument("--consistent", action="store_true",
                     help="the renderer's estimator is consistent, not unbiased (progressive photon mapping, "
                          "Metropolis, a clamp that rises with N): judge whether its bias vanishes as N grows (a "
@@ -180,6 +185,7 @@ class RunOptions:
     scheduler: str | None = None
     baseline: str | None = None      # compare the run with this baseline (furnace validate --baseline)
     compare_args: object = None      # the comparison's options (the parsed command line)
+    budget: float | None = None      # --budget: which cases render (never how one is judged)
 
     def make_executor(self):
         """None (the local pool) or a started :class:`harness.dask.DaskExecutor`."""
@@ -194,7 +200,7 @@ class RunOptions:
 def options_from_args(args) -> RunOptions:
     return RunOptions(args.store, args.resume, args.workers, not args.no_progress, args.json, args.junit,
                       args.verbose, args.report, getattr(args, "executor", "local"), getattr(args, "scheduler", None),
-                      getattr(args, "baseline", None), args)
+                      getattr(args, "baseline", None), args, getattr(args, "budget", None))
 
 
 def scenes_from_args(args):
@@ -266,7 +272,8 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
         with life.running() as run_id:
             verdict = run_suite(plan.cases, plan.pairs, plan.comparisons, settings=settings, store=life.store,
                                 run_id=run_id, workers=opts.workers, observer=ProgressBar() if opts.progress else None,
-                                diagnostics_dir=life.store.diagnostics_dir(run_id), executor=executor)
+                                diagnostics_dir=life.store.diagnostics_dir(run_id), executor=executor,
+                                budget=opts.budget, announce=_announce)
     finally:
         if executor is not None:
             executor.close()
@@ -321,7 +328,8 @@ def _print_plan(opts: RunOptions, settings, plan, title: str) -> int:
             store = RunStore(d)
             rid = store.create_run(f"{settings.command} --plan", settings.key())
             out = plan_suite(plan.cases, plan.pairs, plan.comparisons, settings=settings, store=store, run_id=rid,
-                             workers=opts.workers, observer=ProgressBar() if opts.progress else None, executor=executor)
+                             workers=opts.workers, observer=ProgressBar() if opts.progress else None, executor=executor,
+                             budget=opts.budget)
     finally:
         if executor is not None:
             executor.close()
@@ -333,6 +341,13 @@ def _print_plan(opts: RunOptions, settings, plan, title: str) -> int:
     for line in plan_lines(out, title=title):
         print(line)
     return 0
+
+
+def _announce(choice: dict) -> None:
+    """--budget's choice, printed before the main batches render."""
+    from reports.verdict import budget_lines
+    for line in budget_lines(choice):
+        print(line, flush=True)
 
 
 def _print_next_steps(verdict, plan, settings) -> None:

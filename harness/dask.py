@@ -28,6 +28,18 @@ def available() -> bool:
     return True
 
 
+def _reachable(address: str, timeout: float) -> None:
+    """Raise OSError at once where a tcp:// scheduler's port refuses or its host does not resolve
+    (Dask's client retries a refused connection until its whole timeout, 30 s, has passed)."""
+    import socket
+    from urllib.parse import urlsplit
+    u = urlsplit(address if "://" in address else f"tcp://{address}")
+    if u.scheme != "tcp" or not u.hostname or u.port is None:
+        return                               # (another protocol: Dask's own connect decides)
+    with socket.create_connection((u.hostname, u.port), timeout=timeout):
+        pass
+
+
 class DaskExecutor:
     """``results(todo)`` like :class:`harness.runner.LocalPool`, on a Dask cluster. ``remote``:
     every task goes to the cluster, renderers handed to the API as Python objects too (pickled
@@ -45,6 +57,7 @@ class DaskExecutor:
         self._cluster = None
         try:
             if scheduler:
+                _reachable(scheduler, timeout)
                 self.client = Client(scheduler, timeout=timeout)
             else:
                 n = workers or os.cpu_count() or 1

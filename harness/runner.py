@@ -12,7 +12,6 @@ from __future__ import annotations
 import hashlib
 import os
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -117,29 +116,25 @@ def kill_pool(ex: ProcessPoolExecutor) -> None:
         p.join(timeout=5)
 
 
-@contextmanager
-def stop_on_interrupt(ex: ProcessPoolExecutor):
-    """Kill the pool's workers when an interrupt (Ctrl-C, SIGTERM) or an error leaves the block."""
-    try:
-        yield ex
-    except BaseException:
-        kill_pool(ex)
-        raise
-
-
 class LocalPool:
     """The default executor: this machine's processes (``workers`` of them), at most two tasks a
-    worker in flight, results as they finish."""
+    worker in flight, results as they finish. One pool serves every phase of a run (pilots,
+    looks, precision rounds), so its workers keep their renderers and compiled scenes between
+    phases; ``close()`` ends it."""
     name = "local"
 
     def __init__(self, workers: int | None = None):
         self.workers = workers if workers is not None else (os.cpu_count() or 1)
+        self._ex: ProcessPoolExecutor | None = None
 
     def results(self, todo: list):
         """(task, Batch or error string) for every task of ``todo``, in the order they finish. A
-        consumer that stops early (an interrupt, an error) kills the pool's workers."""
-        with ProcessPoolExecutor(max_workers=self.workers, initializer=default_signals) as ex, \
-                stop_on_interrupt(ex):
+        consumer that stops early (an interrupt, an error) kills the pool's workers (the next
+        phase starts a new pool)."""
+        if self._ex is None:
+            self._ex = ProcessPoolExecutor(max_workers=self.workers, initializer=default_signals)
+        ex = self._ex
+        try:
             pending: dict[Future, Task] = {}
             it = iter(todo)
             for t in it:
@@ -154,9 +149,15 @@ class LocalPool:
                     nxt = next(it, None)
                     if nxt is not None:
                         pending[ex.submit(_render_task, nxt)] = nxt
+        except BaseException:
+            self._ex = None
+            kill_pool(ex)
+            raise
 
     def close(self) -> None:
-        pass
+        if self._ex is not None:
+            ex, self._ex = self._ex, None
+            ex.shutdown(wait=True, cancel_futures=True)
 
 
 class Runner:
@@ -168,6 +169,7 @@ class Runner:
                  executor=None):
         self.store, self.run_id = store, run_id
         self.executor = executor if executor is not None else LocalPool(workers)
+        self._own = executor is None
         self.workers = getattr(self.executor, "workers", 1)
         self.observer = observer or _Silent()
         self.errors: dict[str, str] = {}
@@ -204,6 +206,11 @@ class Runner:
         finally:
             prog.close()
         return out
+
+    def close(self) -> None:
+        """End the processes of a pool this runner made (an executor handed in is its caller's)."""
+        if self._own:
+            self.executor.close()
 
     def _finish(self, t: Task, res, out, prog):
         if isinstance(res, str):

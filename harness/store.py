@@ -1,8 +1,14 @@
 """The run store: a SQLite index plus one ``.npz`` file per finished batch.
 
 Every batch is written the moment it finishes, atomically (temporary file,
-fsync, ``os.replace``), and only then indexed, so an interrupted run loses at
-most the batches that were still rendering. An interrupt (Ctrl-C, SIGTERM) that
+``os.replace``), and only then indexed, so an interrupted run loses at
+most the batches that were still rendering. A batch is not forced to disk
+(no fsync of its file, its index row committed with SQLite's ``synchronous =
+OFF``): a killed process loses nothing the OS was handed, and what a power cut
+could tear is caught by the batch's checksum and rendered again (its seed makes
+it the same batch); forcing each one cost more than rendering it (a quick-suite
+case: 12 ms a batch in commits and fsyncs against 8 ms of rendering). Run
+records and results are forced to disk as before. An interrupt (Ctrl-C, SIGTERM) that
 arrives while a batch is being committed is held until the file and its index
 row are both written, then delivered: a commit is never cut in half (one cut
 inside ``np.savez`` once turned Ctrl-C into a ``ValueError`` traceback). ``--resume`` reuses stored batches
@@ -171,9 +177,13 @@ class RunStore:
                 db.executescript(SCHEMA)
 
     @contextmanager
-    def _db(self):
+    def _db(self, forced: bool = True):
+        """A connection to the index, committed on leaving; ``forced=False``: its commit is not
+        forced to disk (a batch's row: see the module)."""
         try:
             db = sqlite3.connect(self.db_path, timeout=30)
+            if not forced:
+                db.execute("PRAGMA synchronous = OFF")
         except sqlite3.Error as e:
             raise FurnaceError(self._unreadable(e)) from None
         try:
@@ -359,8 +369,6 @@ class RunStore:
             try:
                 with os.fdopen(fd, "wb") as f:
                     np.savez(f, **arrays)
-                    f.flush()
-                    os.fsync(f.fileno())
                 os.replace(tmp, d / name)
             except BaseException:
                 if os.path.exists(tmp):
@@ -370,7 +378,7 @@ class RunStore:
                               str(Path(run_id) / name), meta)
 
     def _index_batch(self, run_id, case_id, purpose, idx, seed, spp, seconds, nonfinite, path, meta) -> None:
-        with self._db() as db:
+        with self._db(forced=False) as db:
             db.execute("INSERT OR REPLACE INTO batches VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                        (run_id, case_id, purpose, idx, seed, spp, seconds, nonfinite, path, meta))
 

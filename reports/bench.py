@@ -53,7 +53,9 @@ def _eff_text(r) -> str:
 
 
 def _short(x: float) -> str:
-    """3 significant digits, exponent without padding: 5.78e3."""
+    """3 significant digits, exponent without padding: 5.78e3 (an unbounded interval end: inf)."""
+    if x is None or not math.isfinite(x):
+        return "inf" if x is not None and x > 0 else "-"
     if x == 0 or 1e-2 <= abs(x) < 1e3:
         return f"{x:.3g}"
     m, e = f"{x:.2e}".split("e")
@@ -126,8 +128,15 @@ def print_bench(result: dict) -> None:
         con.print(f"skipped ({len(skipped)}):", markup=False)
         for scene, sk in skipped:
             con.print(f"  {scene} / {sk['name']}: {sk['reason']}", markup=False)
-    con.print("* extrapolated along N^-1/2 past the top rung; 'verdict 1%': the wall time the suite needs to "
-              "detect a 1% bias at 99% power (its planner, from these measurements)")
+    live = [r for sc in result["scenes"] for r in sc["contestants"] if "time_to_error" in r]
+    extra = [r for r in live if "extrapolated" in r["time_to_error"]["0.01"]["how"]]
+    cap = result.get("settings", {}).get("measure_cap")
+    con.print(f"time to 1% measured for {len(live) - len(extra)} of {len(live)} contestants"
+              + (f"; * extrapolated along N^-1/2 past the top rung, where one render at the spp reaching 1% takes "
+                 f"over {cap:g} s (--measure-cap)" if extra and cap else
+                 ("; * extrapolated along N^-1/2 past the top rung" if extra else "")), markup=False)
+    con.print("'verdict 1%': the wall time the suite needs to detect a 1% bias at 99% power (its planner, from these "
+              "measurements)", markup=False)
     con.print("cheapest per unit error (> significant at alpha, Holm over the scene's pairs; ~ within noise):")
     for sc in result["scenes"]:
         if sc["ranking"]["text"]:

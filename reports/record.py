@@ -49,7 +49,8 @@ def verdict_dict(verdict) -> dict:
                             if getattr(r, "over_limit", None) is not None else {}),
                          **r.check.to_dict()} for r in verdict.rows],
             **({"case_stats": verdict.stats} if getattr(verdict, "stats", None) else {}),
-            **({"plans": verdict.plans} if getattr(verdict, "plans", None) else {})})
+            **({"plans": verdict.plans} if getattr(verdict, "plans", None) else {}),
+            **({"budget": verdict.budget} if getattr(verdict, "budget", None) else {})})
 
 
 def write_json(verdict, path, extra: dict | None = None) -> None:

@@ -148,9 +148,32 @@ def summary_line(verdict) -> str:
     if not verdict.verified:
         return (f"nothing was verified: all {n['SKIP']} checks were skipped (run {verdict.run_id}; exit 3); "
                 "see each row's reason")
+    out = getattr(verdict, "budget", None) and verdict.budget.get("left_out")
+    left = f"; {len(out)} case(s) left out by --budget, not verified (exit 3)" if out else ""
     return (f"{n['PASS']} passed, {n['FAIL']} failed, {n['INCONCLUSIVE']} inconclusive, {n['SKIP']} skipped in "
             f"{verdict.seconds:.1f} s (run {verdict.run_id}); detectable bias <= {verdict.target_bias:g} (relative, "
-            f"99% power, Holm threshold) in {reached} of {bias} bias tests")
+            f"99% power, Holm threshold) in {reached} of {bias} bias tests{left}")
+
+
+def budget_lines(budget: dict | None) -> list:
+    """What ``--budget`` chose (see :meth:`harness.suite.run._Run.fit_budget`): the cases it
+    verifies at the target, the ones left out whole and what each would need."""
+    if not budget:
+        return []
+    v, out_ = budget["verified"], budget["left_out"]
+    lines = [f"--budget {budget['seconds']:g} s: verifies {len(v)} of {len(v) + len(out_)} planned cases at the target "
+             f"(predicted {budget['predicted_seconds']:.3g} s on {budget['workers']} process(es) after "
+             f"{budget['spent_seconds']:.3g} s of references and pilots; the harness's own "
+             f"{1e3 * budget['overhead_per_batch']:.2g} ms a batch counted)"]
+    if out_:
+        secs = [o["predicted_seconds"] for o in out_.values()]
+        more = "an unknown time" if any(s is None for s in secs) else f"~{sum(secs):.3g} s"
+        lines.append(f"--budget: {len(out_)} case(s) left out whole (never given fewer samples), each a SKIP row; "
+                     f"they would need {more} more:")
+        for name, o in sorted(out_.items(), key=lambda kv: -(kv[1]["predicted_seconds"] or math.inf)):
+            sec = "time unknown" if o["predicted_seconds"] is None else f"~{o['predicted_seconds']:.3g} s"
+            lines.append(f"  left out: {name}: {o['batches']} x {o['spp']} spp (set by {o['set_by']}), {sec}")
+    return lines
 
 
 def plan_lines(plan: dict, *, title: str) -> list:
@@ -180,6 +203,7 @@ def plan_lines(plan: dict, *, title: str) -> list:
                        f"{p['pixel_tests_would_need_spp']} spp per batch (over {PIXEL_FLOOR_MAX}x the case's other need)")
     for name, why in plan.get("skips", {}).items():
         out.append(f"skipped: {name}: {why}")
+    out += budget_lines(plan.get("budget"))
     for note in plan.get("notes", []):
         out.append(f"note: {note}")
     out.append("samples / n*: the plan's samples over the fewest a z test with known variance would need for the "

@@ -13,6 +13,10 @@ try:
 except ImportError:              # (hypothesis is a dev dependency; its tests are skipped without it)
     pass
 
+# The console's width for piped output is $COLUMNS (else reports.console.PIPE_WIDTH); pytest-xdist's
+# workers inherit COLUMNS=80, which wraps lines the tests read whole: every test sees the piped default.
+os.environ["COLUMNS"] = "160"
+
 # drjit keeps its kernel cache in $HOME/.drjit; keep tests from touching a user's home.
 os.environ.setdefault("DRJIT_CACHE_DIR", os.path.join(os.path.dirname(__file__), "..", ".pytest_cache", "drjit"))
 

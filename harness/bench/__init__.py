@@ -35,19 +35,22 @@ class BenchSettings:
     mitsuba: bool = True
     workers: int | None = None
     spp: int | None = None              # a fixed top rung (renders then depend on the seed alone)
+    measure_cap: float = 1.0            # seconds a render up to which the ladder reaches a 1% error
 
     def to_dict(self) -> dict:
         return {"scenes": list(self.scenes) if self.scenes else None,
                 "renderers": [s.text for s in self.specs] if self.specs else None, "budget": self.budget,
                 "rounds": self.rounds, "size": self.size, "seed": self.seed, "alpha": self.alpha,
-                "mitsuba": self.mitsuba, "workers": self.workers, "spp": self.spp, "errors": list(ERRORS), "budgets": list(BUDGETS)}
+                "mitsuba": self.mitsuba, "workers": self.workers, "spp": self.spp, "errors": list(ERRORS), "budgets": list(BUDGETS),
+                "measure_cap": self.measure_cap}
 
 
 def run_bench(settings: BenchSettings, observer=None) -> dict:
     t0 = time.perf_counter()
     cs = contestants(settings.scenes, settings.specs, size=settings.size, mitsuba=settings.mitsuba)
     traces = measure(cs, size=settings.size, rounds=settings.rounds, budget=settings.budget, seed=settings.seed,
-                     workers=settings.workers, observer=observer, top_spp=settings.spp)
+                     workers=settings.workers, observer=observer, top_spp=settings.spp,
+                     measure_cap=settings.measure_cap)
     rows = [summarise(tr, alpha=settings.alpha, size=settings.size) for tr in traces]
     finish(rows, alpha=settings.alpha)
     scenes = []

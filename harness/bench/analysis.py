@@ -123,6 +123,12 @@ def _at_budget(curve, budget):
     return rt * math.sqrt(tt / budget), "extrapolated along N^-1/2"
 
 
+def _exp(x: float) -> float:
+    """exp, infinite past the float range (a log efficiency whose rounds include a zero variance
+    spans hundreds of nats: its interval's top is unbounded, not an error)."""
+    return math.inf if x > 709.0 else math.exp(x)
+
+
 def _fit_cost(spp, seconds):
     """(overhead s per call, s per spp): least squares of wall time on spp, overhead >= 0."""
     x, y = np.asarray(spp, float), np.asarray(seconds, float)
@@ -161,6 +167,7 @@ def summarise(tr, *, alpha: float, size: int) -> dict:
     v, vlo, vhi = _t_interval(v_r, level)
     tau_r = S[:, -1] / top
     exact = bool(np.all(v_r < EXACT))
+    out["ladder_sized"] = getattr(tr, "meta_sizing", "by the budget")
     out.update(rounds=R, rungs=rungs, variance={"value": v, "ci": None if vlo is None else [max(vlo, 0.0), vhi],
                                                 "source": source, "exact": exact})
     out["variance_rounds"] = v_r.tolist()
@@ -174,7 +181,7 @@ def summarise(tr, *, alpha: float, size: int) -> dict:
     else:
         le = -np.log(np.maximum(v_r, 1e-300)) - np.log(tau_r)
         m, lo, hi = _t_interval(le, level)
-        out["efficiency"] = {"value": math.exp(m), "ci": None if lo is None else [math.exp(lo), math.exp(hi)],
+        out["efficiency"] = {"value": _exp(m), "ci": None if lo is None else [_exp(lo), _exp(hi)],
                              "log_rounds": le.tolist()}
     b, blo, bhi = _t_interval(Bs[:, -1], level)
     # an exact estimator's error is rounding, not a bias a user could see: not tested
@@ -302,7 +309,7 @@ def rank(rows, *, alpha: float) -> dict:
                 n = min(len(ea["log_rounds"]), len(eb["log_rounds"]))
                 d = np.asarray(ea["log_rounds"][:n]) - np.asarray(eb["log_rounds"][:n])
                 m, lo, hi = _t_interval(d, 1 - alpha)
-                p, ratio, ci = _t_p(d), math.exp(m), (None if lo is None else [math.exp(lo), math.exp(hi)])
+                p, ratio, ci = _t_p(d), _exp(m), (None if lo is None else [_exp(lo), _exp(hi)])
             pairs.append({"better": a["name"], "worse": b["name"], "ratio": ratio, "ci": ci, "p": p})
             ps.append(p)
     if ps:

@@ -31,12 +31,31 @@ from ..runner import batch_seeds, case_key, default_signals, kill_pool
 from ..renderers.spec import RendererSpec
 from ..suite.applicability import reference_for
 
-__all__ = ["Trace", "measure", "relative_errors", "PILOT_SPP", "MIN_TOP", "MAX_TOP", "RUNGS"]
+__all__ = ["Trace", "measure", "relative_errors", "PILOT_SPP", "MIN_TOP", "MAX_TOP", "RUNGS", "MEASURE_ERROR",
+           "MEASURE_MARGIN", "top_for_error"]
 
 PILOT_SPP = 16
 MIN_TOP, MAX_TOP = 64, 1 << 18
 RUNGS = 5
 """Rungs of the ladder: the top spp and up to four below it, each a quarter of the next."""
+MEASURE_ERROR = 0.01
+"""The relative RMSE whose time the bench measures rather than extrapolates, where one render at
+the spp that reaches it takes at most the measure cap (``furnace bench --measure-cap``)."""
+MEASURE_MARGIN = 2.0
+"""The top rung is sized for this many times the spp the pilot predicts for MEASURE_ERROR (the
+pilot's variance comes from 16 spp: the measured curve must cross the error, not stop short)."""
+
+
+def top_for_error(v: float, per_spp: float, cap: float, error: float = MEASURE_ERROR,
+                  overhead: float = 0.0) -> int | None:
+    """The top rung at which a contestant of per-sample relative variance ``v`` (``per_spp``
+    seconds a spp, ``overhead`` seconds a call) reaches relative RMSE ``error`` with MEASURE_MARGIN
+    to spare, if one render there takes at most ``cap`` seconds (else None: its time to ``error``
+    is extrapolated)."""
+    if not (math.isfinite(v) and v > 0 and cap > 0):
+        return None
+    top = max(MIN_TOP, int(math.ceil(MEASURE_MARGIN * v / (error * error))))
+    return top if overhead + top * per_spp <= cap and top <= MAX_TOP else None
 
 
 @dataclass
@@ -56,6 +75,8 @@ class Trace:
     error: str = ""
     meta: dict = field(default_factory=dict)
     ref: object = None
+    meta_sizing: str = "by the budget"
+    """What sized the ladder's top: the budget's share, or the spp that reaches MEASURE_ERROR."""
 
 
 def relative_errors(b: Batch, ref) -> tuple[float, float, float | None]:
@@ -119,11 +140,14 @@ def _ladder(top: int) -> list[int]:
 
 
 def measure(contestants, *, size: int, rounds: int, budget: float, seed: int, workers: int | None = None,
-            observer=None, top_spp: int | None = None) -> list[Trace]:
+            observer=None, top_spp: int | None = None, measure_cap: float = 0.0) -> list[Trace]:
     """Render every live contestant: a warm-up, a pilot that sizes its ladder so that its
-    rounds take about ``budget`` / (live contestants) seconds (or the ladder up to ``top_spp``,
-    which makes the renders depend on the seed alone), then ``rounds`` interleaved rounds of
-    the ladder. A renderer that fails is recorded with its one-line error and the others go on."""
+    rounds take about ``budget`` / (live contestants) seconds, or higher, to where its relative
+    RMSE reaches MEASURE_ERROR where one render there takes at most ``measure_cap`` seconds
+    (:func:`top_for_error`: that time is then measured, not extrapolated), or the ladder up to
+    ``top_spp`` (which makes the renders depend on the seed alone); then ``rounds`` interleaved
+    rounds of the ladder. A renderer that fails is recorded with its one-line error and the others
+    go on."""
     if workers is None:
         workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     live = [c for c in contestants if not c.skip]
@@ -147,14 +171,34 @@ def measure(contestants, *, size: int, rounds: int, budget: float, seed: int, wo
                 try:
                     r = _Contestant(scene_name, c.spec, size, pool, workers)
                     r.render(PILOT_SPP, seed ^ 0x5EED)                      # warm-up, untimed
-                    _, wall = r.render(PILOT_SPP, seed ^ 0xB10C)            # pilot: sizes the ladder
+                    pb, wall = r.render(PILOT_SPP, seed ^ 0xB10C)           # pilot: sizes the ladder
                 except FurnaceError as e:
                     tr.error = str(e)
                     continue
+                tr.ref = reference_for(entry, r.scene, c.spec.config())
                 per = max(wall / PILOT_SPP, 1e-9)
                 top = top_spp or 4 ** int(math.floor(math.log(max(0.75 * share / rounds / per, 1.0), 4)))
-                tr.rungs = _ladder(int(top) if top_spp else int(min(max(top, MIN_TOP), MAX_TOP)))
-                tr.ref = reference_for(entry, r.scene, c.spec.config())
+                if not top_spp:
+                    top = int(min(max(top, MIN_TOP), MAX_TOP))
+                    if measure_cap > 0:
+                        # a second pilot at 4x the spp: the call's overhead apart from its cost per spp
+                        # (the first one's wall over 16 spp is mostly overhead), and the variance from
+                        # four times the samples
+                        try:
+                            pb4, wall4 = r.render(4 * PILOT_SPP, seed ^ 0xB10D)
+                        except FurnaceError as e:
+                            tr.error = str(e)
+                            continue
+                        tau = (wall4 - wall) / (3 * PILOT_SPP)
+                        if tau <= 0:                 # (timing noise: the larger render's own cost per spp)
+                            tau = wall4 / (4 * PILOT_SPP)
+                        mse, _, mv = relative_errors(pb4, tr.ref)
+                        want = top_for_error(mv if mv is not None else mse * 4 * PILOT_SPP, tau, measure_cap,
+                                             overhead=max(wall - PILOT_SPP * tau, 0.0))
+                        if want is not None and want > top:
+                            top = want
+                            tr.meta_sizing = "to its 1% error"
+                tr.rungs = _ladder(int(top))
                 runs.append((tr, r))
             plan.append((entry, runs))
         total = sum(rounds * len(tr.rungs) for _, runs in plan for tr, _ in runs)

@@ -51,7 +51,7 @@ from .registry import LEVELS, level_purpose, level_spp
 
 __all__ = ["Plan", "pilot_variance", "plan_case", "render_cost", "expected_rows", "batches_to_reach", "LEVELS",
            "level_purpose", "level_spp", "TIMING_FACTOR", "EXTEND_MAX", "LOOK_FRACTIONS", "PIXEL_FLOOR_MAX",
-           "obf_spending", "look_batches", "needed_spp"]
+           "obf_spending", "look_batches", "needed_spp", "fit_budget", "budget_groups"]
 
 TIMING_FACTOR = 4
 """The timing batch renders this many times the pilot's spp."""
@@ -233,3 +233,41 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float, m
         plans.append(Plan(B, spp, capped, var, seconds, "profile cap" if capped else by, limit, pixel_spp))
     # a plan that reaches the target before one that does not; the quickest of those; else most batches
     return min(plans, key=lambda p: (p.capped, -p.batches if p.capped else p.seconds))
+
+
+def budget_groups(keys, linked) -> list:
+    """The cases a budget keeps or leaves out together: ``keys`` in groups joined by ``linked``
+    (pairs of keys judged together: a variance-order pair, a comparison, a tie), each group a
+    sorted list, in the order of its first key."""
+    parent = {k: k for k in keys}
+
+    def root(k):
+        while parent[k] != k:
+            parent[k] = parent[parent[k]]
+            k = parent[k]
+        return k
+    for a, b in linked:
+        if a in parent and b in parent:
+            parent[root(a)] = root(b)
+    groups: dict = {}
+    for k in keys:
+        groups.setdefault(root(k), []).append(k)
+    return list(groups.values())
+
+
+def fit_budget(seconds: dict, groups: list, budget: float, workers: int = 1) -> set:
+    """The cases a budget of ``budget`` wall seconds verifies: whole groups (:func:`budget_groups`),
+    cheapest first, while their predicted seconds (``seconds``: case key -> seconds of rendering in
+    one process; None: unknown, never fitted) spread over ``workers`` processes fit. Cheapest first
+    verifies the most cases a budget can (each case's plan is its own promise: a case is verified
+    at the target or left out whole, never given fewer samples)."""
+    cost = []
+    for g in groups:
+        s = [seconds.get(k) for k in g]
+        cost.append((math.inf if any(x is None or not math.isfinite(x) for x in s) else float(sum(s)), g))
+    kept, used = set(), 0.0
+    for c, g in sorted(cost, key=lambda x: x[0]):
+        if math.isfinite(c) and (used + c) / max(1, workers) <= budget:
+            kept.update(g)
+            used += c
+    return kept

@@ -6,6 +6,7 @@ Holm-Bonferroni over every statistical p-value of the run.
 """
 from __future__ import annotations
 
+import json
 import math
 import time
 from pathlib import Path
@@ -25,8 +26,8 @@ from .applicability import reference_for, skip_reason
 from .cases import PROFILES
 from .images import write_case_images
 from . import registry
-from .plan import (EXTEND_MAX, TIMING_FACTOR, batches_to_reach, expected_rows, level_purpose, level_spp,
-                   look_batches, obf_spending, plan_case)
+from .plan import (EXTEND_MAX, TIMING_FACTOR, batches_to_reach, budget_groups, expected_rows, fit_budget,
+                   level_purpose, level_spp, look_batches, obf_spending, plan_case)
 from .settings import Settings
 from .verdict import CaseData, Row, Verdict, case_rows, comparison_rows, decide, pair_row, skip_row, write_diagnostics
 
@@ -37,6 +38,10 @@ PRECISION_ROUNDS = 6
 TIME_ROUNDS = 6
 """Rounds of timing pairs (each reads the spread of all pairs so far)."""
 TIME_PAIRS_MAX = 16
+BUDGET_RESERVE = 0.1
+"""The share of what a --budget has left after the pilots that is kept for the precision rounds
+(the full profile adds about 2% more batches there; a case whose spread is far wider than planned,
+up to 4x its plan)."""
 """Timing pairs stop at this multiple of a comparison's main batch pairs."""
 
 
@@ -55,7 +60,8 @@ def _merge(cases, pairs, comparisons) -> list:
 
 def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: RunStore, run_id: str,
               workers: int | None = None, observer: Observer | None = None, diagnostics_dir=None,
-              executor=None, ties=(), interleave: bool = False, time_pairs: tuple | None = None) -> Verdict:
+              executor=None, ties=(), interleave: bool = False, time_pairs: tuple | None = None,
+              budget: float | None = None, announce=None) -> Verdict:
     """Pilot, plan, the main batches with their interim looks, more batches where the final spread
     is wider than planned, the decision, then images and notes. ``executor``: where batches render
     (default: the local process pool of ``workers``). ``ties``: pairs of cases that render the same
@@ -64,15 +70,33 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
     ``furnace compare --render`` times as pairs; the side that goes first alternates);
     ``time_pairs``: (Holm threshold, time tolerance) of a comparison of the tied cases: after the
     looks, more interleaved batch pairs, timed only, until their paired time ratio keeps the
-    comparison's time promise (:func:`harness.compare.time_pairs_needed`)."""
+    comparison's time promise (:func:`harness.compare.time_pairs_needed`). ``budget``: wall seconds
+    the run should fit in (:meth:`_Run.fit_budget`: the cases it cannot verify at the target are
+    left out whole, each a SKIP row saying what it would need); ``announce(choice)`` is handed
+    that choice (``Verdict.budget``) before any main batch renders."""
     t0 = time.perf_counter()
     run = _Run(settings, Runner(store, run_id, workers=workers, observer=observer, executor=executor),
                _merge(cases, pairs, comparisons), list(pairs), list(comparisons), ties=list(ties),
                interleave=interleave)
-    run.pilot_and_plan()
-    rows = run.main_batches()
-    if time_pairs is not None:
-        run.time_pairs(*time_pairs)
+    try:
+        run.pilot_and_plan()
+        if budget is not None:
+            overhead = run.probe_main()
+            run.fit_budget(budget, time.perf_counter() - t0, overhead,
+                           None if diagnostics_dir is None else Path(diagnostics_dir) / "budget.json")
+            run.deadline = t0 + budget
+            b = run.budget
+            run.notes.append(f"--budget {budget:g} s: {len(b['verified'])} of {len(b['verified']) + len(b['left_out'])} "
+                             f"planned cases verified at the target (predicted {b['predicted_seconds']:.3g} s on "
+                             f"{b['workers']} process(es)); {len(b['left_out'])} left out whole, each a SKIP row with what "
+                             "it would need")
+            if announce is not None:
+                announce(b)
+        rows = run.main_batches()
+        if time_pairs is not None:
+            run.time_pairs(*time_pairs)
+    finally:
+        run.runner.close()                  # (the processes end with the rendering)
     images = {}
     if diagnostics_dir is not None:
         # (absolute: a stored path must not depend on the folder the run was started from)
@@ -91,25 +115,39 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
             stats[c.name]["seconds"] += run.time_seconds[c.key]
             stats[c.name]["time_pairs"] = len(run.time_seconds[c.key])
     return Verdict(rows, settings.alpha, settings.target_bias, run_id, time.perf_counter() - t0, run.notes, images, data,
-                   stats, run.plan_summary())
+                   stats, run.plan_summary(), run.budget)
 
 
 def plan_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: RunStore, run_id: str,
-               workers: int | None = None, observer: Observer | None = None, executor=None) -> dict:
+               workers: int | None = None, observer: Observer | None = None, executor=None,
+               budget: float | None = None) -> dict:
     """The plan of a run without its main batches: each case's pilot (and timing batch) rendered,
     then ``{"plans": case name -> plan (run.plan_summary), "skips": case name -> reason,
-    "threshold": Holm's strictest alpha the plan aims at, "notes": [...]}``."""
+    "threshold": Holm's strictest alpha the plan aims at, "notes": [...]}``; with ``budget``, also
+    ``"budget"``: which cases it verifies and what the rest would need (:meth:`_Run.fit_budget`)."""
+    t0 = time.perf_counter()
     run = _Run(settings, Runner(store, run_id, workers=workers, observer=observer, executor=executor),
                _merge(cases, pairs, comparisons), list(pairs), list(comparisons))
-    run.pilot_and_plan()
-    # a renderer whose plan counts samples (ours) has no timing batch: one batch at each case's
-    # planned spp times it (a pilot's few samples are mostly the call's overhead)
-    probe = [t for c in run.live if c.key in run.plans and c.spec.adapter.capabilities.cost != "measured"
-             for t in run._tasks(c, "timing", 1, run.plans[c.key].spp)]
-    got = run.runner.run(probe, "timing") if probe else {}
+    try:
+        run.pilot_and_plan()
+        # a renderer whose plan counts samples (ours) has no timing batch: one batch at each case's
+        # planned spp times it (a pilot's few samples are mostly the call's overhead)
+        probe = [t for c in run.live if c.key in run.plans and c.spec.adapter.capabilities.cost != "measured"
+                 for t in run._tasks(c, "timing", 1, run.plans[c.key].spp)]
+        t1 = time.perf_counter()
+        got = run.runner.run(probe, "timing") if probe else {}
+    finally:
+        run.runner.close()
+    overhead = run.overhead_per_batch(list(got.values()), time.perf_counter() - t1)
     run.timings = {c.key: got.get((c.key, "timing", 0)) for c in run.live}
-    return {"plans": run.plan_summary(), "skips": {c.name: run.skips[c.key] for c in run.cases if run.skips[c.key]},
-            "threshold": settings.alpha / run.m, "notes": run.notes}
+    summary = run.plan_summary()
+    out = {"plans": summary, "skips": {c.name: run.skips[c.key] for c in run.cases if run.skips[c.key]},
+           "threshold": settings.alpha / run.m, "notes": run.notes}
+    if budget is not None:
+        # (the run itself renders the pilots again: they count as spent; --plan's own probe does not)
+        run.fit_budget(budget, t1 - t0, overhead)
+        out["budget"] = run.budget
+    return out
 
 
 class _Run:
@@ -145,6 +183,8 @@ class _Run:
         self.running: set = set()
         self.time_seconds: dict = {}
         self.side = {b.key: 1 for _, b in self.ties}
+        self.budget: dict | None = None
+        self.deadline = math.inf
 
     def _interleaved(self, tasks: list) -> list:
         """Tasks by batch index across cases; of a tied pair, the side that goes first alternates
@@ -208,17 +248,109 @@ class _Run:
             p = self.plans.get(c.key)
             if p is None:
                 continue
-            if c.spec.adapter.capabilities.cost == "measured":
-                seconds = p.seconds
-            else:                               # (one batch at the planned spp, where --plan rendered it)
-                timing = self.timings.get(c.key)
-                seconds = None if timing is None else p.batches * float(timing.seconds)
+            seconds = self.predicted_seconds(c)
             out[c.name] = {"batches": p.batches, "spp": p.spp, "set_by": p.set_by, "capped": p.capped,
                            "pixel_tests_would_need_spp": p.pixel_spp or None,
                            "predicted_seconds": seconds, "limit_spp": p.limit_spp,
                            "planned_over_limit": p.batches * p.spp / p.limit_spp if 0 < p.limit_spp < math.inf
                            else None}
         return out
+
+    def predicted_seconds(self, c, overhead: float = 0.0) -> float | None:
+        """A planned case's predicted seconds of rendering in one process, main batches and
+        convergence levels: a renderer whose cost is measured, from its pilot and timing batch (the
+        plan's); ours, from one batch at the planned spp (``--plan``'s timing batch, or the first
+        main batch where a budget probed it); None where neither was rendered. ``overhead``: the
+        harness's own seconds per batch (:meth:`overhead_per_batch`), added per batch rendered."""
+        p = self.plans[c.key]
+        if c.spec.adapter.capabilities.cost == "measured":
+            per_batch = p.seconds / p.batches
+        else:
+            b = self.timings.get(c.key) or self.res.get((c.key, "main", 0))
+            if b is None:
+                return None
+            per_batch = float(b.seconds)
+        lv = registry.levels_of(c.checks)
+        levels = sum(level_spp(p.spp, k) for k in lv) / p.spp
+        return p.batches * (per_batch * (1.0 + levels) + overhead * (1 + len(lv)))
+
+    def overhead_per_batch(self, batches: list, wall: float) -> float:
+        """The harness's own seconds per batch beyond the render calls' (handing tasks to the
+        processes, storing each batch, the checks' share), from a phase that rendered ``batches``
+        in ``wall`` seconds over the runner's processes."""
+        if not batches:
+            return 0.0
+        w = min(max(1, int(self.runner.workers)), len(batches))
+        secs = [float(b.seconds) for b in batches]
+        # (the phase's last wave leaves processes idle: up to one batch each, not the harness's cost)
+        busy = wall * w - (w - 1) * float(np.median(secs))
+        return max(0.0, busy - sum(secs)) / len(batches)
+
+    def probe_main(self) -> float:
+        """For a budget: the first main batch of each planned case, timed (ours: what its plan
+        counts in samples, in seconds); the main batches then start after it, so nothing is
+        rendered twice. Returns the harness's own seconds per batch measured on them."""
+        probe = [t for c in self.live if c.key in self.plans for t in self._tasks(c, "main", 1, self.plans[c.key].spp)]
+        t1 = time.perf_counter()
+        got = self.runner.run(probe, "timing (budget)") if probe else {}
+        wall = time.perf_counter() - t1
+        for (key, _, _), b in got.items():
+            self.res[(key, "main", 0)] = b
+            self.batches[key] = 1
+        return self.overhead_per_batch(list(got.values()), wall)
+
+    def fit_budget(self, budget: float, spent: float, overhead: float, saved: Path | None = None) -> None:
+        """Which planned cases ``budget`` wall seconds can verify at the target, with ``spent``
+        seconds gone (the references, the pilots, the probe) and ``overhead`` harness seconds per
+        batch (:func:`~harness.suite.plan.fit_budget`: cases judged together kept or left out
+        together, cheapest first, over the runner's processes). The rest become SKIP rows saying
+        what they would need; no case gets fewer samples than its plan. The choice is written to
+        ``saved`` and read back from it by a resumed run (whose reused batches take no time), so
+        the resumed run verifies the same cases. ``self.budget``: the choice as JSON
+        (reports.verdict.budget_lines prints it)."""
+        planned = [c for c in self.live if c.key in self.plans]
+        workers = max(1, int(self.runner.workers))
+        before = _read_budget(saved, budget)
+        if before is not None:
+            spent, overhead = before["spent"], before["overhead"]
+        secs = {c.key: (0.0 if self.runner.errors.get(c.key) else self.predicted_seconds(c, overhead)) for c in planned}
+        if before is not None:
+            kept = set(before["kept"]) & set(secs)
+        else:
+            linked = [(p.lo.key, p.hi.key) for p in self.pairs] + [(a.key, b.key) for a, b in self.comparisons] + \
+                [(a.key, b.key) for a, b in self.ties]
+            kept = fit_budget(secs, budget_groups([c.key for c in planned], linked),
+                              (1.0 - BUDGET_RESERVE) * (budget - spent), workers)
+            if saved is not None:
+                saved.parent.mkdir(parents=True, exist_ok=True)
+                saved.write_text(json.dumps({"budget": budget, "spent": spent, "overhead": overhead,
+                                             "kept": sorted(kept)}))
+        out = [c for c in planned if c.key not in kept]
+        left_out = {}
+        for c in out:
+            p, sec = self.plans.pop(c.key), secs[c.key]
+            need = "an unknown time" if sec is None else f"~{sec / workers:.3g} s on {workers} process(es)"
+            self.skips[c.key] = (f"--budget {budget:g} s: left out, not verified: its plan ({p.batches} x {p.spp} spp, "
+                                 f"set by {p.set_by}) would need {need}")
+            left_out[c.name] = {"batches": p.batches, "spp": p.spp, "set_by": p.set_by,
+                                "predicted_seconds": None if sec is None else sec / workers}
+        self.live = [c for c in self.live if c.key not in {x.key for x in out}]
+        used = sum(secs[k] or 0.0 for k in kept) / workers
+        self.budget = {"seconds": budget, "workers": workers, "spent_seconds": spent,
+                       "overhead_per_batch": overhead, "predicted_seconds": used,
+                       "verified": [c.name for c in planned if c.key in kept], "left_out": left_out}
+
+    def _over_budget(self, want: dict) -> bool:
+        """Whether rendering ``want`` (case key -> batches) would take the run past its budget's
+        wall clock (the batches' own seconds, over the processes). The wall clock: a precision
+        round is cut only where the budget has really run out; a run that finished within its
+        budget and its resumption render the same rounds."""
+        b = self.budget
+        w, c = b["workers"], b["overhead_per_batch"]
+        more = sum((n - self.batches[k]) * (c + float(np.mean([self.res[(k, "main", i)].seconds
+                                                                for i in range(self.batches[k])])))
+                   for k, n in want.items()) / w
+        return time.perf_counter() + more > self.deadline
 
     # ---------------------------------------------------------------- the main batches and their looks
     def main_batches(self) -> list:
@@ -337,6 +469,10 @@ class _Run:
                             want[c.key] = n
             if not want:
                 break
+            if self.budget is not None and self._over_budget(want):
+                self.notes.append("--budget: the next precision round would exceed the budget, so it was not rendered; "
+                                  "a bias test whose spread stayed wider than planned says INCONCLUSIVE")
+                break
             tasks = [t for key, n in want.items()
                      for t in self._tasks(open_[key], "main", n, self.plans[key].spp, start=self.batches[key])]
             self.res.update(self.runner.run(self._interleaved(tasks) if self.interleave else tasks,
@@ -411,6 +547,17 @@ class _Run:
             notes.append(f"{c.name}: {truncated} paths reached the hard depth cap (reported as bias)")
         d = CaseData(c, st, e, ref, self.scenes[c.key], self.pilots.get(c.key), self.res)
         return [replace(r, spp=st.spp, batches=st.n, key=c.key) for r in case_rows(d, self.settings)]
+
+
+def _read_budget(path: Path | None, budget: float) -> dict | None:
+    """A stored budget choice (:meth:`_Run.fit_budget`) for the same budget, else None."""
+    try:
+        d = json.loads(path.read_text()) if path is not None and path.is_file() else None
+    except (OSError, ValueError):
+        return None
+    ok = isinstance(d, dict) and d.get("budget") == budget and isinstance(d.get("kept"), list) and all(
+        isinstance(d.get(k), (int, float)) for k in ("spent", "overhead"))
+    return d if ok else None
 
 
 def _stops(rows, settings) -> bool:

@@ -46,6 +46,8 @@ class Verdict:
     stats: dict = field(default_factory=dict, repr=False, compare=False)
     # case name -> its plan (batches, spp, what set the spp, predicted seconds, the information limit)
     plans: dict = field(default_factory=dict, repr=False, compare=False)
+    # with --budget: the budget, which cases it verified and what the left-out ones would need
+    budget: dict | None = field(default=None, repr=False, compare=False)
 
     @property
     def passed(self) -> bool:
@@ -57,8 +59,8 @@ class Verdict:
         n = self.counts()
         if n["FAIL"]:
             return EXIT_CODES["fail"]
-        if n["INCONCLUSIVE"] or not self.verified:
-            return EXIT_CODES["inconclusive"]
+        if n["INCONCLUSIVE"] or not self.verified or (self.budget and self.budget.get("left_out")):
+            return EXIT_CODES["inconclusive"]       # (cases a --budget left out were asked for, not verified)
         return 0
 
     @property

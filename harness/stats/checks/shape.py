@@ -14,10 +14,11 @@ def _shape_stats(x):
     standard errors under normality for n values (the standard small-sample formulas)."""
     n = x.shape[-1]
     d = x - x.mean(-1, keepdims=True)
-    m2 = np.mean(d * d, -1)
+    d2 = d * d                           # (products, not d**3 and d**4: NumPy's pow is 5x slower here)
+    m2 = np.mean(d2, -1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        g1 = np.mean(d**3, -1) / m2**1.5
-        g2 = np.mean(d**4, -1) / m2**2 - 3.0
+        g1 = np.mean(d2 * d, -1) / m2**1.5
+        g2 = np.mean(d2 * d2, -1) / m2**2 - 3.0
     G1 = g1 * math.sqrt(n * (n - 1)) / (n - 2)
     G2 = ((n + 1) * g2 + 6.0) * (n - 1) / ((n - 2) * (n - 3))
     ses = math.sqrt(6.0 * n * (n - 1) / ((n - 2) * (n + 1) * (n + 3)))

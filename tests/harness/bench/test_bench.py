@@ -142,8 +142,45 @@ def test_a_biased_contestant_is_marked_in_the_ranking(tmp_path, capsys):
     assert rows["python:toy_renderers:biased"]["bias"]["significant"]
     assert not rows["reference:mis-power"]["bias"]["significant"]
     line = next(ln for ln in out.splitlines() if ln.strip().startswith("open-furnace-diffuse:"))
-    assert "biased, so not comparable: python:biased +3" in line and "mis-power" not in line.split("[")[1], line
+    import re
+    assert re.search(r"biased, so not comparable: python:biased \+(2\.9|3\.0)\d*%", line), line     # (+3% planted)
+    assert "mis-power" not in line.split("[")[1], line
     assert rc in (0, 1, 3)
     from reports.html import _winners
     page = _winners(d)      # the report's answer to "which is cheapest per unit error?"
-    assert "<b>mis-power</b>" in page and "biased, so not comparable: python:biased +3" in page
+    assert "<b>mis-power</b>" in page and re.search(r"biased, so not comparable: python:biased \+(2\.9|3\.0)", page)
+
+
+def test_rounds_with_zero_variance_give_an_unbounded_interval_not_a_traceback(capsys):
+    """A dielectric furnace at 16 spp: most rounds see no variance at all, a few a rare path
+    (a heavy tail). The log efficiency then spans hundreds of nats; its interval's top is
+    unbounded, printed as inf (it raised OverflowError, then a ValueError in the console)."""
+    from reports.bench import print_bench
+    res = run_bench(BenchSettings(scenes=("dielectric-furnace",), specs=(RendererSpec.parse("reference:brdf"),),
+                                  rounds=8, size=16, spp=16, mitsuba=False, workers=1))
+    r = res["scenes"][0]["contestants"][0]
+    assert 0.0 in r["variance_rounds"] and max(r["variance_rounds"]) > 0 and not r["variance"]["exact"]
+    assert r["efficiency"]["ci"][1] == math.inf
+    print_bench(res)
+    assert ", inf]" in capsys.readouterr().out
+
+
+def test_the_ladder_reaches_the_error_it_times_where_a_render_there_is_cheap():
+    from harness.bench.measure import MEASURE_MARGIN, MIN_TOP, top_for_error
+    # v = 1: 1% needs 10^4 spp; with the margin, 2 x 10^4, which at 1 us a spp is 0.02 s a render
+    assert top_for_error(1.0, 1e-6, cap=1.0) == int(MEASURE_MARGIN * 1e4)
+    assert top_for_error(1.0, 1e-3, cap=1.0) is None             # 20 s a render: over the cap
+    assert top_for_error(1e-6, 1e-6, cap=1.0) == MIN_TOP          # (never below the budget's floor)
+    assert top_for_error(0.0, 1e-6, cap=1.0) is None and top_for_error(1.0, 1e-6, cap=0.0) is None
+    # end to end: an open furnace's brdf sampling reaches 1% within the cap, so its time is measured
+    res = run_bench(BenchSettings(scenes=("open-furnace-diffuse",), specs=(RendererSpec.parse("reference:brdf"),
+                                                                           RendererSpec.parse("reference:uniform")),
+                                  budget=1, rounds=3, size=8, mitsuba=False, workers=1, measure_cap=1.0))
+    brdf, uniform = res["scenes"][0]["contestants"]
+    assert uniform["ladder_sized"] == "to its 1% error" and uniform["rungs"][-1]["rrmse"] < 0.01
+    assert uniform["time_to_error"]["0.01"]["how"] == "interpolated"
+    assert brdf["time_to_error"]["0.01"]["how"] == "exact: any sample count"     # (albedo-ideal sampling)
+    off = run_bench(BenchSettings(scenes=("open-furnace-diffuse",), specs=(RendererSpec.parse("reference:uniform"),),
+                                  budget=1, rounds=3, size=8, mitsuba=False, workers=1, measure_cap=0.0))
+    r = off["scenes"][0]["contestants"][0]
+    assert r["ladder_sized"] == "by the budget" and "extrapolated" in r["time_to_error"]["0.01"]["how"]

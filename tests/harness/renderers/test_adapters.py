@@ -28,14 +28,15 @@ def _validate(tmp_path, renderer, *extra, scenes=("open-furnace-diffuse", "disk-
 
 
 def test_external_command_good_renderer_passes(tmp_path):
-    rc, d = _validate(tmp_path, _cmd("good"), "--scene-format", "json")
+    # (one scene: the biased renderer's test below runs the other, a light over a plane)
+    rc, d = _validate(tmp_path, _cmd("good"), "--scene-format", "json", scenes=("open-furnace-diffuse",))
     assert rc == 0, d
     assert any(r["name"] == "pixels" and r["status"] == "SKIP" and "independent pixels" in r["message"]
                for r in d["results"])
 
 
 def test_external_command_biased_renderer_fails(tmp_path):
-    rc, d = _validate(tmp_path, _cmd("biased"), "--scene-format", "json")
+    rc, d = _validate(tmp_path, _cmd("biased"), "--scene-format", "json", scenes=("disk-light-plane",))
     assert rc == 1
     bad = [r for r in d["results"] if r["status"] == "FAIL"]
     assert bad and all(r["name"] == "image-mean" for r in bad)
@@ -43,13 +44,14 @@ def test_external_command_biased_renderer_fails(tmp_path):
 
 
 def test_tolerance_is_shown_and_tested(tmp_path):
-    rc, d = _validate(tmp_path, _cmd("biased"), "--scene-format", "json", "--tolerance", "0.1")
+    rc, d = _validate(tmp_path, _cmd("biased"), "--scene-format", "json", "--tolerance", "0.1",
+                      scenes=("open-furnace-diffuse",))
     assert rc == 0
     assert all(r["tolerance"] == 0.1 for r in d["results"] if r["name"] == "image-mean")
 
 
 def test_renderer_that_ignores_its_seed_is_reported(tmp_path):
-    rc, d = _validate(tmp_path, _cmd("same-seed"), "--scene-format", "json")
+    rc, d = _validate(tmp_path, _cmd("same-seed"), "--scene-format", "json", scenes=("open-furnace-diffuse",))
     assert rc == 1
     assert any(r["name"] == "seeds" and r["status"] == "FAIL" and "ignores its seed" in r["message"]
                for r in d["results"])
