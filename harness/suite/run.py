@@ -38,11 +38,12 @@ PRECISION_ROUNDS = 6
 TIME_ROUNDS = 6
 """Rounds of timing pairs (each reads the spread of all pairs so far)."""
 TIME_PAIRS_MAX = 16
+"""Timing pairs stop at this multiple of a comparison's main batch pairs."""
 BUDGET_RESERVE = 0.1
 """The share of what a --budget has left after the pilots that is kept for the precision rounds
 (the full profile adds about 2% more batches there; a case whose spread is far wider than planned,
-up to 4x its plan)."""
-"""Timing pairs stop at this multiple of a comparison's main batch pairs."""
+up to 4x its plan). The Holm threshold stays the whole run's: a case a budget left out and a later
+run renders is judged as it would have been."""
 
 
 def _merge(cases, pairs, comparisons) -> list:
