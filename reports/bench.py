@@ -62,6 +62,19 @@ def _short(x: float) -> str:
     return f"{float(m):.3g}e{int(e)}"
 
 
+def measured_text(result: dict) -> str:
+    """For how many contestants the time to 1% was measured, and what '*' (extrapolated) means:
+    the console's and the report's one sentence."""
+    live = [r for sc in result["scenes"] for r in sc["contestants"] if "time_to_error" in r]
+    extra = [r for r in live if "extrapolated" in r["time_to_error"]["0.01"]["how"]]
+    cap = result.get("settings", {}).get("measure_cap")
+    text = f"time to 1% measured for {len(live) - len(extra)} of {len(live)} contestants"
+    if not extra:
+        return text
+    return text + "; * extrapolated along N^-1/2 past the top rung" + (
+        f", where one render at the spp reaching 1% takes over {cap:g} s (--measure-cap)" if cap else "")
+
+
 def tte_text(r, key) -> str:
     """A contestant's time to relative RMSE ``key`` as text (console and report): '<= t' when
     reached at the lowest rung, 't*' when extrapolated, 'never (error floor)', 'any (exact)'."""
@@ -128,13 +141,7 @@ def print_bench(result: dict) -> None:
         con.print(f"skipped ({len(skipped)}):", markup=False)
         for scene, sk in skipped:
             con.print(f"  {scene} / {sk['name']}: {sk['reason']}", markup=False)
-    live = [r for sc in result["scenes"] for r in sc["contestants"] if "time_to_error" in r]
-    extra = [r for r in live if "extrapolated" in r["time_to_error"]["0.01"]["how"]]
-    cap = result.get("settings", {}).get("measure_cap")
-    con.print(f"time to 1% measured for {len(live) - len(extra)} of {len(live)} contestants"
-              + (f"; * extrapolated along N^-1/2 past the top rung, where one render at the spp reaching 1% takes "
-                 f"over {cap:g} s (--measure-cap)" if extra and cap else
-                 ("; * extrapolated along N^-1/2 past the top rung" if extra else "")), markup=False)
+    con.print(measured_text(result), markup=False)
     con.print("'verdict 1%': the wall time the suite needs to detect a 1% bias at 99% power (its planner, from these "
               "measurements)", markup=False)
     con.print("cheapest per unit error (> significant at alpha, Holm over the scene's pairs; ~ within noise):")

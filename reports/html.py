@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .bench import efficiency, fmt_seconds, tte_text, ttv_text
+from .bench import efficiency, fmt_seconds, measured_text, tte_text, ttv_text
 from .plots import case_figure, consistency_figure, convergence_figure, efficiency_figure, zmap_pair_figure
 from .verdict import fmt_number
 
@@ -394,8 +394,8 @@ def _bench(bench: dict, out: Path) -> str:
     parts = [f"<h2>Bench: error against run time</h2><p class=muted>run {_e(bench.get('run_id', '-'))}: "
              f"{s['size']}x{s['size']} px, {s['rounds']} interleaved rounds per contestant, CIs at "
              f"{1 - s['alpha']:.0%}. Variance per sample: mean over exact pixels of Var/reference^2. Efficiency = "
-             "1 / (variance x seconds per spp); the time to relative RMSE e is 1 / (efficiency e^2). * extrapolated "
-             "along N^-1/2 past the top rung. 'verdict at 1%': wall time the suite's planner predicts to detect a "
+             f"1 / (variance x seconds per spp); the time to relative RMSE e is 1 / (efficiency e^2). "
+             f"{_e(measured_text(bench))}. 'verdict at 1%': wall time the suite's planner predicts to detect a "
              "1% bias at 99% power.</p>"]
     th = bench.get("theory") or []
     if th:

@@ -167,7 +167,7 @@ def summarise(tr, *, alpha: float, size: int) -> dict:
     v, vlo, vhi = _t_interval(v_r, level)
     tau_r = S[:, -1] / top
     exact = bool(np.all(v_r < EXACT))
-    out["ladder_sized"] = getattr(tr, "meta_sizing", "by the budget")
+    out["ladder_sized"] = tr.sized_by
     out.update(rounds=R, rungs=rungs, variance={"value": v, "ci": None if vlo is None else [max(vlo, 0.0), vhi],
                                                 "source": source, "exact": exact})
     out["variance_rounds"] = v_r.tolist()

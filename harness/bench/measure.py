@@ -75,7 +75,7 @@ class Trace:
     error: str = ""
     meta: dict = field(default_factory=dict)
     ref: object = None
-    meta_sizing: str = "by the budget"
+    sized_by: str = "by the budget"
     """What sized the ladder's top: the budget's share, or the spp that reaches MEASURE_ERROR."""
 
 
@@ -132,6 +132,19 @@ class _Contestant:
         return b, wall
 
 
+def _top_to_error(r, ref, wall: float, seed: int, cap: float) -> int | None:
+    """:func:`top_for_error` for contestant ``r`` whose pilot took ``wall`` seconds, from a second
+    pilot at 4x the spp: the call's overhead apart from its cost per spp (the first pilot's wall
+    over 16 spp is mostly overhead), and the variance from four times the samples."""
+    b, wall4 = r.render(4 * PILOT_SPP, seed ^ 0xB10D)
+    tau = (wall4 - wall) / (3 * PILOT_SPP)
+    if tau <= 0:                                 # (timing noise: the larger render's own cost per spp)
+        tau = wall4 / (4 * PILOT_SPP)
+    mse, _, mv = relative_errors(b, ref)
+    return top_for_error(mv if mv is not None else mse * 4 * PILOT_SPP, tau, cap,
+                         overhead=max(wall - PILOT_SPP * tau, 0.0))
+
+
 def _ladder(top: int) -> list[int]:
     out = [top]
     while len(out) < RUNGS and out[-1] // 4 >= 4:
@@ -171,33 +184,22 @@ def measure(contestants, *, size: int, rounds: int, budget: float, seed: int, wo
                 try:
                     r = _Contestant(scene_name, c.spec, size, pool, workers)
                     r.render(PILOT_SPP, seed ^ 0x5EED)                      # warm-up, untimed
-                    pb, wall = r.render(PILOT_SPP, seed ^ 0xB10C)           # pilot: sizes the ladder
+                    _, wall = r.render(PILOT_SPP, seed ^ 0xB10C)            # pilot: sizes the ladder
                 except FurnaceError as e:
                     tr.error = str(e)
                     continue
                 tr.ref = reference_for(entry, r.scene, c.spec.config())
                 per = max(wall / PILOT_SPP, 1e-9)
-                top = top_spp or 4 ** int(math.floor(math.log(max(0.75 * share / rounds / per, 1.0), 4)))
-                if not top_spp:
-                    top = int(min(max(top, MIN_TOP), MAX_TOP))
-                    if measure_cap > 0:
-                        # a second pilot at 4x the spp: the call's overhead apart from its cost per spp
-                        # (the first one's wall over 16 spp is mostly overhead), and the variance from
-                        # four times the samples
-                        try:
-                            pb4, wall4 = r.render(4 * PILOT_SPP, seed ^ 0xB10D)
-                        except FurnaceError as e:
-                            tr.error = str(e)
-                            continue
-                        tau = (wall4 - wall) / (3 * PILOT_SPP)
-                        if tau <= 0:                 # (timing noise: the larger render's own cost per spp)
-                            tau = wall4 / (4 * PILOT_SPP)
-                        mse, _, mv = relative_errors(pb4, tr.ref)
-                        want = top_for_error(mv if mv is not None else mse * 4 * PILOT_SPP, tau, measure_cap,
-                                             overhead=max(wall - PILOT_SPP * tau, 0.0))
-                        if want is not None and want > top:
-                            top = want
-                            tr.meta_sizing = "to its 1% error"
+                by_budget = 4 ** int(math.floor(math.log(max(0.75 * share / rounds / per, 1.0), 4)))
+                top = top_spp or int(min(max(by_budget, MIN_TOP), MAX_TOP))
+                if not top_spp and measure_cap > 0:
+                    try:
+                        want = _top_to_error(r, tr.ref, wall, seed, measure_cap)
+                    except FurnaceError as e:
+                        tr.error = str(e)
+                        continue
+                    if want is not None and want > top:
+                        top, tr.sized_by = want, "to its 1% error"
                 tr.rungs = _ladder(int(top))
                 runs.append((tr, r))
             plan.append((entry, runs))

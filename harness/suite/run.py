@@ -335,7 +335,8 @@ class _Run:
                                  f"set by {p.set_by}) would need {need}")
             left_out[c.name] = {"batches": p.batches, "spp": p.spp, "set_by": p.set_by,
                                 "predicted_seconds": None if sec is None else sec / workers}
-        self.live = [c for c in self.live if c.key not in {x.key for x in out}]
+        dropped = {c.key for c in out}
+        self.live = [c for c in self.live if c.key not in dropped]
         used = sum(secs[k] or 0.0 for k in kept) / workers
         self.budget = {"seconds": budget, "workers": workers, "spent_seconds": spent,
                        "overhead_per_batch": overhead, "predicted_seconds": used,
