@@ -7,6 +7,12 @@ each image-mean row of the JSON: sigma = se sqrt(batches x spp), so the ratio us
 (target / ((z_{1-alpha/2m} + z_{0.99}) se))^2 -- recomputed here from se, batches and spp alone.
 
     python benchmarks/cost_ratio.py verdict.json [more.json ...]
+    python benchmarks/cost_ratio.py --by-case verdict.json [more.json ...]
+
+``--by-case``: per case over the files, where the image-mean test sets the spp, the median and
+the largest ratio, and the share the t quantiles at the case's batch count take by themselves
+((t_{1-a/2, B-1} + t_{0.99, B-1}) / (z_{1-a/2} + z_{0.99}))^2: what is left is the final spread's
+scatter about its expectation and the spp's rounding.
 """
 from __future__ import annotations
 
@@ -15,6 +21,7 @@ import math
 import sys
 
 from harness.stats.distributions import norm_isf
+from harness.stats.power import t_isf
 
 
 def ratios(doc: dict) -> list:
@@ -32,20 +39,38 @@ def ratios(doc: dict) -> list:
         n_used = r["batches"] * r["spp"]
         sigma = r["se"] * math.sqrt(n_used)
         n_star = (k * sigma / target) ** 2
+        kt = t_isf(a / 2, r["batches"] - 1) + t_isf(0.01, r["batches"] - 1)
         out.append((r["case"], r["status"], r["batches"], r["spp"], n_used / n_star,
-                    plans.get(r["case"], {}).get("set_by")))
+                    plans.get(r["case"], {}).get("set_by"), (kt / k) ** 2))
     return out
 
 
+def by_case(paths) -> int:
+    per: dict = {}
+    for path in paths:
+        for case, _, b, spp, q, by, tq in ratios(json.load(open(path))):
+            if by in (None, "image-mean"):
+                per.setdefault(case, []).append((q, tq, b))
+    print(f"{'case':50s} {'runs':>4s} {'median':>7s} {'max':>7s} {'t part':>7s} {'batches':>9s}")
+    for case, v in sorted(per.items(), key=lambda kv: -sorted(x[0] for x in kv[1])[len(kv[1]) // 2]):
+        qs = sorted(x[0] for x in v)
+        bs = sorted(x[2] for x in v)
+        print(f"{case:50s} {len(v):4d} {qs[len(qs) // 2]:6.2f}x {qs[-1]:6.2f}x {sum(x[1] for x in v) / len(v):6.2f}x "
+              f"{bs[0]:4d}-{bs[-1]:<4d}")
+    return 0
+
+
 def main(argv) -> int:
+    if argv and argv[0] == "--by-case":
+        return by_case(argv[1:])
     pooled = []
     for path in argv:
         doc = json.load(open(path))
         rs = ratios(doc)
         print(f"{path}: {len(rs)} image-mean rows")
-        for case, status, b, spp, q, by in sorted(rs, key=lambda x: -x[4]):
+        for case, status, b, spp, q, by, _ in sorted(rs, key=lambda x: -x[4]):
             print(f"  {q:10.2f}x  {b:4d} x {spp:6d}  {status:12s} {case}" + (f"  (spp set by {by})" if by else ""))
-        qs = sorted(q for *_, q, by in rs if by in (None, "image-mean"))
+        qs = sorted(q for *_, q, by, _ in rs if by in (None, "image-mean"))
         if qs:
             med = qs[len(qs) // 2]
             print(f"  where the image-mean test binds ({len(qs)}): median {med:.2f}x, range {qs[0]:.2f}x to {qs[-1]:.2f}x")

@@ -123,13 +123,16 @@ def _verdict_rows(res: dict) -> str:
 def _plans(res: dict) -> str:
     """The cost of each case's verdict: its plan, what set its spp, and the samples the image-mean
     test used over the information limit n* (a z test's with known variance at the same promise)."""
-    used = {r["case"]: r.get("samples_over_limit") for r in res["results"]
-            if r.get("name") == "image-mean" and r.get("samples_over_limit") is not None}
+    im = {r["case"]: r for r in res["results"] if r.get("name") == "image-mean"}
+    used = {k: r.get("samples_over_limit") for k, r in im.items() if r.get("samples_over_limit") is not None}
     rows = []
     for name, p in res["plans"].items():
         q = p.get("planned_over_limit")
         planned = fmt_number(q, ".3g") if q is not None else "n* = 0 in the pilot"
-        rows.append(f"<tr><td>{_e(name)}</td><td class=num>{p['batches']} x {p['spp']}</td><td>{_e(p['set_by'])}</td>"
+        # the batches rendered, where the first look's re-plan or the precision rounds changed the plan's
+        got = (im.get(name) or {}).get("batches")
+        done = f" (rendered {got})" if got and got != p["batches"] else ""
+        rows.append(f"<tr><td>{_e(name)}</td><td class=num>{p['batches']} x {p['spp']}{done}</td><td>{_e(p['set_by'])}</td>"
                     f"<td class=num>{planned}</td>"
                     f"<td class=num>{fmt_number(used.get(name), '.3g')}</td></tr>")
     return ("<details><summary>the cost of each verdict: the plan, what set its samples, samples over the "

@@ -81,7 +81,10 @@ class Profile:
     ``pilot_batches_means``: of one that reports images only (its variance comes from the spread
     of batch means, so it needs more of them), and ``batch_choices_means`` its batch counts (at
     least ``checks.JOHNSON_MIN_BATCHES``: its batch means' shape is unknown, and the skewness-
-    corrected test needs that many); ``max_spp``: the cap per batch."""
+    corrected test needs that many); ``max_spp``: the cap per batch; ``min_spp``: the floor per
+    batch (quick: 4, so that a cheap case takes 64 batches of 5 spp rather than 32 of 10: the t
+    quantiles cost 1.10x the information limit at 64 batches, 1.22x at 32; measured over seeds
+    1-6, the median samples per verdict went from 1.23x to 1.19x n*)."""
     name: str
     batch_choices: tuple
     batch_choices_means: tuple
@@ -101,7 +104,7 @@ class Profile:
 
 PROFILES = {
     "quick": Profile("quick", batch_choices=(12, 16, 24, 32, 48, 64), batch_choices_means=(24, 32, 48, 64), pilot_batches=4,
-                     pilot_batches_means=8, pilot_spp=8, max_spp=4096, min_spp=8, size=12),
+                     pilot_batches_means=8, pilot_spp=8, max_spp=4096, min_spp=4, size=12),
     "full": Profile("full", batch_choices=(24, 32, 48, 64, 96, 128), batch_choices_means=(32, 48, 64, 96), pilot_batches=4,
                     pilot_batches_means=8, pilot_spp=32, max_spp=8192, min_spp=32, size=24),
     # furnace stress: many members, some with 10^4 bounces a path; smaller caps (a member that needs

@@ -12,9 +12,16 @@ near it in three ways:
 
 * the per-sample variance sigma^2 of the tested statistic comes from the
   pilot's per-sample moments where the renderer reports them (many degrees of
-  freedom), guarded by the pilot's batch means (a heavy tail that the moments
-  of a few samples miss shows there), and otherwise from the batch means
-  alone, through their 90% upper confidence bound (n - 1) s^2 / chi2_{0.10, n-1};
+  freedom; the channels combined with their correlation over the pilot's
+  batches), guarded by the pilot's batch means (a heavy tail that the moments
+  of a few samples miss shows there); for a renderer that reports images only,
+  from each pixel's spread over the pilot's batches where its pixels are
+  independent, else from the image means alone, through their 75% upper
+  confidence bound (n - 1) s^2 / chi2_{0.25, n-1};
+* at the first look the batch count is planned again, at the same spp, from the
+  main batches' per-sample variance (:func:`spread_variance`: each pixel's
+  spread, never the image mean's own), which has many more degrees of freedom
+  than the pilot's;
 * the plan aims det at delta for the *expected* final spread, s^2 = sigma^2 /
   spp, with no margin: after its last batch, a case whose final spread is
   wider renders more batches until det <= delta (:func:`batches_to_reach`,
@@ -40,18 +47,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from ..stats import checks
-from ..stats.distributions import chi2_isf, chi2_ppf, norm_isf
+from ..stats import distributions as D
+from ..stats.distributions import norm_isf
 from ..stats.power import t_isf
 from . import registry
 from .registry import LEVELS, level_purpose, level_spp
 
 __all__ = ["Plan", "pilot_variance", "plan_case", "render_cost", "expected_rows", "batches_to_reach", "LEVELS",
            "level_purpose", "level_spp", "TIMING_FACTOR", "EXTEND_MAX", "LOOK_FRACTIONS", "PIXEL_FLOOR_MAX",
-           "obf_spending", "look_batches", "needed_spp", "fit_budget", "budget_groups"]
+           "obf_spending", "look_batches", "needed_spp", "fit_budget", "budget_groups", "spread_variance",
+           "replan_batches", "MEANS_UCB"]
 
 TIMING_FACTOR = 4
 """The timing batch renders this many times the pilot's spp."""
@@ -99,6 +109,26 @@ def look_batches(B: int, fractions=LOOK_FRACTIONS) -> list:
 POWER = 0.99
 
 
+@lru_cache(maxsize=1024)
+def chi2_isf(q: float, dof: int) -> float:
+    """chi2's upper quantile, cached (the planner asks for the same few degrees of freedom)."""
+    return float(D.chi2_isf(q, dof))
+
+
+@lru_cache(maxsize=1024)
+def chi2_ppf(q: float, dof: int) -> float:
+    return float(D.chi2_ppf(q, dof))
+
+
+MEANS_UCB = 0.25
+"""A renderer that reports images only and whose pixels may be correlated is planned from its
+pilot's image means through their 75% upper confidence bound (n - 1) s^2 / chi2_{0.25, n-1}
+(eight pilot batches: 1.65x the estimate on average): the bound need only keep a low pilot from
+setting too few samples per batch, since more batches follow where the spread is wider. (At the
+90% bound, 2.5x the estimate, such a case rendered 2.5-5x the information limit: its spp was
+set by the bound, and 24 batches are its fewest.)"""
+
+
 @dataclass(frozen=True)
 class Plan:
     """``batches`` x ``spp`` for one case; ``capped``: the profile's limits stopped it short of
@@ -132,23 +162,81 @@ def _relative_scale(ref):
     return r, r > 0
 
 
-def pilot_variance(pilot, ref) -> float:
-    """Per-sample variance of the image-mean statistic for planning (see the module)."""
+def _weights(ref) -> np.ndarray:
+    """a (3,): the image-mean statistic is sum_c a_c X_c plus a constant, X_c the masked image
+    total of channel c (:func:`checks.per_batch_relative`: the channels' relative errors averaged
+    over the channels whose reference total is positive; absolute ones where none is)."""
+    r, rel = _relative_scale(ref)
+    if not rel.any():
+        return np.full(3, 1.0 / 3.0)
+    return np.where(rel, 1.0 / np.where(rel, r, 1.0), 0.0) / rel.sum()
+
+
+def _channel_correlation(st, ref) -> np.ndarray:
+    """(3, 3): the correlation of the channels of a sample, pooled over the masked pixels from each
+    pixel's covariance over the batches (1 where a channel has no spread: the bound)."""
+    x = st.means[:, ref.mask, :]                             # (B, P, 3)
+    d = x - x.mean(axis=0)
+    c = np.einsum("bpi,bpj->ij", d, d)
+    sd = np.sqrt(np.diag(c))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rho = c / np.outer(sd, sd)
+    return np.clip(np.where(np.outer(sd, sd) > 0, rho, 1.0), -1.0, 1.0)
+
+
+def _combined(v, rho, ref) -> float:
+    """Per-sample variance of the image-mean statistic from ``v`` (3,), each channel's per-sample
+    variance of the masked image total, and ``rho``, the channels' correlation: a^T S a. The
+    channels of a sample come from the same path; summing their variances as if independent had
+    underestimated plans up to 3x, and the Cauchy-Schwarz bound (every rho 1) overestimates
+    wherever the channels are not fully correlated (1.6x for independent channels of variances
+    1, 2 and 3; the catalogue's scenes are mostly grey, where both agree)."""
+    a = _weights(ref)
+    sd = np.sqrt(v)
+    return float(max(0.0, (a * sd) @ rho @ (a * sd)))
+
+
+def pilot_variance(pilot, ref, independent_pixels: bool = False) -> float:
+    """Per-sample variance of the image-mean statistic for planning (see the module): from the
+    moments (channels combined with their correlation), or for a renderer that reports images
+    only and whose pixels are independent (``RendererSpec.independent_pixels``), from each
+    pixel's spread over the pilot's batches (:func:`spread_variance`: 7 P degrees of freedom
+    where the image mean's spread has 7); both guarded by the image mean's 99% lower bound. Any
+    other renderer's from the image means' 75% upper bound (MEANS_UCB)."""
     g, _, _ = checks.per_batch_relative(pilot.means, ref.value, ref.mask)
     n = len(g)
     var_means = float(np.var(g, ddof=1) * pilot.spp) if n > 1 else math.inf
     if pilot.variances is None:
-        return var_means * (n - 1) / float(chi2_ppf(0.10, n - 1)) if n > 1 else math.inf
-    r, rel = _relative_scale(ref)
-    v = pilot.variances[:, ref.mask, :].mean(0).sum(0)        # (3,): per-sample variance of the totals
-    # the statistic averages the channels' relative errors, and the channels of a sample come from
-    # the same path: Var(sum_c a_c x_c) <= (sum_c a_c sd_c)^2 (Cauchy-Schwarz; equality for fully
-    # correlated channels). Summing variances instead, as if independent, underestimates up to 3x.
-    sd = np.sqrt(v)
-    var_m = float((np.sum(sd[rel] / r[rel]) / rel.sum()) ** 2) if rel.any() else float((np.sum(sd) / 3) ** 2)
+        if independent_pixels and n > 1:
+            return spread_variance(pilot, ref)
+        return var_means * (n - 1) / float(chi2_ppf(MEANS_UCB, n - 1)) if n > 1 else math.inf
+    rho = _channel_correlation(pilot, ref) if n > 1 else np.ones((3, 3))
+    var_m = _combined(pilot.variances[:, ref.mask, :].mean(0).sum(0), rho, ref)
     # the batch means' 99% lower confidence bound: above the moments' estimate only for a heavy tail
     lcb = var_means * (n - 1) / float(chi2_isf(0.01, n - 1)) if n > 1 else 0.0
     return max(var_m, lcb)
+
+
+def spread_variance(st, ref) -> float:
+    """Per-sample variance of the image-mean statistic from a case's first main batches, for the
+    re-plan at the first look (``_Run.replan`` in run.py), from each pixel's spread over the
+    batches, P (B - 1) degrees of freedom: the statistic is sum_p y_p with y_p = sum_c a_c x_pc
+    (:func:`_weights`), so for independent pixels its variance is sum_p Var(y_p), the channels'
+    correlation included. It is not the spread of the image means that the bias test divides by:
+    for normal samples each pixel's spread is independent of every mean, so a batch count chosen
+    from it leaves the t test's level (the image mean's own spread would not: stopping where it
+    happens to be small makes the test liberal, 1.2-1.4x its level in a simulation of that rule;
+    the sum over pixels is correlated with it only by 1/sqrt(P)). Guarded, as the pilot is, by
+    the 99% lower confidence bound of the image means' spread (a heavy tail, or pixels a filter
+    correlates, show there)."""
+    g, _, _ = checks.per_batch_relative(st.means, ref.value, ref.mask)
+    n = len(g)
+    if n < 2:
+        return math.inf
+    y = st.means[:, ref.mask, :] @ _weights(ref)             # (B, P)
+    pixels = float(np.var(y, axis=0, ddof=1).sum() * st.spp)
+    lcb = float(np.var(g, ddof=1) * st.spp) * (n - 1) / float(chi2_isf(0.01, n - 1))
+    return max(pixels, lcb)
 
 
 def render_cost(pilot, timing, pixels: int) -> tuple[float, float]:
@@ -191,6 +279,16 @@ def batches_to_reach(sd: float, B: int, a: float, target: float, most: int) -> i
     return None
 
 
+def replan_batches(var: float, spp: int, have: int, least: int, most: int, a: float, target: float) -> int | None:
+    """The first look's batch count (``_Run.replan``): the fewest batches, at least ``least`` and
+    the ``have`` rendered, at which a per-sample variance ``var`` (:func:`spread_variance`) at
+    ``spp`` gives a detectable bias within ``target`` at threshold ``a`` with 99% power; None
+    where more than ``most`` would be needed."""
+    least = max(have, least)
+    n = batches_to_reach(math.sqrt(var / spp), least, a, target, most) if math.isfinite(var) else None
+    return None if n is None else max(least, n)
+
+
 def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float, margin: bool = False) -> Plan:
     """The plan of least predicted time among the profile's batch counts whose detectable
     bias reaches ``target`` (see the module; ``margin``: for the 99% upper quantile of the final
@@ -198,7 +296,7 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float, m
     convergence check and enough per pixel for near-normal pixel means where the pilot's samples
     are skewed (up to PIXEL_FLOOR_MAX x the rest). If none reaches the target, the most batches at
     the cap (``capped``)."""
-    var = pilot_variance(pilot, ref)
+    var = pilot_variance(pilot, ref, case.spec.independent_pixels)
     target = target / registry.target_scale(case.checks)
     pixels = int(ref.mask.size)
     overhead, per_sample = render_cost(pilot, timing, pixels)

@@ -6,7 +6,6 @@ Holm-Bonferroni over every statistical p-value of the run.
 """
 from __future__ import annotations
 
-import json
 import math
 import time
 from pathlib import Path
@@ -23,11 +22,13 @@ from ..stats import checks
 from ..stats.result import CheckResult
 from ..store import RunStore
 from .applicability import reference_for, skip_reason
+from .budget import BudgetRecord
 from .cases import PROFILES
 from .images import write_case_images
 from . import registry
 from .plan import (EXTEND_MAX, TIMING_FACTOR, batches_to_reach, budget_groups, expected_rows, fit_budget,
-                   level_purpose, level_spp, look_batches, obf_spending, plan_case)
+                   level_purpose, level_spp, look_batches, obf_spending, plan_case, replan_batches,
+                   spread_variance)
 from .settings import Settings
 from .verdict import CaseData, Row, Verdict, case_rows, comparison_rows, decide, pair_row, skip_row, write_diagnostics
 
@@ -186,6 +187,8 @@ class _Run:
         self.side = {b.key: 1 for _, b in self.ties}
         self.budget: dict | None = None
         self.deadline = math.inf
+        self.replanned: dict = {}
+        self.budget_record = BudgetRecord(None, 0.0)
 
     def _interleaved(self, tasks: list) -> list:
         """Tasks by batch index across cases; of a tied pair, the side that goes first alternates
@@ -252,6 +255,7 @@ class _Run:
             seconds = self.predicted_seconds(c)
             out[c.name] = {"batches": p.batches, "spp": p.spp, "set_by": p.set_by, "capped": p.capped,
                            "pixel_tests_would_need_spp": p.pixel_spp or None,
+                           "replanned_batches": self.replanned.get(c.key),
                            "predicted_seconds": seconds, "limit_spp": p.limit_spp,
                            "planned_over_limit": p.batches * p.spp / p.limit_spp if 0 < p.limit_spp < math.inf
                            else None}
@@ -307,11 +311,13 @@ class _Run:
         together, cheapest first, over the runner's processes). The rest become SKIP rows saying
         what they would need; no case gets fewer samples than its plan. The choice is written to
         ``saved`` and read back from it by a resumed run (whose reused batches take no time), so
-        the resumed run verifies the same cases. ``self.budget``: the choice as JSON
+        the resumed run verifies the same cases (:class:`budget.BudgetRecord`, which also replays
+        a precision round the clock cut). ``self.budget``: the choice as JSON
         (reports.verdict.budget_lines prints it)."""
         planned = [c for c in self.live if c.key in self.plans]
         workers = max(1, int(self.runner.workers))
-        before = _read_budget(saved, budget)
+        self.budget_record = BudgetRecord(saved, budget)
+        before = self.budget_record.data
         if before is not None:
             spent, overhead = before["spent"], before["overhead"]
         secs = {c.key: (0.0 if self.runner.errors.get(c.key) else self.predicted_seconds(c, overhead)) for c in planned}
@@ -322,10 +328,7 @@ class _Run:
                 [(a.key, b.key) for a, b in self.ties]
             kept = fit_budget(secs, budget_groups([c.key for c in planned], linked),
                               (1.0 - BUDGET_RESERVE) * (budget - spent), workers)
-            if saved is not None:
-                saved.parent.mkdir(parents=True, exist_ok=True)
-                saved.write_text(json.dumps({"budget": budget, "spent": spent, "overhead": overhead,
-                                             "kept": sorted(kept)}))
+            self.budget_record.choose(budget, spent, overhead, kept)
         out = [c for c in planned if c.key not in kept]
         left_out = {}
         for c in out:
@@ -374,7 +377,7 @@ class _Run:
                 lo = self.batches.get(c.key, 0)
                 hi = st_k[min(k, len(st_k) - 1)] if not last else st_k[-1]
                 B, spp = self.plans[c.key].batches, self.plans[c.key].spp
-                tasks += self._tasks(c, "main", B, spp)[lo:hi]
+                tasks += self._tasks(c, "main", max(B, hi), spp)[lo:hi]
                 self.batches[c.key] = hi
                 if last:
                     for lv in registry.levels_of(c.checks):
@@ -399,10 +402,17 @@ class _Run:
                 if _stops(rs, settings):
                     self.running.discard(key)
                     final[key] = rs
-                    saved += self.plans[key].batches - self.batches[key]
+                    saved += self.replanned.get(key, self.plans[key].batches) - self.batches[key]
+            if k == 0:
+                self.replan(stages, spend[-1] / self.m)
         rows = [r for key, rs in final.items() if key != "rest" for r in rs] + final["rest"]
         order = {c.name: i for i, c in enumerate(self.cases)}
         rows.sort(key=lambda r: order.get(r.case, len(order)))
+        if self.replanned:
+            fewer = sum(max(0, self.plans[k].batches - n) for k, n in self.replanned.items())
+            more = sum(max(0, n - self.plans[k].batches) for k, n in self.replanned.items())
+            self.notes.append(f"the first look re-planned {len(self.replanned)} cases' batch counts from their main "
+                              f"batches' per-sample variance: {fewer} planned batches not needed, {more} added")
         if saved:
             stopped = [k for k in final if k != "rest"]
             self.notes.append(f"sequential looks stopped {len(stopped)} cases early: {saved} planned batches not "
@@ -418,14 +428,63 @@ class _Run:
                      for r in comparison_rows(a_case, b_case, stacks, self.skips, self.refs, settings, self.pilots)]
         return rows
 
+    def replan(self, stages: dict, a: float) -> None:
+        """After the first look: each running case's batch count planned again from its main batches
+        so far (:func:`plan.spread_variance`, at the same spp, for Holm's strictest threshold ``a``),
+        between the batches it has and EXTEND_MAX x its plan, at least the profile's fewest and
+        what the per-pixel tests' skew floor needs at the case's spp; its
+        plan stays where even EXTEND_MAX x would not reach the target (see :meth:`precision_rounds`).
+        Under a budget, never more than its plan (growing is the precision rounds' part, and they
+        check the budget). Only where pixels are independent (``RendererSpec.independent_pixels``:
+        a filter that correlates them makes the sum of their spreads too small). Not with a
+        tolerance or a consistency ladder (their plans keep a margin and no rounds follow), nor for
+        a convergence check (its levels pair with the main batches, one each), nor at a fixed spp,
+        nor for a tied pair or a two-sample comparison (their sides keep the plan that pairs them)."""
+        settings = self.settings
+        if settings.tolerance > 0:
+            return
+        linked = {x.key for ab in list(self.ties) + list(self.comparisons) for x in ab}
+        for c in self.live:
+            key = c.key
+            p = self.plans.get(key)
+            if key not in self.running or key in linked or c.spp is not None or p is None or p.batches < 2 \
+                    or not c.spec.independent_pixels \
+                    or self.runner.errors.get(key) \
+                    or registry.levels_of(c.checks) \
+                    or any(registry.get(n).bias_unit == "relative-limit" for n in c.checks):
+                continue
+            have = self.batches[key]
+            got = [self.res.get((key, "main", i)) for i in range(have)]
+            if have < 2 or any(b is None for b in got):
+                continue
+            var = spread_variance(stack(got), self.refs[key][1])
+            tgt = (c.target or settings.target_bias) / registry.target_scale(c.checks)
+            most = p.batches if self.budget is not None else EXTEND_MAX * p.batches
+            least = min(self.prof.choices(c.spec))
+            pil = self.pilots.get(key)
+            if pil is not None and pil.skewness and not p.pixel_spp and \
+                    any(registry.get(n).skew_floor for n in c.checks):
+                # the per-pixel tests' skew floor is in samples per pixel: fewer batches than it needs
+                # would leave their pixel means too skewed, and those tests skipped
+                least = max(least, math.ceil((pil.skewness / checks.MAX_MEAN_SKEW) ** 2 / p.spp))
+            n = replan_batches(var, p.spp, have, least, most, a, tgt)
+            if n is None or n == p.batches:
+                continue
+            self.replanned[key] = n
+            stages[key] = [max(have, x) for x in look_batches(n)]
+
     # ---------------------------------------------------------------- precision
     def precision_rounds(self, a: float) -> None:
         """After a case's planned batches: if the spread of its batch means is wider than its plan
         expected, so that a bias test could not see the target at threshold ``a``, more main
         batches at its spp, in rounds, up to EXTEND_MAX x its plan (the rule reads the spread and
         the shape of the batch means, never their mean: the test's level stays; see plan.py). A
-        two-sample comparison extends both its sides alike. Not with a tolerance (its promise
-        reads the bias), nor at a fixed spp."""
+        case that could not see the target even at EXTEND_MAX x its plan still gets them: the
+        batches narrow an inconclusive verdict, and they calibrate it (giving them up, a correct
+        renderer whose batch means are skewed, one lognormal factor per render, FAILed in 2 of 20
+        runs at its plan's 64 batches, where at 256 it is INCONCLUSIVE in all 20). A two-sample
+        comparison extends both its sides alike. Not with a tolerance (its promise reads the bias),
+        nor at a fixed spp."""
         settings = self.settings
         if settings.tolerance > 0:
             return
@@ -441,7 +500,7 @@ class _Run:
                 n = max(n, most if got is None else got)
             return n
         added = {}
-        for _ in range(PRECISION_ROUNDS):
+        for k_round in range(PRECISION_ROUNDS):
             open_ = {c.key: c for c in self.live if c.key in self.running and c.spp is None
                      and not self.runner.errors.get(c.key)}
             want = {}
@@ -471,7 +530,7 @@ class _Run:
                             want[c.key] = n
             if not want:
                 break
-            if self.budget is not None and self._over_budget(want):
+            if self.budget is not None and self.budget_record.cut(k_round, lambda: self._over_budget(want)):
                 self.notes.append("--budget: the next precision round would exceed the budget, so it was not rendered; "
                                   "a bias test whose spread stayed wider than planned says INCONCLUSIVE")
                 break
@@ -482,6 +541,8 @@ class _Run:
             for key, n in want.items():
                 added[key] = added.get(key, 0) + n - self.batches[key]
                 self.batches[key] = n
+        if self.budget is not None:
+            self.budget_record.rounds_done()
         if added:
             self.notes.append(f"{len(added)} cases' final spread was wider than planned: {sum(added.values())} "
                               "batches added until their bias tests could see the target")
@@ -549,17 +610,6 @@ class _Run:
             notes.append(f"{c.name}: {truncated} paths reached the hard depth cap (reported as bias)")
         d = CaseData(c, st, e, ref, self.scenes[c.key], self.pilots.get(c.key), self.res)
         return [replace(r, spp=st.spp, batches=st.n, key=c.key) for r in case_rows(d, self.settings)]
-
-
-def _read_budget(path: Path | None, budget: float) -> dict | None:
-    """A stored budget choice (:meth:`_Run.fit_budget`) for the same budget, else None."""
-    try:
-        d = json.loads(path.read_text()) if path is not None and path.is_file() else None
-    except (OSError, ValueError):
-        return None
-    ok = isinstance(d, dict) and d.get("budget") == budget and isinstance(d.get("kept"), list) and all(
-        isinstance(d.get(k), (int, float)) for k in ("spent", "overhead"))
-    return d if ok else None
 
 
 def _stops(rows, settings) -> bool:

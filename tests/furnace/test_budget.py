@@ -105,3 +105,26 @@ def test_a_budget_must_be_positive(capsys):
     assert main(ARGS + ["--budget", "0"]) == 2
     err = capsys.readouterr().err
     assert "budget" in err and "Traceback" not in err
+
+
+def test_a_resumed_run_replays_the_runs_precision_round_cut(tmp_path):
+    """The wall clock cuts a precision round in the run that meets it; the run stores that, and its
+    resumption (whose reused batches take no time, so its clock would cut nothing) cuts the same
+    round: the same batches, the same verdict. A run whose rounds all fitted stores that too."""
+    from harness.suite.budget import BudgetRecord
+    f = tmp_path / "budget.json"
+    first = BudgetRecord(f, 1.5)
+    first.choose(1.5, 0.1, 0.0, [])
+    assert first.cut(0, lambda: False) is False and first.cut(1, lambda: True) is True
+    assert json.loads(f.read_text())["precision_cut"] == 1
+    resumed = BudgetRecord(f, 1.5)
+    assert [resumed.cut(k, lambda: False) for k in range(3)] == [False, True, False]
+    g = tmp_path / "fitted.json"
+    ran = BudgetRecord(g, 1.5)
+    ran.choose(1.5, 0.1, 0.0, [])
+    assert not ran.cut(0, lambda: False)
+    ran.rounds_done()
+    again = BudgetRecord(g, 1.5)
+    assert not any(again.cut(k, lambda: True) for k in range(3))
+    # another budget's record is not this one's
+    assert BudgetRecord(g, 2.0).data is None

@@ -288,3 +288,128 @@ def test_pixels_no_sample_reached_make_a_deficit_inconclusive_not_a_failure():
     means[:, 6:] *= 0.9
     row = Row("case", checks.global_mean_test(means, ref, np.ones((8, 8), bool), 0.01), spp=64, batches=B, key="k")
     assert _decide([row])[0].status == "FAIL"
+
+
+class _Stack:
+    """Main batches of a side x side image with independent pixels (per-sample variance ``var``
+    per pixel-channel, the channels of a sample equal), reference 1; ``moments``: the renderer
+    reports per-sample variances (exactly ``var``) instead."""
+
+    def __init__(self, g_pix, spp, var=None):
+        self.means = 1.0 + g_pix
+        self.spp = spp
+        self.variances = None if var is None else np.full(g_pix.shape, var)
+
+
+def _pixels(rng, n, spp, var, side=8, bias=0.0):
+    return np.broadcast_to(bias + rng.normal(0, math.sqrt(var / spp), (n, side, side, 1)), (n, side, side, 3))
+
+
+def test_the_first_looks_variance_is_the_statistics_from_each_pixels_spread():
+    """spread_variance reads each pixel's spread, not the image mean's: for an 8 x 8 image of
+    independent pixels its estimate of the image-mean statistic's per-sample variance, var / 64,
+    is within 5% from 12 batches (the image mean's own spread, 11 degrees of freedom, would
+    scatter by 40%), and moments change nothing; pixels that share their noise (what a wide
+    filter does) are caught by the image spread's lower bound."""
+    from harness.suite.plan import spread_variance
+    rng = np.random.default_rng(3)
+    ref = type("R", (), {"value": np.ones((8, 8, 3)), "mask": np.ones((8, 8), bool)})()
+    var, spp = 0.5, 16
+    est = [spread_variance(_Stack(_pixels(rng, 12, spp, var), spp), ref) for _ in range(200)]
+    assert abs(np.median(est) / (var / 64) - 1) < 0.05 and np.std(est) / np.mean(est) < 0.1
+    pix = _pixels(rng, 12, spp, var)
+    assert spread_variance(_Stack(pix, spp, var=var), ref) == spread_variance(_Stack(pix, spp), ref)
+    # every pixel the same noise: the image mean's variance is var, not var / 64
+    shared = rng.normal(0, math.sqrt(var / spp), (12, 1, 1, 1)) * np.ones((12, 8, 8, 3))
+    assert spread_variance(_Stack(shared, spp), ref) > 0.2 * var
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.5, 1.0])
+def test_the_pilot_combines_the_channels_with_their_correlation(rho):
+    """The image-mean statistic averages three channels' relative errors. A pilot of our tracer
+    (moments: each channel's variance) combines them with the channels' correlation measured
+    over its batches: for channels of variances 1, 2 and 3 at correlation rho, the statistic's
+    per-sample variance is a^T S a with a = 1/3; the pilot's estimate is within 15% of it (the
+    Cauchy-Schwarz bound it replaces, 1.6x that at rho = 0: every rho taken as 1)."""
+    from harness.suite.plan import pilot_variance
+    rng = np.random.default_rng(7)
+    v = np.array([1.0, 2.0, 3.0])
+    S = rho * np.sqrt(np.outer(v, v)) + (1 - rho) * np.diag(v)
+    true = float(np.full(3, 1 / 3) @ S @ np.full(3, 1 / 3))
+    n, spp, side = 4, 8, 12
+    L = np.linalg.cholesky(S + 1e-12 * np.eye(3))
+    noise = rng.normal(size=(n, side, side, 3)) @ L.T / math.sqrt(spp)
+    pilot = type("P", (), {"means": 1.0 + noise, "spp": spp, "variances": np.broadcast_to(v, (n, side, side, 3)),
+                           "seconds": np.full(n, 0.01), "skewness": None})()
+    ref = type("R", (), {"value": np.full((side, side, 3), 1.0 / side ** 2), "mask": np.ones((side, side), bool)})()
+    # (reference totals 1 per channel: a = 1/3; the pixels' variances sum to 144 v per total)
+    est = pilot_variance(pilot, ref) / side ** 2
+    assert abs(est / true - 1) < 0.15, (est, true)
+    bound = float((np.sqrt(v).sum() / 3) ** 2)
+    assert rho == 1.0 or bound > 1.15 * true
+
+
+def _replanned(rng, plan, var, a, target, bias=0.0, peek=False):
+    """Per-batch image-mean errors of a case run as the suite runs it from a plan: the first look's
+    batches, the re-plan from spread_variance, the rest, then the precision rounds. ``peek``: a
+    re-plan that reads the mean too (it stops at the first look where the test already rejects),
+    the kind of rule that breaks the level."""
+    from harness.suite.plan import look_batches, replan_batches, spread_variance
+    from harness.suite.run import PRECISION_ROUNDS
+    ref = type("R", (), {"value": np.ones((8, 8, 3)), "mask": np.ones((8, 8), bool)})()
+    pix = _pixels(rng, look_batches(plan.batches)[0], plan.spp, var, bias=bias)
+    g = pix.mean(axis=(1, 2, 3))
+    if peek and peek(g):
+        return g
+    v = spread_variance(_Stack(pix, plan.spp), ref)
+    n = replan_batches(v, plan.spp, len(g), 12, EXTEND_MAX * plan.batches, a, target) or plan.batches
+    g = np.concatenate([g, _pixels(rng, n - len(g), plan.spp, var, bias=bias).mean(axis=(1, 2, 3))])
+    for _ in range(PRECISION_ROUNDS):
+        n = batches_to_reach(g.std(ddof=1), len(g), a, target, EXTEND_MAX * plan.batches)
+        n = EXTEND_MAX * plan.batches if n is None else n
+        if n <= len(g):
+            break
+        g = np.concatenate([g, _pixels(rng, n - len(g), plan.spp, var, bias=bias).mean(axis=(1, 2, 3))])
+    return g
+
+
+def test_the_first_looks_replan_keeps_the_level_the_power_and_returns_the_pilots_margin():
+    """A plan from a pilot that overestimated the variance 1.65x (what eight batch means give at
+    their 75% bound, MEANS_UCB, on average) renders 1.8x the information limit; re-planned at the
+    first look from each pixel's spread, its median over 100 runs is within 1.3x (measured: 1.22x;
+    the plan from the true variance, 1.16x: the t quantiles at 64 batches and the spread's
+    scatter; from a 2.5x overestimate, 1.30x: its spp is set and fewer batches cost t
+    quantiles). The t test after the re-plan keeps its level (a correct case rejects at a = 0.05
+    in at most 5% of 2000 runs, plus three binomial sd) and its power (a bias at the target is
+    rejected at the Holm threshold in >= 97% of 400 runs); the level test has teeth: a re-plan
+    that also reads the mean breaks it. (A re-plan from the image
+    mean's own spread would be liberal too, 1.2-1.4x at a = 1e-3 in a simulation of the rule:
+    stopping where the spread happens to be small; too small an excess to show here.)"""
+    from harness.stats.distributions import chi2_ppf, norm_isf, t_sf
+    from harness.suite.plan import MEANS_UCB
+    over = 7 / float(chi2_ppf(MEANS_UCB, 7))           # eight pilot batch means' bound, on average: 1.65x
+    img, target = 0.005, 0.01                          # the image mean's per-sample variance
+    var = img * 64                                     # each pixel's (8 x 8 independent pixels)
+    case = Case("open-furnace-diffuse", "reference:light", ("unbiased",), 1)
+    rng = np.random.default_rng(12)
+
+    def rejects(g, a):
+        t = g.mean() / (g.std(ddof=1) / math.sqrt(len(g)))
+        return 2 * float(t_sf(abs(t), len(g) - 1)) <= a
+    a = 0.01 / 50
+    p = plan_case(case, _Pilot(over * img), None, _Ref(), PROFILES["quick"], a, target)
+    k = float(norm_isf(a / 2) + norm_isf(0.01))
+    n_star = k * k * img / target ** 2
+    assert p.batches * p.spp > 1.6 * n_star
+    used = [len(_replanned(rng, p, var, a, target)) * p.spp / n_star for _ in range(100)]
+    assert np.median(used) < 1.3, np.median(used)
+    power = np.mean([rejects(_replanned(rng, p, var, a, target, bias=target), a) for _ in range(400)])
+    assert power >= 0.97, power
+    a = 0.05
+    p = plan_case(case, _Pilot(over * img), None, _Ref(), PROFILES["quick"], a, target)
+    bound = a + 3 * math.sqrt(a * (1 - a) / 2000)
+    fp = np.mean([rejects(_replanned(rng, p, var, a, target), a) for _ in range(2000)])
+    assert fp <= bound, fp
+    peeked = np.mean([rejects(_replanned(rng, p, var, a, target, peek=lambda g: rejects(g, a)), a)
+                      for _ in range(2000)])
+    assert peeked > bound, peeked
