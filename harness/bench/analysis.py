@@ -278,7 +278,7 @@ def _time_to_verdict(tr, overhead, per_spp, alpha, deltas, exact) -> dict:
     if exact:
         return {f"{d:g}": {"seconds": None, "how": "exact: judged by the zero-variance check"} for d in deltas}
     pil = stack(tr.top)
-    var = pilot_variance(pil, tr.ref, tr.spec.independent_pixels)
+    var = pilot_variance(pil, tr.ref)
     checks = tr.spec.adapter.default_checks(tr.scene, tr.spec)
     m = expected_rows([Case(tr.scene, tr.spec, checks)], (), ())
     a = alpha / m

@@ -82,9 +82,11 @@ class Profile:
     of batch means, so it needs more of them), and ``batch_choices_means`` its batch counts (at
     least ``checks.JOHNSON_MIN_BATCHES``: its batch means' shape is unknown, and the skewness-
     corrected test needs that many); ``max_spp``: the cap per batch; ``min_spp``: the floor per
-    batch (quick: 4, so that a cheap case takes 64 batches of 5 spp rather than 32 of 10: the t
-    quantiles cost 1.10x the information limit at 64 batches, 1.22x at 32; measured over seeds
-    1-6, the median samples per verdict went from 1.23x to 1.19x n*)."""
+    batch for a renderer that reports per-sample moments (quick: 4, so that a cheap case takes 64
+    batches of 5 spp rather than 32 of 10: the t quantiles cost 1.10x the information limit at 64
+    batches, 1.22x at 32; over seeds 1-6 the median samples per verdict went from 1.23x to 1.19x
+    n*), ``min_spp_means`` for one that reports images only (its batch means' shape is unknown:
+    at 4 spp a clamped LuxCore's were far from normal, and its -89% bias INCONCLUSIVE)."""
     name: str
     batch_choices: tuple
     batch_choices_means: tuple
@@ -94,6 +96,11 @@ class Profile:
     max_spp: int
     min_spp: int
     size: int
+    min_spp_means: int = 0
+
+    def floor_spp(self, spec) -> int:
+        """The fewest spp per batch for this renderer (see the class)."""
+        return self.min_spp if spec.adapter.capabilities.moments else max(self.min_spp, self.min_spp_means)
 
     def pilots(self, spec) -> int:
         return self.pilot_batches if spec.adapter.capabilities.moments else self.pilot_batches_means
@@ -104,7 +111,7 @@ class Profile:
 
 PROFILES = {
     "quick": Profile("quick", batch_choices=(12, 16, 24, 32, 48, 64), batch_choices_means=(24, 32, 48, 64), pilot_batches=4,
-                     pilot_batches_means=8, pilot_spp=8, max_spp=4096, min_spp=4, size=12),
+                     pilot_batches_means=8, pilot_spp=8, max_spp=4096, min_spp=4, size=12, min_spp_means=8),
     "full": Profile("full", batch_choices=(24, 32, 48, 64, 96, 128), batch_choices_means=(32, 48, 64, 96), pilot_batches=4,
                     pilot_batches_means=8, pilot_spp=32, max_spp=8192, min_spp=32, size=24),
     # furnace stress: many members, some with 10^4 bounces a path; smaller caps (a member that needs

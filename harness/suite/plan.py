@@ -14,10 +14,8 @@ near it in three ways:
   pilot's per-sample moments where the renderer reports them (many degrees of
   freedom; the channels combined with their correlation over the pilot's
   batches), guarded by the pilot's batch means (a heavy tail that the moments
-  of a few samples miss shows there); for a renderer that reports images only,
-  from each pixel's spread over the pilot's batches where its pixels are
-  independent, else from the image means alone, through their 75% upper
-  confidence bound (n - 1) s^2 / chi2_{0.25, n-1};
+  of a few samples miss shows there), and otherwise from the batch means
+  alone, through their 90% upper confidence bound (n - 1) s^2 / chi2_{0.10, n-1};
 * at the first look the batch count is planned again, at the same spp, from the
   main batches' per-sample variance (:func:`spread_variance`: each pixel's
   spread, never the image mean's own), which has many more degrees of freedom
@@ -120,13 +118,15 @@ def chi2_ppf(q: float, dof: int) -> float:
     return float(D.chi2_ppf(q, dof))
 
 
-MEANS_UCB = 0.25
-"""A renderer that reports images only and whose pixels may be correlated is planned from its
-pilot's image means through their 75% upper confidence bound (n - 1) s^2 / chi2_{0.25, n-1}
-(eight pilot batches: 1.65x the estimate on average): the bound need only keep a low pilot from
-setting too few samples per batch, since more batches follow where the spread is wider. (At the
-90% bound, 2.5x the estimate, such a case rendered 2.5-5x the information limit: its spp was
-set by the bound, and 24 batches are its fewest.)"""
+MEANS_UCB = 0.10
+"""A renderer that reports images only is planned from its pilot's image means through their 90%
+upper confidence bound (n - 1) s^2 / chi2_{0.10, n-1} (eight pilot batches: 2.5x the estimate on
+average), which sets its spp. Planning it lower (from each pixel's spread where its pixels are
+independent, or from a 75% bound) brought Mitsuba's samples per verdict from 3.0x to 1.75x n*,
+but at 4 spp per batch a clamped LuxCore's batch means were far from normal at the first look,
+where its per-pixel tests failed and stopped it: its -89% image-mean bias was called
+INCONCLUSIVE (tests/harness/renderers/test_luxcore.py). Until the interim looks judge such a row
+apart, the bound stays.)"""
 
 
 @dataclass(frozen=True)
@@ -196,19 +196,15 @@ def _combined(v, rho, ref) -> float:
     return float(max(0.0, (a * sd) @ rho @ (a * sd)))
 
 
-def pilot_variance(pilot, ref, independent_pixels: bool = False) -> float:
+def pilot_variance(pilot, ref) -> float:
     """Per-sample variance of the image-mean statistic for planning (see the module): from the
-    moments (channels combined with their correlation), or for a renderer that reports images
-    only and whose pixels are independent (``RendererSpec.independent_pixels``), from each
-    pixel's spread over the pilot's batches (:func:`spread_variance`: 7 P degrees of freedom
-    where the image mean's spread has 7); both guarded by the image mean's 99% lower bound. Any
-    other renderer's from the image means' 75% upper bound (MEANS_UCB)."""
+    moments (channels combined with their correlation), guarded by the image mean's 99% lower
+    bound; for a renderer that reports images only, from the image means' 90% upper bound
+    (MEANS_UCB)."""
     g, _, _ = checks.per_batch_relative(pilot.means, ref.value, ref.mask)
     n = len(g)
     var_means = float(np.var(g, ddof=1) * pilot.spp) if n > 1 else math.inf
     if pilot.variances is None:
-        if independent_pixels and n > 1:
-            return spread_variance(pilot, ref)
         return var_means * (n - 1) / float(chi2_ppf(MEANS_UCB, n - 1)) if n > 1 else math.inf
     rho = _channel_correlation(pilot, ref) if n > 1 else np.ones((3, 3))
     var_m = _combined(pilot.variances[:, ref.mask, :].mean(0).sum(0), rho, ref)
@@ -296,7 +292,7 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float, m
     convergence check and enough per pixel for near-normal pixel means where the pilot's samples
     are skewed (up to PIXEL_FLOOR_MAX x the rest). If none reaches the target, the most batches at
     the cap (``capped``)."""
-    var = pilot_variance(pilot, ref, case.spec.independent_pixels)
+    var = pilot_variance(pilot, ref)
     target = target / registry.target_scale(case.checks)
     pixels = int(ref.mask.size)
     overhead, per_sample = render_cost(pilot, timing, pixels)
@@ -305,7 +301,7 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float, m
         # the estimator has no variance)
         return Plan(1, prof.min_spp, False, var, overhead + prof.min_spp * pixels * per_sample, "exact: one batch",
                     0.0)
-    floors = [(prof.min_spp, "profile minimum")] + [(registry.get(n).min_spp, f"{n} minimum") for n in case.checks]
+    floors = [(prof.floor_spp(case.spec), "profile minimum")] + [(registry.get(n).min_spp, f"{n} minimum") for n in case.checks]
     floor, floor_by = max(floors, key=lambda f: f[0])
     skew_floor = any(registry.get(n).skew_floor for n in case.checks)
     k = float(norm_isf(alpha_thr / 2) + norm_isf(1 - POWER))

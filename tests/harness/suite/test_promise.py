@@ -375,7 +375,7 @@ def _replanned(rng, plan, var, a, target, bias=0.0, peek=False):
 
 def test_the_first_looks_replan_keeps_the_level_the_power_and_returns_the_pilots_margin():
     """A plan from a pilot that overestimated the variance 1.65x (what eight batch means give at
-    their 75% bound, MEANS_UCB, on average) renders 1.8x the information limit; re-planned at the
+    their 75% bound, on average) renders 1.8x the information limit; re-planned at the
     first look from each pixel's spread, its median over 100 runs is within 1.3x (measured: 1.22x;
     the plan from the true variance, 1.16x: the t quantiles at 64 batches and the spread's
     scatter; from a 2.5x overestimate, 1.30x: its spp is set and fewer batches cost t
@@ -386,8 +386,7 @@ def test_the_first_looks_replan_keeps_the_level_the_power_and_returns_the_pilots
     mean's own spread would be liberal too, 1.2-1.4x at a = 1e-3 in a simulation of the rule:
     stopping where the spread happens to be small; too small an excess to show here.)"""
     from harness.stats.distributions import chi2_ppf, norm_isf, t_sf
-    from harness.suite.plan import MEANS_UCB
-    over = 7 / float(chi2_ppf(MEANS_UCB, 7))           # eight pilot batch means' bound, on average: 1.65x
+    over = 7 / float(chi2_ppf(0.25, 7))                # eight pilot batch means' 75% bound, on average: 1.65x
     img, target = 0.005, 0.01                          # the image mean's per-sample variance
     var = img * 64                                     # each pixel's (8 x 8 independent pixels)
     case = Case("open-furnace-diffuse", "reference:light", ("unbiased",), 1)
