@@ -126,7 +126,7 @@ independent, or from a 75% bound) brought Mitsuba's samples per verdict from 3.0
 but at 4 spp per batch a clamped LuxCore's batch means were far from normal at the first look,
 where its per-pixel tests failed and stopped it: its -89% image-mean bias was called
 INCONCLUSIVE (tests/harness/renderers/test_luxcore.py). Until the interim looks judge such a row
-apart, the bound stays.)"""
+apart, the bound stays."""
 
 
 @dataclass(frozen=True)

@@ -411,8 +411,8 @@ class _Run:
         if self.replanned:
             fewer = sum(max(0, self.plans[k].batches - n) for k, n in self.replanned.items())
             more = sum(max(0, n - self.plans[k].batches) for k, n in self.replanned.items())
-            self.notes.append(f"the first look re-planned {len(self.replanned)} cases' batch counts from their main "
-                              f"batches' per-sample variance: {fewer} planned batches not needed, {more} added")
+            self.notes.append(f"the first look re-planned {len(self.replanned)} cases' batch counts from their pixels' "
+                              f"spread: {fewer} planned batches not needed, {more} added")
         if saved:
             stopped = [k for k in final if k != "rest"]
             self.notes.append(f"sequential looks stopped {len(stopped)} cases early: {saved} planned batches not "
