@@ -196,6 +196,14 @@ def _combined(v, rho, ref) -> float:
     return float(max(0.0, (a * sd) @ rho @ (a * sd)))
 
 
+def _spread_lcb(g, spp: int) -> float:
+    """The 99% lower confidence bound of the per-sample variance from per-batch statistics ``g``
+    at ``spp``: the guard of the pilot and of the re-plan (a heavy tail, or pixels a filter
+    correlates, show in the batch means' spread)."""
+    n = len(g)
+    return float(np.var(g, ddof=1) * spp) * (n - 1) / float(chi2_isf(0.01, n - 1)) if n > 1 else 0.0
+
+
 def pilot_variance(pilot, ref) -> float:
     """Per-sample variance of the image-mean statistic for planning (see the module): from the
     moments (channels combined with their correlation), guarded by the image mean's 99% lower
@@ -209,8 +217,7 @@ def pilot_variance(pilot, ref) -> float:
     rho = _channel_correlation(pilot, ref) if n > 1 else np.ones((3, 3))
     var_m = _combined(pilot.variances[:, ref.mask, :].mean(0).sum(0), rho, ref)
     # the batch means' 99% lower confidence bound: above the moments' estimate only for a heavy tail
-    lcb = var_means * (n - 1) / float(chi2_isf(0.01, n - 1)) if n > 1 else 0.0
-    return max(var_m, lcb)
+    return max(var_m, _spread_lcb(g, pilot.spp))
 
 
 def spread_variance(st, ref) -> float:
@@ -231,8 +238,7 @@ def spread_variance(st, ref) -> float:
         return math.inf
     y = st.means[:, ref.mask, :] @ _weights(ref)             # (B, P)
     pixels = float(np.var(y, axis=0, ddof=1).sum() * st.spp)
-    lcb = float(np.var(g, ddof=1) * st.spp) * (n - 1) / float(chi2_isf(0.01, n - 1))
-    return max(pixels, lcb)
+    return max(pixels, _spread_lcb(g, st.spp))
 
 
 def render_cost(pilot, timing, pixels: int) -> tuple[float, float]:

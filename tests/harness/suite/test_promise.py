@@ -128,8 +128,13 @@ def _rounds(rng, plan, true_var, a, target, bias=0.0, rounds=None, skew=0.0):
         else:
             z = rng.normal(0, 1, n)
         return bias + sd * z
+    return _precision(draw(plan.batches), draw, plan, a, target, rounds)
+
+
+def _precision(g, draw, plan, a, target, rounds=None):
+    """The precision rounds after per-batch errors g: batches_to_reach from the spread so far,
+    up to EXTEND_MAX x the plan (``draw(n)``: n more per-batch errors)."""
     from harness.suite.run import PRECISION_ROUNDS
-    g = draw(plan.batches)
     for _ in range(PRECISION_ROUNDS if rounds is None else rounds):
         n = batches_to_reach(g.std(ddof=1), len(g), a, target, EXTEND_MAX * plan.batches)
         n = EXTEND_MAX * plan.batches if n is None else n
@@ -355,7 +360,6 @@ def _replanned(rng, plan, var, a, target, bias=0.0, peek=False):
     re-plan that reads the mean too (it stops at the first look where the test already rejects),
     the kind of rule that breaks the level."""
     from harness.suite.plan import look_batches, replan_batches, spread_variance
-    from harness.suite.run import PRECISION_ROUNDS
     ref = type("R", (), {"value": np.ones((8, 8, 3)), "mask": np.ones((8, 8), bool)})()
     pix = _pixels(rng, look_batches(plan.batches)[0], plan.spp, var, bias=bias)
     g = pix.mean(axis=(1, 2, 3))
@@ -363,14 +367,10 @@ def _replanned(rng, plan, var, a, target, bias=0.0, peek=False):
         return g
     v = spread_variance(_Stack(pix, plan.spp), ref)
     n = replan_batches(v, plan.spp, len(g), 12, EXTEND_MAX * plan.batches, a, target) or plan.batches
-    g = np.concatenate([g, _pixels(rng, n - len(g), plan.spp, var, bias=bias).mean(axis=(1, 2, 3))])
-    for _ in range(PRECISION_ROUNDS):
-        n = batches_to_reach(g.std(ddof=1), len(g), a, target, EXTEND_MAX * plan.batches)
-        n = EXTEND_MAX * plan.batches if n is None else n
-        if n <= len(g):
-            break
-        g = np.concatenate([g, _pixels(rng, n - len(g), plan.spp, var, bias=bias).mean(axis=(1, 2, 3))])
-    return g
+
+    def draw(k):
+        return _pixels(rng, k, plan.spp, var, bias=bias).mean(axis=(1, 2, 3))
+    return _precision(np.concatenate([g, draw(n - len(g))]), draw, plan, a, target)
 
 
 def test_the_first_looks_replan_keeps_the_level_the_power_and_returns_the_pilots_margin():
