@@ -43,11 +43,15 @@ def _out(v, like):
 
 # ---------------------------------------------------------------- normal
 def norm_cdf(x):
+    if _scalar(x):
+        return 0.5 * math.erfc(-float(x) / _SQRT2)
     x = _f(x)
     return _out(0.5 * _erfc(-x / _SQRT2).astype(float), x)
 
 
 def norm_sf(x):
+    if _scalar(x):
+        return 0.5 * math.erfc(float(x) / _SQRT2)
     x = _f(x)
     return _out(0.5 * _erfc(x / _SQRT2).astype(float), x)
 
@@ -77,8 +81,46 @@ def _acklam(p):
     return x
 
 
+_SCALARS = (float, int, np.float64)
+
+
+def _scalar(*xs) -> bool:
+    """Whether every argument is one finite number: the plain-float paths, which do the array
+    paths' operations in the same order (np.exp and np.log on floats, so that each result is bit
+    for bit the array path's) without NumPy's per-call overhead on masks and temporaries
+    (a scalar quantile cost 0.23 ms; the verdict asks for thousands)."""
+    return all(type(x) in _SCALARS and math.isfinite(x) for x in xs)
+
+
+def _acklam_scalar(p: float) -> float:
+    if 0.02425 <= p <= 1 - 0.02425:
+        q = p - 0.5
+        r = q * q
+        return (((((_A[0] * r + _A[1]) * r + _A[2]) * r + _A[3]) * r + _A[4]) * r + _A[5]) * q / \
+            (((((_B[0] * r + _B[1]) * r + _B[2]) * r + _B[3]) * r + _B[4]) * r + 1)
+    sign, pp = (1.0, p) if p < 0.02425 else (-1.0, 1 - p)
+    q = float(np.sqrt(-2 * np.log(pp)))
+    return sign * (((((_C[0] * q + _C[1]) * q + _C[2]) * q + _C[3]) * q + _C[4]) * q + _C[5]) / \
+        ((((_D[0] * q + _D[1]) * q + _D[2]) * q + _D[3]) * q + 1)
+
+
+def _norm_ppf_scalar(p: float) -> float:
+    if not 0 <= p <= 1:
+        raise ValueError(f"norm_ppf needs p in [0, 1], got {p!r}")
+    if p == 0 or p == 1:
+        return -math.inf if p == 0 else math.inf
+    x = _acklam_scalar(p)
+    for _ in range(3):
+        e = 0.5 * math.erfc(-x / _SQRT2) - p if x < 0 else -(0.5 * math.erfc(x / _SQRT2) - (1 - p))
+        u = e * math.sqrt(2 * math.pi) * float(np.exp(x * x / 2))
+        x = x - u / (1 + x * u / 2)
+    return x
+
+
 def norm_ppf(p):
     """Quantile of the standard normal; p in (0, 1), 0 -> -inf, 1 -> inf."""
+    if _scalar(p):
+        return _norm_ppf_scalar(float(p))
     p = _f(p)
     pa = np.atleast_1d(p)
     if np.any((pa < 0) | (pa > 1) | np.isnan(pa)):
@@ -101,6 +143,8 @@ def norm_ppf(p):
 
 def norm_isf(q):
     """Inverse survival function: x with P(Z > x) = q, accurate for tiny q."""
+    if _scalar(q):
+        return -_norm_ppf_scalar(float(q))
     q = _f(q)
     return _out(-np.asarray(norm_ppf(q)), q)
 
@@ -250,8 +294,23 @@ def gammainc(a, x, itmax=1000, eps=1e-16):
 
 
 # ---------------------------------------------------------------- Student t
+def _t_sf_scalar(t: float, df: float) -> float:
+    if df == 1:
+        cauchy = float(np.arctan2(1.0, abs(t))) / math.pi
+        return cauchy if t > 0 else 1 - cauchy
+    if abs(t) > 1e100:
+        r = math.sqrt(df) / abs(t)
+        x = r * r / (1 + r * r)
+    else:
+        x = df / (df + t * t)
+    i, j = _betainc_scalar(df / 2, 0.5, x)
+    return 0.5 * i if t > 0 else 0.5 + 0.5 * j
+
+
 def t_sf(t, df):
     """P(T > t) for Student's t with df degrees of freedom (df may be non-integer)."""
+    if _scalar(t, df) and df > 0:
+        return _t_sf_scalar(float(t), float(df))
     t, df = np.broadcast_arrays(_f(t), _f(df))
     with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
         r = np.sqrt(df) / np.abs(t)          # x = df / (df + t^2) without overflowing t^2

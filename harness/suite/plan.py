@@ -119,14 +119,15 @@ def chi2_ppf(q: float, dof: int) -> float:
 
 
 MEANS_UCB = 0.10
-"""A renderer that reports images only is planned from its pilot's image means through their 90%
-upper confidence bound (n - 1) s^2 / chi2_{0.10, n-1} (eight pilot batches: 2.5x the estimate on
-average), which sets its spp. Planning it lower (from each pixel's spread where its pixels are
-independent, or from a 75% bound) brought Mitsuba's samples per verdict from 3.0x to 1.75x n*,
-but at 4 spp per batch a clamped LuxCore's batch means were far from normal at the first look,
-where its per-pixel tests failed and stopped it: its -89% image-mean bias was called
-INCONCLUSIVE (tests/harness/renderers/test_luxcore.py). Until the interim looks judge such a row
-apart, the bound stays."""
+"""A renderer that reports images only, and whose pixels are not independent (a filter that
+correlates them), is planned from its pilot's image means through their 90% upper confidence
+bound (n - 1) s^2 / chi2_{0.10, n-1} (eight pilot batches: 2.5x the estimate on average). Where
+its pixels are independent it is planned from each pixel's spread (:func:`spread_variance`,
+P (n - 1) degrees of freedom), as the first look re-plans: Mitsuba's samples per verdict fell
+from 3.0x to 1.75x n*. That plan was once taken back: at the 4-spp floor a clamped LuxCore's
+batch means were far from normal at the first look, where its per-pixel tests failed and stopped
+it with its -89% image-mean bias INCONCLUSIVE. Such a row now keeps its case running
+(``_stops`` in run.py), and images-only renderers keep 8 spp per batch (``Profile.floor_spp``)."""
 
 
 @dataclass(frozen=True)
@@ -143,7 +144,8 @@ class Plan:
     """What set the spp: "image-mean" (the bias test's need), "<check> minimum" (a check's floor
     of samples per batch), "pixel skew floor" (near-normal pixel means for the per-pixel tests),
     "profile cap" (the profile's most spp per batch), "fixed spp", "tied" (a compared pair), or
-    "exact: one batch" (theory's exact estimators: only deterministic checks)."""
+    "exact: one batch" (theory's exact estimators: only deterministic checks), "sample checks only"
+    (every other check skips the case before it renders)."""
     limit_spp: float = math.nan
     """The information limit of the image-mean test, in samples per pixel over all batches: a z
     test's with known variance, n* = ((z_{1-a/2} + z_{0.99}) sigma / target)^2."""
@@ -204,15 +206,18 @@ def _spread_lcb(g, spp: int) -> float:
     return float(np.var(g, ddof=1) * spp) * (n - 1) / float(chi2_isf(0.01, n - 1)) if n > 1 else 0.0
 
 
-def pilot_variance(pilot, ref) -> float:
+def pilot_variance(pilot, ref, independent_pixels: bool = False) -> float:
     """Per-sample variance of the image-mean statistic for planning (see the module): from the
     moments (channels combined with their correlation), guarded by the image mean's 99% lower
-    bound; for a renderer that reports images only, from the image means' 90% upper bound
+    bound; for a renderer that reports images only, from its pixels' spread where they are
+    independent (:func:`spread_variance`), else from the image means' 90% upper bound
     (MEANS_UCB)."""
     g, _, _ = checks.per_batch_relative(pilot.means, ref.value, ref.mask)
     n = len(g)
     var_means = float(np.var(g, ddof=1) * pilot.spp) if n > 1 else math.inf
     if pilot.variances is None:
+        if independent_pixels:
+            return spread_variance(pilot, ref)
         return var_means * (n - 1) / float(chi2_ppf(MEANS_UCB, n - 1)) if n > 1 else math.inf
     rho = _channel_correlation(pilot, ref) if n > 1 else np.ones((3, 3))
     var_m = _combined(pilot.variances[:, ref.mask, :].mean(0).sum(0), rho, ref)
@@ -298,7 +303,7 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float, m
     convergence check and enough per pixel for near-normal pixel means where the pilot's samples
     are skewed (up to PIXEL_FLOOR_MAX x the rest). If none reaches the target, the most batches at
     the cap (``capped``)."""
-    var = pilot_variance(pilot, ref)
+    var = pilot_variance(pilot, ref, case.spec.independent_pixels)
     target = target / registry.target_scale(case.checks)
     pixels = int(ref.mask.size)
     overhead, per_sample = render_cost(pilot, timing, pixels)
@@ -307,6 +312,11 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float, m
         # the estimator has no variance)
         return Plan(1, prof.min_spp, False, var, overhead + prof.min_spp * pixels * per_sample, "exact: one batch",
                     0.0)
+    if case.checks and not registry.planned(case):
+        # every check skips this case (uniforms forced to an end): only the sample checks judge it,
+        # sample by sample; the profile's fewest batches at its least spp
+        B, spp = min(prof.choices(case.spec)), prof.floor_spp(case.spec)
+        return Plan(B, spp, False, var, B * (overhead + spp * pixels * per_sample), "sample checks only")
     floors = [(prof.floor_spp(case.spec), "profile minimum")] + [(registry.get(n).min_spp, f"{n} minimum") for n in case.checks]
     floor, floor_by = max(floors, key=lambda f: f[0])
     skew_floor = any(registry.get(n).skew_floor for n in case.checks)

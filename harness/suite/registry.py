@@ -22,7 +22,7 @@ from ..batch import stack
 from ..stats import checks
 from .rows import CaseData, Row, skip_row
 
-__all__ = ["Check", "CHECKS", "get", "names", "holm_rows", "needs_finite_variance", "run_check", "LEVELS",
+__all__ = ["Check", "CHECKS", "get", "names", "planned", "holm_rows", "needs_finite_variance", "run_check", "LEVELS",
            "level_purpose", "level_spp", "LADDER", "CONSISTENT_CHECKS", "levels_of"]
 
 LEVELS = (1, 2)
@@ -74,6 +74,9 @@ class Check:
         such checks renders one batch.
     run
         (CaseData, Settings) -> its rows.
+    skips
+        (case) -> why it will not judge this case, known before anything renders ("" where it
+        will): its run skips so, and the plan gives it no samples (:func:`planned`).
     """
     name: str
     purpose: str
@@ -88,6 +91,7 @@ class Check:
     levels: tuple = ()
     target_scale: float = 1.0
     deterministic: bool = False
+    skips: Callable = lambda case: ""
 
 
 def _filter_hint(res, st, ref):
@@ -105,14 +109,20 @@ def _filter_hint(res, st, ref):
     return replace(res, message=res.message + hint, extra={**res.extra, "boundary": h})
 
 
+def _unbiased_skips(case) -> str:
+    cfg = case.spec.config()
+    if cfg is not None and cfg.force_u is not None:
+        return ("uniforms forced to an end of [0, 1) (force_u): the image's expectation is not the closed form; "
+                "the sample checks judge it")
+    return ""
+
+
 def _unbiased(d: CaseData, settings) -> list:
     c, st, ref = d.case, d.st, d.ref
     alpha = settings.alpha
-    cfg = c.spec.config()
-    if cfg is not None and cfg.force_u is not None:
-        return [skip_row(c.name, "image-mean", "uniforms forced to an end of [0, 1) (force_u): the image's "
-                                               "expectation is not the closed form; the sample checks judge it",
-                         alpha)]
+    why = _unbiased_skips(c)
+    if why:
+        return [skip_row(c.name, "image-mean", why, alpha)]
     res = checks.global_mean_test(st.means, ref.value, ref.mask, alpha, tolerance=settings.tolerance)
     if st.precision:                 # images in float32 (or half): what their format can represent
         res = replace(res, extra={**res.extra, "format_floor": checks.FORMAT_FLOOR_ROUNDOFFS * st.precision})
@@ -204,7 +214,7 @@ def _consistency(d: CaseData, settings) -> list:
 
 CHECKS = {c.name: c for c in (
     Check("unbiased", "the image mean matches the closed form (one t test across batches)", ("image-mean",), 1,
-          theory=False, finite_variance=True, bias_unit="relative", run=_unbiased),
+          theory=False, finite_variance=True, bias_unit="relative", run=_unbiased, skips=_unbiased_skips),
     Check("pixels", "each pixel matches the closed form (chi-square of z scores, largest |z| with Sidak)",
           ("pixels-chi2", "pixels-max-z"), 2, theory=False, finite_variance=True, bias_unit=None, run=_pixels,
           skew_floor=True),
@@ -247,6 +257,12 @@ def get(name: str) -> Check:
 def names(*, theory: bool) -> tuple:
     """The checks that apply to a renderer (with ``theory``: an estimator theory knows too)."""
     return tuple(n for n, c in CHECKS.items() if theory or not c.theory)
+
+
+def planned(case) -> tuple:
+    """The case's checks that need samples planned for them: neither deterministic nor skipped
+    before rendering (:attr:`Check.skips`)."""
+    return tuple(n for n in case.checks if not get(n).deterministic and not get(n).skips(case))
 
 
 def holm_rows(case_checks) -> int:

@@ -34,6 +34,7 @@ class Row:
     key: str = ""                 # the case's key (a case's rows are found by it at the interim looks)
     over_limit: float | None = None   # a bias test's samples over the information limit n* (verdict._promise)
     threshold: float | None = None    # the level its promise was judged at (Holm's strictest, that look's)
+    withheld: bool = False            # a t test's rejection held back: its batch means too far from normal
 
     @property
     def promises_bias(self) -> bool:

@@ -448,7 +448,7 @@ class _Run:
             key = c.key
             p = self.plans.get(key)
             if key not in self.running or key in linked or c.spp is not None or p is None or p.batches < 2 \
-                    or not c.spec.independent_pixels \
+                    or not c.spec.independent_pixels or (c.checks and not registry.planned(c)) \
                     or self.runner.errors.get(key) \
                     or registry.levels_of(c.checks) \
                     or any(registry.get(n).bias_unit == "relative-limit" for n in c.checks):
@@ -482,7 +482,10 @@ class _Run:
         case that could not see the target even at EXTEND_MAX x its plan still gets them: the
         batches narrow an inconclusive verdict, and they calibrate it (giving them up, a correct
         renderer whose batch means are skewed, one lognormal factor per render, FAILed in 2 of 20
-        runs at its plan's 64 batches, where at 256 it is INCONCLUSIVE in all 20). A two-sample
+        runs at its plan's 64 batches, where at 256 it is INCONCLUSIVE in all 20). Not for a row
+        whose batch means are far from normal: more batches of fireflies widen their range, and
+        a planted clamp's -72% bias, FAILed by the shape-free rule at its planned batches, was
+        INCONCLUSIVE at 90 (tests/harness/suite/test_shape_free.py). A two-sample
         comparison extends both its sides alike. Not with a tolerance (its promise reads the bias),
         nor at a fixed spp."""
         settings = self.settings
@@ -614,7 +617,14 @@ class _Run:
 
 def _stops(rows, settings) -> bool:
     """Whether an interim look ends a case: one of its rows failed; or, with a tolerance, every
-    statistical row passed and every bias test showed its bias within the tolerance."""
+    statistical row passed and every bias test showed its bias within the tolerance. Not while a
+    row's rejection is withheld because its batch means are far from normal: stopped there, it
+    would be judged INCONCLUSIVE at that look's sliver of alpha with a handful of batches, where
+    the shape-free rule cannot fire (12 batches: sign test p >= 4.9e-4), however large its bias
+    (a clamped LuxCore's -89%, p = 2.3e-32, tests/harness/renderers/test_luxcore.py); the case
+    goes on to its next look, where more batches can decide it."""
+    if any(r.withheld for r in rows):
+        return False
     if any(r.status == "FAIL" for r in rows):
         return True
     stat = [r for r in rows if r.status != "SKIP" and r.check.alpha > 0]

@@ -333,7 +333,7 @@ def _promise(r: Row, a: float, settings) -> Row:
         # a rejection by a t test whose batch means are far from normal is not calibrated
         factor = max((norm["skewness"] / (0.1 * math.sqrt(r.batches))) ** 2 if r.batches else 1.0,
                      max(norm["kurtosis"], 0.0) / (0.1 * r.batches) if r.batches else 1.0, 1.0)
-        return replace(r, status="INCONCLUSIVE",
+        return replace(r, status="INCONCLUSIVE", withheld=True,
                        reason=(f"batch means not near-normal (skewness {norm['skewness']:+.2f} +- "
                                f"{norm['skewness_se']:.2f}, excess kurtosis {norm['kurtosis']:+.2f} +- "
                                f"{norm['kurtosis_se']:.2f}, p = {norm['p']:.1e}): the t test is not calibrated "

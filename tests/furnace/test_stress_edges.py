@@ -179,5 +179,12 @@ def test_stress_json_and_report_carry_the_families(tmp_path, capsys):
     fam = d["stress"][0]
     assert fam["family"] == "random-ends-lobes"
     assert all(m["samples"] > 0 and m["fractions"]["nonfinite"] == 0 for m in fam["members"])
+    # forced uniforms: no closed form for the image mean, so only the sample checks judge, and the
+    # plan gives each member the profile's fewest batches at its least spp (it planned 512 spp x
+    # 24-32 batches for the skipped mean test before)
+    from harness.suite.cases import PROFILES
+    least = min(PROFILES["stress"].batch_choices)
+    assert d["plans"] and all(p["set_by"] == "sample checks only" and p["batches"] == least
+                              and p["spp"] == PROFILES["stress"].min_spp for p in d["plans"].values()), d["plans"]
     html = (tmp_path / "r" / "index.html").read_text()
     assert "Stress: the numerical edges" in html and (tmp_path / "r" / "stress-random-ends-lobes.png").exists()

@@ -17,7 +17,7 @@ def test_a_local_cluster_of_two_workers_gives_the_local_verdict(tmp_path):
     """Our tracer plans from its samples, not from timings, so the same seeds give the same plan,
     the same batches and the same verdict on either executor. (A renderer that reports images
     only is planned from its measured render cost, which differs from run to run on any executor.)"""
-    argv = ["suite", "--scenes", "closed-furnace-0.5", "sphere-light-plane", "--no-progress", "--workers", "2"]
+    argv = ["suite", "--scenes", "closed-furnace-0.5", "disk-light-plane", "--no-progress", "--workers", "2"]
     rc_l = main(argv + ["--store", str(tmp_path / "l"), "--json", str(tmp_path / "l.json")])
     rc_d = main(argv + ["--store", str(tmp_path / "d"), "--json", str(tmp_path / "d.json"), "--executor", "dask"])
     assert rc_l == rc_d == 0

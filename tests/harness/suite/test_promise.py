@@ -3,6 +3,7 @@ bias at Holm's strictest threshold is within the target; with a tolerance, only 
 shown within it; a t test on far-from-normal batch means does not FAIL but is INCONCLUSIVE; the
 planner makes a correct case reach the target."""
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -354,6 +355,25 @@ def test_the_pilot_combines_the_channels_with_their_correlation(rho):
     assert rho == 1.0 or bound > 1.15 * true
 
 
+def test_an_images_only_pilot_reads_each_pixels_spread_where_pixels_are_independent():
+    """A renderer that reports images only (no moments): with independent pixels its pilot is
+    planned from each pixel's spread over the 8 batches (P x 7 degrees of freedom: within 10% of
+    the truth here), else from the 8 image means' 90% upper bound (MEANS_UCB: 7 degrees of freedom,
+    2.5x the variance on average)."""
+    from harness.suite.plan import MEANS_UCB, chi2_ppf, pilot_variance
+    rng = np.random.default_rng(11)
+    n, spp, side, v = 8, 8, 12, 2.0
+    means = 1.0 + rng.normal(size=(n, side, side, 1)) * math.sqrt(v / spp) * np.ones((1, 1, 1, 3))
+    pilot = type("P", (), {"means": means, "spp": spp, "variances": None, "seconds": np.full(n, 0.01),
+                           "skewness": None})()
+    ref = type("R", (), {"value": np.full((side, side, 3), 1.0 / side ** 2), "mask": np.ones((side, side), bool)})()
+    true = v * side ** 2                      # the image total's per-sample variance (relative units: reference 1)
+    assert abs(pilot_variance(pilot, ref, independent_pixels=True) / true - 1) < 0.10
+    g = (means.sum(axis=(1, 2)) - 1.0).mean(axis=1)          # the image-mean statistic per batch
+    ucb = float(np.var(g, ddof=1) * spp) * (n - 1) / float(chi2_ppf(MEANS_UCB, n - 1))
+    assert pilot_variance(pilot, ref) == pytest.approx(ucb, rel=1e-9)
+
+
 def _replanned(rng, plan, var, a, target, bias=0.0, peek=False):
     """Per-batch image-mean errors of a case run as the suite runs it from a plan: the first look's
     batches, the re-plan from spread_variance, the rest, then the precision rounds. ``peek``: a
@@ -412,3 +432,28 @@ def test_the_first_looks_replan_keeps_the_level_the_power_and_returns_the_pilots
     peeked = np.mean([rejects(_replanned(rng, p, var, a, target, peek=lambda g: rejects(g, a)), a)
                       for _ in range(2000)])
     assert peeked > bound, peeked
+
+
+def test_a_rejection_withheld_for_its_shape_keeps_its_case_running():
+    """An interim look ends a case where a row FAILs, but not while a bias test's rejection is
+    withheld because its batch means are far from normal: stopped there, that row would stay
+    INCONCLUSIVE however large its bias (a clamped LuxCore at -89%, p = 2.3e-32, its per-pixel
+    tests FAILing at 12 batches where the sign test's least p is 4.9e-4)."""
+    from harness.stats.result import CheckResult
+    from harness.suite.rows import Row
+    from harness.suite.run import _stops
+    from harness.suite.verdict import _promise
+
+    def row(name, status, **kw):
+        return Row("c", CheckResult(name, 1.0, 1e-30, 0.01, status != "FAIL", ""), status=status, **kw)
+    extra = {"normality": {"p": 1e-9, "skewness": 3.1, "skewness_se": 0.6, "kurtosis": 9.0, "kurtosis_se": 1.2,
+                           "batches": 400}}
+    mean = Row("c", CheckResult("image-mean", -30.0, 2.3e-32, 0.01, False, "bias -0.89", bias=-0.89, se=0.03,
+                                dof=11, bias_unit="relative", extra=extra), status="FAIL", spp=4, batches=12)
+    held = _promise(mean, 1e-9, Settings())
+    assert held.status == "INCONCLUSIVE" and held.withheld and "not near-normal" in held.reason
+    pixels = row("pixels-chi2", "FAIL")
+    assert not _stops([held, pixels], Settings())                 # the case renders on
+    assert _stops([replace(held, withheld=False), pixels], Settings())
+    assert _stops([pixels, row("image-mean", "PASS")], Settings())
+    assert not _stops([row("image-mean", "INCONCLUSIVE"), row("pixels-chi2", "PASS")], Settings())
