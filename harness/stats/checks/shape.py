@@ -7,6 +7,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from ._base import NORMALITY_ALPHA
+
 __all__ = ["normality"]
 
 def _shape_stats(x):
@@ -26,12 +28,23 @@ def _shape_stats(x):
     return G1, G2, ses, sek
 
 
+NULL_DRAWS = 200_000
+"""The null sample's size where a p-value is read near the test's threshold (resolution 5e-6)."""
+FIRST_DRAWS = 20_000
+"""Its first part (the same draws), from which a p-value far above the threshold is read: a
+statistic that 200 of them reach has p > 1e-3 (NORMALITY_ALPHA) in the whole sample too, so no
+decision at that level differs, and a batch count whose p-values are all far from it costs a
+tenth (the whole sample took 0.2-0.9 s per batch count: a fifth of a Mitsuba validate, two fifths
+of a small suite)."""
+
+
 @lru_cache(maxsize=64)
-def _normality_null(n: int, draws: int = 200_000) -> np.ndarray:
+def _normality_null(n: int, draws: int = NULL_DRAWS) -> np.ndarray:
     """Sorted null sample of the normality statistic max(|G1| / SES, G2 / SEK) for n normal values,
-    by simulation (seeded by n: reproducible). The z approximations of G1 and G2 are far off in
-    the tail at n = 8..64 (measured: ~10x too many rejections of normal data at a nominal 1e-3),
-    so the p-value is read from this sample instead."""
+    by simulation (seeded by n: reproducible; ``draws`` a multiple of 20,000: the first ``draws``
+    of one stream). The z approximations of G1 and G2 are far off in the tail at n = 8..64
+    (measured: ~10x too many rejections of normal data at a nominal 1e-3), so the p-value is read
+    from this sample instead."""
     rng = np.random.default_rng([20261215, n])
     out = []
     for k in range(0, draws, 20_000):
@@ -40,11 +53,26 @@ def _normality_null(n: int, draws: int = 200_000) -> np.ndarray:
     return np.sort(np.concatenate(out))
 
 
+def _exceed(null, stat) -> int:
+    return int(null.size - np.searchsorted(null, stat, side="left"))
+
+
+def _null_p(n: int, stat: float, alpha: float = NORMALITY_ALPHA) -> float:
+    """(1 + the null draws at or above ``stat``) / (draws + 1): from the first FIRST_DRAWS where
+    at least alpha x NULL_DRAWS of them reach it (then the whole sample's p exceeds ``alpha``
+    too: its draws include these), else from all NULL_DRAWS."""
+    first = _exceed(_normality_null(n, FIRST_DRAWS), stat)
+    if first >= math.ceil(alpha * NULL_DRAWS):
+        return (1.0 + first) / (FIRST_DRAWS + 1.0)
+    return (1.0 + _exceed(_normality_null(n), stat)) / (NULL_DRAWS + 1.0)
+
+
 def normality(x) -> dict:
     """Whether B batch values look normal enough for a t test. The statistic is the larger of the
     standardised skewness |G1| / SES (both signs) and excess kurtosis G2 / SEK (heavy tails only:
     light tails do not make a t test anti-conservative); its p-value comes from the statistic's
-    null distribution for n normal values, simulated (:func:`_normality_null`; resolution 5e-6).
+    null distribution for n normal values, simulated (:func:`_normality_null`; resolution 5e-6
+    below 0.01, 5e-5 above, :func:`_null_p`).
     ``batches``: how many batches would make the t test's error terms small, |skewness| / sqrt(B)
     <= 0.1 and excess kurtosis / B <= 0.1 (Edgeworth: they shrink as 1/sqrt(B) and 1/B).
     Fewer than 8 values, or no spread: not tested."""
@@ -59,8 +87,7 @@ def normality(x) -> dict:
         return {"tested": False, "p": 1.0}
     G1, G2, ses, sek = (float(v) for v in _shape_stats(x))
     stat = max(abs(G1) / ses, G2 / sek)
-    null = _normality_null(n)
-    p = (1.0 + null.size - np.searchsorted(null, stat, side="left")) / (null.size + 1.0)
+    p = _null_p(n, stat)
     need = max(n, int(math.ceil(100.0 * G1 * G1)), int(math.ceil(10.0 * max(G2, 0.0))))
     return {"tested": True, "skewness": G1, "skewness_se": ses, "kurtosis": G2, "kurtosis_se": sek,
             "p": float(p), "batches": need}

@@ -151,14 +151,11 @@ def test_scalar_paths_are_the_array_paths_bit_for_bit():
     number (the verdict asks for thousands of scalars): the same operations in the same order, so
     each result equals the array path's exactly (for t_sf, a one-element array's, whose incomplete
     beta is the scalar continued fraction), and bad input is refused alike."""
-    import numpy as np
-    from harness.stats import distributions as D
     rng = np.random.default_rng(3)
     ps = np.r_[rng.random(400), 10.0 ** -rng.uniform(0, 300, 400), 1 - 10.0 ** -rng.uniform(1, 16, 100),
                0.0, 1.0, 0.02425, 1 - 0.02425, 0.5]
     for f in (D.norm_ppf, D.norm_isf):
-        arr = f(ps)
-        assert all(f(float(p)) == a or (math.isinf(a) and f(float(p)) == a) for p, a in zip(ps, arr))
+        assert [f(float(p)) for p in ps] == list(f(ps))
     xs = np.r_[rng.normal(0, 5, 400), rng.normal(0, 1e120, 50), 0.0, 40.0, -40.0]
     for f in (D.norm_cdf, D.norm_sf):
         assert np.array_equal([f(float(x)) for x in xs], f(xs))

@@ -92,6 +92,23 @@ def test_normality_rejects_at_its_level_on_normal_data_and_sees_heavy_tails():
     assert not checks.normality([1.0] * 12)["tested"]
 
 
+def test_the_normality_p_from_its_first_draws_decides_as_the_whole_null_sample():
+    """A normality p-value far above the threshold is read from the null sample's first 20,000
+    draws (a tenth of its cost), which are the first draws of the whole 200,000: every decision at
+    NORMALITY_ALPHA is the whole sample's, and every p below 0.01 is the whole sample's exactly."""
+    from harness.stats.checks import shape
+    dkw = math.sqrt(math.log(2 / 1e-6) / (2 * shape.FIRST_DRAWS))   # a sample's tail from its law's, P < 1e-6
+    for n in (8, 24, 64):
+        full = shape._normality_null(n)
+        assert np.array_equal(shape._normality_null(n, shape.FIRST_DRAWS),
+                              np.sort(shape._normality_null.__wrapped__(n, shape.FIRST_DRAWS)))
+        for stat in np.r_[np.linspace(0.0, 12.0, 2000), full[-400:]]:
+            whole = (1.0 + full.size - np.searchsorted(full, stat, side="left")) / (full.size + 1.0)
+            p = shape._null_p(n, float(stat))
+            assert (p <= checks.NORMALITY_ALPHA) == (whole <= checks.NORMALITY_ALPHA)
+            assert p == whole or (p > 0.01 and abs(p - whole) < dkw)
+
+
 def test_exit_codes():
     def v(*statuses):
         return Verdict([Row("c", checks.nonfinite_check(0, 1), status=s) for s in statuses], 0.01, 0.01, "r")
