@@ -91,7 +91,7 @@ class Check:
     levels: tuple = ()
     target_scale: float = 1.0
     deterministic: bool = False
-    skips: Callable = lambda case: ""
+    skips: Callable = lambda case: ""      # (judges every case)
 
 
 def _filter_hint(res, st, ref):
