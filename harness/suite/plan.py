@@ -313,7 +313,7 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float, m
         # the estimator has no variance)
         return Plan(1, prof.min_spp, False, var, overhead + prof.min_spp * pixels * per_sample, "exact: one batch",
                     0.0)
-    if case.checks and not registry.planned(case):
+    if registry.sample_checks_only(case):
         # every check skips this case (uniforms forced to an end): only the sample checks judge it,
         # sample by sample; the profile's fewest batches at its least spp
         B, spp = min(prof.choices(case.spec)), prof.floor_spp(case.spec)

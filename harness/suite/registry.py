@@ -22,7 +22,7 @@ from ..batch import stack
 from ..stats import checks
 from .rows import CaseData, Row, skip_row
 
-__all__ = ["Check", "CHECKS", "get", "names", "planned", "holm_rows", "needs_finite_variance", "run_check", "LEVELS",
+__all__ = ["Check", "CHECKS", "get", "names", "planned", "sample_checks_only", "holm_rows", "needs_finite_variance", "run_check", "LEVELS",
            "level_purpose", "level_spp", "LADDER", "CONSISTENT_CHECKS", "levels_of"]
 
 LEVELS = (1, 2)
@@ -263,6 +263,12 @@ def planned(case) -> tuple:
     """The case's checks that need samples planned for them: neither deterministic nor skipped
     before rendering (:attr:`Check.skips`)."""
     return tuple(n for n in case.checks if not get(n).deterministic and not get(n).skips(case))
+
+
+def sample_checks_only(case) -> bool:
+    """Whether every check of a case skips it before rendering (or decides without a p-value):
+    the plan gives it the profile's fewest samples and the first look does not re-plan it."""
+    return bool(case.checks) and not planned(case)
 
 
 def holm_rows(case_checks) -> int:

@@ -448,7 +448,7 @@ class _Run:
             key = c.key
             p = self.plans.get(key)
             if key not in self.running or key in linked or c.spp is not None or p is None or p.batches < 2 \
-                    or not c.spec.independent_pixels or (c.checks and not registry.planned(c)) \
+                    or not c.spec.independent_pixels or registry.sample_checks_only(c) \
                     or self.runner.errors.get(key) \
                     or registry.levels_of(c.checks) \
                     or any(registry.get(n).bias_unit == "relative-limit" for n in c.checks):

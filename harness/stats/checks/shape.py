@@ -31,24 +31,24 @@ def _shape_stats(x):
 NULL_DRAWS = 200_000
 """The null sample's size where a p-value is read near the test's threshold (resolution 5e-6)."""
 FIRST_DRAWS = 20_000
-"""Its first part (the same draws), from which a p-value far above the threshold is read: a
-statistic that 200 of them reach has p > 1e-3 (NORMALITY_ALPHA) in the whole sample too, so no
-decision at that level differs, and a batch count whose p-values are all far from it costs a
-tenth (the whole sample took 0.2-0.9 s per batch count: a fifth of a Mitsuba validate, two fifths
-of a small suite)."""
+"""The null sample is drawn in chunks of this many; a p-value far above the threshold is read from
+its first chunk (the same draws): a statistic that 200 of them reach has p > 1e-3
+(NORMALITY_ALPHA) in the whole sample too, so no decision at that level differs, and a batch
+count whose p-values are all far from it costs a tenth (the whole sample took 0.2-0.9 s per batch
+count: a fifth of a Mitsuba validate, two fifths of a small suite)."""
 
 
 @lru_cache(maxsize=64)
 def _normality_null(n: int, draws: int = NULL_DRAWS) -> np.ndarray:
     """Sorted null sample of the normality statistic max(|G1| / SES, G2 / SEK) for n normal values,
-    by simulation (seeded by n: reproducible; ``draws`` a multiple of 20,000: the first ``draws``
-    of one stream). The z approximations of G1 and G2 are far off in the tail at n = 8..64
+    by simulation (seeded by n: reproducible; ``draws`` a multiple of FIRST_DRAWS: the first
+    ``draws`` of one stream). The z approximations of G1 and G2 are far off in the tail at n = 8..64
     (measured: ~10x too many rejections of normal data at a nominal 1e-3), so the p-value is read
     from this sample instead."""
     rng = np.random.default_rng([20261215, n])
     out = []
-    for k in range(0, draws, 20_000):
-        G1, G2, ses, sek = _shape_stats(rng.standard_normal((20_000, n)))
+    for k in range(0, draws, FIRST_DRAWS):
+        G1, G2, ses, sek = _shape_stats(rng.standard_normal((FIRST_DRAWS, n)))
         out.append(np.maximum(np.abs(G1) / ses, G2 / sek))
     return np.sort(np.concatenate(out))
 
