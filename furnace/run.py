@@ -257,16 +257,6 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
         return _print_plan(opts, settings, plan, title)
     life = RunLifecycle(RunStore(opts.store), settings.command, settings.key())
     life.resume(opts.resume)
-    repro = None
-    if settings.renderer is not None and settings.renderer.adapter.capabilities.reproducible == "probed":
-        from harness.runner import probe_reproducibility
-        import analytic_scenes as A
-        c = next((c for c in plan.cases if not c.skip), None)
-        if c is not None:
-            try:
-                repro = probe_reproducibility(settings.renderer, A.get(c.scene).scene(c.size, c.size))
-            except FurnaceError:
-                repro = None                    # the run itself will report the renderer's failure
     executor = opts.make_executor()           # (a Dask that cannot start fails before the run exists)
     try:
         with life.running() as run_id:
@@ -280,6 +270,7 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
     if executor is not None:
         verdict.notes.append(f"batches rendered on {executor.description}")
     verdict.notes.extend(plan_notes)
+    repro = _probe(settings, plan, verdict)
     if repro is not None:
         verdict.notes.append(f"{settings.renderer.display}: {_repro_text(repro)} (probe)")
     result = {**stored_result(verdict, settings, plan, title), "reproducibility": repro}
@@ -370,11 +361,34 @@ def stored_result(verdict, settings, plan, title: str) -> dict:
     return record(verdict, settings, plan, title, machine())
 
 
+def _probe(settings, plan, verdict) -> dict | None:
+    """Another renderer's reproducibility (``harness.runner.probe_reproducibility``): the first
+    rendered case's first main batch rendered again, at its spp and seed, by fresh adapters (a
+    probe of what the run rendered, at no more samples than one of its batches; it once rendered
+    three images at 256 spp before the run, which for LuxCore's BIDIRCPU to depth 30 took 3.4x the
+    whole run). None for our tracer (reproducible by construction), where no case rendered, or
+    where the probe's render fails (the run reports the renderer's failures)."""
+    if settings.renderer is None or settings.renderer.adapter.capabilities.reproducible != "probed":
+        return None
+    from harness.runner import probe_reproducibility
+    import analytic_scenes as A
+    c = next((c for c in plan.cases if not c.skip and c.name in verdict.data
+              and c.spec.adapter.capabilities.reproducible == "probed"), None)
+    if c is None:
+        return None
+    st = verdict.data[c.name][0]
+    try:
+        return probe_reproducibility(c.spec, A.get(c.scene).scene(c.size, c.size), st.spp, st.seeds[0], st.means[0])
+    except FurnaceError:
+        return None
+
+
 def _repro_text(repro: dict) -> str:
     if repro["bit_identical"]:
-        return (f"{repro['renders']} renders of one seed at {repro['spp']} spp agreed bit for bit (a probe, not a "
-                "proof: thread scheduling can still differ)")
-    return (f"NOT bit-for-bit reproducible for a seed ({repro['renders']} renders at {repro['spp']} spp: up to "
+        return (f"a main batch rendered again {repro['renders'] - 1} times with its seed ({repro['spp']} spp) agreed "
+                "bit for bit with the run's (a probe, not a proof: thread scheduling can still differ)")
+    return (f"NOT bit-for-bit reproducible for a seed (a main batch rendered again {repro['renders'] - 1} times at "
+            f"{repro['spp']} spp: up to "
             f"{repro['pixels_differing']} pixels differ, by up to {repro['max_relative_difference']:.2g} of the image "
             "mean): a repeated or resumed run may not reproduce its verdict bit for bit")
 

@@ -225,21 +225,24 @@ class Runner:
 render_task = _render_task
 
 
-def probe_reproducibility(spec: RendererSpec, scene, spp: int = 256, seed: int = 20261216,
-                          renders: int = 3) -> dict:
-    """Whether a renderer gives the same image for the same seed: ``renders`` renders of one
-    scene, each by a fresh adapter, compared bit for bit. Our tracer is reproducible by
-    construction; another renderer may not be (threads, JIT), and then a repeated or resumed run
-    cannot reproduce its verdict bit for bit. Returns {bit_identical, pixels_differing,
-    max_relative_difference (largest pixel difference over the image's mean), renders, spp, seed}."""
-    imgs = [make_renderer(spec).render(scene, spp, seed).mean for _ in range(renders)]
-    same = all(np.array_equal(imgs[0], x, equal_nan=True) for x in imgs[1:])
-    fin = np.isfinite(imgs[0])
-    scale = float(np.mean(np.abs(imgs[0][fin]))) if fin.any() else 1.0
-    diffs = [np.abs(x - imgs[0])[fin & np.isfinite(x)] for x in imgs[1:]]
+def probe_reproducibility(spec: RendererSpec, scene, spp: int, seed: int, stored: np.ndarray,
+                          renders: int = 2) -> dict:
+    """Whether a renderer gives the same image for the same seed: one of the run's own batches
+    (``stored``: its mean, rendered at ``spp`` with ``seed``) rendered again by ``renders`` fresh
+    adapters, each image compared bit for bit with the run's -- what a resumed run does when it
+    renders a missing batch again. Our tracer is reproducible by construction; another renderer
+    may not be (threads, JIT), and then a repeated or resumed run cannot reproduce its verdict bit
+    for bit. Returns {bit_identical, pixels_differing, max_relative_difference (largest pixel
+    difference over the image's mean), renders (the run's image counted), spp, seed}."""
+    first = np.asarray(stored, dtype=np.float64)
+    imgs = [first] + [make_renderer(spec).render(scene, spp, seed).mean for _ in range(renders)]
+    same = all(np.array_equal(first, x, equal_nan=True) for x in imgs[1:])
+    fin = np.isfinite(first)
+    scale = float(np.mean(np.abs(first[fin]))) if fin.any() else 1.0
+    diffs = [np.abs(x - first)[fin & np.isfinite(x)] for x in imgs[1:]]
     diff = max((float(d.max()) for d in diffs if d.size), default=0.0)
     scale = scale or 1.0
-    npix = max((int(np.any((x != imgs[0]) & ~(np.isnan(x) & np.isnan(imgs[0])), axis=-1).sum()) for x in imgs[1:]),
+    npix = max((int(np.any((x != first) & ~(np.isnan(x) & np.isnan(first)), axis=-1).sum()) for x in imgs[1:]),
                default=0)
     return {"bit_identical": bool(same), "pixels_differing": npix, "max_relative_difference": diff / scale,
-            "renders": renders, "spp": spp, "seed": seed}
+            "renders": len(imgs), "spp": spp, "seed": seed}

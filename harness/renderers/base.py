@@ -136,8 +136,9 @@ class Capabilities:
         batch's (the bench times ours so).
     reproducible
         "by construction": a seed fixes the image, and different seeds give independent ones
-        (no probe, no seed check); "probed": furnace probes whether three renders of a seed
-        agree bit for bit, and checks that different seeds give different images.
+        (no probe, no seed check); "probed": furnace probes whether one of the run's batches,
+        rendered again with its seed by two fresh adapters, agrees bit for bit, and checks that
+        different seeds give different images.
     pixel_filters
         "box": the pixel is measured with a box (or at its centre) and no other filter can be
         asked for; "any": the renderer's filter is declared (``--pixel-filter``) and judged, and

@@ -181,6 +181,35 @@ def test_reproducibility_is_probed_and_recorded_with_the_run(tmp_path, capsys):
     assert "agreed bit for bit" in capsys.readouterr().out
 
 
+def test_the_reproducibility_probe_renders_one_of_the_runs_own_batches_again(tmp_path):
+    """The probe re-renders the first case's first main batch (its spp, its seed) with fresh
+    adapters and compares each image with the stored one, bit for bit: one changed pixel of the
+    stored batch is found, and the probe costs two batches at the run's spp, not 256 spp."""
+    import numpy as np
+
+    import analytic_scenes as A
+    from harness.renderers.spec import RendererSpec
+    from harness.runner import case_key, probe_reproducibility
+    j = tmp_path / "v.json"
+    assert main(["validate", "--renderer", "python:toy_renderers:good", "--scenes", "open-furnace-diffuse",
+                 "--store", str(tmp_path / "s"), "--no-progress", "--json", str(j)]) == 0
+    (plan,) = json.loads(j.read_text())["plans"].values()
+    store = RunStore(tmp_path / "s")
+    run_id = store.runs()[0]["run_id"]
+    repro = store.load_result(run_id)["reproducibility"]
+    assert repro["bit_identical"] and repro["renders"] == 3 and repro["spp"] == plan["spp"] < 256
+    spec = RendererSpec.parse("python:toy_renderers:good")
+    key = case_key("open-furnace-diffuse", spec.text, 12)
+    first = store.get(run_id, key, "main", 0)            # the run's own first main batch
+    assert (first.spp, first.seed) == (repro["spp"], repro["seed"])
+    scene = A.get("open-furnace-diffuse").scene(12, 12)
+    img = first.mean.copy()
+    assert probe_reproducibility(spec, scene, first.spp, first.seed, img)["bit_identical"]
+    img[3, 4, 1] = np.nextafter(img[3, 4, 1], np.inf)
+    out = probe_reproducibility(spec, scene, first.spp, first.seed, img)
+    assert not out["bit_identical"] and out["pixels_differing"] == 1
+
+
 def test_a_black_renderer_fails_though_an_all_zero_image_alone_is_inconclusive(tmp_path):
     """All-zero batches cannot tell a broken renderer from an estimator whose contributions are
     rarer than its samples, so image-mean is INCONCLUSIVE; but the same black image for every

@@ -154,16 +154,16 @@ def test_luxcore_path_and_light_tracing_pass_and_a_clamp_is_caught(tmp_path):
 def test_bidirectional_roulette_bias_is_caught_and_gone_without_roulette(tmp_path):
     """docs/findings/luxcore-2-bidir-roulette-mis.md: BIDIRCPU with LuxCore's roulette from depth 3 is
     +7.7% inside the emitting sphere of albedo 0.5; without roulette (depth 30, the closed form
-    truncated there differs by 0.5^30) it passes, at a target of 2% (a bias of a quarter of the
-    finding's is detected with 99% power; BIDIRCPU without roulette to depth 30 is the slowest
-    renderer here, and the 1% target would take 4x its samples)."""
+    truncated there differs by 0.5^30) it passes at the 1% target (24 x 8 spp: its variance is
+    so small that the profile's floor of samples sets the plan; BIDIRCPU to depth 30 is the
+    slowest renderer here, and its reproducibility probe once took three times the run, at 256
+    spp before it, where it now renders one of the run's batches again)."""
     rc, rows = _validate(tmp_path, "luxcore?engine=bidir", ["closed-furnace-0.5"])
     r = rows[("closed-furnace-0.5", "image-mean")]
     assert r["status"] == "FAIL" and 0.05 < r["bias"] < 0.1
-    rc, rows = _validate(tmp_path, "luxcore?engine=bidir&rr_depth=2000&maxdepth=30", ["closed-furnace-0.5"],
-                         "--target-bias", "0.02")
+    rc, rows = _validate(tmp_path, "luxcore?engine=bidir&rr_depth=2000&maxdepth=30", ["closed-furnace-0.5"])
     r = rows[("closed-furnace-0.5", "image-mean")]
-    assert r["status"] == "PASS" and r["detectable_at_threshold"] <= 0.02, (r["status"], r["message"])
+    assert r["status"] == "PASS" and r["detectable_at_threshold"] <= 0.01, (r["status"], r["message"])
 
 
 @pytest.mark.slow
