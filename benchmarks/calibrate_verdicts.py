@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -25,6 +26,10 @@ CONFIGS = {
     "ours": (["--renderer", "reference:mis-power"], SCENES),
     "cmd": (["--renderer", f"cmd:{sys.executable} {ROOT}/benchmarks/exr_renderer.py {{scene}} {{spp}} {{seed}} {{output}}",
              "--scene-format", "json"], SCENES),
+    # the same command declaring what it does: each sample lands in its own pixel (planned from
+    # each pixel's spread, as Mitsuba is, and judged by the per-pixel tests too)
+    "cmd-independent": (["--renderer", f"cmd:{sys.executable} {ROOT}/benchmarks/exr_renderer.py {{scene}} {{spp}} "
+                         "{seed} {output}", "--scene-format", "json", "--independent-pixels"], SCENES),
     "cmd-one-scene": (["--renderer", f"cmd:{sys.executable} {ROOT}/benchmarks/exr_renderer.py {{scene}} {{spp}} {{seed}} "
                        "{output}", "--scene-format", "json"], ["sphere-light-plane"]),
     "mitsuba": (["--renderer", "mitsuba", "--mitsuba-variant", "llvm_ad_rgb"], SCENES),
@@ -33,7 +38,7 @@ CONFIGS = {
 }
 
 
-def run(config, gain, seed, target):
+def run(config, gain, seed, target, keep=None):
     args, scenes = CONFIGS[config]
     with tempfile.TemporaryDirectory() as d:
         j = os.path.join(d, "v.json")
@@ -48,6 +53,8 @@ def run(config, gain, seed, target):
         if not os.path.exists(j):
             return {"error": (p.stderr.strip().splitlines() or ["?"])[-1], "seconds": dt}
         v = json.load(open(j))
+        if keep:                        # (for benchmarks/cost_ratio.py: samples per verdict)
+            shutil.copy(j, os.path.join(keep, f"{config}-{gain:g}-{seed}.json"))
     # a case's verdict: FAIL if any of its rows failed (a case stops at the look where one does),
     # else INCONCLUSIVE if any was, else PASS
     cases: dict = {}
@@ -69,6 +76,7 @@ def main():
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--gains", default=None, help="planted gains, comma-separated (default: 1 and 1 + target)")
     ap.add_argument("--json", default=None, help="write every run's outcome")
+    ap.add_argument("--keep", default=None, help="a folder to keep every run's verdict JSON in (CONFIG-GAIN-SEED.json)")
     a = ap.parse_args()
     out = {}
     print(f"quick profile, scenes {', '.join(SCENES)} (cmd-one-scene: the second), target {a.target:g}, seeds "
@@ -82,7 +90,7 @@ def main():
         for gain in gains:
             seeds = range(a.first_seed, a.first_seed + a.seeds)
             with ThreadPoolExecutor(a.workers) as ex:
-                res = list(ex.map(lambda s: run(config, gain, s, a.target), seeds))
+                res = list(ex.map(lambda s: run(config, gain, s, a.target, a.keep), seeds))
             out[f"{config}@{gain}"] = res
             errs = [r for r in res if "error" in r]
             ok = [r for r in res if "error" not in r]

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import math
+import statistics
 import sys
 
 from harness.stats.distributions import norm_isf
@@ -52,10 +53,10 @@ def by_case(paths) -> int:
             if by in (None, "image-mean"):
                 per.setdefault(case, []).append((q, tq, b))
     print(f"{'case':50s} {'runs':>4s} {'median':>7s} {'max':>7s} {'t part':>7s} {'batches':>9s}")
-    for case, v in sorted(per.items(), key=lambda kv: -sorted(x[0] for x in kv[1])[len(kv[1]) // 2]):
+    for case, v in sorted(per.items(), key=lambda kv: -statistics.median(x[0] for x in kv[1])):
         qs = sorted(x[0] for x in v)
         bs = sorted(x[2] for x in v)
-        print(f"{case:50s} {len(v):4d} {qs[len(qs) // 2]:6.2f}x {qs[-1]:6.2f}x {sum(x[1] for x in v) / len(v):6.2f}x "
+        print(f"{case:50s} {len(v):4d} {statistics.median(qs):6.2f}x {qs[-1]:6.2f}x {sum(x[1] for x in v) / len(v):6.2f}x "
               f"{bs[0]:4d}-{bs[-1]:<4d}")
     return 0
 
@@ -72,12 +73,12 @@ def main(argv) -> int:
             print(f"  {q:10.2f}x  {b:4d} x {spp:6d}  {status:12s} {case}" + (f"  (spp set by {by})" if by else ""))
         qs = sorted(q for *_, q, by, _ in rs if by in (None, "image-mean"))
         if qs:
-            med = qs[len(qs) // 2]
+            med = statistics.median(qs)
             print(f"  where the image-mean test binds ({len(qs)}): median {med:.2f}x, range {qs[0]:.2f}x to {qs[-1]:.2f}x")
         pooled += qs
     if len(argv) > 1 and pooled:
         pooled.sort()
-        q = [pooled[int(f * (len(pooled) - 1))] for f in (0.5, 0.9)]
+        q = [statistics.median(pooled), pooled[int(0.9 * (len(pooled) - 1))]]
         print(f"all {len(argv)} files, where the image-mean test binds ({len(pooled)} rows): median {q[0]:.2f}x, "
               f"90th percentile {q[1]:.2f}x, {sum(x <= 1.3 for x in pooled)} of {len(pooled)} at most 1.3x, "
               f"range {pooled[0]:.2f}x to {pooled[-1]:.2f}x")

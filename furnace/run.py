@@ -264,13 +264,14 @@ def execute(opts: RunOptions, settings, title: str, plan=None, extra=None) -> in
                                 run_id=run_id, workers=opts.workers, observer=ProgressBar() if opts.progress else None,
                                 diagnostics_dir=life.store.diagnostics_dir(run_id), executor=executor,
                                 budget=opts.budget, announce=_announce)
+            # (inside the run: an interrupt while the probe renders leaves the run resumable)
+            repro = _probe(settings, plan, verdict)
     finally:
         if executor is not None:
             executor.close()
     if executor is not None:
         verdict.notes.append(f"batches rendered on {executor.description}")
     verdict.notes.extend(plan_notes)
-    repro = _probe(settings, plan, verdict)
     if repro is not None:
         verdict.notes.append(f"{settings.renderer.display}: {_repro_text(repro)} (probe)")
     result = {**stored_result(verdict, settings, plan, title), "reproducibility": repro}

@@ -124,7 +124,7 @@ correlates them), is planned from its pilot's image means through their 90% uppe
 bound (n - 1) s^2 / chi2_{0.10, n-1} (eight pilot batches: 2.5x the estimate on average). Where
 its pixels are independent it is planned from each pixel's spread (:func:`spread_variance`,
 P (n - 1) degrees of freedom), as the first look re-plans: Mitsuba's samples per verdict fell
-from 2.99x to 1.39x n* (median, ``furnace validate``, 20 seeds: docs/calibration.md). That plan
+from 2.99x to 1.41x n* (median, ``furnace validate``, 20 seeds: docs/calibration.md). That plan
 was once taken back: at the 4-spp floor a clamped LuxCore's batch means were far from normal at
 the first look, where its per-pixel tests failed and stopped it with its -89% image-mean bias
 INCONCLUSIVE. Such a row now keeps its case running

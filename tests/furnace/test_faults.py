@@ -210,6 +210,28 @@ def test_the_reproducibility_probe_renders_one_of_the_runs_own_batches_again(tmp
     assert not out["bit_identical"] and out["pixels_differing"] == 1
 
 
+def test_an_interrupt_while_the_probe_renders_leaves_the_run_resumable(tmp_path, monkeypatch, capsys):
+    """The probe renders after the run's batches: Ctrl-C there marks the run interrupted (its
+    batches kept), and --resume finishes it from them without rendering a batch again."""
+    import harness.runner as R
+    real = R.probe_reproducibility
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(R, "probe_reproducibility", interrupted)
+    s = tmp_path / "s"
+    argv = ["validate", "--renderer", "python:toy_renderers:good", "--scenes", "open-furnace-diffuse",
+            "--store", str(s), "--no-progress"]
+    assert main(argv) == 130
+    run = RunStore(s).runs()[0]
+    assert run["status"] == "interrupted" and "--resume" in capsys.readouterr().err
+    monkeypatch.setattr(R, "probe_reproducibility", real)
+    assert main(argv + ["--resume", run["run_id"]]) == 0
+    out = capsys.readouterr().out
+    assert "0 batches rendered" in out and "agreed bit for bit" in out
+    assert RunStore(s).load_result(run["run_id"])["reproducibility"]["bit_identical"]
+
+
 def test_a_black_renderer_fails_though_an_all_zero_image_alone_is_inconclusive(tmp_path):
     """All-zero batches cannot tell a broken renderer from an estimator whose contributions are
     rarer than its samples, so image-mean is INCONCLUSIVE; but the same black image for every
