@@ -364,10 +364,13 @@ def stored_result(verdict, settings, plan, title: str) -> dict:
 
 def _probe(settings, plan, verdict) -> dict | None:
     """Another renderer's reproducibility (``harness.runner.probe_reproducibility``): the first
-    rendered case's first main batch rendered again, at its spp and seed, by fresh adapters (a
-    probe of what the run rendered, at no more samples than one of its batches; it once rendered
-    three images at 256 spp before the run, which for LuxCore's BIDIRCPU to depth 30 took 3.4x the
-    whole run). None for our tracer (reproducible by construction), where no case rendered, or
+    rendered case's first main batch rendered again, at its spp and seed, by two fresh adapters (a
+    probe of what the run rendered, at the samples of two of its batches; it once rendered three
+    images at 256 spp before the run, which for LuxCore's BIDIRCPU to depth 30 took 3.4x the whole
+    run; for a run on Dask workers it compares a worker's image with this machine's, as a resume
+    elsewhere would). Called inside the run's lifecycle (an interrupt here leaves the run
+    resumable). None for
+    our tracer (reproducible by construction), where no case rendered, or
     where the probe's render fails (the run reports the renderer's failures)."""
     if settings.renderer is None or settings.renderer.adapter.capabilities.reproducible != "probed":
         return None
