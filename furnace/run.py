@@ -369,9 +369,8 @@ def _probe(settings, plan, verdict) -> dict | None:
     images at 256 spp before the run, which for LuxCore's BIDIRCPU to depth 30 took 3.4x the whole
     run; for a run on Dask workers it compares a worker's image with this machine's, as a resume
     elsewhere would). Called inside the run's lifecycle (an interrupt here leaves the run
-    resumable). None for
-    our tracer (reproducible by construction), where no case rendered, or
-    where the probe's render fails (the run reports the renderer's failures)."""
+    resumable). None for our tracer (reproducible by construction), where no case rendered, or
+    where the probe's render fails (a note says so, and the run's result is kept)."""
     if settings.renderer is None or settings.renderer.adapter.capabilities.reproducible != "probed":
         return None
     from harness.runner import probe_reproducibility
@@ -383,7 +382,9 @@ def _probe(settings, plan, verdict) -> dict | None:
     st = verdict.data[c.name][0]
     try:
         return probe_reproducibility(c.spec, A.get(c.scene).scene(c.size, c.size), st.spp, st.seeds[0], st.means[0])
-    except FurnaceError:
+    except Exception as e:          # (after the run's batches: a renderer's failure here must not lose them)
+        verdict.notes.append(f"{c.spec.display or c.spec.label}: the reproducibility probe failed, so it is not "
+                             f"recorded ({type(e).__name__}: {e})")
         return None
 
 

@@ -232,6 +232,22 @@ def test_an_interrupt_while_the_probe_renders_leaves_the_run_resumable(tmp_path,
     assert RunStore(s).load_result(run["run_id"])["reproducibility"]["bit_identical"]
 
 
+def test_a_probe_that_fails_is_a_note_and_the_run_keeps_its_result(tmp_path, monkeypatch):
+    """A renderer whose fresh instance breaks in the probe (after every batch of the run is
+    rendered) loses nothing: the run finishes with its verdict, the note says the probe failed."""
+    import harness.runner as R
+
+    def breaks(*a, **k):
+        raise RuntimeError("the license server is gone")
+    monkeypatch.setattr(R, "probe_reproducibility", breaks)
+    s, j = tmp_path / "s", tmp_path / "v.json"
+    assert main(["validate", "--renderer", "python:toy_renderers:good", "--scenes", "open-furnace-diffuse",
+                 "--store", str(s), "--no-progress", "--json", str(j)]) == 0
+    assert any("reproducibility probe failed" in n and "license server" in n for n in json.loads(j.read_text())["notes"])
+    run = RunStore(s).runs()[0]
+    assert run["status"] == "passed" and RunStore(s).load_result(run["run_id"])["reproducibility"] is None
+
+
 def test_a_black_renderer_fails_though_an_all_zero_image_alone_is_inconclusive(tmp_path):
     """All-zero batches cannot tell a broken renderer from an estimator whose contributions are
     rarer than its samples, so image-mean is INCONCLUSIVE; but the same black image for every
