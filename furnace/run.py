@@ -375,7 +375,7 @@ def _probe(settings, plan, verdict) -> dict | None:
         return None
     from harness.runner import probe_reproducibility
     import analytic_scenes as A
-    c = next((c for c in plan.cases if not c.skip and c.name in verdict.data
+    c = next((c for c in plan.cases if c.name in verdict.data      # (rendered: not skipped, no failure)
               and c.spec.adapter.capabilities.reproducible == "probed"), None)
     if c is None:
         return None
@@ -383,7 +383,7 @@ def _probe(settings, plan, verdict) -> dict | None:
     try:
         return probe_reproducibility(c.spec, A.get(c.scene).scene(c.size, c.size), st.spp, st.seeds[0], st.means[0])
     except Exception as e:          # (after the run's batches: a renderer's failure here must not lose them)
-        verdict.notes.append(f"{c.spec.display or c.spec.label}: the reproducibility probe failed, so it is not "
+        verdict.notes.append(f"{settings.renderer.display}: the reproducibility probe failed, so it is not "
                              f"recorded ({type(e).__name__}: {e})")
         return None
 
