@@ -37,7 +37,8 @@ class SampleAudit:
 
     def add(self, L, a: int, spp: int, width: int, scale: float = 1.0) -> np.ndarray:
         """Audit the samples L (channels, n) of paths a .. a + n - 1 (numbered pixel by pixel);
-        ``scale``: the fast kernel's one-channel L times its colour's largest channel. Returns
+        ``scale``: the fast kernel's one-channel L times its colour's largest channel (a column,
+        one per row of L, where its rows are classes of different colours). Returns
         which samples are finite (the caller zeroes the others)."""
         fin = np.isfinite(L).all(axis=0)
         with np.errstate(invalid="ignore"):
@@ -100,10 +101,12 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
     n_win = -(-total // window)
     seqs = np.random.SeedSequence(seed).spawn(n_win)
     # power, channel, pixel. The fast kernel traces one channel where every path's radiance is
-    # a scalar times one colour (grey albedos, one light colour): its sums are one channel, and
-    # the colour's powers scale them at the end (a third of the work of summing three channels)
-    colour = getattr(tracer, "colour", None) if fast else None
-    sums = np.zeros((3, 1 if colour is not None else 3, npix))
+    # a scalar times the colour of its class (``FastTracer.palette``: grey albedos and one light
+    # colour, one class; a tinted plane under lights of one colour, two): its sums are one row
+    # per class, and the classes' colours scale them at the end (a third or two thirds of the
+    # work of summing three channels)
+    palette = getattr(tracer, "palette", None) if fast else None
+    sums = np.zeros((3, 3 if palette is None else len(palette), npix))
     audit = SampleAudit(scene.absurd_sample)
     origin = np.asarray(cam.origin, float)
 
@@ -129,15 +132,23 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
                 # (film offsets: float32 uniforms, 2^-23 of a pixel)
                 return rays(a + i, a + j, lambda rows, n: tracer.sampler.uniform(rng, rows, n, single=True))
             L = tracer.run(b - a, camera, rng)
+            if tracer.path_class is not None:
+                # a row per class, each path's radiance in its class's row and 0 in the other
+                L = np.concatenate([np.where(tracer.path_class, 0.0, L), np.where(tracer.path_class, L, 0.0)])
         else:
             rows, cols, uv = film(a, b, rng)
             d = cam.directions(rows, cols, uv[0], uv[1])
             L = tracer.trace(np.broadcast_to(origin, d.shape), d, rng).T
-        finite = audit.add(L, a, spp, W, 1.0 if colour is None else float(colour.max()))
+        finite = audit.add(L, a, spp, W, 1.0 if palette is None else
+                           float(palette.max()) if len(palette) == 1 else palette.max(axis=1)[:, None])
         if not finite.all():
             L[:, ~finite] = 0.0
         add_moments(sums, L, a, spp)
-    if colour is not None:
-        sums = sums * (colour[None, :] ** np.arange(1, 4)[:, None])[:, :, None]
+    if palette is not None:
+        powers = palette[None, :, :] ** np.arange(1, 4)[:, None, None]      # (power, class, channel)
+        rgb = sums[:, :1] * powers[:, 0, :, None]
+        for j in range(1, len(palette)):
+            rgb += sums[:, j:j + 1] * powers[:, j, :, None]
+        sums = rgb
     s1, s2, s3 = (sums[k].T.reshape(H, W, 3) for k in range(3))
     return s1, s2, s3, audit, tracer.truncated, "fast" if fast else "general"

@@ -31,11 +31,13 @@ apply) on it at 40-100 ns per vertex. How (each step measured, after
 * what the scene does not need is not computed: no shadow rays where
   visibility is certain and none against shapes that cannot block (the light
   itself, the flat surface the points lie on); no light selection with one
-  light; the enclosure's intersection as its far root (from a path vertex,
-  which lies on it, the chord -2 (o - c).d), its cosine from the ray
-  parameter, and (float64) light sampling's geometry from two dot products;
-  with grey albedos and one light colour (``nc = 1``), throughput and
-  radiance are one row each and the colour is applied to the per-pixel sums
+  light; in the enclosure no intersection after the camera ray (a
+  cosine-distributed direction from a point of a sphere points at a point
+  uniform on it, so the next vertex is sampled as that point: chord mode),
+  and (float64) light sampling's geometry from two dot products;
+  with grey albedos and one light colour, or one tinted plane under lights
+  of one colour (``nc = 1``), throughput and radiance are one row each and
+  the colour of each path's class is applied to the per-pixel sums
   at the end.
 
 It draws random numbers in its own order, so its images differ from the
@@ -81,7 +83,9 @@ def ineligible(C: Compiled, cfg: EstimatorConfig) -> str | None:
 class FastTracer:
     """Renders a compiled diffuse / area-light scene with one estimator configuration."""
 
-    def __init__(self, C: Compiled, cfg: EstimatorConfig):
+    def __init__(self, C: Compiled, cfg: EstimatorConfig, shortcuts: bool = True):
+        """``shortcuts=False``: no colour classes and no chord mode (below), every channel
+        computed and every ray traced: the same samples to rounding, which the tests pin."""
         why = ineligible(C, cfg)
         if why:
             raise ValueError(f"the fast kernel cannot render this scene: {why}")
@@ -98,19 +102,40 @@ class FastTracer:
                 self.albedo[k] = comps[0].rgb
         self.black = ~np.any(self.albedo > 0, axis=1)
         self.emit = C.obj_emit.copy()
-        # colour factorisation: with grey albedos and every light the same colour, the
-        # radiance of every path is a scalar times that colour, so throughput and
-        # radiance are one row each instead of three (the colour is applied at the end)
-        self.colour = None
+        # colour factorisation: where the radiance of every path is a scalar times one of a few
+        # colours (its class), throughput and radiance are one row each instead of three, and
+        # the classes' colours are applied to the per-pixel sums at the end (``palette``):
+        # - grey albedos and every light the same colour: one class, that colour;
+        # - every light the same colour and one surface of one tint that is flat, not emissive and
+        #   the only one with an albedo (a plane lit by black lights): a path holds at most one
+        #   vertex on it (it cannot see itself, and every other hit ends the path), so a path whose
+        #   camera ray hits the surface has radiance (scalar) x light colour x tint, and any other
+        #   path (a camera ray on a light, which ends there) the light colour alone: two classes,
+        #   told apart by the camera ray's hit (``path_class``).
+        #   The surface's albedo in the kernel is its largest channel (so every rule of
+        #   q, which reads the largest channel of the throughput, sees the same number), and the
+        #   tint is the albedo divided by it.
+        self.palette = None
+        self.tinted = -1                        # the tinted surface's object, if two classes
         grey = np.all(self.albedo == self.albedo[:, :1], axis=1)
         lit = C.obj_light >= 0
-        if C.specialised and grey.all() and lit.any() and self.emit[lit][0].max() > 0:
+        if shortcuts and C.specialised and lit.any() and self.emit[lit][0].max() > 0:
             col = self.emit[lit][0]
             k = self.emit[:, np.argmax(col)] / col.max()
             if np.all(self.emit == k[:, None] * col[None, :]):
-                self.colour = col
-                self.albedo, self.emit = self.albedo[:, :1], k[:, None]
-        self.nc = 1 if self.colour is not None else 3
+                coloured = np.flatnonzero(~self.black)
+                if grey.all():
+                    self.palette = col[None, :]
+                    self.albedo, self.emit = self.albedo[:, :1], k[:, None]
+                elif (coloured.size == 1 and (coloured[0] in C.rect_obj or coloured[0] in C.disk_obj)
+                      and C.obj_light[coloured[0]] < 0 and not self.emit[coloured[0]].any()):
+                    t = int(coloured[0])
+                    amax = self.albedo[t].max()
+                    self.palette = np.stack([col, col * (self.albedo[t] / amax)])
+                    self.tinted = t
+                    self.albedo, self.emit = self.albedo.max(axis=1, keepdims=True), k[:, None]
+        self.nc = 1 if self.palette is not None else 3
+        self.path_class = None
         self.emit = self.emit.astype(dt)
         # per object: albedo as a (nc, 1) column, its largest channel (the weight rule's q and
         # the throughput bound) and the albedo rule's q; looked up every bounce
@@ -122,6 +147,14 @@ class FastTracer:
         self.pmf, self.select = light_selection(C, cfg.light_pick)
         self.obj_light = C.obj_light
         self.lights = LightSampler(C, cfg, self.sampler, self.pmf, self.geometry.enclosure)
+        # chord mode: in the enclosure, the cosine-distributed direction about the inward normal n
+        # at a vertex p, normalize(n + s) for s uniform on the unit sphere, points at y = c + R s,
+        # because y - p = R (s + n) (p = c - R n); so the next vertex is y, at distance
+        # t = |y - p|, and its cosine is t / 2R. The pool holds that next vertex in the direction
+        # rows and t in a row of its own, and the next bounce needs no intersection, hit point or
+        # normal: the same estimator with the same random numbers, with less arithmetic.
+        self.chord = bool(shortcuts and self.geometry.enclosure and cfg.direction == "brdf"
+                          and not self.lights.any_cone)
         self.n_obj = n_obj
 
     # ------------------------------------------------------------ estimator pieces
@@ -155,8 +188,10 @@ class FastTracer:
 
     # ------------------------------------------------------------ trace
     def run(self, n_paths, camera, rng):
-        """Radiance (nc, n_paths), in the kernel's dtype, of ``n_paths`` camera paths: with
-        ``nc = 1`` (``self.colour`` set) the radiance is that one row times ``self.colour``.
+        """Radiance of ``n_paths`` camera paths, in the kernel's dtype: (3, n_paths) channels,
+        or with ``self.palette`` set one row (1, n_paths), to be multiplied by the colour of each
+        path's class: ``palette[0]``, or with two classes ``palette[1]`` where ``path_class`` is
+        True (the camera ray hit the tinted surface) and ``palette[0]`` elsewhere.
 
         ``camera(a, b, rng)`` gives the unit directions (3, b - a) of paths a..b-1
         (all from the camera origin). Paths are admitted ``cfg.chunk`` at a time
@@ -171,11 +206,12 @@ class FastTracer:
         the renderer counts and reports."""
         cfg, dt, nc = self.cfg, self.dt, self.nc
         self._out = np.zeros((nc, n_paths), dt)
+        self.path_class = np.zeros(n_paths, bool) if self.tinted >= 0 else None
         origin = np.asarray(self.C.scene.camera.origin, dt)[:, None]
         cap = cfg.chunk
         # state rows: 0-2 origin, 3-5 direction, then nc rows throughput, nc rows
         # radiance, the pdf (x q) of the sampled direction (inf: camera ray), vertices so far
-        rows = 8 + 2 * nc
+        rows = 8 + 2 * nc + self.chord           # (chord mode: the distance to the next vertex)
         self._st = np.empty((rows, 0), dt)
         self._idx = np.empty(0, np.int64)
         self._live, self._n_live = None, 0
@@ -188,18 +224,31 @@ class FastTracer:
                 if nxt < n_paths and self._n_live <= cap // 16:
                     self._compact()
                     k = min(cap, n_paths - nxt)
-                    new = np.empty((rows, k), dt)
+                    # the pool's live paths first, then the new ones, written in place (a
+                    # concatenation would copy the new block once more)
+                    m = self._n_live
+                    st = np.empty((rows, m + k), dt)
+                    idx = np.empty(m + k, np.int64)
+                    if m:
+                        st[:, :m] = self._st
+                        idx[:m] = self._idx
+                    new = st[:, m:]
                     new[0:3] = origin
-                    new[3:6] = camera(nxt, nxt + k, rng)
+                    d = camera(nxt, nxt + k, rng)
+                    if self.chord:
+                        # camera rays in chord form: their hit y (the far root from inside) and t
+                        t = self.geometry.intersect(origin, d, 0.0).t
+                        np.multiply(d, t, out=new[3:6])
+                        new[3:6] += origin
+                        new[8 + 2 * nc] = t
+                    else:
+                        new[3:6] = d
                     new[6:6 + nc] = 1.0
                     new[6 + nc:6 + 2 * nc] = 0.0
                     new[6 + 2 * nc] = np.inf
                     new[7 + 2 * nc] = 0.0
-                    if self._n_live:
-                        self._st = np.concatenate([self._st, new], axis=1)
-                        self._idx = np.concatenate([self._idx, np.arange(nxt, nxt + k)])
-                    else:
-                        self._st, self._idx = new, np.arange(nxt, nxt + k)
+                    idx[m:] = np.arange(nxt, nxt + k)
+                    self._st, self._idx = st, idx
                     # bounds of the vertex count over the pool (dead paths included)
                     self._dmax = self._dmax if self._n_live else 0
                     self._dmin = 0
@@ -258,12 +307,31 @@ class FastTracer:
         cams = camera_rays is not None and bool(camera_rays.any())
         only_cams = cams and bool(camera_rays.all())
         self._fresh = False
-        if only_cams:
+        if self.chord:
+            # the vertex was found by the last bounce (or the admission): it becomes the origin
+            t = st[8 + 2 * nc]
+            o[...] = d
+            p, obj, one, k0 = o, None, True, 0
+            # its cosine is t / 2R. (For camera rays that is not their cosine, the camera being
+            # off the sphere; they take it only where it cannot matter: the front test, true for
+            # every ray from inside, and the MIS ratio p_l / p_b, 0 for them with p_b = inf.)
+            cos_o = t * (0.5 / self.geometry.shapes[0].r)
+            # the float64 enclosure's light terms (``LightSampler.area_terms``) and chord sampling
+            # use no normal; float32's light terms and the no-cos fault's light sampling do
+            ng = None if dt is np.float64 and fault != "no-cos" else self.geometry.normals(None, p, 0)
+            all_front = self._emission(0, o, t, cos_o, pb, beta, L, cams, only_cams)
+        elif only_cams:
             # a fresh pool: every ray starts at the camera, so origin terms are constants
             t, obj, b_enc = self.geometry.intersect(o[:, :1], d, 0.0)
         else:
             teps = self.eps if not cams else np.where(camera_rays, 0.0, self.eps).astype(dt)
             t, obj, b_enc = self.geometry.intersect(o, d, teps, skip=self._from, on_enclosure=not cams)
+        if cams and self.tinted >= 0:
+            # the path's class: whether its camera ray hits the tinted surface
+            if only_cams:           # a fresh pool is paths i0 .. i0 + n - 1
+                np.equal(obj, self.tinted, out=self.path_class[self._idx[0]:self._idx[0] + n])
+            else:
+                self.path_class[self._idx[camera_rays & (obj == self.tinted)]] = True
         if obj is not None:
             miss = obj < 0
             if miss.any():
@@ -281,31 +349,32 @@ class FastTracer:
                     # dead paths stay in the pool: give them a finite hit on some object
                     t[miss] = 0.0
                     obj[miss] = obj[np.argmin(miss)]
-        one = obj is None or bool((obj == obj[0]).all())
-        k0 = 0 if obj is None else int(obj[0])
-        if self.lights.any_cone:
-            p = d * t                   # the emission pdf of a cone-sampled light needs the old origin
-            p += o
-        else:
-            p = o                       # the hit point overwrites the origin in place, a row at a
-            tmp = np.empty(n, dt)       # time (a (3, n) temporary triples the cache footprint)
-            for i in range(3):
-                np.multiply(d[i], t, out=tmp)
-                p[i] += tmp
-        # ---- emission where rays hit the front of a light
-        if one:
-            ng = self.geometry.normals(None, p, k0)
-            if obj is None:
-                # inward sphere: n = -(p - c) / R and (p - c).d = (o - c).d + t
-                cos_o = b_enc
-                cos_o += t
-                cos_o *= 1.0 / self.geometry.shapes[0].r
+        if not self.chord:
+            one = obj is None or bool((obj == obj[0]).all())
+            k0 = 0 if obj is None else int(obj[0])
+            if self.lights.any_cone:
+                p = d * t                   # the emission pdf of a cone-sampled light needs the old origin
+                p += o
             else:
-                cos_o = np.negative(dot(ng, d, np.empty(n, dt)))
-            all_front = self._emission(k0, o, t, cos_o, pb, beta, L, cams, only_cams)
-        else:
-            all_front = None
-            self._emission_some(obj, o, d, t, p, pb, beta, L, cams)
+                p = o                       # the hit point overwrites the origin in place, a row at a
+                tmp = np.empty(n, dt)       # time (a (3, n) temporary triples the cache footprint)
+                for i in range(3):
+                    np.multiply(d[i], t, out=tmp)
+                    p[i] += tmp
+            # ---- emission where rays hit the front of a light
+            if one:
+                ng = self.geometry.normals(None, p, k0)
+                if obj is None:
+                    # inward sphere: n = -(p - c) / R and (p - c).d = (o - c).d + t
+                    cos_o = b_enc
+                    cos_o += t
+                    cos_o *= 1.0 / self.geometry.shapes[0].r
+                else:
+                    cos_o = np.negative(dot(ng, d, np.empty(n, dt)))
+                all_front = self._emission(k0, o, t, cos_o, pb, beta, L, cams, only_cams)
+            else:
+                all_front = None
+                self._emission_some(obj, o, d, t, p, pb, beta, L, cams)
         depth += 1
         self._dmin += 1
         self._dmax += 1
@@ -341,7 +410,7 @@ class FastTracer:
             alb_q = self.alb_q[obj].astype(dt)
             amax = self.amax[obj]
         # shading normal on the side of wo (nothing to turn where the emission test saw only fronts)
-        if not all_front:
+        if not all_front and not self.chord:       # (chord mode: every cosine is >= 0)
             back = cos_o < 0
             if back.any():
                 ng[:, back] *= -1.0
@@ -382,7 +451,23 @@ class FastTracer:
                     p = o if p_ is None else p_
         # ---- continue: sample a direction, Russian roulette
         # the next direction, in place of d
-        if brdf:
+        if self.chord:
+            # the next vertex y = c + R s (y - p = R (s + n): the cosine-distributed direction),
+            # in place of the direction; its distance t = |y - p| and cosine t / 2R
+            sh = self.geometry.shapes[0]
+            y = self.sampler.unit_sphere(us[0], us[1], out=st[3:6])
+            y *= sh.r
+            if not sh.at0:
+                y += sh.c
+            v = y - p
+            t = dot(v, v, st[8 + 2 * nc])
+            np.sqrt(t, out=t)
+            cos_i = t * (0.5 / sh.r)
+            good = t > 0                              # (y = p: s = -n, probability ~2^-46)
+            wscal = cos_i * 2.0 if fault == "cosine-as-uniform" else None
+            pdf = cos_i
+            pdf *= S.INV_PI
+        elif brdf:
             s, cos_i, good = self.sampler.cosine_direction(us[0], us[1], ng, out=st[3:6])
             wscal = cos_i * 2.0 if fault == "cosine-as-uniform" else None   # weight = albedo * 2 cos
             pdf = cos_i

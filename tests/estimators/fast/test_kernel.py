@@ -4,13 +4,16 @@ It draws its random numbers in its own order, so images differ sample by
 sample; what must agree is the distribution. Each statistical check here is
 shown to pass on the right estimator and to fail on a wrong one.
 """
+import dataclasses
+
 import numpy as np
 import pytest
 
 import analytic_scenes as A
+from analytic_scenes.model import Lambertian
 from estimators import ConfigError, applicable, get_variant
 from estimators.compiled import compile_scene
-from estimators.fast import ineligible
+from estimators.fast import FastTracer, ineligible
 from estimators.film import FilmRays
 from estimators.moments import add_moments
 from estimators.theory import finite_variance
@@ -181,6 +184,83 @@ def test_film_rays_equal_camera_directions(pixel):
     rows, cols = np.divmod(pix, 7)
     u, v = (uv[0], uv[1]) if pixel == "box" else (np.full(40, 0.5), np.full(40, 0.5))
     np.testing.assert_allclose(got.T, cam.directions(rows, cols, u, v), rtol=0, atol=1e-14)
+
+
+def _samples(scene_name, variant, dtype, shortcuts, n=4096, spp=16, seed=5):
+    """Per-path RGB radiance (3, n) of the fast kernel, its colour classes expanded."""
+    s = A.get(scene_name).scene(16, 16)
+    cfg = get_variant(variant).replace(dtype=dtype)
+    tr = FastTracer(compile_scene(s), cfg, shortcuts=shortcuts)
+    rays = FilmRays(s.camera, spp, cfg.pixel, tr.dt)
+    rng = np.random.Generator(np.random.SFC64(seed))
+    L = tr.run(n, lambda i, j, g: rays(i, j, lambda rows, m: tr.sampler.uniform(g, rows, m, single=True)), rng)
+    if tr.palette is None:
+        return tr, L.astype(np.float64)
+    cls = np.zeros(n, int) if tr.path_class is None else tr.path_class.astype(int)
+    return tr, tr.palette[cls].T * L[0].astype(np.float64)
+
+
+SHORTCUT_VARIANTS = ["mis-power", "light", "brdf", "mis-balance-no-rr-in-mis", "mis-power-rr-weight",
+                     "brdf-rr-albedo", "broken:cosine-as-uniform", "broken:no-cos", "broken:light-pdf-x2"]
+
+
+# relative tolerance per (shortcut, dtype): the colour classes change only where the colour is
+# applied (rounding: float64 ~1e-16 a sample; float32 ~1e-7). The chord mode makes the direction
+# from s made unit in float64 (y must lie on the sphere) where the plain path takes s unit only to
+# float32 precision (``Sampler.cosine_direction``): directions differ by ~1e-7, within the float32
+# uniforms' resolution, and the radiance follows them only through a weight that reads the
+# cosine (the cosine-as-uniform fault: ~1e-5 after tens of bounces); in float32 the distance of a
+# grazing chord, |y - p| for points ~R from the centre, keeps ~eps R / t of relative error.
+SHORTCUT_RTOL = {("classes", "float64"): 1e-14, ("classes", "float32"): 1e-6,
+                 ("chord", "float64"): 1e-11, ("chord", "float32"): 1e-3}
+
+
+@pytest.mark.parametrize("scene_name", ["sphere-light-plane", "disk-light-plane", "closed-furnace-0.5",
+                                        "closed-furnace-0.9"])
+def test_colour_classes_and_chord_mode_give_the_same_samples(scene_name):
+    """The kernel's shortcuts (one radiance row per colour class; in the enclosure, the next
+    vertex y = c + R s in place of tracing normalize(n + s)) use the same random numbers as
+    the plain computation (three channels, every ray intersected), so the same paths carry
+    radiance and every path's radiance agrees to the rounding above, for the estimators and
+    the faults they touch."""
+    for v in SHORTCUT_VARIANTS:
+        for dtype in ("float64", "float32"):
+            short, a = _samples(scene_name, v, dtype, True)
+            plain, b = _samples(scene_name, v, dtype, False)
+            assert plain.nc == 3 and plain.palette is None and not plain.chord
+            kind = "chord" if short.chord else "classes"
+            assert short.nc == 1 and short.palette is not None, (scene_name, v)
+            assert np.count_nonzero(b) > 100, (scene_name, v)
+            assert np.array_equal(a != 0, b != 0), (scene_name, v, dtype)
+            # (the no-cos fault's infinite variance overflows float32 on some paths: where the
+            # colour is applied, per channel in float32 or to the sums in float64, moves that edge)
+            fin = np.isfinite(a) & np.isfinite(b)
+            assert np.mean(~fin) <= (0.01 if v == "broken:no-cos" and dtype == "float32" else 0), (scene_name, v)
+            rtol = SHORTCUT_RTOL[kind, dtype]
+            if kind == "chord" and dtype == "float64" and v == "broken:cosine-as-uniform":
+                rtol = 1e-4
+            np.testing.assert_allclose(a[fin], b[fin], rtol=rtol, atol=0, err_msg=f"{scene_name} {v} {dtype}")
+
+
+def test_which_scenes_take_which_shortcut():
+    def tracer(s, v="mis-power"):
+        return FastTracer(compile_scene(s), get_variant(v))
+    # a tinted plane under black lights of one colour: two classes, a camera ray on the plane
+    for name in ("sphere-light-plane", "disk-light-plane"):
+        t = tracer(A.get(name).scene(8, 8))
+        assert t.tinted == 0 and t.palette.shape == (2, 3) and not t.chord
+        np.testing.assert_allclose(t.palette[1] / t.palette[0], np.array(A.catalogue.PLANE_ALBEDO) / 0.8)
+    # three light colours: no classes
+    assert tracer(A.get("rect-lights-plane").scene(8, 8)).palette is None
+    # a second surface with an albedo (the sphere light made grey Lambertian): a path may hold
+    # two coloured vertices, so no classes
+    s = A.get("sphere-light-plane").scene(8, 8)
+    plane, light = s.objects
+    s2 = dataclasses.replace(s, objects=(plane, dataclasses.replace(light, material=Lambertian((0.5, 0.5, 0.5)))))
+    assert tracer(s2).palette is None and tracer(s2).nc == 3
+    # chord mode: the enclosure with cosine sampling, not with uniform directions
+    c = A.get("closed-furnace-0.5").scene(8, 8)
+    assert tracer(c).chord and not tracer(c, "uniform").chord and tracer(c).palette.shape == (1, 3)
 
 
 def test_memory_is_bounded_by_windows():
