@@ -6,6 +6,8 @@ float64 sums, counts and which kernel ran. The harness turns them into a
 """
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from analytic_scenes.model import Scene
@@ -75,6 +77,31 @@ def make_tracer(C, cfg: EstimatorConfig):
     return PathTracer(C, cfg)
 
 
+_LOCAL = threading.local()
+TRACER_CACHE = 8
+"""Tracers kept per thread, keyed by (scene, config): the harness renders one case's batches
+one after another, and compiling the scene and building the tracer cost 0.5-0.9 ms a call,
+a third of a 12x12 x 8 spp batch."""
+
+
+def tracer_for(scene: Scene, cfg: EstimatorConfig):
+    """The tracer of (scene, cfg), made once per thread and kept for the last ``TRACER_CACHE``
+    pairs (scenes and configs are frozen; a tracer keeps no state from one run to the next
+    but its count of truncated paths, which ``render_sums`` resets)."""
+    cache = getattr(_LOCAL, "tracers", None)
+    if cache is None:
+        cache = _LOCAL.tracers = {}
+    key = (scene, cfg)
+    tracer = cache.pop(key, None)
+    if tracer is None:
+        tracer = make_tracer(compile_scene(scene, specialise=cfg.specialise), cfg)
+        while len(cache) >= TRACER_CACHE:
+            cache.pop(next(iter(cache)))
+    cache[key] = tracer                    # (most recently used last)
+    tracer.truncated = 0
+    return tracer
+
+
 def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
     """Per-pixel sums of samples, squares and cubes (``spp`` samples, float64), the
     :class:`SampleAudit` of the samples (non-finite ones are summed as 0), the count of
@@ -86,8 +113,7 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
     seed). The general loop takes a window of ``cfg.chunk`` paths at a time;
     the fast kernel about ``WINDOW_CHUNKS`` chunks (whole pixels where spp
     allows), admitting paths into a pool of ``cfg.chunk`` live ones as others end."""
-    C = compile_scene(scene, specialise=cfg.specialise)
-    tracer = make_tracer(C, cfg)
+    tracer = tracer_for(scene, cfg)
     fast = isinstance(tracer, FastTracer)
     cam = scene.camera
     H, W = cam.height, cam.width

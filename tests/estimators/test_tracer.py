@@ -151,6 +151,35 @@ def test_truncation_bias_matches_theory():
     np.testing.assert_allclose(b.mean, e.truncated(s, 3), rtol=1e-12)
 
 
+@pytest.mark.parametrize("kernel", ["general", "fast"])
+def test_a_kept_tracer_renders_as_a_fresh_one(kernel, monkeypatch):
+    """render_sums keeps the tracers of recent (scene, config) pairs: a batch rendered after
+    others, of the same and of other pairs, is bit for bit the batch a fresh tracer renders,
+    its count of truncated paths included (brdf-nrr at a depth limit of 100 in the closed
+    furnace, under a hard cap of 8 vertices: every path reaches the cap)."""
+    from estimators import render as R
+    monkeypatch.setattr("estimators.tracer.LOSSY_MAX_DEPTH", 8)
+    monkeypatch.setattr(R._LOCAL, "tracers", {}, raising=False)     # (none made under the real cap)
+    a, c = A.get("closed-furnace-0.5").scene(4, 4), A.get("sphere-light-plane").scene(5, 3)
+    renders = [("brdf-nrr", a, 3), ("mis-power", c, 1), ("brdf-nrr", a, 4), ("mis-power", c, 2), ("mis-power", c, 1),
+               ("brdf-nrr", a, 3)]
+
+    def run(fresh):
+        out = []
+        for v, s, seed in renders:
+            if fresh:
+                R._LOCAL.tracers = {}
+            b = ReferenceRenderer(v, kernel=kernel, max_depth=100).render(s, 4, seed)
+            out.append((b.mean, b.second_moment, b.third_moment, b.meta["truncated_paths"], b.meta["samples"]))
+        return out
+
+    kept, fresh = run(False), run(True)
+    assert kept[0][3] == 4 * 4 * 4 and kept[2][3] == kept[5][3] == kept[0][3]
+    for x, y in zip(kept, fresh):
+        assert all(np.array_equal(p, q) for p, q in zip(x[:3], y[:3])) and x[3:] == y[3:]
+    assert np.array_equal(kept[1][0], kept[4][0]) and not np.array_equal(kept[1][0], kept[3][0])
+
+
 def test_memory_is_bounded_by_chunks():
     s = A.get("open-furnace-diffuse").scene(16, 16)
     r = ReferenceRenderer("mis-power", chunk=1 << 14)
