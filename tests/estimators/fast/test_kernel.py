@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import analytic_scenes as A
-from analytic_scenes.model import Lambertian
+from analytic_scenes.model import Lambertian, Rectangle
 from estimators import ConfigError, applicable, get_variant
 from estimators.compiled import compile_scene
 from estimators.fast import FastTracer, ineligible
@@ -186,10 +186,19 @@ def test_film_rays_equal_camera_directions(pixel):
     np.testing.assert_allclose(got.T, cam.directions(rows, cols, u, v), rtol=0, atol=1e-14)
 
 
-def _samples(scene_name, variant, dtype, shortcuts, n=4096, spp=16, seed=5):
+def _small_plane():
+    """sphere-light-plane with a plane of 0.3 x 0.3: most camera rays miss it, so a pool of 256
+    admits new camera rays while paths on the plane are under way."""
+    s = A.get("sphere-light-plane").scene(16, 16)
+    plane, light = s.objects
+    small = dataclasses.replace(plane, shape=Rectangle((-0.15, -0.15, 0.0), (0.3, 0.0, 0.0), (0.0, 0.3, 0.0)))
+    return dataclasses.replace(s, objects=(small, light))
+
+
+def _samples(scene_name, variant, dtype, shortcuts, chunk, n=4096, spp=16, seed=5):
     """Per-path RGB radiance (3, n) of the fast kernel, its colour classes expanded."""
-    s = A.get(scene_name).scene(16, 16)
-    cfg = get_variant(variant).replace(dtype=dtype)
+    s = _small_plane() if scene_name == "small-plane" else A.get(scene_name).scene(16, 16)
+    cfg = get_variant(variant).replace(dtype=dtype, chunk=chunk)
     tr = FastTracer(compile_scene(s), cfg, shortcuts=shortcuts)
     rays = FilmRays(s.camera, spp, cfg.pixel, tr.dt)
     rng = np.random.Generator(np.random.SFC64(seed))
@@ -215,18 +224,20 @@ SHORTCUT_RTOL = {("classes", "float64"): 1e-14, ("classes", "float32"): 1e-6,
                  ("chord", "float64"): 1e-11, ("chord", "float32"): 1e-3}
 
 
-@pytest.mark.parametrize("scene_name", ["sphere-light-plane", "disk-light-plane", "closed-furnace-0.5",
+@pytest.mark.parametrize("scene_name", ["sphere-light-plane", "disk-light-plane", "small-plane", "closed-furnace-0.5",
                                         "closed-furnace-0.9"])
 def test_colour_classes_and_chord_mode_give_the_same_samples(scene_name):
     """The kernel's shortcuts (one radiance row per colour class; in the enclosure, the next
     vertex y = c + R s in place of tracing normalize(n + s)) use the same random numbers as
     the plain computation (three channels, every ray intersected), so the same paths carry
     radiance and every path's radiance agrees to the rounding above, for the estimators and
-    the faults they touch."""
-    for v in SHORTCUT_VARIANTS:
+    the faults they touch. In one pool (4096 paths), and in pools of 256, which on the small
+    plane admit camera rays beside paths already under way (where a camera ray's class is
+    marked among other paths)."""
+    for v, chunk in [(v, 1 << 15) for v in SHORTCUT_VARIANTS] + [("mis-power", 256), ("light", 256)]:
         for dtype in ("float64", "float32"):
-            short, a = _samples(scene_name, v, dtype, True)
-            plain, b = _samples(scene_name, v, dtype, False)
+            short, a = _samples(scene_name, v, dtype, True, chunk)
+            plain, b = _samples(scene_name, v, dtype, False, chunk)
             assert plain.nc == 3 and plain.palette is None and not plain.chord
             kind = "chord" if short.chord else "classes"
             assert short.nc == 1 and short.palette is not None, (scene_name, v)
