@@ -30,8 +30,9 @@ class FilmRays:
         self.W = cam.width
         self.basis = (right.tolist(), up.tolist(), fwd.tolist())     # Python floats keep float32 float32
 
-    def __call__(self, a, b, uniform):
-        """uniform(rows, n) -> film offsets in [0, 1)."""
+    def __call__(self, a, b, uniform, out=None):
+        """uniform(rows, n) -> film offsets in [0, 1). ``out``: a (3, b - a) block to write the
+        directions into (the kernel's pool state: no array of their own, no copy)."""
         dt, spp = self.dt, self.spp
         p0, p1 = a // spp, (b - 1) // spp + 1
         rows, cols = np.divmod(np.arange(p0, p1), self.W)
@@ -63,15 +64,16 @@ class FilmRays:
             y += uv[1]
         right, up, fwd = self.basis
         n = b - a
-        d = np.empty((3, n), dt)
+        d = np.empty((3, n), dt) if out is None else out
         tmp = np.empty(n, dt)
         for i in range(3):
-            if right[i] != 0:
-                np.multiply(x, right[i], out=d[i])
-            else:
-                d[i] = 0.0
-            if up[i] != 0:
-                np.multiply(y, up[i], out=tmp)
+            terms = [(v, c[i]) for v, c in ((x, right), (y, up)) if c[i] != 0]
+            if not terms:
+                d[i] = fwd[i]
+                continue
+            np.multiply(terms[0][0], terms[0][1], out=d[i])
+            for v, c in terms[1:]:
+                np.multiply(v, c, out=tmp)
                 d[i] += tmp
             if fwd[i] != 0:
                 d[i] += fwd[i]

@@ -154,9 +154,9 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
             rng = S.ForcedEnds(rng, cfg.force_u)          # (the fast kernel's Sampler forces its own)
         a, b = wi * window, min(total, (wi + 1) * window)
         if fast:
-            def camera(i, j, rng, a=a):
+            def camera(i, j, rng, out=None, a=a):
                 # (film offsets: float32 uniforms, 2^-23 of a pixel)
-                return rays(a + i, a + j, lambda rows, n: tracer.sampler.uniform(rng, rows, n, single=True))
+                return rays(a + i, a + j, lambda rows, n: tracer.sampler.uniform(rng, rows, n, single=True), out)
             L = tracer.run(b - a, camera, rng)
             if tracer.path_class is not None:
                 # a row per class, each path's radiance in its class's row and 0 in the other: L x

@@ -193,8 +193,8 @@ class FastTracer:
         path's class: ``palette[0]``, or with two classes ``palette[1]`` where ``path_class`` is
         True (the camera ray hit the tinted surface) and ``palette[0]`` elsewhere.
 
-        ``camera(a, b, rng)`` gives the unit directions (3, b - a) of paths a..b-1
-        (all from the camera origin). Paths are admitted ``cfg.chunk`` at a time
+        ``camera(a, b, rng, out)`` writes the unit directions (3, b - a) of paths a..b-1
+        (all from the camera origin) into ``out`` and returns it. Paths are admitted ``cfg.chunk`` at a time
         into a pool; when fewer than 1/16 of a chunk are left, the next chunk
         joins them, so the few long paths of a chunk ride along with the next
         one instead of running near-empty bounces of their own (a bounce costs
@@ -234,15 +234,13 @@ class FastTracer:
                         idx[:m] = self._idx
                     new = st[:, m:]
                     new[0:3] = origin
-                    d = camera(nxt, nxt + k, rng)
+                    d = camera(nxt, nxt + k, rng, out=new[3:6])
                     if self.chord:
                         # camera rays in chord form: their hit y (the far root from inside) and t
                         t = self.geometry.intersect(origin, d, 0.0).t
-                        np.multiply(d, t, out=new[3:6])
-                        new[3:6] += origin
+                        d *= t
+                        d += origin
                         new[8 + 2 * nc] = t
-                    else:
-                        new[3:6] = d
                     new[6:6 + nc] = 1.0
                     new[6 + nc:6 + 2 * nc] = 0.0
                     new[6 + 2 * nc] = np.inf

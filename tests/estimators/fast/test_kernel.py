@@ -202,7 +202,7 @@ def _samples(scene_name, variant, dtype, shortcuts, chunk, n=4096, spp=16, seed=
     tr = FastTracer(compile_scene(s), cfg, shortcuts=shortcuts)
     rays = FilmRays(s.camera, spp, cfg.pixel, tr.dt)
     rng = np.random.Generator(np.random.SFC64(seed))
-    L = tr.run(n, lambda i, j, g: rays(i, j, lambda rows, m: tr.sampler.uniform(g, rows, m, single=True)), rng)
+    L = tr.run(n, lambda i, j, g, out: rays(i, j, lambda rows, m: tr.sampler.uniform(g, rows, m, single=True), out), rng)
     if tr.palette is None:
         return tr, L.astype(np.float64)
     cls = np.zeros(n, int) if tr.path_class is None else tr.path_class.astype(int)
