@@ -131,7 +131,7 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
     # colour, one class; a tinted plane under lights of one colour, two): its sums are one row
     # per class, and the classes' colours scale them at the end (a third or two thirds of the
     # work of summing three channels)
-    palette = getattr(tracer, "palette", None) if fast else None
+    palette = tracer.palette if fast else None
     sums = np.zeros((3, 3 if palette is None else len(palette), npix))
     audit = SampleAudit(scene.absurd_sample)
     origin = np.asarray(cam.origin, float)

@@ -155,6 +155,8 @@ class FastTracer:
         # normal: the same estimator with the same random numbers, with less arithmetic.
         self.chord = bool(shortcuts and self.geometry.enclosure and cfg.direction == "brdf"
                           and not self.lights.any_cone)
+        self._sphere = self.geometry.shapes[0] if self.chord else None      # the enclosure
+        self._half_inv_r = 0.5 / self._sphere.r if self.chord else None     # cos = t / 2R
         self.n_obj = n_obj
 
     # ------------------------------------------------------------ estimator pieces
@@ -313,7 +315,7 @@ class FastTracer:
             # its cosine is t / 2R. (For camera rays that is not their cosine, the camera being
             # off the sphere; they take it only where it cannot matter: the front test, true for
             # every ray from inside, and the MIS ratio p_l / p_b, 0 for them with p_b = inf.)
-            cos_o = t * (0.5 / self.geometry.shapes[0].r)
+            cos_o = t * self._half_inv_r
             # the float64 enclosure's light terms (``LightSampler.area_terms``) and chord sampling
             # use no normal; float32's light terms and the no-cos fault's light sampling do
             ng = None if dt is np.float64 and fault != "no-cos" else self.geometry.normals(None, p, 0)
@@ -452,7 +454,7 @@ class FastTracer:
         if self.chord:
             # the next vertex y = c + R s (y - p = R (s + n): the cosine-distributed direction),
             # in place of the direction; its distance t = |y - p| and cosine t / 2R
-            sh = self.geometry.shapes[0]
+            sh = self._sphere
             y = self.sampler.unit_sphere(us[0], us[1], out=st[3:6])
             y *= sh.r
             if not sh.at0:
@@ -460,7 +462,7 @@ class FastTracer:
             v = y - p
             t = dot(v, v, st[8 + 2 * nc])
             np.sqrt(t, out=t)
-            cos_i = t * (0.5 / sh.r)
+            cos_i = t * self._half_inv_r
             good = t > 0                              # (y = p: s = -n, probability ~2^-46)
             wscal = cos_i * 2.0 if fault == "cosine-as-uniform" else None
             pdf = cos_i
