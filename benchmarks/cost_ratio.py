@@ -10,9 +10,10 @@ each image-mean row of the JSON: sigma = se sqrt(batches x spp), so the ratio us
     python benchmarks/cost_ratio.py --by-case verdict.json [more.json ...]
 
 ``--by-case``: per case over the files, where the image-mean test sets the spp, the median and
-the largest ratio, and the share the t quantiles at the case's batch count take by themselves
-((t_{1-a/2, B-1} + t_{0.99, B-1}) / (z_{1-a/2} + z_{0.99}))^2: what is left is the final spread's
-scatter about its expectation and the spp's rounding.
+the largest ratio, and the share the t quantiles at the row's degrees of freedom take by themselves
+((t_{1-a/2, dof} + t_{0.99, dof}) / (z_{1-a/2} + z_{0.99}))^2 (dof = B - 1, or the pooled spread's
+where the pixels are independent): what is left is the final spread's scatter about its
+expectation, the plan's margin and the spp's rounding.
 """
 from __future__ import annotations
 
@@ -40,7 +41,9 @@ def ratios(doc: dict) -> list:
         n_used = r["batches"] * r["spp"]
         sigma = r["se"] * math.sqrt(n_used)
         n_star = (k * sigma / target) ** 2
-        kt = t_isf(a / 2, r["batches"] - 1) + t_isf(0.01, r["batches"] - 1)
+        # (the row's own degrees of freedom: B - 1, or hundreds where its spread is pooled over pixels)
+        dof = r.get("dof") or r["batches"] - 1
+        kt = t_isf(a / 2, dof) + t_isf(0.01, dof)
         out.append((r["case"], r["status"], r["batches"], r["spp"], n_used / n_star,
                     plans.get(r["case"], {}).get("set_by"), (kt / k) ** 2))
     return out

@@ -50,7 +50,7 @@ from ..stats.distributions import t_sf
 from ..stats.multiple import holm
 from ..stats.power import t_isf
 from ..suite.cases import PROFILES, Case
-from ..suite.plan import expected_rows, needed_spp, pilot_variance
+from ..suite.plan import expected_rows, needed_spp, pilot_variance, pixel_dof
 from .contestants import theory_variant
 
 __all__ = ["summarise", "rank", "theory_checks", "EXACT", "BUDGETS", "ERRORS"]
@@ -279,6 +279,8 @@ def _time_to_verdict(tr, overhead, per_spp, alpha, deltas, exact) -> dict:
         return {f"{d:g}": {"seconds": None, "how": "exact: judged by the zero-variance check"} for d in deltas}
     pil = stack(tr.top)
     var = pilot_variance(pil, tr.ref)
+    # (the suite's bias test pools its spread over independent pixels: its dof per batch)
+    per_batch = pixel_dof(pil, tr.ref) if tr.spec.independent_pixels else 1.0
     checks = tr.spec.adapter.default_checks(tr.scene, tr.spec)
     m = expected_rows([Case(tr.scene, tr.spec, checks)], (), ())
     a = alpha / m
@@ -286,7 +288,7 @@ def _time_to_verdict(tr, overhead, per_spp, alpha, deltas, exact) -> dict:
     for d in deltas:
         best = None
         for B in prof.choices(tr.spec):
-            n = max(1, int(math.ceil(needed_spp(var, B, a, d))))
+            n = max(1, int(math.ceil(needed_spp(var, B, a, d, per_batch=per_batch))))
             sec = B * (overhead + n * per_spp)
             if best is None or sec < best["seconds"]:
                 best = {"seconds": sec, "batches": B, "spp": n, "how": "predicted by the suite's plan"}

@@ -85,7 +85,9 @@ class Profile:
     batch for a renderer that reports per-sample moments (quick: 4, so that a cheap case takes 64
     batches of 5 spp rather than 32 of 10: the t quantiles cost 1.10x the information limit at 64
     batches, 1.22x at 32; over seeds 1-6 the median samples per verdict went from 1.23x to 1.19x
-    n*), ``min_spp_means`` for one that reports images only (its batch means' shape is unknown:
+    n*; since the bias test pools its spread over independent pixels the batch count costs
+    almost no samples, and such cases take the fewest batches at more spp),
+    ``min_spp_means`` for one that reports images only (its batch means' shape is unknown:
     at 4 spp a clamped LuxCore's were far from normal, and its -89% bias INCONCLUSIVE)."""
     name: str
     batch_choices: tuple

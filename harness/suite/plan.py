@@ -32,6 +32,10 @@ near it in three ways:
 * batches and spp are chosen together: more batches buy t degrees of freedom
   at the threshold (t_{1-a/2, 11} is 1.5x t_{1-a/2, 47} at a = 1e-4; at 64
   batches the t quantiles cost 1.12x n*), each render call costs an overhead,
+  where the renderer's pixels are independent the bias test pools its spread
+  over them (:func:`checks.pooled_spread`: (B - 1) x :func:`pixel_dof`
+  degrees of freedom, hundreds per batch), so its t quantiles are nearly the
+  z test's at any batch count and the fewest batches cost no samples,
   and the plan of least predicted cost among the profile's batch counts wins.
   For another renderer the overhead is measured in the pilot (a timing batch
   at 4x the pilot's spp beside the pilot's own; a resumed run reads the same
@@ -59,7 +63,7 @@ from .registry import LEVELS, level_purpose, level_spp
 __all__ = ["Plan", "pilot_variance", "plan_case", "render_cost", "expected_rows", "batches_to_reach", "LEVELS",
            "level_purpose", "level_spp", "TIMING_FACTOR", "EXTEND_MAX", "LOOK_FRACTIONS", "PIXEL_FLOOR_MAX",
            "obf_spending", "look_batches", "needed_spp", "fit_budget", "budget_groups", "spread_variance",
-           "replan_batches", "MEANS_UCB"]
+           "replan_batches", "MEANS_UCB", "pixel_dof", "POOLED_QUANTILE"]
 
 TIMING_FACTOR = 4
 """The timing batch renders this many times the pilot's spp."""
@@ -124,7 +128,8 @@ correlates them), is planned from its pilot's image means through their 90% uppe
 bound (n - 1) s^2 / chi2_{0.10, n-1} (eight pilot batches: 2.5x the estimate on average). Where
 its pixels are independent it is planned from each pixel's spread (:func:`spread_variance`,
 P (n - 1) degrees of freedom), as the first look re-plans: Mitsuba's samples per verdict fell
-from 2.99x to 1.41x n* (median, ``furnace validate``, 20 seeds: docs/calibration.md). That plan
+from 2.99x to 1.41x n* (median, ``furnace validate``, 20 seeds: docs/calibration.md; 1.14x since
+the bias test pools its spread over the pixels). That plan
 was once taken back: at the 4-spp floor a clamped LuxCore's batch means were far from normal at
 the first look, where its per-pixel tests failed and stopped it with its -89% image-mean bias
 INCONCLUSIVE. Such a row now keeps its case running
@@ -160,19 +165,10 @@ def expected_rows(cases, pairs, comparisons) -> int:
     return max(1, sum(registry.holm_rows(c.checks) for c in cases) + len(pairs) + 2 * len(comparisons))
 
 
-def _relative_scale(ref):
-    r = ref.value[ref.mask].sum(0)
-    return r, r > 0
-
-
 def _weights(ref) -> np.ndarray:
     """a (3,): the image-mean statistic is sum_c a_c X_c plus a constant, X_c the masked image
-    total of channel c (:func:`checks.per_batch_relative`: the channels' relative errors averaged
-    over the channels whose reference total is positive; absolute ones where none is)."""
-    r, rel = _relative_scale(ref)
-    if not rel.any():
-        return np.full(3, 1.0 / 3.0)
-    return np.where(rel, 1.0 / np.where(rel, r, 1.0), 0.0) / rel.sum()
+    total of channel c (:func:`checks.channel_weights`)."""
+    return checks.channel_weights(ref.value, ref.mask)[0]
 
 
 def _channel_correlation(st, ref) -> np.ndarray:
@@ -231,11 +227,14 @@ def spread_variance(st, ref) -> float:
     re-plan at the first look (``_Run.replan`` in run.py), from each pixel's spread over the
     batches, P (B - 1) degrees of freedom: the statistic is sum_p y_p with y_p = sum_c a_c x_pc
     (:func:`_weights`), so for independent pixels its variance is sum_p Var(y_p), the channels'
-    correlation included. It is not the spread of the image means that the bias test divides by:
-    for normal samples each pixel's spread is independent of every mean, so a batch count chosen
-    from it leaves the t test's level (the image mean's own spread would not: stopping where it
-    happens to be small makes the test liberal, 1.2-1.4x its level in a simulation of that rule;
-    the sum over pixels is correlated with it only by 1/sqrt(P)). Guarded, as the pilot is, by
+    correlation included. For normal samples each pixel's spread is independent of every mean, so
+    a batch count chosen from it leaves the t test's level (the image mean's own spread, B - 1
+    dof, would not: stopping where it happens to be small makes the test liberal, 1.2-1.4x its
+    level in a simulation of that rule). Where the bias test pools its spread over the pixels
+    (:func:`checks.pooled_spread`) this is the spread it divides by, but with P (B - 1) degrees of
+    freedom it hardly varies (1/sqrt(P) of the image mean's relative scatter), so choosing by it
+    does not move the level measurably (tests/harness/suite/test_promise.py,
+    benchmarks/calibrate_verdicts.py). Guarded, as the pilot is, by
     the 99% lower confidence bound of the image means' spread (a heavy tail, or pixels a filter
     correlates, show there)."""
     g, _, _ = checks.per_batch_relative(st.means, ref.value, ref.mask)
@@ -258,42 +257,89 @@ def render_cost(pilot, timing, pixels: int) -> tuple[float, float]:
     return max(t1 - per_sample * s1, 0.0), per_sample
 
 
-def _factor(B: int, a: float, margin: bool = False) -> float:
-    """k^2 (x q with ``margin``) for B batches at threshold a: k = t_{1-a/2, B-1} + t_{power, B-1}
-    (the detectable bias per standard error) and q = chi2_{0.99, B-1} / (B - 1) (the 99% upper
-    quantile of the final s^2 / sigma^2)."""
-    k = t_isf(a / 2, B - 1) + t_isf(1 - POWER, B - 1)
-    return k * k * (float(chi2_isf(0.01, B - 1)) / (B - 1) if margin else 1.0)
+def _dof(B: int, per_batch: float) -> float:
+    """The bias test's degrees of freedom at B batches: B - 1, or (B - 1) x ``per_batch`` where its
+    spread is pooled over independent pixels (:func:`pixel_dof`), rounded so the t quantiles'
+    caches see few values."""
+    return float(B - 1) if per_batch <= 1.0 else round((B - 1) * per_batch, 1)
 
 
-def needed_spp(var: float, B: int, a: float, target: float, margin: bool = False) -> float:
+def pixel_dof(st, ref) -> float:
+    """The degrees of freedom per batch of the image-mean test's pooled spread
+    (:func:`checks.pooled_spread`), from a stack's pixels: Welch-Satterthwaite's (sum_p v_p)^2 /
+    sum_p v_p^2, the effective count of pixels that carry the variance, with sum_p v_p^2 estimated
+    without its noise's upward bias (E[s^4] = v^2 (n + 1) / (n - 1) for n normal batches); at
+    least 1 and at most the number of pixels (one pixel: the image mean's own B - 1)."""
+    y = st.means[:, ref.mask, :] @ _weights(ref)             # (B, P)
+    n = y.shape[0]
+    if n < 2:
+        return 1.0
+    v = np.var(y, axis=0, ddof=1)
+    q = float((v * v).sum()) * (n - 1) / (n + 1)
+    return max(1.0, min(float(v.size), float(v.sum()) ** 2 / q)) if q > 0 and math.isfinite(q) else 1.0
+
+
+POOLED_QUANTILE = 0.10
+"""A bias test whose spread is pooled over independent pixels is planned for the 90% upper
+quantile of its final spread, chi2_{0.90, dof} / dof (1.09x the samples at 400 dof), not its
+expectation: at the expectation half its cases end a hair above the target and need precision
+rounds, and a case whose batch means are far from normal gets none (``_Run.precision_rounds``),
+so it stays INCONCLUSIVE (schlick-furnace / mis-power, quick suite seed 14: detectable 1.005x
+the target). With B - 1 dof that margin would cost 1.3x at 24 batches; pooled it is cheap."""
+
+
+def _quantile(dof: float, margin: bool, per_batch: float) -> float:
+    """The planned final s^2 / sigma^2: its 99% upper quantile with ``margin``, its POOLED_QUANTILE
+    upper quantile for a pooled spread, else 1 (the expectation)."""
+    if margin:
+        return float(chi2_isf(0.01, dof)) / dof
+    return float(chi2_isf(POOLED_QUANTILE, dof)) / dof if per_batch > 1.0 else 1.0
+
+
+def _factor(B: int, a: float, margin: bool = False, per_batch: float = 1.0) -> float:
+    """k^2 x q for B batches at threshold a: k = t_{1-a/2, dof} + t_{power, dof} (the detectable
+    bias per standard error) and q the planned quantile of the final s^2 / sigma^2
+    (:func:`_quantile`); dof = B - 1, or (B - 1) ``per_batch`` for a spread pooled over
+    independent pixels (:func:`_dof`)."""
+    dof = _dof(B, per_batch)
+    k = t_isf(a / 2, dof) + t_isf(1 - POWER, dof)
+    return k * k * _quantile(dof, margin, per_batch)
+
+
+def needed_spp(var: float, B: int, a: float, target: float, margin: bool = False, per_batch: float = 1.0) -> float:
     """Samples per pixel per batch at which B batches of a statistic with per-sample variance
     ``var`` reach ``target`` at threshold ``a`` with 99% power, for the expected final spread (or
     its 99% upper quantile with ``margin``): the plan's rule; ``furnace bench`` predicts a
-    verdict's cost with it too."""
-    return var * _factor(B, a, margin) / (B * target * target) if math.isfinite(var) else math.inf
+    verdict's cost with it too. ``per_batch``: the test's degrees of freedom per batch
+    (:func:`_dof`)."""
+    return var * _factor(B, a, margin, per_batch) / (B * target * target) if math.isfinite(var) else math.inf
 
 
-def batches_to_reach(sd: float, B: int, a: float, target: float, most: int) -> int | None:
+def batches_to_reach(sd: float, B: int, a: float, target: float, most: int, per_batch: float = 1.0) -> int | None:
     """The fewest batches, at least B, with which a per-batch spread ``sd`` gives a detectable bias
-    within ``target`` at threshold ``a`` (99% power); None if more than ``most`` would be needed."""
+    within ``target`` at threshold ``a`` (99% power); None if more than ``most`` would be needed.
+    ``per_batch``: the test's degrees of freedom per batch (:func:`_dof`)."""
     if not (math.isfinite(sd) and sd > 0):
         return B if sd == 0 else None
     n = max(B, 2)
     while n <= most:
-        if (t_isf(a / 2, n - 1) + t_isf(1 - POWER, n - 1)) * sd / math.sqrt(n) <= target:
+        dof = _dof(n, per_batch)
+        if (t_isf(a / 2, dof) + t_isf(1 - POWER, dof)) * sd / math.sqrt(n) <= target:
             return n
         n += max(1, n // 32)
     return None
 
 
-def replan_batches(var: float, spp: int, have: int, least: int, most: int, a: float, target: float) -> int | None:
+def replan_batches(var: float, spp: int, have: int, least: int, most: int, a: float, target: float,
+                   per_batch: float = 1.0) -> int | None:
     """The first look's batch count (``_Run.replan``): the fewest batches, at least ``least`` and
     the ``have`` rendered, at which a per-sample variance ``var`` (:func:`spread_variance`) at
     ``spp`` gives a detectable bias within ``target`` at threshold ``a`` with 99% power; None
     where more than ``most`` would be needed."""
     least = max(have, least)
-    n = batches_to_reach(math.sqrt(var / spp), least, a, target, most) if math.isfinite(var) else None
+    # (planned, as the pilot's plan, for the pooled spread's upper quantile: _quantile)
+    q = _quantile(_dof(least, per_batch), False, per_batch) if least > 1 else 1.0
+    n = batches_to_reach(math.sqrt(var * q / spp), least, a, target, most, per_batch) if math.isfinite(var) else None
     return None if n is None else max(least, n)
 
 
@@ -305,6 +351,9 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float, m
     are skewed (up to PIXEL_FLOOR_MAX x the rest). If none reaches the target, the most batches at
     the cap (``capped``)."""
     var = pilot_variance(pilot, ref, case.spec.independent_pixels)
+    # the bias test pools its spread over independent pixels (checks.global_mean_test): its t
+    # quantiles are then nearly the z test's at any batch count
+    per_batch = pixel_dof(pilot, ref) if case.spec.independent_pixels else 1.0
     target = target / registry.target_scale(case.checks)
     pixels = int(ref.mask.size)
     overhead, per_sample = render_cost(pilot, timing, pixels)
@@ -325,7 +374,7 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float, m
     limit = k * k * var / (target * target) if math.isfinite(var) else math.inf
     plans = []
     for B in prof.choices(case.spec):
-        need = needed_spp(var, B, alpha_thr, target, margin)
+        need = needed_spp(var, B, alpha_thr, target, margin, per_batch)
         spp = max(floor, int(math.ceil(need)) if math.isfinite(need) else prof.max_spp)
         by = "image-mean" if spp > floor else floor_by
         pixel_spp = 0

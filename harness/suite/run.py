@@ -27,7 +27,7 @@ from .cases import PROFILES
 from .images import write_case_images
 from . import registry
 from .plan import (EXTEND_MAX, TIMING_FACTOR, batches_to_reach, budget_groups, expected_rows, fit_budget,
-                   level_purpose, level_spp, look_batches, obf_spending, plan_case, replan_batches,
+                   level_purpose, level_spp, look_batches, obf_spending, pixel_dof, plan_case, replan_batches,
                    spread_variance)
 from .settings import Settings
 from .verdict import CaseData, Row, Verdict, case_rows, comparison_rows, decide, pair_row, skip_row, write_diagnostics
@@ -457,7 +457,8 @@ class _Run:
             got = [self.res.get((key, "main", i)) for i in range(have)]
             if have < 2 or any(b is None for b in got):
                 continue
-            var = spread_variance(stack(got), self.refs[key][1])
+            st = stack(got)
+            var = spread_variance(st, self.refs[key][1])
             tgt = (c.target or settings.target_bias) / registry.target_scale(c.checks)
             most = p.batches if self.budget is not None else EXTEND_MAX * p.batches
             least = min(self.prof.choices(c.spec))
@@ -467,7 +468,7 @@ class _Run:
                 # the per-pixel tests' skew floor is in samples per pixel: fewer batches than it needs
                 # would leave their pixel means too skewed, and those tests skipped
                 least = max(least, math.ceil((pil.skewness / checks.MAX_MEAN_SKEW) ** 2 / p.spp))
-            n = replan_batches(var, p.spp, have, least, most, a, tgt)
+            n = replan_batches(var, p.spp, have, least, most, a, tgt, pixel_dof(st, self.refs[key][1]))
             if n is None or n == p.batches:
                 continue
             self.replanned[key] = n
@@ -499,7 +500,10 @@ class _Run:
                 if not (r.promises_bias and r.check.se is not None) or \
                         r.check.extra.get("normality", {}).get("p", 1.0) <= checks.NORMALITY_ALPHA:
                     continue                # (skewed batch means need their own batch count: the row says it)
-                got = batches_to_reach(float(r.check.se) * math.sqrt(B), B, a, tgt, most)
+                # (a spread pooled over independent pixels has (B - 1) x its per-batch dof)
+                per_batch = float(r.check.dof) / (B - 1) if r.check.assumes_independent_pixels and r.check.dof \
+                    and B > 1 else 1.0
+                got = batches_to_reach(float(r.check.se) * math.sqrt(B), B, a, tgt, most, per_batch)
                 n = max(n, most if got is None else got)
             return n
         added = {}

@@ -24,11 +24,13 @@ def test_height_correlated_ggx_passes_and_the_separable_one_is_caught(tmp_path):
     assert ok.passed and ok.verified, ok.summary()
     bad = furnace.validate(_tracer_with("separable"), ["ggx-correlated-furnace"], **kw)
     # the separable G2 is smaller away from normal incidence, by 1% at mu = 0.5 and 7% at mu = 0.05
-    # but by only 0.09% on this image's mean: the grazing pixels show it, the mean's CI lies below 0
+    # but by only 0.06-0.09% on this image's mean: the grazing pixels show it, and the image mean's
+    # own test, its spread pooled over the independent pixels, detects it (t ~ -5 at target 3e-4;
+    # the case then stops at that look, before the pixel tests have their samples)
     assert not bad.passed, bad.summary()
-    pix = next(r for r in bad.rows if r.check.name == "pixels-chi2")
+    failed = {r.check.name for r in bad.rows if r.status == "FAIL"}
     mean = next(r for r in bad.rows if r.check.name == "image-mean")
-    assert pix.status == "FAIL" and mean.check.ci[1] < 0, bad.summary()
+    assert failed & {"pixels-chi2", "image-mean"} and mean.check.ci[1] < 0, bad.summary()
 
 
 def test_schlick_shadowed_ggx_passes_and_the_smith_one_is_caught(tmp_path):

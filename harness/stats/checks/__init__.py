@@ -15,8 +15,8 @@ from ._base import FORMAT_FLOOR_ROUNDOFFS, JOHNSON_MIN_BATCHES, MAX_MEAN_SKEW, M
     ROUNDING, _tol_p
 from .consistency import consistency_test, fit_power_law, rung_biases
 from .convergence import convergence_rate
-from .mean import BOUNDARY_REACH, _johnson_p, batch_signs, boundary_concentration, global_mean_test, \
-    per_batch_relative, sign_test_p, unseen_event_floor
+from .mean import BOUNDARY_REACH, POOL_GUARD, _johnson_p, batch_signs, boundary_concentration, channel_weights, \
+    global_mean_test, per_batch_relative, pooled_spread, sign_test_p, unseen_event_floor
 from .pixels import pixel_skew_ok, pixel_tests, testable_pixels
 from .samples import nonfinite_check, pixel_range, sample_range_check, seed_check
 from .shape import normality
@@ -24,7 +24,8 @@ from .twosample import welch_global, welch_pixels
 from .variance import variance_ordering, variance_test, variance_test_samples, zero_variance
 
 __all__ = ["normality", "NORMALITY_ALPHA", "pixel_tests",
-           "testable_pixels", "pixel_skew_ok", "global_mean_test", "welch_global", "welch_pixels", "variance_test",
+           "testable_pixels", "pixel_skew_ok", "global_mean_test",
+           "pooled_spread", "POOL_GUARD", "channel_weights", "welch_global", "welch_pixels", "variance_test",
            "variance_test_samples", "variance_ordering", "zero_variance", "convergence_rate", "consistency_test",
            "fit_power_law", "rung_biases",
            "nonfinite_check", "seed_check", "ROUNDING",

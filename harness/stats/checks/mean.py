@@ -4,6 +4,7 @@ unseen events can explain."""
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -14,7 +15,7 @@ from ._base import JOHNSON_MIN_BATCHES, ROUNDING, _masked, _t_crit, _tol_p
 from .shape import normality
 
 __all__ = ["per_batch_relative", "boundary_concentration", "BOUNDARY_REACH", "unseen_event_floor",
-           "global_mean_test", "batch_signs", "sign_test_p"]
+           "global_mean_test", "batch_signs", "sign_test_p", "pooled_spread", "POOL_GUARD", "channel_weights"]
 
 def _johnson_p(g, delta: float) -> float:
     """p-value of H0: |mean| <= delta from the values g by Johnson's skewness-corrected t
@@ -41,8 +42,14 @@ def _johnson_p(g, delta: float) -> float:
     n = len(g)
     x, s2 = float(g.mean()), float(g.var(ddof=1))
     k3 = float(np.sum((g - x) ** 3)) * n / ((n - 1) * (n - 2))
-    se = math.sqrt(s2 / n)
+    return _johnson_p_of(x, s2, k3, n, n - 1, delta)
 
+
+def _johnson_p_of(x: float, s2: float, k3: float, n: int, dof: float, delta: float) -> float:
+    """:func:`_johnson_p` from the statistics of n values: their mean ``x``, variance ``s2`` and
+    third cumulant ``k3`` (each estimated however the caller can best: :func:`pooled_spread`
+    sums them over independent pixels), the statistic referred to t on ``dof``."""
+    se = math.sqrt(s2 / n)
     s = math.sqrt(s2)
     gamma = k3 / (s2 * s)
 
@@ -52,11 +59,11 @@ def _johnson_p(g, delta: float) -> float:
     # the tail away from the null interval [-delta, delta], at its nearer boundary
     up = x >= 0
     t = t1(delta if up else -delta)
-    away = float(D.t_sf(t, n - 1) if up else D.t_cdf(t, n - 1))
+    away = float(D.t_sf(t, dof) if up else D.t_cdf(t, dof))
     if delta == 0:
         return float(min(1.0, 2.0 * away))
     # beyond the far boundary (as _tol_p; negligible unless delta is tiny next to se)
-    return float(min(1.0, away + D.t_cdf((-abs(x) - delta) / se, n - 1)))
+    return float(min(1.0, away + D.t_cdf((-abs(x) - delta) / se, dof)))
 
 
 def per_batch_relative(means, reference, mask):
@@ -70,6 +77,63 @@ def per_batch_relative(means, reference, mask):
         per = (x[:, rel] - r[rel]) / r[rel]
         return per.mean(1), per, "relative"
     return (x - r).mean(1), x - r, "absolute"
+
+
+POOL_GUARD = 0.01
+"""The pooled spread (:func:`pooled_spread`) stands in for the image means' own only while it is
+at least their spread's 99% lower confidence bound, (B - 1) s^2 / chi2_{0.01, B-1}: where the
+image means spread wider than that, pixels are not independent (a filter or a sampler that
+correlates them) or a tail too heavy for the pixels' spreads shows, and the test falls back to
+the batch means alone (exact for normal batch means whatever the correlation)."""
+
+
+def channel_weights(reference, mask) -> tuple[np.ndarray, str]:
+    """The weights w_c with which :func:`per_batch_relative`'s statistic is sum_p sum_c w_c x_pc
+    (minus a constant): 1 / (k r_c) on the k channels whose reference total r_c is positive, else
+    1/3 on each (an absolute error)."""
+    r = reference[mask].sum(0)
+    rel = r > 0
+    if rel.any():
+        return np.where(rel, 1.0 / (int(rel.sum()) * np.where(rel, r, 1.0)), 0.0), "relative"
+    return np.full(3, 1.0 / 3.0), "absolute"
+
+
+def pooled_spread(means, reference, mask, scale: float = 1.0) -> tuple[float, float, float]:
+    """Per batch, the variance, its degrees of freedom and the third cumulant of the image-mean
+    statistic, from its pixels, for a renderer whose pixels are independent. The statistic is
+    g = sum_p y_p - const with y_p = sum_c w_c x_pc (:func:`channel_weights`), a sum of
+    independent terms, so its variance is sum_p Var(y_p) and its third cumulant sum_p k3(y_p):
+    each pixel's spread over the B batches adds B - 1 degrees of freedom, so the sum has up to
+    P (B - 1), Welch-Satterthwaite's (sum_p s_p^2)^2 (B - 1) / sum_p s_p^4, where the image means'
+    own spread has B - 1. (A t test on B - 1 dof pays for its few degrees of freedom in samples:
+    at 24 batches and Holm's threshold ~1e-4, ((t_{a/2} + t_{0.99}) / (z_{a/2} + z_{0.99}))^2 =
+    1.29.) The pixels' values are divided by ``scale`` (errors near 1e300 must not overflow their
+    cubes). (s2, dof, k3); k3 is 0 for fewer than three batches."""
+    w, _ = channel_weights(reference, mask)
+    y = (_masked(means, mask) / scale) @ w                   # (B, P)
+    B = y.shape[0]
+    d = y - y.mean(0)
+    v = (d * d).sum(0) / (B - 1)
+    s2 = float(v.sum())
+    v2 = float((v * v).sum())
+    dof = _floor_digits(s2 * s2 * (B - 1) / v2) if v2 > 0 else math.inf
+    k3 = float((d * d * d).sum()) * B / ((B - 1) * (B - 2)) if B > 2 else 0.0
+    return s2, dof, k3
+
+
+def _floor_digits(x: float, digits: int = 3) -> float:
+    """x rounded down to ``digits`` significant digits (at least 1): fewer degrees of freedom, never
+    more, and few distinct values for the t quantiles' caches."""
+    if not (math.isfinite(x) and x > 1):
+        return max(1.0, x) if math.isfinite(x) else x
+    q = 10.0 ** (math.floor(math.log10(x)) - digits + 1)
+    return max(1.0, math.floor(x / q) * q)
+
+
+@lru_cache(maxsize=256)
+def _pool_guard(dof: int) -> float:
+    """(B - 1) / chi2_{POOL_GUARD, B-1}: the image means' s^2 times this is its 99% lower bound."""
+    return dof / float(D.chi2_isf(POOL_GUARD, dof))
 
 
 BOUNDARY_REACH = 2
@@ -122,7 +186,8 @@ def unseen_event_floor(samples: float, alpha: float) -> float:
 
 
 def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float = 0.0,
-                     name: str = "image-mean", _dark_ok: bool = True) -> CheckResult:
+                     name: str = "image-mean", independent_pixels: bool = False,
+                     _dark_ok: bool = True) -> CheckResult:
     """One-sample t test on the masked image total across batches.
 
     The statistic per batch is the relative error of the image total averaged
@@ -133,7 +198,15 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
     skewed batch means (a renderer whose whole image carries one random factor
     per render: 1.10% against 1.41% for the plain t at alpha 1%, 32 batches). It has the most power for a systematic bias; per-channel and
     per-pixel deviations are the pixel tests' job. With ``tolerance`` delta > 0
-    it tests H0: |bias| <= delta at the boundary."""
+    it tests H0: |bias| <= delta at the boundary.
+
+    With ``independent_pixels`` (the renderer guarantees them) the standard error is the pixels'
+    (:func:`pooled_spread`): the same statistic, its variance estimated with P (B - 1) degrees of
+    freedom instead of B - 1, and Johnson's correction from the pixels' third cumulants at any
+    batch count, so that the test's t quantiles are nearly the z test's and its samples near
+    the information limit. Where the image means spread wider than the pixels allow (their
+    spread's 99% lower bound above the pooled one, POOL_GUARD) it falls back to the image means
+    alone, and says so."""
     B = means.shape[0]
     if B < 2:
         raise ValueError(f"global_mean_test needs at least 2 batches, got {B}")
@@ -150,6 +223,8 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
     # spread at rounding level is no spread: relative errors of exact estimators are ~1e-16
     scale = 1.0 if unit == "relative" else max(1.0, float(np.abs(_masked(means, mask)).sum(1).mean()))
     black = False
+    dof: float = B - 1
+    pooled = None
     if se <= ROUNDING * scale:
         exact = abs(b) <= ROUNDING * scale
         p = 1.0 if (exact or abs(b) <= tolerance) else 0.0
@@ -163,14 +238,29 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
             extra_msg = ("; every batch is zero where the answer is positive: the renderer renders black, or no "
                          "sample reached a contribution (rarer than the samples drawn)")
     else:
+        pooled = None
+        if independent_pixels and B > 2:
+            with np.errstate(all="ignore"):
+                s2, nu, k3 = pooled_spread(means, reference, mask, s0)
+            s2_means = float(np.var(g / s0, ddof=1))
+            if math.isfinite(s2) and math.isfinite(k3) and s2 > 0 and \
+                    s2 >= s2_means * _pool_guard(B - 1):
+                pooled = (s2, nu, k3)
+                se = s0 * math.sqrt(s2 / B)
+                dof = nu
         t = b / se
         # (scale-free: computed on g / s0, so that errors near 1e300 do not overflow their powers)
-        p = (_johnson_p(g / s0, tolerance / s0) if B >= JOHNSON_MIN_BATCHES
-             else _tol_p(b / s0, se / s0, B - 1, tolerance / s0))
-        extra_msg = ""
-    tcrit = _t_crit(alpha / 2, B - 1)
+        if pooled is not None:
+            p = _johnson_p_of(b / s0, pooled[0], pooled[2], B, dof, tolerance / s0)
+            extra_msg = f" (pooled over {int(np.count_nonzero(mask))} independent pixels)"
+        else:
+            p = (_johnson_p(g / s0, tolerance / s0) if B >= JOHNSON_MIN_BATCHES
+                 else _tol_p(b / s0, se / s0, B - 1, tolerance / s0))
+            extra_msg = ("; the image means spread wider than their pixels allow (pixels correlated, or a heavy "
+                         "tail): tested on the image means alone" if independent_pixels and B > 2 else "")
+    tcrit = _t_crit(alpha / 2, dof)
     ci = (b - tcrit * se, b + tcrit * se)
-    det = detectable_bias(se, B - 1, alpha) + tolerance
+    det = detectable_bias(se, dof, alpha) + tolerance
     # pixels whose every batch mean was zero (to rounding) where the answer is positive: for a non-negative estimator
     # the data cannot tell a black region from contributions rarer than the samples drawn (as for
     # an all-zero image); the rest of the image, tested alone, says whether anything else is off
@@ -182,13 +272,13 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
         zero = mask & np.all(tiny, axis=(0, 3)) & np.any(reference > 0, axis=-1)
         if zero.any() and (mask & ~zero).any():
             rest = global_mean_test(means, reference, mask & ~zero, alpha, tolerance=tolerance, name=name,
-                                    _dark_ok=False)
+                                    independent_pixels=independent_pixels, _dark_ok=False)
             dark = {"pixels": int(zero.sum()), "of": int(np.count_nonzero(mask)), "p_rest": float(rest.p_value),
                     "bias_rest": rest.bias}
-    msg = (f"bias {b:+.3g} ({unit}), CI [{ci[0]:+.3g}, {ci[1]:+.3g}], t = {t:.3g} on {B - 1} dof"
+    msg = (f"bias {b:+.3g} ({unit}), CI [{ci[0]:+.3g}, {ci[1]:+.3g}], t = {t:.3g} on {dof:.4g} dof"
            + (f", tolerance {tolerance:g}" if tolerance else "") + extra_msg)
-    return CheckResult(name, t, p, alpha, p > alpha, msg, dof=B - 1, detectable_bias=det, bias=b, ci=ci,
-                       bias_unit=unit, tolerance=tolerance, se=se, assumes_independent_pixels=False,
+    return CheckResult(name, t, p, alpha, p > alpha, msg, dof=dof, detectable_bias=det, bias=b, ci=ci,
+                       bias_unit=unit, tolerance=tolerance, se=se, assumes_independent_pixels=pooled is not None,
                        extra={"channel_bias": per.mean(0).tolist(), "normality": normality(g / s0 if s0 > 0 else g),
                               "all_zero": black, "pixels": int(np.count_nonzero(mask)), "dark": dark,
                               "signs": batch_signs(g, tolerance)})

@@ -474,3 +474,48 @@ def test_a_rejection_withheld_for_its_shape_keeps_its_case_running():
     assert _stops([replace(held, withheld=False), pixels], Settings())
     assert _stops([pixels, row("image-mean", "PASS")], Settings())
     assert not _stops([row("image-mean", "INCONCLUSIVE"), row("pixels-chi2", "PASS")], Settings())
+
+
+def _pooled_rounds(rng, B0, sd_px, a, target, bias=0.0, side=8):
+    """A case whose pixels are independent (side x side grey pixels, each batch mean normal with
+    sd ``sd_px``), tested by the pooled image-mean test, with the precision rounds' rule as run.py
+    applies it (the row's se and dof per batch); returns the final row's check and batch count."""
+    def draw(n):
+        return np.repeat(1.0 + bias + sd_px * rng.normal(size=(n, side, side, 1)), 3, axis=-1)
+    ref, mask = np.ones((side, side, 3)), np.ones((side, side), bool)
+    m = draw(B0)
+    from harness.suite.run import PRECISION_ROUNDS
+    for _ in range(PRECISION_ROUNDS + 1):
+        r = checks.global_mean_test(m, ref, mask, a, independent_pixels=True)
+        B = len(m)
+        per_batch = r.dof / (B - 1) if r.assumes_independent_pixels else 1.0
+        n = batches_to_reach(r.se * math.sqrt(B), B, a, target, EXTEND_MAX * B0, per_batch)
+        n = EXTEND_MAX * B0 if n is None else n
+        if n <= B:
+            return r, B
+        m = np.concatenate([m, draw(n - B)])
+    return r, len(m)
+
+
+def test_pooled_precision_rounds_keep_the_level_and_the_power():
+    """Where the bias test pools its spread over independent pixels, the precision rounds read the
+    spread it divides by, but with P (B - 1) dof it hardly varies: a correct case rejects at a = 0.05
+    in at most 5% of 2000 runs (plus three binomial sd), with 12 batches planned so that about half
+    the runs add batches; a bias at the target rejects at the Holm threshold in >= 97% of 400 runs
+    (the promise is 99%)."""
+    rng = np.random.default_rng(21)
+    side, B0, target = 8, 12, 0.01
+    from harness.stats.distributions import norm_isf
+
+    def sd_px(a):        # the expected final spread at B0 batches reaches the target (z quantiles)
+        return target * math.sqrt(B0) * side / (float(norm_isf(a / 2)) + float(norm_isf(0.01)))
+    a = 0.05
+    runs = [_pooled_rounds(rng, B0, sd_px(a), a, target) for _ in range(2000)]
+    assert sum(r.assumes_independent_pixels for r, _ in runs) > 0.95 * len(runs)
+    grew = np.mean([B > B0 for _, B in runs])
+    assert 0.2 < grew < 0.9, grew
+    fp = np.mean([r.p_value <= a for r, _ in runs])
+    assert fp <= a + 3 * math.sqrt(a * (1 - a) / 2000), fp
+    a = 0.01 / 50
+    power = np.mean([_pooled_rounds(rng, B0, sd_px(a), a, target, bias=target)[0].p_value <= a for _ in range(400)])
+    assert power >= 0.97, power
