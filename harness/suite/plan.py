@@ -21,7 +21,9 @@ near it in three ways:
   spread, never the image mean's own), which has many more degrees of freedom
   than the pilot's;
 * the plan aims det at delta for the *expected* final spread, s^2 = sigma^2 /
-  spp, with no margin: after its last batch, a case whose final spread is
+  spp, with no margin (a spread pooled over independent pixels, whose
+  hundreds of dof make a margin cheap: its 90% upper quantile,
+  POOLED_QUANTILE): after its last batch, a case whose final spread is
   wider renders more batches until det <= delta (:func:`batches_to_reach`,
   up to EXTEND_MAX times the plan). That rule reads the spread of the batch
   means, never their mean, so the test's level is kept (a two-stage sample
@@ -128,7 +130,7 @@ correlates them), is planned from its pilot's image means through their 90% uppe
 bound (n - 1) s^2 / chi2_{0.10, n-1} (eight pilot batches: 2.5x the estimate on average). Where
 its pixels are independent it is planned from each pixel's spread (:func:`spread_variance`,
 P (n - 1) degrees of freedom), as the first look re-plans: Mitsuba's samples per verdict fell
-from 2.99x to 1.41x n* (median, ``furnace validate``, 20 seeds: docs/calibration.md; 1.14x since
+from 2.99x to 1.41x n* (median, ``furnace validate``, 20 seeds: docs/calibration.md; 1.13x since
 the bias test pools its spread over the pixels). That plan
 was once taken back: at the 4-spp floor a clamped LuxCore's batch means were far from normal at
 the first look, where its per-pixel tests failed and stopped it with its -89% image-mean bias
@@ -308,8 +310,9 @@ def _factor(B: int, a: float, margin: bool = False, per_batch: float = 1.0) -> f
 
 def needed_spp(var: float, B: int, a: float, target: float, margin: bool = False, per_batch: float = 1.0) -> float:
     """Samples per pixel per batch at which B batches of a statistic with per-sample variance
-    ``var`` reach ``target`` at threshold ``a`` with 99% power, for the expected final spread (or
-    its 99% upper quantile with ``margin``): the plan's rule; ``furnace bench`` predicts a
+    ``var`` reach ``target`` at threshold ``a`` with 99% power, for the expected final spread (its
+    99% upper quantile with ``margin``, its POOLED_QUANTILE one for a pooled spread:
+    :func:`_quantile`): the plan's rule; ``furnace bench`` predicts a
     verdict's cost with it too. ``per_batch``: the test's degrees of freedom per batch
     (:func:`_dof`)."""
     return var * _factor(B, a, margin, per_batch) / (B * target * target) if math.isfinite(var) else math.inf
