@@ -65,7 +65,7 @@ from .registry import LEVELS, level_purpose, level_spp
 __all__ = ["Plan", "pilot_variance", "plan_case", "render_cost", "expected_rows", "batches_to_reach", "LEVELS",
            "level_purpose", "level_spp", "TIMING_FACTOR", "EXTEND_MAX", "LOOK_FRACTIONS", "PIXEL_FLOOR_MAX",
            "obf_spending", "look_batches", "needed_spp", "fit_budget", "budget_groups", "spread_variance",
-           "replan_batches", "MEANS_UCB", "pixel_dof", "POOLED_QUANTILE"]
+           "replan_batches", "MEANS_UCB", "pixel_dof", "POOLED_QUANTILE", "chi2_ratio"]
 
 TIMING_FACTOR = 4
 """The timing batch renders this many times the pilot's spp."""
@@ -290,12 +290,23 @@ so it stays INCONCLUSIVE (schlick-furnace / mis-power, quick suite seed 14: dete
 the target). With B - 1 dof that margin would cost 1.3x at 24 batches; pooled it is cheap."""
 
 
+def chi2_ratio(q: float, dof: float) -> float:
+    """chi2_{1-q, dof} / dof, the upper q quantile of s^2 / sigma^2 on ``dof``: exact (cached) up to
+    200 dof, above it Wilson-Hilferty's cube (1 - c + z_q sqrt(c))^3, c = 2 / (9 dof), within 6e-5
+    of the exact quantile from 150 dof on. (The exact one costs ~40 ms at 1000 dof, and a pooled
+    spread has thousands, a new value for each case and batch count.)"""
+    if dof <= 200:
+        return float(chi2_isf(q, dof)) / dof
+    c = 2.0 / (9.0 * dof)
+    return (1.0 - c + float(norm_isf(q)) * math.sqrt(c)) ** 3
+
+
 def _quantile(dof: float, margin: bool, per_batch: float) -> float:
     """The planned final s^2 / sigma^2: its 99% upper quantile with ``margin``, its POOLED_QUANTILE
     upper quantile for a pooled spread, else 1 (the expectation)."""
     if margin:
-        return float(chi2_isf(0.01, dof)) / dof
-    return float(chi2_isf(POOLED_QUANTILE, dof)) / dof if per_batch > 1.0 else 1.0
+        return chi2_ratio(0.01, dof)
+    return chi2_ratio(POOLED_QUANTILE, dof) if per_batch > 1.0 else 1.0
 
 
 def _factor(B: int, a: float, margin: bool = False, per_batch: float = 1.0) -> float:

@@ -519,3 +519,15 @@ def test_pooled_precision_rounds_keep_the_level_and_the_power():
     a = 0.01 / 50
     power = np.mean([_pooled_rounds(rng, B0, sd_px(a), a, target, bias=target)[0].p_value <= a for _ in range(400)])
     assert power >= 0.97, power
+
+
+def test_the_plans_chi2_quantile_is_the_exact_one_or_within_1e_4_of_it():
+    """The pooled spread's planned quantile (plan.chi2_ratio): exact up to 200 dof, Wilson-Hilferty
+    above, which the exact quantile confirms to 1e-4 at the dof pooled spreads have."""
+    from harness.stats.distributions import chi2_isf
+    from harness.suite.plan import chi2_ratio
+    for dof in (11, 23, 127, 200):
+        assert chi2_ratio(0.10, dof) == float(chi2_isf(0.10, dof)) / dof
+    for dof in (201, 400, 1373.4, 5000):
+        for q in (0.10, 0.01):
+            assert chi2_ratio(q, dof) == pytest.approx(float(chi2_isf(q, dof)) / dof, rel=1e-4)
