@@ -243,9 +243,14 @@ def spread_variance(st, ref) -> float:
     n = len(g)
     if n < 2:
         return math.inf
-    y = st.means[:, ref.mask, :] @ _weights(ref)             # (B, P)
-    pixels = float(np.var(y, axis=0, ddof=1).sum() * st.spp)
+    pixels = float(_pixel_variances(st, ref).sum() * st.spp)
     return max(pixels, _spread_lcb(g, st.spp))
+
+
+def _pixel_variances(st, ref) -> np.ndarray:
+    """(P,): each masked pixel's variance over the stack's batches of its share of the image-mean
+    statistic, y_p = sum_c a_c x_pc (:func:`_weights`)."""
+    return np.var(st.means[:, ref.mask, :] @ _weights(ref), axis=0, ddof=1)
 
 
 def render_cost(pilot, timing, pixels: int) -> tuple[float, float]:
@@ -272,11 +277,10 @@ def pixel_dof(st, ref) -> float:
     sum_p v_p^2, the effective count of pixels that carry the variance, with sum_p v_p^2 estimated
     without its noise's upward bias (E[s^4] = v^2 (n + 1) / (n - 1) for n normal batches); at
     least 1 and at most the number of pixels (one pixel: the image mean's own B - 1)."""
-    y = st.means[:, ref.mask, :] @ _weights(ref)             # (B, P)
-    n = y.shape[0]
+    n = st.means.shape[0]
     if n < 2:
         return 1.0
-    v = np.var(y, axis=0, ddof=1)
+    v = _pixel_variances(st, ref)
     q = float((v * v).sum()) * (n - 1) / (n + 1)
     return max(1.0, min(float(v.size), float(v.sum()) ** 2 / q)) if q > 0 and math.isfinite(q) else 1.0
 
