@@ -23,6 +23,10 @@ from .reference import Reference, first_hit, pixel_reference
 __all__ = ["AnalyticScene", "CATALOGUE", "get", "names", "UnknownSceneError"]
 
 
+REFERENCES_KEPT = 8
+"""How many (scene, measurement) references each catalogue entry keeps (:meth:`AnalyticScene.reference`)."""
+
+
 class UnknownSceneError(KeyError):
     def __str__(self):
         return self.args[0]
@@ -49,6 +53,7 @@ class AnalyticScene:
     truncated: Callable | None = None  # (scene, max_depth) -> reference value (H,W,3) for no-RR variants
     tags: tuple = ()
     closed_form = True                 # (a class constant: the SceneEntry protocol's; a UserScene has none)
+    _references: dict = field(default_factory=dict, compare=False, repr=False)
 
     def scene(self, width: int | None = None, height: int | None = None) -> Scene:
         w, h = self.default_size
@@ -73,8 +78,25 @@ class AnalyticScene:
         return _shade
 
     def reference(self, scene: Scene | None = None, measurement: str = "box") -> Reference:
+        """The closed-form pixel measurement of ``scene`` (:func:`pixel_reference`). Kept for the
+        last REFERENCES_KEPT (scene, measurement) pairs, with read-only arrays: a suite asks for
+        the same scene's reference once per estimator (the quick suite 37 times for 16 scenes, at
+        ~0.2 s each in its main process), and the scene, a frozen value, is the key."""
         scene = scene or self.scene()
-        return pixel_reference(scene.camera, self.shade(scene), measurement)
+        try:
+            key = (scene, measurement)
+            hit = self._references.get(key)
+        except TypeError:                 # (an unhashable measurement: computed each time)
+            return pixel_reference(scene.camera, self.shade(scene), measurement)
+        if hit is None:
+            hit = pixel_reference(scene.camera, self.shade(scene), measurement)
+            for a in (hit.value, hit.mask, hit.variance):
+                if a is not None:
+                    a.setflags(write=False)
+            while len(self._references) >= REFERENCES_KEPT:
+                self._references.pop(next(iter(self._references)))
+            self._references[key] = hit
+        return hit
 
     def emission_reference(self, scene: Scene | None = None, measurement: str = "box") -> Reference:
         """Paths of one vertex (``max_depth = 1``): what the camera sees with no scattering, the

@@ -339,13 +339,26 @@ def batches_to_reach(sd: float, B: int, a: float, target: float, most: int, per_
     ``per_batch``: the test's degrees of freedom per batch (:func:`_dof`)."""
     if not (math.isfinite(sd) and sd > 0):
         return B if sd == 0 else None
-    n = max(B, 2)
-    while n <= most:
-        dof = _dof(n, per_batch)
-        if (t_isf(a / 2, dof) + t_isf(1 - POWER, dof)) * sd / math.sqrt(n) <= target:
-            return n
+    steps, n = [], max(B, 2)
+    while n <= most:                       # the batch counts tried: steps of n // 32 (at least 1)
+        steps.append(n)
         n += max(1, n // 32)
-    return None
+
+    def reached(n: int) -> bool:
+        dof = _dof(n, per_batch)
+        return (t_isf(a / 2, dof) + t_isf(1 - POWER, dof)) * sd / math.sqrt(n) <= target
+
+    # the detectable bias falls with n (its t quantiles with the dof, and 1 / sqrt(n)), so the first
+    # count that reaches the target is found by bisection: the same count as trying each in turn,
+    # with a few t quantiles instead of dozens (each a root search, ~1 ms at a pooled spread's dof)
+    lo, hi = 0, len(steps)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if reached(steps[mid]):
+            hi = mid
+        else:
+            lo = mid + 1
+    return steps[lo] if lo < len(steps) else None
 
 
 def replan_batches(var: float, spp: int, have: int, least: int, most: int, a: float, target: float,

@@ -248,3 +248,23 @@ def test_box_mask_excludes_pixels_that_straddle_a_silhouette():
         _, idx = first_hit(scene, np.broadcast_to(np.asarray(cam.origin, float), d.shape), d)
         assert len(np.unique(idx)) > 1
     assert (~ref.mask).sum() > 0
+
+
+def test_a_kept_reference_is_the_one_computed_afresh_and_cannot_be_changed():
+    """AnalyticScene.reference keeps its last references by (scene, measurement): the same values
+    as computing it again, read-only (a caller that wrote into one would change every later
+    case's answer), one per scene and measurement, and at most REFERENCES_KEPT of them."""
+    from analytic_scenes.catalogue import REFERENCES_KEPT
+    from analytic_scenes.reference import pixel_reference
+    e = A.get("sphere-light-plane")
+    s = e.scene(6, 4)
+    got = e.reference(s, "box")
+    fresh = pixel_reference(s.camera, e.shade(s), "box")
+    assert np.array_equal(got.value, fresh.value) and np.array_equal(got.mask, fresh.mask)
+    assert e.reference(e.scene(6, 4), "box") is got                 # an equal scene: the kept one
+    with pytest.raises(ValueError, match="read-only"):
+        got.value[0, 0, 0] = 1.0
+    assert e.reference(s, "center") is not got and e.reference(e.scene(4, 6), "box").value.shape == (6, 4, 3)
+    for w in range(1, REFERENCES_KEPT + 3):
+        e.reference(e.scene(w, 2), "box")
+    assert len(e._references) == REFERENCES_KEPT

@@ -51,7 +51,10 @@ def test_a_planted_defect_is_named_and_nothing_else(tmp_path, renderer, scene, c
 
 
 def test_a_correct_renderer_has_nothing_to_localise(tmp_path):
-    d = _diagnose(tmp_path, "python:planted:correct", "rect-lights-plane")
+    # declared with independent pixels, as our tracer's are: its per-pixel tests run too, and the
+    # image-mean test pools its spread over the pixels (the planted ones above take the image
+    # means alone; at the same target this run took 30-41 s of the default run that way, 18 s so)
+    d = _diagnose(tmp_path, "python:planted:correct", "rect-lights-plane", "--independent-pixels")
     assert d["components"] == [] and "nothing to localise" in d["conclusion"]
     assert not [s for s in d["steps"] if s["status"] == "biased"]
 

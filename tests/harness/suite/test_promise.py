@@ -531,3 +531,33 @@ def test_the_plans_chi2_quantile_is_the_exact_one_or_within_1e_4_of_it():
     for dof in (201, 400, 1373.4, 5000):
         for q in (0.10, 0.01):
             assert chi2_ratio(q, dof) == pytest.approx(float(chi2_isf(q, dof)) / dof, rel=1e-4)
+
+
+def test_batches_to_reach_finds_the_count_trying_each_in_turn_would():
+    """The precision rounds' batch count is found by bisection over the counts tried (steps of
+    n // 32): the same count as testing each in turn, at many spreads, thresholds, pooled dof and
+    caps, including none (None) and the first (B)."""
+    from harness.stats.power import t_isf
+    from harness.suite.plan import POWER, _dof
+
+    def in_turn(sd, B, a, target, most, per_batch):
+        n = max(B, 2)
+        while n <= most:
+            dof = _dof(n, per_batch)
+            if (t_isf(a / 2, dof) + t_isf(1 - POWER, dof)) * sd / math.sqrt(n) <= target:
+                return n
+            n += max(1, n // 32)
+        return None
+
+    rng = np.random.default_rng(7)
+    seen = set()
+    for _ in range(150):
+        B = int(rng.choice([2, 8, 12, 24, 64]))
+        a = float(10 ** rng.uniform(-5, -2))
+        per_batch = float(rng.choice([1.0, 1.0, 37.5, 412.0]))
+        most = int(B * rng.choice([1, 2, 4]))
+        sd = float(10 ** rng.uniform(-3, -0.5))
+        got = batches_to_reach(sd, B, a, 0.01, most, per_batch)
+        assert got == in_turn(sd, B, a, 0.01, most, per_batch), (sd, B, a, most, per_batch)
+        seen.add("none" if got is None else "first" if got == max(B, 2) else "later")
+    assert seen == {"none", "first", "later"}
