@@ -53,7 +53,7 @@ class AnalyticScene:
     truncated: Callable | None = None  # (scene, max_depth) -> reference value (H,W,3) for no-RR variants
     tags: tuple = ()
     closed_form = True                 # (a class constant: the SceneEntry protocol's; a UserScene has none)
-    _references: dict = field(default_factory=dict, compare=False, repr=False)
+    _references: dict = field(default_factory=dict, init=False, compare=False, repr=False)  # (not carried by replace)
 
     def scene(self, width: int | None = None, height: int | None = None) -> Scene:
         w, h = self.default_size
@@ -80,8 +80,8 @@ class AnalyticScene:
     def reference(self, scene: Scene | None = None, measurement: str = "box") -> Reference:
         """The closed-form pixel measurement of ``scene`` (:func:`pixel_reference`). Kept for the
         last REFERENCES_KEPT (scene, measurement) pairs, with read-only arrays: a suite asks for
-        the same scene's reference once per estimator (the quick suite 37 times for 16 scenes, at
-        ~0.2 s each in its main process), and the scene, a frozen value, is the key."""
+        the same scene's reference once per estimator (the quick suite 37 times for 16 scene and
+        measurement pairs, ~0.2 s each in its main process), and the scene, a frozen value, is the key."""
         scene = scene or self.scene()
         try:
             key = (scene, measurement)

@@ -268,3 +268,5 @@ def test_a_kept_reference_is_the_one_computed_afresh_and_cannot_be_changed():
     for w in range(1, REFERENCES_KEPT + 3):
         e.reference(e.scene(w, 2), "box")
     assert len(e._references) == REFERENCES_KEPT
+    from dataclasses import replace           # an entry made from another keeps none of its references
+    assert replace(e, name="another")._references == {}
