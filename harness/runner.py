@@ -106,14 +106,39 @@ def default_signals() -> None:
 
 def kill_pool(ex: ProcessPoolExecutor) -> None:
     """Stop a pool now: queued tasks cancelled, its worker processes killed (a worker forked
-    from a process that handles SIGTERM would only raise in its task and go on)."""
+    from a process that handles SIGTERM would only raise in its task and go on), and its
+    manager thread ended (:func:`_end_manager_thread`)."""
     procs = list(getattr(ex, "_processes", {}).values())   # the pool keeps its processes here
+    manager = getattr(ex, "_executor_manager_thread", None)
+    results = getattr(ex, "_result_queue", None)           # (shutdown forgets it)
     ex.shutdown(wait=False, cancel_futures=True)
     for p in procs:
         if p.is_alive():
             p.kill()
     for p in procs:
         p.join(timeout=5)
+    _end_manager_thread(manager, getattr(results, "_writer", None))
+
+
+def _end_manager_thread(manager, writer, seconds: float = 10.0) -> None:
+    """A worker killed while it sends its result (a batch's images are larger than a pipe's
+    buffer: a send is many writes) leaves part of a message in the result pipe. The pool's
+    manager thread then waits for the rest forever, and the interpreter's exit waits for that
+    thread: a run hung after "terminated" (the CI run of afb2442). This process holds the pipe's
+    write end too, so zeros complete the message; it does not unpickle, the pool counts itself
+    broken, and its thread ends. A thread that ends by itself gets no zeros."""
+    if manager is None:
+        return
+    import time
+    deadline = time.monotonic() + seconds
+    manager.join(timeout=0.2)
+    while manager.is_alive() and writer is not None and time.monotonic() < deadline:
+        try:
+            os.set_blocking(writer.fileno(), False)
+            os.write(writer.fileno(), bytes(1 << 16))
+        except (BlockingIOError, OSError, ValueError):   # (a full pipe: the thread reads it)
+            pass
+        manager.join(timeout=0.05)
 
 
 class LocalPool:
@@ -201,8 +226,12 @@ class Runner:
                         continue
                     self._finish(t, _render_task(t), out, prog)
             else:
-                for t, res in self.executor.results(todo):
-                    self._finish(t, res, out, prog)
+                results = self.executor.results(todo)
+                try:
+                    for t, res in results:
+                        self._finish(t, res, out, prog)
+                finally:
+                    results.close()           # (an interrupt here, not in its wait: the pool ends now too)
         finally:
             prog.close()
         return out

@@ -2,6 +2,7 @@
 SIGTERM, a cmd: wrapper's orphans, NaN images, bad arguments found only after a run, a run that
 verified nothing, NaN in JSON."""
 import json
+import os
 import signal
 import sqlite3
 import subprocess
@@ -110,6 +111,80 @@ def test_sigterm_ends_a_run_like_ctrl_c(tmp_path):
     time.sleep(0.5)
     assert _alive_with(str(store)) == []                         # no worker left behind
     assert RunStore(store).runs()[0]["status"] == "interrupted"
+
+
+def test_an_interrupt_between_two_finished_batches_kills_the_batches_still_rendering(tmp_path):
+    """An interrupt that lands while the runner stores a finished batch, not while it waits on
+    the pool: the batches still rendering are killed at once, not waited for by the pool's close
+    (here 30 s each), and the finished one is stored."""
+    import analytic_scenes as A
+    from harness.renderers.spec import RendererSpec
+    from harness.runner import LocalPool, Runner, Task
+    store = RunStore(tmp_path)
+    rid = store.create_run("test", {})
+    spec = RendererSpec.parse("python:toy_renderers:slow_unless_one_spp")
+    scene = A.get("open-furnace-diffuse").scene(8, 8)
+    workers = []
+
+    class StopAfterTheFirst:
+        def start(self, label, total):
+            pass
+
+        def advance(self, task):
+            workers.extend(runner.executor._ex._processes.values())
+            raise KeyboardInterrupt            # (as a signal delivered after the batch's commit)
+
+        def close(self):
+            pass
+
+    runner = Runner(store, rid, executor=LocalPool(2), observer=StopAfterTheFirst())
+    runner._own = True
+    tasks = [Task("c", "main", i, spec, scene, 1 if i == 0 else 2, i) for i in range(4)]
+    t0 = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        try:
+            runner.run(tasks)
+        finally:
+            runner.close()                      # (as run_suite does on its way out)
+    assert time.perf_counter() - t0 < 10
+    assert workers and not any(p.is_alive() for p in workers)
+    assert store.get(rid, "c", "main", 0) is not None      # the finished batch is stored
+
+
+def _send_half_a_result(sent: str):
+    """In a pool's worker: the start of a result message (its header promises 1 MB, 10 bytes
+    follow), as a worker killed while it sends its result leaves it; then wait to be killed."""
+    import struct
+    frame = sys._getframe()
+    while "result_queue" not in frame.f_locals:          # concurrent.futures' _process_worker
+        frame = frame.f_back
+    os.write(frame.f_locals["result_queue"]._writer.fileno(),          # its end of the result pipe
+             struct.pack("!i", 1 << 20) + b"0123456789")
+    Path(sent).touch()
+    time.sleep(120)
+
+
+def test_a_pool_killed_while_a_worker_sends_its_result_lets_the_process_exit(tmp_path):
+    """The CI run of afb2442: SIGTERM killed the pool's workers while one sent its batch (the
+    images are larger than a pipe's buffer, so a send is many writes). The pool's manager thread
+    then waited forever for the rest of the message, and the interpreter's exit waited for it:
+    the run hung 60 s after printing "terminated". ``kill_pool`` must leave no thread waiting."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from harness.runner import default_signals, kill_pool
+    ex = ProcessPoolExecutor(1, initializer=default_signals)
+    ex.submit(_send_half_a_result, str(tmp_path / "sent"))
+    manager = ex._executor_manager_thread
+    deadline = time.time() + 30
+    while not (tmp_path / "sent").exists() and time.time() < deadline:
+        time.sleep(0.01)                                # until the half message is in the pipe
+    time.sleep(0.2)                                     # (and the manager reads into it)
+    assert (tmp_path / "sent").exists()
+    t0 = time.perf_counter()
+    kill_pool(ex)
+    manager.join(timeout=10)
+    assert not manager.is_alive(), "the pool's manager thread still waits for the rest of a result"
+    assert time.perf_counter() - t0 < 10
 
 
 def test_a_timed_out_command_takes_what_it_started_with_it(tmp_path, capsys):
