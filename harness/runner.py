@@ -121,8 +121,9 @@ def kill_pool(ex: ProcessPoolExecutor) -> None:
 
 
 def _end_manager_thread(manager, writer, seconds: float = 10.0) -> None:
-    """A worker killed while it sends its result (a batch's images are larger than a pipe's
-    buffer: a send is many writes) leaves part of a message in the result pipe. The pool's
+    """A worker killed while it sends its result leaves part of a message in the result pipe (a
+    batch's message is larger than the 16 KiB multiprocessing writes at once, so a send is several
+    writes). The pool's
     manager thread then waits for the rest forever, and the interpreter's exit waits for that
     thread: a run hung after "terminated" (the CI run of afb2442). This process holds the pipe's
     write end too, so zeros complete the message; it does not unpickle, the pool counts itself
@@ -132,11 +133,17 @@ def _end_manager_thread(manager, writer, seconds: float = 10.0) -> None:
     import time
     deadline = time.monotonic() + seconds
     manager.join(timeout=0.2)
-    while manager.is_alive() and writer is not None and time.monotonic() < deadline:
+    if not manager.is_alive() or writer is None:
+        return
+    try:
+        fd = writer.fileno()
+        os.set_blocking(fd, False)            # (never wait on a full pipe: the thread reads it)
+    except (OSError, ValueError):
+        return
+    while manager.is_alive() and time.monotonic() < deadline:
         try:
-            os.set_blocking(writer.fileno(), False)
-            os.write(writer.fileno(), bytes(1 << 16))
-        except (BlockingIOError, OSError, ValueError):   # (a full pipe: the thread reads it)
+            os.write(fd, bytes(1 << 16))
+        except OSError:
             pass
         manager.join(timeout=0.05)
 

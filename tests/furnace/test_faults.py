@@ -165,8 +165,8 @@ def _send_half_a_result(sent: str):
 
 
 def test_a_pool_killed_while_a_worker_sends_its_result_lets_the_process_exit(tmp_path):
-    """The CI run of afb2442: SIGTERM killed the pool's workers while one sent its batch (the
-    images are larger than a pipe's buffer, so a send is many writes). The pool's manager thread
+    """The CI run of afb2442: SIGTERM killed the pool's workers while one sent its batch (a
+    batch's message is more than the 16 KiB multiprocessing writes at once: several writes). The pool's manager thread
     then waited forever for the rest of the message, and the interpreter's exit waited for it:
     the run hung 60 s after printing "terminated". ``kill_pool`` must leave no thread waiting."""
     from concurrent.futures import ProcessPoolExecutor
