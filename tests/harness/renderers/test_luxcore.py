@@ -143,7 +143,7 @@ def test_luxcore_path_and_light_tracing_pass_and_a_clamp_is_caught(tmp_path):
     # Seed 1, not the default 0: LuxCore is not bit-reproducible for a seed, so a seed fixes only
     # most of its samples, and seed 0's draw of sphere-light-plane holds pixel (8, 9) at z = -4
     # over its main batches. Whether that pixel is tested turns on the pilot's spread, which the
-    # threads vary: at seed 0 one run in 7 failed (pixels-max-z, Holm p 0.0083) and five others had
+    # threads vary: at seed 0 one run in 7 failed (pixels-max-z, Holm p 0.0083) and four others had
     # worst p 0.047-0.082. Six other seeds show no pixel bias there (pooled chi2 53 over 108
     # pixels, max |z| 2.2; docs/findings/luxcore-clean-settings.md); seed 1 passed 3 runs of 3.
     rc, rows = _validate(tmp_path, "luxcore", ["closed-furnace-0.5", "sphere-light-plane"], "--seed", "1")
