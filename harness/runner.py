@@ -123,11 +123,10 @@ def kill_pool(ex: ProcessPoolExecutor) -> None:
 def _end_manager_thread(manager, writer, seconds: float = 10.0) -> None:
     """A worker killed while it sends its result leaves part of a message in the result pipe (a
     batch's message is larger than the 16 KiB multiprocessing writes at once, so a send is several
-    writes). The pool's
-    manager thread then waits for the rest forever, and the interpreter's exit waits for that
-    thread: a run hung after "terminated" (the CI run of afb2442). This process holds the pipe's
-    write end too, so zeros complete the message; it does not unpickle, the pool counts itself
-    broken, and its thread ends. A thread that ends by itself gets no zeros."""
+    writes). The pool's manager thread then waits for the rest forever, and the interpreter's exit
+    waits for that thread: a run hung after "terminated" (the CI run of afb2442). This process
+    holds the pipe's write end too, so zeros complete the message; it does not unpickle, the
+    manager thread marks the pool broken and ends. A thread that ends by itself gets no zeros."""
     if manager is None:
         return
     import time
