@@ -119,7 +119,7 @@ def test_an_interrupt_between_two_finished_batches_kills_the_batches_still_rende
     (here 30 s each), and the finished one is stored."""
     import analytic_scenes as A
     from harness.renderers.spec import RendererSpec
-    from harness.runner import LocalPool, Runner, Task
+    from harness.runner import Runner, Task
     store = RunStore(tmp_path)
     rid = store.create_run("test", {})
     spec = RendererSpec.parse("python:toy_renderers:slow_unless_one_spp")
@@ -137,8 +137,7 @@ def test_an_interrupt_between_two_finished_batches_kills_the_batches_still_rende
         def close(self):
             pass
 
-    runner = Runner(store, rid, executor=LocalPool(2), observer=StopAfterTheFirst())
-    runner._own = True
+    runner = Runner(store, rid, workers=2, observer=StopAfterTheFirst())     # (its own LocalPool)
     tasks = [Task("c", "main", i, spec, scene, 1 if i == 0 else 2, i) for i in range(4)]
     t0 = time.perf_counter()
     with pytest.raises(KeyboardInterrupt):
