@@ -24,6 +24,16 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 # workers inherit COLUMNS=80, which wraps lines the tests read whole: every test sees the piped default.
 os.environ["COLUMNS"] = "160"
 
+# A shell without job control starts a background command (`pytest ... &` in a script) with SIGINT
+# ignored, and a Python started so installs no KeyboardInterrupt handler, nor do the processes it
+# starts: the tests that interrupt a run with SIGINT then see nothing arrive (two failed so here).
+# The tests take SIGINT back; an ignored SIGINT is not a caught one, so each process this one
+# starts (pytest-xdist's workers, the furnace commands the tests run) gets SIGINT's default again.
+import signal as _signal
+
+if _signal.getsignal(_signal.SIGINT) == _signal.SIG_IGN:
+    _signal.signal(_signal.SIGINT, _signal.default_int_handler)
+
 # drjit keeps its kernel cache in $HOME/.drjit; keep tests from touching a user's home.
 os.environ.setdefault("DRJIT_CACHE_DIR", os.path.join(os.path.dirname(__file__), "..", ".pytest_cache", "drjit"))
 
