@@ -296,7 +296,9 @@ class RunStore:
     def inside(self, *parts) -> Path:
         """A path under the store's root (FurnaceError for one that would leave it)."""
         path = self.root.joinpath(*parts)
-        root = self.root.resolve()
+        root = self.__dict__.get("_resolved_root")
+        if root is None:            # (resolved once: each resolve is a system call per component)
+            root = self._resolved_root = self.root.resolve()
         if not path.resolve().is_relative_to(root):
             raise FurnaceError(f"{path} lies outside the run store {self.root}: the store's index may have been edited")
         return path
