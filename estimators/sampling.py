@@ -8,7 +8,6 @@ axis (normal, lobe axis or cone axis).
 from __future__ import annotations
 
 import math
-from functools import lru_cache
 
 import numpy as np
 
@@ -263,21 +262,17 @@ def invert_discrete(idx, pmf, frac=0.5):
     return cdf[idx] + frac * (cdf[idx + 1] - cdf[idx])
 
 
-@lru_cache(maxsize=1)
-def _luminance_weights() -> tuple:
-    import warnings
-    with warnings.catch_warnings():
-        # colour-science announces, on import, that its optional SciPy-based
-        # features are off when SciPy is absent; we use none of them
-        warnings.filterwarnings("ignore", message=".*SciPy.*")
-        import colour  # imported on first use only: it is slow to import
-    cs = colour.RGB_COLOURSPACES["sRGB"]
-    return tuple(float(x) for x in np.asarray(cs.matrix_RGB_to_XYZ)[1])
+SRGB_LUMINANCE = (0.2126, 0.7152, 0.0722)
+"""The Y row of colour-science's sRGB RGB -> XYZ matrix (``colour.RGB_COLOURSPACES["sRGB"]``,
+IEC 61966-2-1's rounded Rec. 709 coefficients), bit for bit: tests/estimators/test_sampling.py
+reads it from colour-science and compares. A constant, not an import: importing colour costs
+1.1-2 s, once in every process that builds a tracer for a scene of several lights (each render
+worker, each ``cmd:``-style renderer process), 8% of a diagnosis of rect-lights-plane."""
 
 
 def luminance_weights() -> np.ndarray:
-    """Rec. 709 / sRGB luminance weights (Y row of RGB->XYZ) from colour-science."""
-    return np.array(_luminance_weights())
+    """Rec. 709 / sRGB luminance weights (the Y row of RGB -> XYZ, :data:`SRGB_LUMINANCE`)."""
+    return np.array(SRGB_LUMINANCE)
 
 
 # ------------------------------------------------------------- frames

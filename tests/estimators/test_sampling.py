@@ -122,6 +122,15 @@ def test_discrete_light_selection():
     assert w.sum() == pytest.approx(1.0, abs=1e-3) and w[1] > w[0] > w[2]
 
 
+def test_the_luminance_weights_are_colour_sciences_srgb_y_row_to_the_bit():
+    import warnings
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*SciPy.*")
+        import colour
+    y_row = np.asarray(colour.RGB_COLOURSPACES["sRGB"].matrix_RGB_to_XYZ)[1]
+    assert S.luminance_weights().tolist() == [float(x) for x in y_row]
+
+
 COMPONENTS = [M.Component("lambertian", (0.7, 0.5, 0.2)), M.Component("phong", (0.9, 0.9, 0.9), 12.0),
               M.Component("ggx", (1.0, 1.0, 1.0), 0.3), M.Component("ggx", (0.8, 0.8, 0.8), 0.7),
               M.Component("ggx-schlick", (1.0, 1.0, 1.0), 0.3)]
