@@ -195,7 +195,9 @@ def ggx_albedo(mu_o, alpha: float, n_theta: int = 256, n_phi: int = 256, shadowi
     # Per mu_o the work is some twenty operations on the (n_theta, n_phi / 2) grid, done in place
     # in preallocated arrays (3x faster than one new array each, 2.2 s to 0.7 s for a 2209-entry
     # table); each is the IEEE operation of the formula it stands for, in the formula's order
-    # (2 wom cz as wom (2 cz): doubling is exact), so the albedo is the formula's to the last bit.
+    # (2 wom cz as wom (2 cz): doubling is exact). The albedos are the plain expressions' to the
+    # last bit (tests/analytic_scenes/test_catalogue.py; every entry of the tables, when this
+    # was written: 3 shadowings x 4 alphas x 2209 mu).
     wom, wi, g, tmp = (np.empty(sx.shape) for _ in range(4))
     ok, above = np.empty(sx.shape, bool), np.empty(sx.shape, bool)
     for k, mo in enumerate(mu_o):

@@ -157,6 +157,37 @@ def test_schlick_shadowed_ggx_albedo_matches_direction_quadrature():
     assert e.scene().objects[0].material.shadowing == "schlick"
 
 
+@pytest.mark.parametrize("shadowing", ["separable", "correlated", "schlick"])
+def test_the_in_place_ggx_albedo_is_the_formula_to_the_bit(shadowing):
+    """ggx_albedo works in place for speed: the same half-vector quadrature written as plain
+    expressions (new arrays, ggx_g2) gives the same albedos to the bit, at grazing, middle and
+    normal incidence and a narrow and a wide lobe. (A changed formula fails it, planted: Lambda as
+    sqrt(...) / 2 - 1. An intermediate moved by an ulp, as by (1 - c2) / c2 alpha^2 for
+    alpha^2 (1 - c2) / c2, does not: it vanishes in the sums of 32768 terms, as it should.)"""
+    mus = np.array([1e-6, 0.03, 0.5, 1.0])
+    for a in (1e-3, 0.3):
+        u, wu = cf.gauss_legendre(256, 0.0, 1.0)
+        tan_m = a * np.tan(u * math.pi / 2)
+        dtan = a * math.pi / 2 / np.cos(u * math.pi / 2) ** 2
+        cos_m = 1 / np.sqrt(1 + tan_m**2)
+        sin_m = tan_m * cos_m
+        jac = sin_m * cos_m**2 * dtan
+        phi, wp = cf.gauss_legendre(256, 0.0, 2 * math.pi)
+        phi, wp = phi[:128], 2.0 * wp[:128]
+        sx = sin_m[:, None] * np.cos(phi)[None, :]
+        cz = np.broadcast_to(cos_m[:, None], sx.shape)
+        dj = (cf.ggx_d(cos_m, a) * jac)[:, None]
+        plain = []
+        for mo in mus:
+            so = math.sqrt(max(0.0, 1 - mo * mo))
+            wom = sx * so + cz * mo
+            wi_z = 2 * wom * cz - mo
+            ok = (wi_z > 0) & (wom > 0)
+            val = dj * cf.ggx_g2(mo, np.where(ok, wi_z, 1.0), a, shadowing) * wom / mo
+            plain.append(wu @ np.where(ok, val, 0.0) @ wp)
+        assert cf.ggx_albedo(mus, a, shadowing=shadowing).tolist() == plain, (shadowing, a)
+
+
 def test_sphere_light_irradiance_matches_area_integration():
     rng = np.random.default_rng(RNG_SEED)
     c, r = np.array(A.catalogue.SPHERE_LIGHT["center"]), A.catalogue.SPHERE_LIGHT["radius"]
