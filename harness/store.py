@@ -296,9 +296,13 @@ class RunStore:
     def inside(self, *parts) -> Path:
         """A path under the store's root (FurnaceError for one that would leave it)."""
         path = self.root.joinpath(*parts)
-        root = self.__dict__.get("_resolved_root")
-        if root is None:            # (resolved once: each resolve is a system call per component)
-            root = self._resolved_root = self.root.resolve()
+        # the root resolved once per working directory (a relative root follows it, as before):
+        # each resolve is a system call per component of the path
+        here = None if self.root.is_absolute() else os.getcwd()
+        cached = getattr(self, "_resolved_root", None)
+        if cached is None or cached[0] != here:
+            cached = self._resolved_root = (here, self.root.resolve())
+        root = cached[1]
         if not path.resolve().is_relative_to(root):
             raise FurnaceError(f"{path} lies outside the run store {self.root}: the store's index may have been edited")
         return path
