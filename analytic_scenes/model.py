@@ -75,6 +75,15 @@ def _positive(owner: str, name: str, value, *, hi: float = math.inf) -> float:
     return v
 
 
+def _cross3(a, b) -> np.ndarray:
+    """a x b of two 3-vectors: np.cross's products and differences, in its order (the same bits),
+    without its axis handling (65 us a call; every render of our tracer asks for its camera's
+    frame)."""
+    a0, a1, a2 = (float(x) for x in a)
+    b0, b1, b2 = (float(x) for x in b)
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def _norm(v) -> np.ndarray:
     v = np.asarray(v, dtype=float)
     return v / np.linalg.norm(v)
@@ -128,8 +137,8 @@ class Camera:
     def frame(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Orthonormal (right, up, forward) of the camera."""
         fwd = _norm(np.subtract(self.target, self.origin))
-        right = _norm(np.cross(fwd, self.up))
-        up = np.cross(right, fwd)
+        right = _norm(_cross3(fwd, self.up))
+        up = _cross3(right, fwd)
         return right, up, fwd
 
     def with_resolution(self, width: int, height: int) -> "Camera":
