@@ -77,8 +77,8 @@ def _positive(owner: str, name: str, value, *, hi: float = math.inf) -> float:
 
 def _cross3(a, b) -> np.ndarray:
     """a x b of two 3-vectors: np.cross's products and differences, in its order (the same bits),
-    without its axis handling (65 us a call; every render of our tracer asks for its camera's
-    frame)."""
+    without its axis handling (25 us a call here against 2.6; every render of our tracer asks for
+    its camera's frame)."""
     a0, a1, a2 = (float(x) for x in a)
     b0, b1, b2 = (float(x) for x in b)
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
