@@ -182,7 +182,11 @@ def test_the_ladder_reaches_the_error_it_times_where_a_render_there_is_cheap():
     assert uniform["ladder_sized"] == "to its 1% error" and uniform["rungs"][-1]["rrmse"] < 0.01
     assert uniform["time_to_error"]["0.01"]["how"] == "interpolated"
     assert brdf["time_to_error"]["0.01"]["how"] == "exact: any sample count"     # (albedo-ideal sampling)
+    # without the cap the budget sizes the ladder; a budget this small puts its top at the floor MIN_TOP
+    # on any machine (at 1 s the top was 1024 spp here, 1.2%, and one rung higher on a quieter machine,
+    # where it crossed 1% and was interpolated: CI failed so)
     off = run_bench(BenchSettings(scenes=("open-furnace-diffuse",), specs=(RendererSpec.parse("reference:uniform"),),
-                                  budget=1, rounds=3, size=8, mitsuba=False, workers=1, measure_cap=0.0))
+                                  budget=0.01, rounds=3, size=8, mitsuba=False, workers=1, measure_cap=0.0))
     r = off["scenes"][0]["contestants"][0]
-    assert r["ladder_sized"] == "by the budget" and "extrapolated" in r["time_to_error"]["0.01"]["how"]
+    assert r["ladder_sized"] == "by the budget" and r["rungs"][-1]["spp"] == MIN_TOP
+    assert r["rungs"][-1]["rrmse"] > 0.01 and "extrapolated" in r["time_to_error"]["0.01"]["how"]
