@@ -78,6 +78,8 @@ def main():
     ap.add_argument("--json", default=None, help="write every run's outcome")
     ap.add_argument("--keep", default=None, help="a folder to keep every run's verdict JSON in (CONFIG-GAIN-SEED.json)")
     a = ap.parse_args()
+    if a.keep:
+        os.makedirs(a.keep, exist_ok=True)        # (a folder named but not there: made, not a crash at the first copy)
     out = {}
     print(f"quick profile, scenes {', '.join(SCENES)} (cmd-one-scene: the second), target {a.target:g}, seeds "
           f"{a.first_seed}..{a.first_seed + a.seeds - 1}")
