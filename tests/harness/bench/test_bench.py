@@ -184,7 +184,7 @@ def test_the_ladder_reaches_the_error_it_times_where_a_render_there_is_cheap():
     assert brdf["time_to_error"]["0.01"]["how"] == "exact: any sample count"     # (albedo-ideal sampling)
     # without the cap the budget sizes the ladder; a budget this small puts its top at the floor MIN_TOP
     # on any machine (at 1 s the top was 1024 spp here, 1.2%, and one rung higher on a quieter machine,
-    # where it crossed 1% and was interpolated: CI failed so)
+    # where it crossed 1% and was interpolated: a clean-clone .ci/run failed so on 2026-12-24)
     off = run_bench(BenchSettings(scenes=("open-furnace-diffuse",), specs=(RendererSpec.parse("reference:uniform"),),
                                   budget=0.01, rounds=3, size=8, mitsuba=False, workers=1, measure_cap=0.0))
     r = off["scenes"][0]["contestants"][0]
