@@ -278,7 +278,9 @@ def _time_to_verdict(tr, overhead, per_spp, alpha, deltas, exact) -> dict:
     if exact:
         return {f"{d:g}": {"seconds": None, "how": "exact: judged by the zero-variance check"} for d in deltas}
     pil = stack(tr.top)
-    var = pilot_variance(pil, tr.ref)
+    # (as the suite's plan reads it: each pixel's spread where an images-only renderer declares them
+    # independent, else the image means' median, its precision rounds catching a shortfall)
+    var = pilot_variance(pil, tr.ref, tr.spec.independent_pixels)
     # (the suite's bias test pools its spread over independent pixels: its dof per batch)
     per_batch = pixel_dof(pil, tr.ref) if tr.spec.independent_pixels else 1.0
     checks = tr.spec.adapter.default_checks(tr.scene, tr.spec)

@@ -14,8 +14,12 @@ near it in three ways:
   pilot's per-sample moments where the renderer reports them (many degrees of
   freedom; the channels combined with their correlation over the pilot's
   batches), guarded by the pilot's batch means (a heavy tail that the moments
-  of a few samples miss shows there), and otherwise from the batch means
-  alone, through their 90% upper confidence bound (n - 1) s^2 / chi2_{0.10, n-1};
+  of a few samples miss shows there), from each pixel's spread for a renderer
+  that reports images only and declares its pixels independent, and otherwise
+  from the batch means alone: their median-unbiased variance
+  (n - 1) s^2 / chi2_{0.5, n-1} where precision rounds follow, these capped
+  at what the 90% upper bound would plan (MEANS_QUANTILE), that bound
+  (n - 1) s^2 / chi2_{0.10, n-1} where none follow (MEANS_UCB);
 * at the first look the batch count is planned again, at the same spp, from the
   main batches' per-sample variance (:func:`spread_variance`: each pixel's
   spread, never the image mean's own), which has many more degrees of freedom
@@ -50,7 +54,7 @@ near it in three ways:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -65,7 +69,7 @@ from .registry import LEVELS, level_purpose, level_spp
 __all__ = ["Plan", "pilot_variance", "plan_case", "render_cost", "expected_rows", "batches_to_reach", "LEVELS",
            "level_purpose", "level_spp", "TIMING_FACTOR", "EXTEND_MAX", "LOOK_FRACTIONS", "PIXEL_FLOOR_MAX",
            "obf_spending", "look_batches", "needed_spp", "fit_budget", "budget_groups", "spread_variance",
-           "replan_batches", "MEANS_UCB", "pixel_dof", "POOLED_QUANTILE", "chi2_ratio"]
+           "replan_batches", "MEANS_UCB", "MEANS_QUANTILE", "pixel_dof", "POOLED_QUANTILE", "chi2_ratio"]
 
 TIMING_FACTOR = 4
 """The timing batch renders this many times the pilot's spp."""
@@ -126,16 +130,30 @@ def chi2_ppf(q: float, dof: int) -> float:
 
 MEANS_UCB = 0.10
 """A renderer that reports images only, and whose pixels are not independent (a filter that
-correlates them), is planned from its pilot's image means through their 90% upper confidence
-bound (n - 1) s^2 / chi2_{0.10, n-1} (eight pilot batches: 2.5x the estimate on average). Where
-its pixels are independent it is planned from each pixel's spread (:func:`spread_variance`,
-P (n - 1) degrees of freedom), as the first look re-plans: Mitsuba's samples per verdict fell
-from 2.99x to 1.41x n* (median, ``furnace validate``, 20 seeds: docs/calibration.md; 1.13x since
-the bias test pools its spread over the pixels). That plan
-was once taken back: at the 4-spp floor a clamped LuxCore's batch means were far from normal at
-the first look, where its per-pixel tests failed and stopped it with its -89% image-mean bias
-INCONCLUSIVE. Such a row now keeps its case running
-(``_stops`` in run.py), and images-only renderers keep 8 spp per batch (``Profile.floor_spp``)."""
+correlates them), has only its pilot's image means to plan from. Their 90% upper confidence bound
+(n - 1) s^2 / chi2_{0.10, n-1} (eight pilot batches: 2.5x the estimate on average) plans it where
+no precision rounds follow (a tolerance, the consistency ladder, a ``--budget``, whose clock may
+cut them), and sets its precision rounds' cap everywhere: EXTEND_MAX x the samples this bound's
+plan would render (:attr:`Plan.extend`). Where its pixels are independent it is planned from each
+pixel's spread (:func:`spread_variance`, P (n - 1) degrees of freedom), as the first look
+re-plans: Mitsuba's samples per verdict fell from 2.99x to 1.41x n* (median, ``furnace
+validate``, 20 seeds: docs/calibration.md; 1.13x since the bias test pools its spread over the
+pixels). That plan was once taken back: at the 4-spp floor a clamped LuxCore's batch means were
+far from normal at the first look, where its per-pixel tests failed and stopped it with its -89%
+image-mean bias INCONCLUSIVE. Such a row now keeps its case running (``_stops`` in run.py), and
+images-only renderers keep 8 spp per batch (``Profile.floor_spp``)."""
+
+MEANS_QUANTILE = 0.5
+"""Where precision rounds follow, the undeclared images-only renderer of MEANS_UCB is planned from
+its pilot's image means through their median-unbiased variance (n - 1) s^2 / chi2_{0.5, n-1}
+(1.10x the estimate at eight batches): the rounds (reading the spread only) add batches where the
+final spread is wider, up to the bound's cap, so a pilot that under-reads the variance is left
+INCONCLUSIVE no more often than at the bound (chi2_7 below chi2_{0.10, 7} / EXTEND_MAX: 0.17% a
+case), and the margin the bound paid for in every case is not spent. Samples per verdict: the
+median 2.4x n* at the bound, 1.26x here (64 batches, benchmarks/means_plan_rule.py; tested in
+tests/harness/suite/test_promise.py; ``furnace validate`` of a ``cmd:`` renderer: 2.64x to
+1.48x, docs/calibration.md). The power at the target stays above 99%; the level is a few percent
+above nominal, as wherever the precision rounds run (1.05 +- 0.07 x at 1e-4)."""
 
 
 @dataclass(frozen=True)
@@ -160,6 +178,16 @@ class Plan:
     pixel_spp: int = 0
     """Where the per-pixel tests' skew floor was not granted (more than PIXEL_FLOOR_MAX x the
     case's other need): the spp per batch they would need; they are skipped, saying so."""
+    extend: float = EXTEND_MAX
+    """The precision rounds render at most this many times ``batches`` (:attr:`most_batches`):
+    EXTEND_MAX, or for a plan from the image means' median (MEANS_QUANTILE) EXTEND_MAX x the
+    samples the means' 90% bound would have planned, in batches at this plan's spp (about 2.24 x
+    EXTEND_MAX at eight pilot batches; EXTEND_MAX where both plans are at the profile's cap), so
+    that the rounds' cap is the bound's."""
+
+    @property
+    def most_batches(self) -> int:
+        return int(math.ceil(self.extend * self.batches - 1e-9))
 
 
 def expected_rows(cases, pairs, comparisons) -> int:
@@ -205,19 +233,20 @@ def _spread_lcb(g, spp: int) -> float:
     return float(np.var(g, ddof=1) * spp) * (n - 1) / float(chi2_isf(0.01, n - 1)) if n > 1 else 0.0
 
 
-def pilot_variance(pilot, ref, independent_pixels: bool = False) -> float:
+def pilot_variance(pilot, ref, independent_pixels: bool = False, quantile: float = MEANS_QUANTILE) -> float:
     """Per-sample variance of the image-mean statistic for planning (see the module): from the
     moments (channels combined with their correlation), guarded by the image mean's 99% lower
     bound; for a renderer that reports images only, from its pixels' spread where they are
-    independent (:func:`spread_variance`), else from the image means' 90% upper bound
-    (MEANS_UCB)."""
+    independent (:func:`spread_variance`), else from the image means through
+    (n - 1) s^2 / chi2_{quantile, n-1}: their median-unbiased variance (MEANS_QUANTILE) where
+    precision rounds follow, their 90% upper bound (MEANS_UCB) where none do."""
     g, _, _ = checks.per_batch_relative(pilot.means, ref.value, ref.mask)
     n = len(g)
     var_means = float(np.var(g, ddof=1) * pilot.spp) if n > 1 else math.inf
     if pilot.variances is None:
         if independent_pixels:
             return spread_variance(pilot, ref)
-        return var_means * (n - 1) / float(chi2_ppf(MEANS_UCB, n - 1)) if n > 1 else math.inf
+        return var_means * (n - 1) / float(chi2_ppf(quantile, n - 1)) if n > 1 else math.inf
     rho = _channel_correlation(pilot, ref) if n > 1 else np.ones((3, 3))
     var_m = _combined(pilot.variances[:, ref.mask, :].mean(0).sum(0), rho, ref)
     # the batch means' 99% lower confidence bound: above the moments' estimate only for a heavy tail
@@ -374,14 +403,30 @@ def replan_batches(var: float, spp: int, have: int, least: int, most: int, a: fl
     return None if n is None else max(least, n)
 
 
-def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float, margin: bool = False) -> Plan:
+def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float, margin: bool = False,
+              bounded: bool = False) -> Plan:
     """The plan of least predicted time among the profile's batch counts whose detectable
     bias reaches ``target`` (see the module; ``margin``: for the 99% upper quantile of the final
     spread, where no batches follow), within the profile's spp cap; at least 64 spp for a
     convergence check and enough per pixel for near-normal pixel means where the pilot's samples
     are skewed (up to PIXEL_FLOOR_MAX x the rest). If none reaches the target, the most batches at
-    the cap (``capped``)."""
-    var = pilot_variance(pilot, ref, case.spec.independent_pixels)
+    the cap (``capped``). A renderer planned from its image means alone reads them through their
+    90% bound with ``margin`` or ``bounded`` (its precision rounds may be cut: a ``--budget``),
+    else through their median (MEANS_QUANTILE), its precision rounds capped at the bound plan's
+    EXTEND_MAX x its samples (:attr:`Plan.extend`)."""
+    if margin or bounded:
+        return _plan(case, pilot, timing, ref, prof, alpha_thr, target, margin, MEANS_UCB)
+    p = _plan(case, pilot, timing, ref, prof, alpha_thr, target, margin, MEANS_QUANTILE)
+    if pilot.variances is None and not case.spec.independent_pixels:
+        # the rounds' cap stays the bound's: EXTEND_MAX x its plan's samples, in batches at this spp
+        b = _plan(case, pilot, timing, ref, prof, alpha_thr, target, margin, MEANS_UCB)
+        p = replace(p, extend=max(1.0, b.batches * b.spp / (p.batches * p.spp)) * EXTEND_MAX)
+    return p
+
+
+def _plan(case, pilot, timing, ref, prof, alpha_thr: float, target: float, margin: bool, quantile: float) -> Plan:
+    """:func:`plan_case` with the image means (where they alone plan) read at ``quantile``."""
+    var = pilot_variance(pilot, ref, case.spec.independent_pixels, quantile)
     # the bias test pools its spread over independent pixels (checks.global_mean_test): its t
     # quantiles are then nearly the z test's at any batch count
     per_batch = pixel_dof(pilot, ref) if case.spec.independent_pixels else 1.0

@@ -26,7 +26,7 @@ from .budget import BudgetRecord
 from .cases import PROFILES
 from .images import write_case_images
 from . import registry
-from .plan import (EXTEND_MAX, TIMING_FACTOR, batches_to_reach, budget_groups, expected_rows, fit_budget,
+from .plan import (TIMING_FACTOR, batches_to_reach, budget_groups, expected_rows, fit_budget,
                    level_purpose, level_spp, look_batches, obf_spending, pixel_dof, plan_case, replan_batches,
                    spread_variance)
 from .settings import Settings
@@ -79,7 +79,7 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
     t0 = time.perf_counter()
     run = _Run(settings, Runner(store, run_id, workers=workers, observer=observer, executor=executor),
                _merge(cases, pairs, comparisons), list(pairs), list(comparisons), ties=list(ties),
-               interleave=interleave)
+               interleave=interleave, budgeted=budget is not None)
     try:
         run.pilot_and_plan()
         if budget is not None:
@@ -129,7 +129,7 @@ def plan_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Ru
     ``"budget"``: which cases it verifies and what the rest would need (:meth:`_Run.fit_budget`)."""
     t0 = time.perf_counter()
     run = _Run(settings, Runner(store, run_id, workers=workers, observer=observer, executor=executor),
-               _merge(cases, pairs, comparisons), list(pairs), list(comparisons))
+               _merge(cases, pairs, comparisons), list(pairs), list(comparisons), budgeted=budget is not None)
     try:
         run.pilot_and_plan()
         # a renderer whose plan counts samples (ours) has no timing batch: one batch at each case's
@@ -158,9 +158,12 @@ class _Run:
     batch, and the stacks the checks used; the notes for the verdict."""
 
     def __init__(self, settings: Settings, runner: Runner, cases: list, pairs: list, comparisons: list, *,
-                 ties=(), interleave: bool = False):
+                 ties=(), interleave: bool = False, budgeted: bool = False):
         self.settings, self.runner, self.cases, self.pairs, self.comparisons = settings, runner, cases, pairs, comparisons
         self.ties, self.interleave = list(ties), interleave
+        # (a --budget's clock may cut the precision rounds: plans from image means alone keep their
+        # bound, as at a fixed spp, where no rounds follow)
+        self.budgeted = budgeted
         self.prof = PROFILES[settings.profile]
         self.scenes = {c.key: A.get(c.scene).scene(c.size, c.size) for c in cases}
         self.skips, self.refs = {}, {}
@@ -224,7 +227,7 @@ class _Run:
             # the bias) and for the consistency ladder (its limit's spread is not a bias row's)
             margin = settings.tolerance > 0 or any(registry.get(n).bias_unit == "relative-limit" for n in c.checks)
             plan = plan_case(c, self.pilots[c.key], pil.get((c.key, "timing", 0)), self.refs[c.key][1], prof,
-                             alpha_thr, target, margin=margin)
+                             alpha_thr, target, margin=margin, bounded=self.budgeted or c.spp is not None)
             if c.spp is not None:            # a fixed spp (furnace diagnose's sample-count axis)
                 plan = replace(plan, spp=c.spp, capped=False, set_by="fixed spp")
             self.plans[c.key] = plan
@@ -236,6 +239,12 @@ class _Run:
                                                 capped=pa.capped or pb.capped,
                                                 set_by=px.set_by if (px.batches, px.spp) >= (py.batches, py.spp)
                                                 else f"tied ({py.set_by} of the other side)")
+        bound = sorted({c.spec.display or c.spec.label for c in self.live if c.key in self.plans
+                        and self.pilots[c.key].variances is None and not c.spec.independent_pixels})
+        if self.budgeted and bound:
+            self.notes.append(f"--budget: {', '.join(bound)} (images only, pixels not declared independent) planned "
+                              "from the pilot's image means at their 90% upper bound, not their median: the budget's "
+                              "clock may cut the precision rounds that would catch a pilot that under-read the variance")
         for c in self.live:
             plan = self.plans.get(c.key)
             if plan is not None and plan.capped:
@@ -431,9 +440,9 @@ class _Run:
     def replan(self, stages: dict, a: float) -> None:
         """After the first look: each running case's batch count planned again from its main batches
         so far (:func:`plan.spread_variance`, at the same spp, for Holm's strictest threshold ``a``),
-        between the batches it has and EXTEND_MAX x its plan, at least the profile's fewest and
+        between the batches it has and its plan's most (:attr:`Plan.most_batches`, EXTEND_MAX x), at least the profile's fewest and
         what the per-pixel tests' skew floor needs at the case's spp; its
-        plan stays where even EXTEND_MAX x would not reach the target (see :meth:`precision_rounds`).
+        plan stays where even that many would not reach the target (see :meth:`precision_rounds`).
         Under a budget, never more than its plan (growing is the precision rounds' part, and they
         check the budget). Only where pixels are independent (``RendererSpec.independent_pixels``:
         a filter that correlates them makes the sum of their spreads too small). Not with a
@@ -460,7 +469,7 @@ class _Run:
             st = stack(got)
             var = spread_variance(st, self.refs[key][1])
             tgt = (c.target or settings.target_bias) / registry.target_scale(c.checks)
-            most = p.batches if self.budget is not None else EXTEND_MAX * p.batches
+            most = p.batches if self.budget is not None else p.most_batches
             least = min(self.prof.choices(c.spec))
             pil = self.pilots.get(key)
             if pil is not None and pil.skewness and not p.pixel_spp and \
@@ -478,9 +487,10 @@ class _Run:
     def precision_rounds(self, a: float) -> None:
         """After a case's planned batches: if the spread of its batch means is wider than its plan
         expected, so that a bias test could not see the target at threshold ``a``, more main
-        batches at its spp, in rounds, up to EXTEND_MAX x its plan (the rule reads the spread and
+        batches at its spp, in rounds, up to its plan's most (:attr:`Plan.most_batches`: EXTEND_MAX x
+        its batches, or for a plan from the image means' median the bound's EXTEND_MAX x; the rule reads the spread and
         the shape of the batch means, never their mean: the test's level stays; see plan.py). A
-        case that could not see the target even at EXTEND_MAX x its plan still gets them: the
+        case that could not see the target even at that many still gets them: the
         batches narrow an inconclusive verdict, and they calibrate it (giving them up, a correct
         renderer whose batch means are skewed, one lognormal factor per render, FAILed in 2 of 20
         runs at its plan's 64 batches, where at 256 it is INCONCLUSIVE in all 20). Not for a row
@@ -513,7 +523,7 @@ class _Run:
             want = {}
             for c in open_.values():
                 B = self.batches[c.key]
-                n = need(self.case_rows(c, []), B, EXTEND_MAX * self.plans[c.key].batches,
+                n = need(self.case_rows(c, []), B, self.plans[c.key].most_batches,
                          (c.target or target) / registry.target_scale(c.checks))
                 if n > B:
                     want[c.key] = n
@@ -523,10 +533,10 @@ class _Run:
                     # found on the pooled count (about Welch's degrees of freedom)
                     Bv = self.batches[x.key] + self.batches[y.key]
                     n = need(comparison_rows(x, y, self.stacks, self.skips, self.refs, settings, self.pilots), Bv,
-                             EXTEND_MAX * Bv, target)
+                             int(math.ceil(max(self.plans[x.key].extend, self.plans[y.key].extend) * Bv)), target)
                     f = n / Bv
                     for c in (x, y):
-                        n_c = min(int(math.ceil(self.batches[c.key] * f)), EXTEND_MAX * self.plans[c.key].batches)
+                        n_c = min(int(math.ceil(self.batches[c.key] * f)), self.plans[c.key].most_batches)
                         if n_c > self.batches[c.key]:
                             want[c.key] = max(want.get(c.key, 0), n_c)
             for x, y in self.ties:              # tied cases keep one batch count (their batches pair up)

@@ -128,3 +128,25 @@ def test_a_resumed_run_replays_the_runs_precision_round_cut(tmp_path):
     assert not any(again.cut(k, lambda: True) for k in range(3))
     # another budget's record is not this one's
     assert BudgetRecord(g, 2.0).data is None
+
+
+def test_a_budget_plans_an_undeclared_images_only_renderer_at_its_pilots_bound(tmp_path, monkeypatch):
+    """A renderer that reports images only and does not declare independent pixels is planned from
+    its pilot's image means at their median where precision rounds follow; under ``--budget``, whose
+    clock may cut those rounds, at their 90% upper bound, and the run says so. The same pilot (one
+    seed) then plans chi2_{0.5, 7} / chi2_{0.10, 7} = 2.24x the samples."""
+    from pathlib import Path
+
+    from harness.stats.distributions import chi2_ppf
+    monkeypatch.syspath_prepend(str(Path(__file__).parent.parent / "fixtures"))
+    args = ["validate", "--renderer", "python:planted:correct", "--scenes", "sphere-light-plane", "--plan",
+            "--no-progress", "--workers", "1"]
+    docs = []
+    for extra, name in (([], "free"), (["--budget", "1000"], "budget")):
+        assert main(args + extra + ["--store", str(tmp_path / name), "--json", str(tmp_path / f"{name}.json")]) == 0
+        docs.append(json.loads((tmp_path / f"{name}.json").read_text()))
+    (free,), (bounded,) = (list(d["plans"].values()) for d in docs)
+    ratio = bounded["batches"] * bounded["spp"] / (free["batches"] * free["spp"])
+    assert ratio == pytest.approx(float(chi2_ppf(0.5, 7) / chi2_ppf(0.10, 7)), rel=0.02), (free, bounded)
+    said = [n for n in docs[1]["notes"] if "90% upper bound" in n]
+    assert said and "python:correct" in said[0] and not any("90% upper bound" in n for n in docs[0]["notes"])

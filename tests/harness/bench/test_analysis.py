@@ -101,3 +101,35 @@ def test_theory_orderings_agree_contradict_or_stay_undecided():
     same = [_vrow("brdf", [0.13, 0.14, 0.135, 0.13, 0.14, 0.134]), good[1]]
     res = {t["claim"]: t["result"] for t in theory_checks(same, alpha=0.01)}
     assert res["variance brdf < uniform"] == "undecided"
+
+
+def test_a_verdicts_predicted_cost_reads_an_independent_images_only_renderers_pixels():
+    """The bench predicts a verdict's samples with the suite's plan. For a renderer that reports
+    images only and declares its pixels independent (Mitsuba) that plan reads each pixel's spread
+    over the top rung's batches (P (n - 1) degrees of freedom), as the suite's pilot does; the few
+    batch means alone (3 here, 2 dof) would scatter it by chi2_2 / 2 and, at their bound, overstate
+    it 9.5x on average. 20 synthetic traces of 3 batches of 12 x 12 independent normal pixels: each
+    predicted B x spp within 1.35x of the one predicted from 400 batches."""
+    from harness.batch import Batch
+    from harness.bench.analysis import _time_to_verdict
+    from harness.bench.measure import Trace
+    from harness.renderers.spec import RendererSpec
+
+    rng = np.random.default_rng(3)
+    side, spp, sd = 12, 16, 0.3                       # each pixel's per-sample sd, relative to its value 1
+    ref = type("R", (), {"value": np.ones((side, side, 3)), "mask": np.ones((side, side), bool)})()
+    spec = RendererSpec.parse("mitsuba")
+    assert spec.independent_pixels and not spec.adapter.capabilities.moments
+
+    def trace(n):
+        tr = Trace("sphere-light-plane", spec, ref=ref)
+        tr.top = [Batch(mean=1.0 + rng.normal(0, sd / math.sqrt(spp), (side, side, 1)) * np.ones((1, 1, 3)),
+                        spp=spp, seed=i, seconds=0.01) for i in range(n)]
+        return tr
+
+    def samples(tr):
+        v = _time_to_verdict(tr, 0.0, 1e-6, 0.01, [0.01], False)["0.01"]
+        return v["batches"] * v["spp"]
+    truth = samples(trace(400))
+    ratios = [samples(trace(3)) / truth for _ in range(20)]
+    assert all(1 / 1.35 < r < 1.35 for r in ratios), ratios

@@ -174,10 +174,13 @@ def test_the_ladder_reaches_the_error_it_times_where_a_render_there_is_cheap():
     assert top_for_error(1.0, 1e-3, cap=1.0) is None             # 20 s a render: over the cap
     assert top_for_error(1e-6, 1e-6, cap=1.0) == MIN_TOP          # (never below the budget's floor)
     assert top_for_error(0.0, 1e-6, cap=1.0) is None and top_for_error(1.0, 1e-6, cap=0.0) is None
-    # end to end: an open furnace's brdf sampling reaches 1% within the cap, so its time is measured
+    # end to end: an open furnace's uniform sampling reaches 1% within the cap, so its time is measured
+    # (a cap of 60 s a render, where 2 x 10^4 spp at 8 x 8 takes well under 1 s: the cap reads the time per
+    # spp from two small pilots, whose difference a loaded machine can inflate many times; at a 1 s cap
+    # this machine shared with two other jobs, on 2026-12-24, sized the ladder by the budget instead)
     res = run_bench(BenchSettings(scenes=("open-furnace-diffuse",), specs=(RendererSpec.parse("reference:brdf"),
                                                                            RendererSpec.parse("reference:uniform")),
-                                  budget=1, rounds=3, size=8, mitsuba=False, workers=1, measure_cap=1.0))
+                                  budget=1, rounds=3, size=8, mitsuba=False, workers=1, measure_cap=60.0))
     brdf, uniform = res["scenes"][0]["contestants"]
     assert uniform["ladder_sized"] == "to its 1% error" and uniform["rungs"][-1]["rrmse"] < 0.01
     assert uniform["time_to_error"]["0.01"]["how"] == "interpolated"

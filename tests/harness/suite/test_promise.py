@@ -151,11 +151,11 @@ def _rounds(rng, plan, true_var, a, target, bias=0.0, rounds=None, skew=0.0):
 
 def _precision(g, draw, plan, a, target, rounds=None):
     """The precision rounds after per-batch errors g: batches_to_reach from the spread so far,
-    up to EXTEND_MAX x the plan (``draw(n)``: n more per-batch errors)."""
+    up to the plan's most batches (EXTEND_MAX x, or the bound's: ``draw(n)``: n more per-batch errors)."""
     from harness.suite.run import PRECISION_ROUNDS
     for _ in range(PRECISION_ROUNDS if rounds is None else rounds):
-        n = batches_to_reach(g.std(ddof=1), len(g), a, target, EXTEND_MAX * plan.batches)
-        n = EXTEND_MAX * plan.batches if n is None else n
+        n = batches_to_reach(g.std(ddof=1), len(g), a, target, plan.most_batches)
+        n = plan.most_batches if n is None else n
         if n <= len(g):
             break
         g = np.concatenate([g, draw(n - len(g))])
@@ -375,9 +375,10 @@ def test_the_pilot_combines_the_channels_with_their_correlation(rho):
 def test_an_images_only_pilot_reads_each_pixels_spread_where_pixels_are_independent():
     """A renderer that reports images only (no moments): with independent pixels its pilot is
     planned from each pixel's spread over the 8 batches (P x 7 degrees of freedom: within 10% of
-    the truth here), else from the 8 image means' 90% upper bound (MEANS_UCB: 7 degrees of freedom,
-    2.5x the variance on average)."""
-    from harness.suite.plan import MEANS_UCB, chi2_ppf, pilot_variance
+    the truth here), else from the 8 image means (7 degrees of freedom): their median-unbiased
+    variance where precision rounds follow (MEANS_QUANTILE, 1.10x the estimate), their 90% upper
+    bound where none do (MEANS_UCB, 2.5x the variance on average)."""
+    from harness.suite.plan import MEANS_QUANTILE, MEANS_UCB, chi2_ppf, pilot_variance
     rng = np.random.default_rng(11)
     n, spp, side, v = 8, 8, 12, 2.0
     means = 1.0 + rng.normal(size=(n, side, side, 1)) * math.sqrt(v / spp) * np.ones((1, 1, 1, 3))
@@ -388,7 +389,83 @@ def test_an_images_only_pilot_reads_each_pixels_spread_where_pixels_are_independ
     assert abs(pilot_variance(pilot, ref, independent_pixels=True) / true - 1) < 0.10
     g = (means.sum(axis=(1, 2)) - 1.0).mean(axis=1)          # the image-mean statistic per batch
     ucb = float(np.var(g, ddof=1) * spp) * (n - 1) / float(chi2_ppf(MEANS_UCB, n - 1))
-    assert pilot_variance(pilot, ref) == pytest.approx(ucb, rel=1e-9)
+    assert pilot_variance(pilot, ref, quantile=MEANS_UCB) == pytest.approx(ucb, rel=1e-9)
+    median = float(np.var(g, ddof=1) * spp) * (n - 1) / float(chi2_ppf(MEANS_QUANTILE, n - 1))
+    assert pilot_variance(pilot, ref) == pytest.approx(median, rel=1e-9)
+    assert 2.2 < ucb / median < 2.3
+
+
+def _means_pilot(rng, var, n=8, spp=8):
+    """An images-only pilot stand-in of a 1-pixel image: n batch means at ``spp``, no moments."""
+    means = 1.0 + rng.normal(0, math.sqrt(var / spp), (n, 1, 1, 1)) * np.ones((n, 1, 1, 3))
+    return type("P", (), {"means": means, "spp": spp, "variances": None, "seconds": np.full(n, 0.01),
+                          "skewness": None})()
+
+
+def test_an_undeclared_images_only_renderer_is_planned_at_the_median_its_rounds_capped_at_the_bound():
+    """A renderer that reports images only and does not declare independent pixels (a ``cmd:``
+    renderer without the flag): each run draws its 8-batch pilot, plans from the image means'
+    median (MEANS_QUANTILE), renders, and adds precision rounds (the spread only) up to the bound's
+    cap (EXTEND_MAX x the samples the 90% bound would plan). Over 2000 runs: samples per verdict
+    median below 1.5x n* (1.27x here; planned at the bound, 2.31x, which this fails); a bias at
+    the target rejected at the Holm threshold in >= 97% of 1000 runs (99.6%); the detectable bias
+    left above the target (INCONCLUSIVE) in at most 0.6% of correct runs (none here; 0.14% over
+    400,000 runs of benchmarks/means_plan_rule.py; a cap of EXTEND_MAX x the median's own plan,
+    planted, leaves 1.9% here); and a correct case rejected at a = 0.05 in at most 5% of 4000 runs
+    plus three binomial sd (5.35% here, 5.11% over 200,000 runs: the precision rounds' few percent,
+    docs/calibration.md; a rule that reads the mean breaks the bound: 21.9%)."""
+    from harness.stats.distributions import norm_isf, t_sf
+    var, target = 0.05, 0.01            # (n* = 18,000 samples: within the quick profile's cap at the bound too)
+    case = Case("open-furnace-diffuse", "cmd:true {output}", ("unbiased",), 1)
+    assert not case.spec.independent_pixels and not case.spec.adapter.capabilities.moments
+    rng = np.random.default_rng(21)
+
+    def rejects(g, a):
+        t = g.mean() / (g.std(ddof=1) / math.sqrt(len(g)))
+        return 2 * float(t_sf(abs(t), len(g) - 1)) <= a
+
+    def runs(n, a, bias=0.0, bounded=False, own_cap=False, peek=False):
+        out = []
+        for _ in range(n):
+            p = plan_case(case, _means_pilot(rng, var), None, _Ref(), PROFILES["quick"], a, target, bounded=bounded)
+            assert not p.capped
+            if own_cap:
+                p = replace(p, extend=EXTEND_MAX)
+            sd = math.sqrt(var / p.spp)
+
+            def draw(k):
+                return bias + rng.normal(0, sd, k)
+            g = draw(p.batches)
+            if peek:                # more batches while the test does not reject: reads the mean
+                while not rejects(g, a) and len(g) < p.most_batches:
+                    g = np.concatenate([g, draw(max(1, p.batches // 2))])
+            else:
+                g = _precision(g, draw, p, a, target)
+            out.append((g, p.spp))
+        return out
+
+    a = 0.01 / 50
+    k = float(norm_isf(a / 2) + norm_isf(0.01))
+    n_star = k * k * var / target ** 2
+
+    def used(rs):
+        return float(np.median([len(g) * spp / n_star for g, spp in rs]))
+
+    def unreached(rs):
+        return float(np.mean([detectable_bias(g.std(ddof=1) / math.sqrt(len(g)), len(g) - 1, a) > target
+                              for g, _ in rs]))
+    rs = runs(2000, a)
+    assert used(rs) < 1.5, used(rs)
+    assert unreached(rs) <= 0.006, unreached(rs)
+    assert used(runs(200, a, bounded=True)) > 2.0            # the bound's plan: its margin in every case
+    assert unreached(runs(2000, a, own_cap=True)) > 0.008    # the cap of the median's own plan
+    power = np.mean([rejects(g, a) for g, _ in runs(1000, a, bias=target)])
+    assert power >= 0.97, power
+    a = 0.05
+    bound = a + 3 * math.sqrt(a * (1 - a) / 4000)
+    fp = np.mean([rejects(g, a) for g, _ in runs(4000, a)])
+    assert fp <= bound, fp
+    assert np.mean([rejects(g, a) for g, _ in runs(4000, a, peek=True)]) > bound
 
 
 def _replanned(rng, plan, var, a, target, bias=0.0, peek=False):

@@ -1,0 +1,105 @@
+"""The plan of a renderer that reports images only and does not declare independent pixels, and
+its precision rounds, simulated: level, power, INCONCLUSIVE share and samples per verdict of the
+image-mean t test, for the pilot's image means read at their median (MEANS_QUANTILE, what the
+suite does where precision rounds follow) or at their 90% upper bound (MEANS_UCB, under a
+budget), with the rounds capped at the bound plan's EXTEND_MAX x or (``--own-cap``, the rule
+before) at the plan's own. Prints one line per setting; asserts nothing.
+
+    python benchmarks/means_plan_rule.py [--runs 400000] [--alpha 1e-3] [--bias 0] [--seed 1]
+                                         [--batches 24,32,48,64] [--own-cap]
+
+Each run: 8 pilot batch means at 8 spp of a 1-pixel image whose per-sample relative variance is
+1 (all scale-free), ``harness.suite.plan.plan_case`` with the quick profile's batch choices for
+such a renderer and a plan that counts samples, the planned batches drawn normal with ``bias``
+(in units of the target 0.05), then the suite's precision rounds (batches_to_reach from the
+spread so far, PRECISION_ROUNDS, up to the plan's most batches) and the t test on B - 1 dof at
+``alpha`` (Holm's strictest threshold). n* = ((z_{1-a/2} + z_{0.99}) / target)^2.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+from harness.stats.distributions import norm_isf, t_sf  # noqa: E402
+from harness.stats.power import detectable_bias  # noqa: E402
+from harness.suite.cases import PROFILES, Case, Profile  # noqa: E402
+from harness.suite.plan import EXTEND_MAX, batches_to_reach, plan_case  # noqa: E402
+from harness.suite.run import PRECISION_ROUNDS  # noqa: E402
+
+TARGET = 0.05
+
+
+class _Ref:
+    value = np.ones((1, 1, 3))
+    mask = np.ones((1, 1), bool)
+
+
+class _Pilot:
+    def __init__(self, rng, n=8, spp=8):
+        self.spp, self.variances, self.skewness = spp, None, None
+        self.means = 1.0 + rng.normal(0, math.sqrt(1.0 / spp), (n, 1, 1, 1)) * np.ones((n, 1, 1, 3))
+        self.seconds = np.full(n, 0.01)
+
+
+def simulate(runs: int, a: float, bias: float, seed: int, bounded: bool, own_cap: bool, prof: Profile) -> dict:
+    rng = np.random.default_rng(seed)
+    case = Case("open-furnace-diffuse", "cmd:true {output}", ("unbiased",), 1)
+    k = float(norm_isf(a / 2) + norm_isf(0.01))
+    n_star = k * k / TARGET ** 2
+    rejected = short = capped = 0
+    used = np.empty(runs)
+    for i in range(runs):
+        p = plan_case(case, _Pilot(rng), None, _Ref(), prof, a, TARGET, bounded=bounded)
+        if own_cap:
+            p = replace(p, extend=EXTEND_MAX)
+        sd = math.sqrt(1.0 / p.spp)
+        g = rng.normal(bias * TARGET, sd, p.batches)
+        for _ in range(PRECISION_ROUNDS):
+            n = batches_to_reach(g.std(ddof=1), len(g), a, TARGET, p.most_batches)
+            n = p.most_batches if n is None else n
+            if n <= len(g):
+                break
+            g = np.concatenate([g, rng.normal(bias * TARGET, sd, n - len(g))])
+        B, s = len(g), g.std(ddof=1)
+        r = 2 * float(t_sf(abs(g.mean() / (s / math.sqrt(B))), B - 1)) <= a
+        rejected += r
+        short += (not r) and detectable_bias(s / math.sqrt(B), B - 1, a) > TARGET
+        capped += B >= p.most_batches
+        used[i] = B * p.spp / n_star
+    return {"rejected": rejected / runs, "se": math.sqrt(max(rejected, 1) * (runs - rejected) / runs) / runs,
+            "inconclusive": short / runs, "at cap": capped / runs, "samples/n* median": float(np.median(used)),
+            "mean": float(used.mean()), "p90": float(np.quantile(used, 0.9))}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--runs", type=int, default=400000)
+    ap.add_argument("--alpha", type=float, default=1e-3)
+    ap.add_argument("--bias", type=float, default=0.0, help="in units of the target")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--batches", default=None, help="batch choices (default: the quick profile's)")
+    ap.add_argument("--own-cap", action="store_true", help="cap the rounds at EXTEND_MAX x the plan's own batches")
+    a = ap.parse_args()
+    prof = PROFILES["quick"]
+    if a.batches:
+        prof = replace(prof, batch_choices_means=tuple(int(x) for x in a.batches.split(",")))
+    for bounded in (False, True):
+        t0 = time.perf_counter()
+        r = simulate(a.runs, a.alpha, a.bias, a.seed, bounded, a.own_cap, prof)
+        name = "90% bound" if bounded else "median" + (" (own cap)" if a.own_cap else "")
+        print(f"{name:18s} alpha {a.alpha:g} bias {a.bias:g} runs {a.runs}: rejected {r['rejected']:.4g} "
+              f"+- {r['se']:.2g}, inconclusive {r['inconclusive']:.3%}, at the cap {r['at cap']:.3%}, samples / n* "
+              f"median {r['samples/n* median']:.3f} mean {r['mean']:.3f} p90 {r['p90']:.3f} "
+              f"({time.perf_counter() - t0:.0f} s)", flush=True)
+
+
+if __name__ == "__main__":
+    main()
