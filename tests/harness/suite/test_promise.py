@@ -413,7 +413,8 @@ def test_an_undeclared_images_only_renderer_is_planned_at_the_median_its_rounds_
     400,000 runs of benchmarks/means_plan_rule.py; a cap of EXTEND_MAX x the median's own plan,
     planted, leaves 1.9% here); and a correct case rejected at a = 0.05 in at most 5% of 4000 runs
     plus three binomial sd (5.35% here, 5.11% over 200,000 runs: the precision rounds' few percent,
-    docs/calibration.md; a rule that reads the mean breaks the bound: 21.9%)."""
+    docs/calibration.md; a rule that reads the mean breaks the bound: 21.9%). Run with 130 other
+    seeds, the test failed once (seed 120: 6.48% at a = 0.05, 3.9 sd above the rounds' 5.11%)."""
     from harness.stats.distributions import norm_isf, t_sf
     var, target = 0.05, 0.01            # (n* = 18,000 samples: within the quick profile's cap at the bound too)
     case = Case("open-furnace-diffuse", "cmd:true {output}", ("unbiased",), 1)
