@@ -182,8 +182,8 @@ def plan_lines(plan: dict, *, title: str) -> list:
     total, the skipped cases, the notes."""
     ps = plan["plans"]
     out = [f"{title} --plan: {len(ps)} cases planned at Holm's strictest threshold {plan['threshold']:.2g}, "
-           "before any main batch renders (the first look re-plans each batch count from the pixels' spread, and "
-           "a case whose final spread is wider than planned renders more)"]
+           "before any main batch renders (where a renderer's pixels are independent the first look re-plans each "
+           "batch count from their spread, and a case whose final spread is wider than planned renders more)"]
     w = max([len(k) for k in ps] + [4])
     out.append(f"{'case':{w}s}  {'batches x spp':>15s}  {'set by':22s}  {'predicted':>10s}  {'samples / n*':>12s}")
     total = 0.0
@@ -197,7 +197,12 @@ def plan_lines(plan: dict, *, title: str) -> list:
     out.append(f"total: {sum(p['batches'] * p['spp'] for p in ps.values())} batch-spp over {len(ps)} cases, predicted "
                f"{total:.0f} s of rendering in one process (ours: one batch timed at each case's planned spp; "
                "other renderers: their pilot and timing batch)")
-    from harness.suite.plan import PIXEL_FLOOR_MAX
+    from harness.suite.plan import EXTEND_MAX, PIXEL_FLOOR_MAX
+    for name, p in ps.items():
+        if p.get("most_batches", 0) > EXTEND_MAX * p["batches"]:
+            out.append(f"planned at the pilot's median: {name}: from its image means alone (pixels not declared "
+                       f"independent); a final spread wider than planned may take it to {p['most_batches']} batches "
+                       f"({EXTEND_MAX}x the samples their 90% upper bound would plan)")
     for name, p in ps.items():
         if p.get("pixel_tests_would_need_spp"):
             out.append(f"per-pixel tests skipped: {name}: near-normal pixel means would need "

@@ -254,8 +254,9 @@ class _Run:
     def plan_summary(self) -> dict:
         """Each planned case's plan as JSON: batches x spp, what set the spp, the predicted seconds
         (a renderer whose cost is measured: its plan's; ours: one batch timed at the planned spp
-        where ``--plan`` rendered it, else None), and the information limit n* with the plan's
-        samples over it (None where n* is zero or unknown)."""
+        where ``--plan`` rendered it, else None), the information limit n* with the plan's
+        samples over it (None where n* is zero or unknown), and the most batches its precision
+        rounds may render (:attr:`Plan.most_batches`)."""
         out = {}
         for c in self.live:
             p = self.plans.get(c.key)
@@ -264,7 +265,7 @@ class _Run:
             seconds = self.predicted_seconds(c)
             out[c.name] = {"batches": p.batches, "spp": p.spp, "set_by": p.set_by, "capped": p.capped,
                            "pixel_tests_would_need_spp": p.pixel_spp or None,
-                           "replanned_batches": self.replanned.get(c.key),
+                           "replanned_batches": self.replanned.get(c.key), "most_batches": p.most_batches,
                            "predicted_seconds": seconds, "limit_spp": p.limit_spp,
                            "planned_over_limit": p.batches * p.spp / p.limit_spp if 0 < p.limit_spp < math.inf
                            else None}
