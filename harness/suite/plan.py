@@ -132,9 +132,10 @@ MEANS_UCB = 0.10
 """A renderer that reports images only, and whose pixels are not independent (a filter that
 correlates them), has only its pilot's image means to plan from. Their 90% upper confidence bound
 (n - 1) s^2 / chi2_{0.10, n-1} (eight pilot batches: 2.5x the estimate on average) plans it where
-no precision rounds follow (a tolerance, the consistency ladder, a ``--budget``, whose clock may
-cut them), and sets its precision rounds' cap everywhere: EXTEND_MAX x the samples this bound's
-plan would render (:attr:`Plan.extend`). Where its pixels are independent it is planned from each
+no precision rounds follow (a tolerance, the consistency ladder, a fixed spp); elsewhere it sets
+the precision rounds' cap, EXTEND_MAX x the samples this bound's plan would render
+(:attr:`Plan.extend`), and the seconds a ``--budget`` fits (:attr:`Plan.room_seconds`: its
+clock may cut the rounds, so it keeps the bound plan's room for them). Where its pixels are independent it is planned from each
 pixel's spread (:func:`spread_variance`, P (n - 1) degrees of freedom), as the first look
 re-plans: Mitsuba's samples per verdict fell from 2.99x to 1.41x n* (median, ``furnace
 validate``, 20 seeds: docs/calibration.md; 1.13x since the bias test pools its spread over the
@@ -184,6 +185,11 @@ class Plan:
     samples the means' 90% bound would have planned, in batches at this plan's spp (about 2.24 x
     EXTEND_MAX at eight pilot batches; EXTEND_MAX where both plans are at the profile's cap), so
     that the rounds' cap is the bound's."""
+
+    room_seconds: float | None = None
+    """For a plan from the image means' median: the predicted seconds of the plan their 90% bound
+    would have made, which a ``--budget`` fits in its place (the room for the precision rounds that
+    catch a pilot that under-read the variance, as the bound's own plan would have had it)."""
 
     @property
     def most_batches(self) -> int:
@@ -411,16 +417,18 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float, m
     convergence check and enough per pixel for near-normal pixel means where the pilot's samples
     are skewed (up to PIXEL_FLOOR_MAX x the rest). If none reaches the target, the most batches at
     the cap (``capped``). A renderer planned from its image means alone reads them through their
-    90% bound with ``margin`` or ``bounded`` (its precision rounds may be cut: a ``--budget``),
-    else through their median (MEANS_QUANTILE), its precision rounds capped at the bound plan's
-    EXTEND_MAX x its samples (:attr:`Plan.extend`)."""
+    90% bound with ``margin`` or ``bounded`` (no precision rounds follow), else through their
+    median (MEANS_QUANTILE), its precision rounds capped at the bound plan's EXTEND_MAX x its
+    samples (:attr:`Plan.extend`), and a budget fitting the bound plan's seconds
+    (:attr:`Plan.room_seconds`)."""
     if margin or bounded:
         return _plan(case, pilot, timing, ref, prof, alpha_thr, target, margin, MEANS_UCB)
     p = _plan(case, pilot, timing, ref, prof, alpha_thr, target, margin, MEANS_QUANTILE)
     if pilot.variances is None and not case.spec.independent_pixels:
         # the rounds' cap stays the bound's: EXTEND_MAX x its plan's samples, in batches at this spp
         b = _plan(case, pilot, timing, ref, prof, alpha_thr, target, margin, MEANS_UCB)
-        p = replace(p, extend=max(1.0, b.batches * b.spp / (p.batches * p.spp)) * EXTEND_MAX)
+        p = replace(p, extend=max(1.0, b.batches * b.spp / (p.batches * p.spp)) * EXTEND_MAX,
+                    room_seconds=max(b.seconds, p.seconds))
     return p
 
 

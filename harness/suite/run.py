@@ -161,8 +161,8 @@ class _Run:
                  ties=(), interleave: bool = False, budgeted: bool = False):
         self.settings, self.runner, self.cases, self.pairs, self.comparisons = settings, runner, cases, pairs, comparisons
         self.ties, self.interleave = list(ties), interleave
-        # (a --budget's clock may cut the precision rounds: plans from image means alone keep their
-        # bound, as at a fixed spp, where no rounds follow)
+        # (a --budget's clock may cut the precision rounds: a plan from image means alone is fitted at
+        # its bound's seconds, Plan.room_seconds)
         self.budgeted = budgeted
         self.prof = PROFILES[settings.profile]
         self.scenes = {c.key: A.get(c.scene).scene(c.size, c.size) for c in cases}
@@ -227,7 +227,7 @@ class _Run:
             # the bias) and for the consistency ladder (its limit's spread is not a bias row's)
             margin = settings.tolerance > 0 or any(registry.get(n).bias_unit == "relative-limit" for n in c.checks)
             plan = plan_case(c, self.pilots[c.key], pil.get((c.key, "timing", 0)), self.refs[c.key][1], prof,
-                             alpha_thr, target, margin=margin, bounded=self.budgeted or c.spp is not None)
+                             alpha_thr, target, margin=margin, bounded=c.spp is not None)
             if c.spp is not None:            # a fixed spp (furnace diagnose's sample-count axis)
                 plan = replace(plan, spp=c.spp, capped=False, set_by="fixed spp")
             self.plans[c.key] = plan
@@ -239,12 +239,13 @@ class _Run:
                                                 capped=pa.capped or pb.capped,
                                                 set_by=px.set_by if (px.batches, px.spp) >= (py.batches, py.spp)
                                                 else f"tied ({py.set_by} of the other side)")
-        bound = sorted({c.spec.display or c.spec.label for c in self.live if c.key in self.plans
-                        and self.pilots[c.key].variances is None and not c.spec.independent_pixels})
-        if self.budgeted and bound:
-            self.notes.append(f"--budget: {', '.join(bound)} (images only, pixels not declared independent) planned "
-                              "from the pilot's image means at their 90% upper bound, not their median: the budget's "
-                              "clock may cut the precision rounds that would catch a pilot that under-read the variance")
+        roomy = sorted({c.spec.display or c.spec.label for c in self.live
+                        if c.key in self.plans and self.plans[c.key].room_seconds is not None})
+        if self.budgeted and roomy:
+            self.notes.append(f"--budget: {', '.join(roomy)} (images only, pixels not declared independent) planned "
+                              "from the pilot's image means at their median and fitted into the budget at the seconds "
+                              "of their 90% upper bound's plan: room for the precision rounds that catch a pilot that "
+                              "under-read the variance, which the budget's clock would otherwise cut")
         for c in self.live:
             plan = self.plans.get(c.key)
             if plan is not None and plan.capped:
@@ -255,8 +256,9 @@ class _Run:
         """Each planned case's plan as JSON: batches x spp, what set the spp, the predicted seconds
         (a renderer whose cost is measured: its plan's; ours: one batch timed at the planned spp
         where ``--plan`` rendered it, else None), the information limit n* with the plan's
-        samples over it (None where n* is zero or unknown), and the most batches its precision
-        rounds may render (:attr:`Plan.most_batches`)."""
+        samples over it (None where n* is zero or unknown), the most batches its precision
+        rounds may render (:attr:`Plan.most_batches`), and for a plan from the image means' median
+        the seconds a budget fits for it (:attr:`Plan.room_seconds`; else None)."""
         out = {}
         for c in self.live:
             p = self.plans.get(c.key)
@@ -266,20 +268,24 @@ class _Run:
             out[c.name] = {"batches": p.batches, "spp": p.spp, "set_by": p.set_by, "capped": p.capped,
                            "pixel_tests_would_need_spp": p.pixel_spp or None,
                            "replanned_batches": self.replanned.get(c.key), "most_batches": p.most_batches,
+                           "room_seconds": self.predicted_seconds(c, room=True) if p.room_seconds is not None
+                           else None,
                            "predicted_seconds": seconds, "limit_spp": p.limit_spp,
                            "planned_over_limit": p.batches * p.spp / p.limit_spp if 0 < p.limit_spp < math.inf
                            else None}
         return out
 
-    def predicted_seconds(self, c, overhead: float = 0.0) -> float | None:
+    def predicted_seconds(self, c, overhead: float = 0.0, room: bool = False) -> float | None:
         """A planned case's predicted seconds of rendering in one process, main batches and
         convergence levels: a renderer whose cost is measured, from its pilot and timing batch (the
         plan's); ours, from one batch at the planned spp (``--plan``'s timing batch, or the first
         main batch where a budget probed it); None where neither was rendered. ``overhead``: the
-        harness's own seconds per batch (:meth:`overhead_per_batch`), added per batch rendered."""
+        harness's own seconds per batch (:meth:`overhead_per_batch`), added per batch rendered.
+        ``room``: a plan from the image means' median counts its bound plan's seconds instead
+        (:attr:`Plan.room_seconds`: what a budget fits)."""
         p = self.plans[c.key]
         if c.spec.adapter.capabilities.cost == "measured":
-            per_batch = p.seconds / p.batches
+            per_batch = (p.room_seconds if room and p.room_seconds is not None else p.seconds) / p.batches
         else:
             b = self.timings.get(c.key) or self.res.get((c.key, "main", 0))
             if b is None:
@@ -318,7 +324,8 @@ class _Run:
         """Which planned cases ``budget`` wall seconds can verify at the target, with ``spent``
         seconds gone (the references, the pilots, the probe) and ``overhead`` harness seconds per
         batch (:func:`~harness.suite.plan.fit_budget`: cases judged together kept or left out
-        together, cheapest first, over the runner's processes). The rest become SKIP rows saying
+        together, cheapest first, over the runner's processes; a plan from the image means' median
+        at its bound plan's seconds, :attr:`Plan.room_seconds`). The rest become SKIP rows saying
         what they would need; no case gets fewer samples than its plan. The choice is written to
         ``saved`` and read back from it by a resumed run (whose reused batches take no time), so
         the resumed run verifies the same cases (:class:`budget.BudgetRecord`, which also replays
@@ -330,7 +337,8 @@ class _Run:
         before = self.budget_record.data
         if before is not None:
             spent, overhead = before["spent"], before["overhead"]
-        secs = {c.key: (0.0 if self.runner.errors.get(c.key) else self.predicted_seconds(c, overhead)) for c in planned}
+        secs = {c.key: (0.0 if self.runner.errors.get(c.key) else self.predicted_seconds(c, overhead, room=True))
+                for c in planned}
         if before is not None:
             kept = set(before["kept"]) & set(secs)
         else:
@@ -344,8 +352,9 @@ class _Run:
         for c in out:
             p, sec = self.plans.pop(c.key), secs[c.key]
             need = "an unknown time" if sec is None else f"~{sec / workers:.3g} s on {workers} process(es)"
+            room = " with room for its precision rounds" if p.room_seconds is not None else ""
             self.skips[c.key] = (f"--budget {budget:g} s: left out, not verified: its plan ({p.batches} x {p.spp} spp, "
-                                 f"set by {p.set_by}) would need {need}")
+                                 f"set by {p.set_by}) would need {need}{room}")
             left_out[c.name] = {"batches": p.batches, "spp": p.spp, "set_by": p.set_by,
                                 "predicted_seconds": None if sec is None else sec / workers}
         dropped = {c.key for c in out}

@@ -130,15 +130,15 @@ def test_a_resumed_run_replays_the_runs_precision_round_cut(tmp_path):
     assert BudgetRecord(g, 2.0).data is None
 
 
-def test_a_budget_plans_an_undeclared_images_only_renderer_at_its_pilots_bound(tmp_path, monkeypatch, capsys):
+def test_a_budget_fits_an_undeclared_images_only_renderer_at_its_bounds_seconds(tmp_path, monkeypatch, capsys):
     """A renderer that reports images only and does not declare independent pixels is planned from
-    its pilot's image means at their median where precision rounds follow, and ``--plan`` says how
-    far those may go (4x the samples the bound would plan); under ``--budget``, whose clock may cut
-    the rounds, at their 90% upper bound, and the run says so. The same pilot (one seed) then plans
-    for chi2_{0.5, 7} / chi2_{0.10, 7} = 2.24x the variance, and its rounds stop at 4x its plan."""
+    its pilot's image means at their median, and ``--plan`` says how far its precision rounds may
+    go (4x the samples the means' 90% bound would plan: about 9x its own batches). A ``--budget``,
+    whose clock may cut those rounds, renders the same plan but fits it at the seconds of the
+    bound's plan (room for the rounds), and says so: the same pilot (one seed), the same variance,
+    and about chi2_{0.5, 7} / chi2_{0.10, 7} = 2.24x the plan's seconds fitted."""
     from pathlib import Path
 
-    from harness.stats.distributions import chi2_ppf
     monkeypatch.syspath_prepend(str(Path(__file__).parent.parent / "fixtures"))
     args = ["validate", "--renderer", "python:planted:correct", "--scenes", "sphere-light-plane", "--plan",
             "--no-progress", "--workers", "1"]
@@ -147,13 +147,16 @@ def test_a_budget_plans_an_undeclared_images_only_renderer_at_its_pilots_bound(t
         assert main(args + extra + ["--store", str(tmp_path / name), "--json", str(tmp_path / f"{name}.json")]) == 0
         docs.append(json.loads((tmp_path / f"{name}.json").read_text()))
         printed.append(" ".join(capsys.readouterr().out.split()))
-    (free,), (bounded,) = (list(d["plans"].values()) for d in docs)
+    (free,), (budgeted,) = (list(d["plans"].values()) for d in docs)
     # (the plans' variances: the information limit is proportional to them, whichever batch count each
     # run's timing batch made cheapest)
-    ratio = bounded["limit_spp"] / free["limit_spp"]
-    assert ratio == pytest.approx(float(chi2_ppf(0.5, 7) / chi2_ppf(0.10, 7)), rel=1e-6), (free, bounded)
-    said = [n for n in docs[1]["notes"] if "90% upper bound" in n]
-    assert said and "python:correct" in said[0] and not any("90% upper bound" in n for n in docs[0]["notes"])
-    assert bounded["most_batches"] == 4 * bounded["batches"]
-    assert free["most_batches"] >= 6 * free["batches"]      # (4x the bound's samples: about 9x its own batches)
-    assert f"may take it to {free['most_batches']} batches" in printed[0] and "may take it to" not in printed[1]
+    assert budgeted["limit_spp"] == pytest.approx(free["limit_spp"], rel=1e-9), (free, budgeted)
+    for p, out in zip((free, budgeted), printed):
+        assert p["most_batches"] >= 6 * p["batches"]      # (4x the bound's samples: about 9x its own batches)
+        assert f"may take it to {p['most_batches']} batches" in out
+    # the budget fits the bound plan's seconds, the harness's own per batch on top (about 2.2x the
+    # plan's on a quiet machine; the same where a loaded one timed its samples as free)
+    assert budgeted["room_seconds"] >= budgeted["predicted_seconds"] and free["room_seconds"] is not None
+    assert docs[1]["budget"]["predicted_seconds"] >= budgeted["room_seconds"] * (1 - 1e-9)
+    said = [n for n in docs[1]["notes"] if "fitted into the budget at the seconds" in n]
+    assert said and "python:correct" in said[0] and not any("fitted into the budget" in n for n in docs[0]["notes"])

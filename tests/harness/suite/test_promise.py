@@ -639,3 +639,26 @@ def test_batches_to_reach_finds_the_count_trying_each_in_turn_would():
         assert got == in_turn(sd, B, a, 0.01, most, per_batch), (sd, B, a, most, per_batch)
         seen.add("none" if got is None else "first" if got == max(B, 2) else "later")
     assert seen == {"none", "first", "later"}
+
+
+def test_a_plan_at_the_median_keeps_its_bounds_seconds_as_a_budgets_room():
+    """A renderer that reports images only, undeclared, timed by its pilot and a timing batch: its
+    plan at the image means' median keeps the seconds of the plan their 90% bound would make
+    (``room_seconds``, 2.0-2.3x its own here: chi2_{0.5, 7} / chi2_{0.10, 7} = 2.24x the variance,
+    less the calls' overhead), and a budget's predicted seconds for it are those
+    (``_Run.predicted_seconds(room=True)``); without ``room`` they are the plan's own."""
+    from types import SimpleNamespace
+
+    from harness.suite.run import _Run
+    case = Case("open-furnace-diffuse", "cmd:true {output}", ("unbiased",), 1)
+    rng = np.random.default_rng(4)
+    pilot = _means_pilot(rng, 0.05)
+    pilot.seconds = np.full(8, 0.011)                     # 0.01 s a call, 1e-4 s a sample (8 spp, 1 pixel)
+    timing = SimpleNamespace(seconds=0.0132, spp=32)      # 4x the pilot's spp: 0.01 + 32e-4
+    p = plan_case(case, pilot, timing, _Ref(), PROFILES["quick"], 0.01 / 50, 0.01)
+    b = plan_case(case, pilot, timing, _Ref(), PROFILES["quick"], 0.01 / 50, 0.01, bounded=True)
+    assert b.room_seconds is None and p.room_seconds == pytest.approx(b.seconds, rel=1e-12)
+    assert 2.0 < p.room_seconds / p.seconds < 2.3, (p, b)
+    run = SimpleNamespace(plans={case.key: p})
+    assert _Run.predicted_seconds(run, case, room=True) == pytest.approx(p.room_seconds, rel=1e-12)
+    assert _Run.predicted_seconds(run, case) == pytest.approx(p.seconds, rel=1e-12)
