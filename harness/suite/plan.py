@@ -135,9 +135,9 @@ correlates them), has only its pilot's image means to plan from. Their 90% upper
 no precision rounds follow (a tolerance, the consistency ladder, a fixed spp); elsewhere it sets
 the precision rounds' cap, EXTEND_MAX x the samples this bound's plan would render
 (:attr:`Plan.extend`), and the seconds a ``--budget`` fits (:attr:`Plan.room_seconds`: its
-clock may cut the rounds, so it keeps the bound plan's room for them). Where its pixels are independent it is planned from each
-pixel's spread (:func:`spread_variance`, P (n - 1) degrees of freedom), as the first look
-re-plans: Mitsuba's samples per verdict fell from 2.99x to 1.41x n* (median, ``furnace
+clock may cut the rounds, so it keeps the bound plan's room for them). Where its pixels are
+independent it is planned from each pixel's spread (:func:`spread_variance`, P (n - 1) degrees
+of freedom), as the first look re-plans: Mitsuba's samples per verdict fell from 2.99x to 1.41x n* (median, ``furnace
 validate``, 20 seeds: docs/calibration.md; 1.13x since the bias test pools its spread over the
 pixels). That plan was once taken back: at the 4-spp floor a clamped LuxCore's batch means were
 far from normal at the first look, where its per-pixel tests failed and stopped it with its -89%

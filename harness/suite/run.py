@@ -450,8 +450,9 @@ class _Run:
     def replan(self, stages: dict, a: float) -> None:
         """After the first look: each running case's batch count planned again from its main batches
         so far (:func:`plan.spread_variance`, at the same spp, for Holm's strictest threshold ``a``),
-        between the batches it has and its plan's most (:attr:`Plan.most_batches`, EXTEND_MAX x), at least the profile's fewest and
-        what the per-pixel tests' skew floor needs at the case's spp; its
+        between the batches it has and its plan's most (:attr:`Plan.most_batches`: EXTEND_MAX x),
+        at least the profile's fewest and what the per-pixel tests' skew floor needs at the case's
+        spp; its
         plan stays where even that many would not reach the target (see :meth:`precision_rounds`).
         Under a budget, never more than its plan (growing is the precision rounds' part, and they
         check the budget). Only where pixels are independent (``RendererSpec.independent_pixels``:
@@ -498,8 +499,9 @@ class _Run:
         """After a case's planned batches: if the spread of its batch means is wider than its plan
         expected, so that a bias test could not see the target at threshold ``a``, more main
         batches at its spp, in rounds, up to its plan's most (:attr:`Plan.most_batches`: EXTEND_MAX x
-        its batches, or for a plan from the image means' median the bound's EXTEND_MAX x; the rule reads the spread and
-        the shape of the batch means, never their mean: the test's level stays; see plan.py). A
+        its batches, or for a plan from the image means' median the bound plan's EXTEND_MAX x; the
+        rule reads the spread and the shape of the batch means, never their mean: the test's level
+        stays within a few percent, docs/calibration.md; see plan.py). A
         case that could not see the target even at that many still gets them: the
         batches narrow an inconclusive verdict, and they calibrate it (giving them up, a correct
         renderer whose batch means are skewed, one lognormal factor per render, FAILed in 2 of 20
