@@ -123,6 +123,7 @@ def _verdict_rows(res: dict) -> str:
 def _plans(res: dict) -> str:
     """The cost of each case's verdict: its plan, what set its spp, and the samples the image-mean
     test used over the information limit n* (a z test's with known variance at the same promise)."""
+    from harness.suite.plan import EXTEND_MAX
     im = {r["case"]: r for r in res["results"] if r.get("name") == "image-mean"}
     used = {k: r.get("samples_over_limit") for k, r in im.items() if r.get("samples_over_limit") is not None}
     rows = []
@@ -132,6 +133,8 @@ def _plans(res: dict) -> str:
         # the batches rendered, where the first look's re-plan or the precision rounds changed the plan's
         got = (im.get(name) or {}).get("batches")
         done = f" (rendered {got})" if got and got != p["batches"] else ""
+        if p.get("most_batches", 0) > EXTEND_MAX * p["batches"]:   # (planned at the pilot's image means' median)
+            done += f"<br><span class=muted>at most {p['most_batches']}: planned at the pilot's median</span>"
         rows.append(f"<tr><td>{_e(name)}</td><td class=num>{p['batches']} x {p['spp']}{done}</td><td>{_e(p['set_by'])}</td>"
                     f"<td class=num>{planned}</td>"
                     f"<td class=num>{fmt_number(used.get(name), '.3g')}</td></tr>")

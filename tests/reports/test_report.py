@@ -82,3 +82,15 @@ def test_an_exact_contestant_gets_a_note_not_an_empty_curve(store):
     page = (root / "r1" / "index.html").read_text()
     # brdf is exact on the open furnace (cosine sampling of a Lambertian under a uniform sky)
     assert "exact (zero variance, not plotted): brdf" in page
+
+
+def test_the_plan_table_says_where_the_precision_rounds_may_take_a_median_plan():
+    """The report's plan table: a case planned at its pilot's image means' median (most_batches
+    above EXTEND_MAX x its batches) says how far its precision rounds may go; the others do not."""
+    from reports.html import _plans
+    plan = {"batches": 24, "spp": 100, "set_by": "image-mean", "planned_over_limit": 1.2}
+    res = {"results": [], "plans": {"a / cmd:x": {**plan, "most_batches": 215},
+                                    "b / reference:light": {**plan, "most_batches": 96}}}
+    rows = _plans(res).split("<tr>")
+    a, b = (next(r for r in rows if name in r) for name in ("a / cmd:x", "b / reference:light"))
+    assert "at most 215: planned at the pilot's median" in a and "at most" not in b
