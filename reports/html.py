@@ -20,7 +20,7 @@ import numpy as np
 
 from .bench import efficiency, fmt_seconds, measured_text, tte_text, ttv_text
 from .plots import case_figure, consistency_figure, convergence_figure, efficiency_figure, zmap_pair_figure
-from .verdict import fmt_number
+from .verdict import fmt_number, median_plan_most
 
 __all__ = ["write_report"]
 
@@ -123,7 +123,6 @@ def _verdict_rows(res: dict) -> str:
 def _plans(res: dict) -> str:
     """The cost of each case's verdict: its plan, what set its spp, and the samples the image-mean
     test used over the information limit n* (a z test's with known variance at the same promise)."""
-    from harness.suite.plan import EXTEND_MAX
     im = {r["case"]: r for r in res["results"] if r.get("name") == "image-mean"}
     used = {k: r.get("samples_over_limit") for k, r in im.items() if r.get("samples_over_limit") is not None}
     rows = []
@@ -133,7 +132,7 @@ def _plans(res: dict) -> str:
         # the batches rendered, where the first look's re-plan or the precision rounds changed the plan's
         got = (im.get(name) or {}).get("batches")
         done = f" (rendered {got})" if got and got != p["batches"] else ""
-        if p.get("most_batches", 0) > EXTEND_MAX * p["batches"]:   # (planned at the pilot's image means' median)
+        if median_plan_most(p):
             done += f"<br><span class=muted>at most {p['most_batches']}: planned at the pilot's median</span>"
         rows.append(f"<tr><td>{_e(name)}</td><td class=num>{p['batches']} x {p['spp']}{done}</td><td>{_e(p['set_by'])}</td>"
                     f"<td class=num>{planned}</td>"

@@ -176,6 +176,14 @@ def budget_lines(budget: dict | None) -> list:
     return lines
 
 
+def median_plan_most(p: dict) -> int | None:
+    """For a plan (JSON) from the pilot's image means at their median, whose precision rounds may go
+    beyond EXTEND_MAX x its batches (to the bound plan's samples): its most batches; else None."""
+    from harness.suite.plan import EXTEND_MAX
+    most = p.get("most_batches", 0)
+    return most if most > EXTEND_MAX * p["batches"] else None
+
+
 def plan_lines(plan: dict, *, title: str) -> list:
     """The lines of ``--plan`` (see :func:`harness.suite.plan_suite`): per case batches x spp, what
     set the spp, the predicted seconds and the plan's samples over the information limit n*; the
@@ -199,7 +207,7 @@ def plan_lines(plan: dict, *, title: str) -> list:
                "other renderers: their pilot and timing batch)")
     from harness.suite.plan import EXTEND_MAX, PIXEL_FLOOR_MAX
     for name, p in ps.items():
-        if p.get("most_batches", 0) > EXTEND_MAX * p["batches"]:
+        if median_plan_most(p):
             out.append(f"planned at the pilot's median: {name}: from its image means alone (pixels not declared "
                        f"independent); a final spread wider than planned may take it to {p['most_batches']} batches "
                        f"({EXTEND_MAX}x the samples their 90% upper bound would plan)")

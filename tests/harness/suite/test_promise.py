@@ -118,12 +118,13 @@ def test_exit_codes():
 
 
 class _Pilot:
-    """A pilot stack stand-in: per-sample variances of a 1-pixel image, batch means, timings."""
+    """A pilot stack stand-in: per-sample variances of a 1-pixel image (without ``moments``, none),
+    batch means, timings."""
 
-    def __init__(self, var, spp=8, n=4, rng=None):
+    def __init__(self, var, spp=8, n=4, rng=None, moments=True):
         rng = rng or np.random.default_rng(0)
         self.spp = spp
-        self.variances = np.full((n, 1, 1, 3), var)
+        self.variances = np.full((n, 1, 1, 3), var) if moments else None   # (None: a renderer of images only)
         self.means = 1.0 + rng.normal(0, math.sqrt(var / spp), (n, 1, 1, 1)) * np.ones((n, 1, 1, 3))
         self.seconds = np.full(n, 0.01)
         self.skewness = None
@@ -395,13 +396,6 @@ def test_an_images_only_pilot_reads_each_pixels_spread_where_pixels_are_independ
     assert 2.2 < ucb / median < 2.3
 
 
-def _means_pilot(rng, var, n=8, spp=8):
-    """An images-only pilot stand-in of a 1-pixel image: n batch means at ``spp``, no moments."""
-    means = 1.0 + rng.normal(0, math.sqrt(var / spp), (n, 1, 1, 1)) * np.ones((n, 1, 1, 3))
-    return type("P", (), {"means": means, "spp": spp, "variances": None, "seconds": np.full(n, 0.01),
-                          "skewness": None})()
-
-
 def test_an_undeclared_images_only_renderer_is_planned_at_the_median_its_rounds_capped_at_the_bound():
     """A renderer that reports images only and does not declare independent pixels (a ``cmd:``
     renderer without the flag): each run draws its 8-batch pilot, plans from the image means'
@@ -428,7 +422,7 @@ def test_an_undeclared_images_only_renderer_is_planned_at_the_median_its_rounds_
     def runs(n, a, bias=0.0, bounded=False, own_cap=False, peek=False):
         out = []
         for _ in range(n):
-            p = plan_case(case, _means_pilot(rng, var), None, _Ref(), PROFILES["quick"], a, target, bounded=bounded)
+            p = plan_case(case, _Pilot(var, n=8, rng=rng, moments=False), None, _Ref(), PROFILES["quick"], a, target, bounded=bounded)
             assert not p.capped
             if own_cap:
                 p = replace(p, extend=EXTEND_MAX)
@@ -652,7 +646,7 @@ def test_a_plan_at_the_median_keeps_its_bounds_seconds_as_a_budgets_room():
     from harness.suite.run import _Run
     case = Case("open-furnace-diffuse", "cmd:true {output}", ("unbiased",), 1)
     rng = np.random.default_rng(4)
-    pilot = _means_pilot(rng, 0.05)
+    pilot = _Pilot(0.05, n=8, rng=rng, moments=False)
     pilot.seconds = np.full(8, 0.011)                     # 0.01 s a call, 1e-4 s a sample (8 spp, 1 pixel)
     timing = SimpleNamespace(seconds=0.0132, spp=32)      # 4x the pilot's spp: 0.01 + 32e-4
     p = plan_case(case, pilot, timing, _Ref(), PROFILES["quick"], 0.01 / 50, 0.01)
