@@ -133,7 +133,8 @@ def _plans(res: dict) -> str:
         got = (im.get(name) or {}).get("batches")
         done = f" (rendered {got})" if got and got != p["batches"] else ""
         if median_plan_most(p):
-            done += f"<br><span class=muted>at most {p['most_batches']}: planned at the pilot's median</span>"
+            done += (f"<br><span class=muted>up to {p['most_batches']} batches if its spread is wider "
+                     "(planned at the pilot's median)</span>")
         rows.append(f"<tr><td>{_e(name)}</td><td class=num>{p['batches']} x {p['spp']}{done}</td><td>{_e(p['set_by'])}</td>"
                     f"<td class=num>{planned}</td>"
                     f"<td class=num>{fmt_number(used.get(name), '.3g')}</td></tr>")

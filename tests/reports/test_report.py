@@ -93,4 +93,4 @@ def test_the_plan_table_says_where_the_precision_rounds_may_take_a_median_plan()
                                     "b / reference:light": {**plan, "most_batches": 96}}}
     rows = _plans(res).split("<tr>")
     a, b = (next(r for r in rows if name in r) for name in ("a / cmd:x", "b / reference:light"))
-    assert "at most 215: planned at the pilot's median" in a and "at most" not in b
+    assert "up to 215 batches if its spread is wider (planned at the pilot's median)" in a and "up to" not in b
