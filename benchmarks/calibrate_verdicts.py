@@ -33,6 +33,9 @@ CONFIGS = {
     "cmd-one-scene": (["--renderer", f"cmd:{sys.executable} {ROOT}/benchmarks/exr_renderer.py {{scene}} {{spp}} {{seed}} "
                        "{output}", "--scene-format", "json"], ["sphere-light-plane"]),
     "mitsuba": (["--renderer", "mitsuba", "--mitsuba-variant", "llvm_ad_rgb"], SCENES),
+    # our tracer as a Python function returning images only, its pixels not declared independent:
+    # planned from its pilot's image means alone, in-process (no start-up per batch)
+    "python": (["--renderer", "python:tests.fixtures.planted:correct"], SCENES),
     "heavy": (["--renderer", "python:benchmarks.heavy_tails:random_factor"], SCENES),
     "heavy-few-paths": (["--renderer", "python:benchmarks.heavy_tails:few_light_paths"], SCENES),
 }

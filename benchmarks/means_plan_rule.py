@@ -1,12 +1,12 @@
 """The plan of a renderer that reports images only and does not declare independent pixels, and
 its precision rounds, simulated: level, power, INCONCLUSIVE share and samples per verdict of the
-image-mean t test, for the pilot's image means read at their median (MEANS_QUANTILE, what the
-suite does where precision rounds follow) or at their 90% upper bound (MEANS_UCB, under a
-budget), with the rounds capped at the bound plan's EXTEND_MAX x or (``--own-cap``, the rule
-before) at the plan's own. Prints one line per setting; asserts nothing.
+image-mean t test, for the pilot's image means read low (MEANS_QUANTILE, what the suite does
+where precision rounds follow; ``--quantile 0.5``: at their median, the rule before) or at their
+90% upper bound (MEANS_UCB, where no rounds follow), with the rounds capped at the bound plan's
+EXTEND_MAX x or (``--own-cap``) at the plan's own. Prints one line per setting; asserts nothing.
 
     python benchmarks/means_plan_rule.py [--runs 400000] [--alpha 1e-3] [--bias 0] [--seed 1]
-                                         [--batches 24,32,48,64] [--own-cap]
+                                         [--batches 24,32,48,64] [--own-cap] [--quantile Q]
 
 Each run: 8 pilot batch means at 8 spp of a 1-pixel image whose per-sample relative variance is
 1 (all scale-free), ``harness.suite.plan.plan_case`` with the quick profile's batch choices for
@@ -87,14 +87,20 @@ def main():
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--batches", default=None, help="batch choices (default: the quick profile's)")
     ap.add_argument("--own-cap", action="store_true", help="cap the rounds at EXTEND_MAX x the plan's own batches")
+    ap.add_argument("--quantile", type=float, default=None, help="read the image means at this chi2 quantile "
+                    "(default: the suite's MEANS_QUANTILE)")
     a = ap.parse_args()
+    if a.quantile is not None:
+        import harness.suite.plan as P
+        P.MEANS_QUANTILE = a.quantile
     prof = PROFILES["quick"]
     if a.batches:
         prof = replace(prof, batch_choices_means=tuple(int(x) for x in a.batches.split(",")))
     for bounded in (False, True):
         t0 = time.perf_counter()
         r = simulate(a.runs, a.alpha, a.bias, a.seed, bounded, a.own_cap, prof)
-        name = "90% bound" if bounded else "median" + (" (own cap)" if a.own_cap else "")
+        import harness.suite.plan as P
+        name = "90% bound" if bounded else f"q = {P.MEANS_QUANTILE:g}" + (" (own cap)" if a.own_cap else "")
         print(f"{name:18s} alpha {a.alpha:g} bias {a.bias:g} runs {a.runs}: rejected {r['rejected']:.4g} "
               f"+- {r['se']:.2g}, inconclusive {r['inconclusive']:.3%}, at the cap {r['at cap']:.3%}, samples / n* "
               f"median {r['samples/n* median']:.3f} mean {r['mean']:.3f} p90 {r['p90']:.3f} "

@@ -20,7 +20,7 @@ import numpy as np
 
 from .bench import efficiency, fmt_seconds, measured_text, tte_text, ttv_text
 from .plots import case_figure, consistency_figure, convergence_figure, efficiency_figure, zmap_pair_figure
-from .verdict import fmt_number, median_plan_most
+from .verdict import fmt_number, means_plan_most, means_plan_words
 
 __all__ = ["write_report"]
 
@@ -132,9 +132,9 @@ def _plans(res: dict) -> str:
         # the batches rendered, where the first look's re-plan or the precision rounds changed the plan's
         got = (im.get(name) or {}).get("batches")
         done = f" (rendered {got})" if got and got != p["batches"] else ""
-        if median_plan_most(p):
+        if means_plan_most(p):
             done += (f"<br><span class=muted>up to {p['most_batches']} batches if its spread is wider "
-                     "(planned at the pilot's median)</span>")
+                     f"(planned {means_plan_words(p)})</span>")
         rows.append(f"<tr><td>{_e(name)}</td><td class=num>{p['batches']} x {p['spp']}{done}</td><td>{_e(p['set_by'])}</td>"
                     f"<td class=num>{planned}</td>"
                     f"<td class=num>{fmt_number(used.get(name), '.3g')}</td></tr>")

@@ -176,12 +176,21 @@ def budget_lines(budget: dict | None) -> list:
     return lines
 
 
-def median_plan_most(p: dict) -> int | None:
-    """For a plan (JSON) from the pilot's image means at their median, whose precision rounds may go
-    beyond EXTEND_MAX x its batches (to the bound plan's samples): its most batches; else None."""
+def means_plan_most(p: dict) -> int | None:
+    """For a plan (JSON) from the pilot's image means alone, whose precision rounds may go beyond
+    EXTEND_MAX x its batches (to the bound plan's samples): its most batches; else None."""
     from harness.suite.plan import EXTEND_MAX
     most = p.get("most_batches", 0)
     return most if most > EXTEND_MAX * p["batches"] else None
+
+
+def means_plan_words(p: dict) -> str:
+    """Where a plan from the pilot's image means alone read them (:attr:`Plan.means_quantile`):
+    "at the pilot's median", or below it, "low, at the pilot's 85% lower bound"."""
+    q = p.get("means_quantile")
+    if q is None or q <= 0.5:
+        return "at the pilot's median"
+    return f"low, at the pilot's {q:.0%} lower bound"
 
 
 def plan_lines(plan: dict, *, title: str) -> list:
@@ -207,8 +216,8 @@ def plan_lines(plan: dict, *, title: str) -> list:
                "other renderers: their pilot and timing batch)")
     from harness.suite.plan import EXTEND_MAX, PIXEL_FLOOR_MAX
     for name, p in ps.items():
-        if median_plan_most(p):
-            out.append(f"planned at the pilot's median: {name}: from its image means alone (pixels not declared "
+        if means_plan_most(p):
+            out.append(f"planned {means_plan_words(p)}: {name}: from its image means alone (pixels not declared "
                        f"independent); a final spread wider than planned may take it to {p['most_batches']} batches "
                        f"({EXTEND_MAX}x the samples their 90% upper bound would plan)")
     for name, p in ps.items():

@@ -16,10 +16,10 @@ near it in three ways:
   batches), guarded by the pilot's batch means (a heavy tail that the moments
   of a few samples miss shows there), from each pixel's spread for a renderer
   that reports images only and declares its pixels independent, and otherwise
-  from the batch means alone: their median-unbiased variance
-  (n - 1) s^2 / chi2_{0.5, n-1} where precision rounds follow, these capped
-  at what the 90% upper bound would plan (MEANS_QUANTILE), that bound
-  (n - 1) s^2 / chi2_{0.10, n-1} where none follow (MEANS_UCB);
+  from the batch means alone: read low, (n - 1) s^2 / chi2_{0.85, n-1},
+  where precision rounds follow (MEANS_QUANTILE), the rounds capped at what
+  the 90% upper bound would plan, that bound (n - 1) s^2 / chi2_{0.10, n-1}
+  where none follow (MEANS_UCB);
 * at the first look the batch count is planned again, at the same spp, from the
   main batches' per-sample variance (:func:`spread_variance`: each pixel's
   spread, never the image mean's own), which has many more degrees of freedom
@@ -69,7 +69,8 @@ from .registry import LEVELS, level_purpose, level_spp
 __all__ = ["Plan", "pilot_variance", "plan_case", "render_cost", "expected_rows", "batches_to_reach", "LEVELS",
            "level_purpose", "level_spp", "TIMING_FACTOR", "EXTEND_MAX", "LOOK_FRACTIONS", "PIXEL_FLOOR_MAX",
            "obf_spending", "look_batches", "needed_spp", "fit_budget", "budget_groups", "spread_variance",
-           "replan_batches", "MEANS_UCB", "MEANS_QUANTILE", "pixel_dof", "POOLED_QUANTILE", "chi2_ratio"]
+           "replan_batches", "MEANS_UCB", "MEANS_QUANTILE", "pixel_dof",
+           "POOLED_QUANTILE", "chi2_ratio"]
 
 TIMING_FACTOR = 4
 """The timing batch renders this many times the pilot's spp."""
@@ -144,17 +145,24 @@ far from normal at the first look, where its per-pixel tests failed and stopped 
 image-mean bias INCONCLUSIVE. Such a row now keeps its case running (``_stops`` in run.py), and
 images-only renderers keep 8 spp per batch (``Profile.floor_spp``)."""
 
-MEANS_QUANTILE = 0.5
-"""Where precision rounds follow, the undeclared images-only renderer of MEANS_UCB is planned from
-its pilot's image means through their median-unbiased variance (n - 1) s^2 / chi2_{0.5, n-1}
-(1.10x the estimate at eight batches): the rounds (reading the spread only) add batches where the
-final spread is wider, up to the bound's cap, so a pilot that under-reads the variance is left
-INCONCLUSIVE no more often than at the bound (chi2_7 below chi2_{0.10, 7} / EXTEND_MAX: 0.17% a
-case), and the margin the bound paid for in every case is not spent. Samples per verdict: the
-median 2.4x n* at the bound, 1.26x here (64 batches, benchmarks/means_plan_rule.py; tested in
-tests/harness/suite/test_promise.py; ``furnace validate`` of a ``cmd:`` renderer: 2.64x to
-1.48x, docs/calibration.md). The power at the target stays above 99%; the level is a few percent
-above nominal, as wherever the precision rounds run (1.05 +- 0.07 x at 1e-4)."""
+MEANS_QUANTILE = 0.85
+"""Where precision rounds follow, the undeclared images-only renderer of MEANS_UCB reads its
+pilot's image means low, (n - 1) s^2 / chi2_{0.85, n-1}: 0.65x the estimate at eight batches, a
+variance the true one exceeds with 85% confidence. The rounds (reading the spread only) add
+batches where the final spread is wider, up to the bound's cap, so a pilot that under-reads the
+variance is left INCONCLUSIVE no more often than at the bound (0.14-0.15% of correct runs
+simulated, as at the median), and a pilot that over-read it spends fewer samples than the plan
+would: samples per verdict, median 2.42x n* at the bound, 1.26x at the median (q = 0.5, the rule
+of 2026-12-24's first half), 1.12x here (benchmarks/means_plan_rule.py, 64 batches; tested in
+tests/harness/suite/test_promise.py; ``furnace validate`` of a ``cmd:`` renderer and a
+``python:`` one: docs/calibration.md). The power at the target stays above 99% (99.4%); the
+level is a few percent above nominal, as wherever the precision rounds run. The price is
+batches: the rounds add them at the plan's spp (the median run ends at 1.7x the median plan's
+batches), so where every render call costs a start-up and samples are nearly free, a case takes
+more seconds than at the median (1.44x simulated with a 0.5 s start-up and 1e-6 s a sample).
+Choosing the quantile by the predicted seconds instead was tried: the pilot's timings (8 calls
+at 8 spp and one at 32) do not resolve a cost per sample at 12 x 12 pixels, and their noise made
+the choice at random (docs/calibration.md)."""
 
 
 @dataclass(frozen=True)
@@ -181,15 +189,20 @@ class Plan:
     case's other need): the spp per batch they would need; they are skipped, saying so."""
     extend: float = EXTEND_MAX
     """The precision rounds render at most this many times ``batches`` (:attr:`most_batches`):
-    EXTEND_MAX, or for a plan from the image means' median (MEANS_QUANTILE) EXTEND_MAX x the
+    EXTEND_MAX, or for a plan from the image means alone (:attr:`means_quantile`) EXTEND_MAX x the
     samples the means' 90% bound would have planned, in batches at this plan's spp (about 2.24 x
-    EXTEND_MAX at eight pilot batches; EXTEND_MAX where both plans are at the profile's cap), so
-    that the rounds' cap is the bound's."""
+    EXTEND_MAX at eight pilot batches and the median; EXTEND_MAX where both plans are at the
+    profile's cap), so that the rounds' cap is the bound's."""
 
     room_seconds: float | None = None
-    """For a plan from the image means' median: the predicted seconds of the plan their 90% bound
-    would have made, which a ``--budget`` fits in its place (the room for the precision rounds that
-    catch a pilot that under-read the variance, as the bound's own plan would have had it)."""
+    """For a plan from the image means alone (:attr:`means_quantile`): the predicted seconds of the
+    plan their 90% bound would have made, which a ``--budget`` fits in its place (the room for the
+    precision rounds that catch a pilot that under-read the variance, as the bound's own plan would
+    have had it)."""
+
+    means_quantile: float | None = None
+    """For a plan from the image means alone where precision rounds follow: the quantile of chi2
+    its variance was read at (MEANS_QUANTILE; 0.5 would be the median); else None."""
 
     @property
     def most_batches(self) -> int:
@@ -239,13 +252,14 @@ def _spread_lcb(g, spp: int) -> float:
     return float(np.var(g, ddof=1) * spp) * (n - 1) / float(chi2_isf(0.01, n - 1)) if n > 1 else 0.0
 
 
-def pilot_variance(pilot, ref, independent_pixels: bool = False, quantile: float = MEANS_QUANTILE) -> float:
+def pilot_variance(pilot, ref, independent_pixels: bool = False, quantile: float = 0.5) -> float:
     """Per-sample variance of the image-mean statistic for planning (see the module): from the
     moments (channels combined with their correlation), guarded by the image mean's 99% lower
     bound; for a renderer that reports images only, from its pixels' spread where they are
     independent (:func:`spread_variance`), else from the image means through
-    (n - 1) s^2 / chi2_{quantile, n-1}: their median-unbiased variance (MEANS_QUANTILE) where
-    precision rounds follow, their 90% upper bound (MEANS_UCB) where none do."""
+    (n - 1) s^2 / chi2_{quantile, n-1}: read low (MEANS_QUANTILE) where the plan's precision rounds
+    follow, their 90% upper bound (MEANS_UCB) where none do, their median-unbiased variance by
+    default (``furnace bench``'s prediction of a verdict's cost)."""
     g, _, _ = checks.per_batch_relative(pilot.means, ref.value, ref.mask)
     n = len(g)
     var_means = float(np.var(g, ddof=1) * pilot.spp) if n > 1 else math.inf
@@ -417,9 +431,9 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float, m
     convergence check and enough per pixel for near-normal pixel means where the pilot's samples
     are skewed (up to PIXEL_FLOOR_MAX x the rest). If none reaches the target, the most batches at
     the cap (``capped``). A renderer planned from its image means alone reads them through their
-    90% bound with ``margin`` or ``bounded`` (no precision rounds follow), else through their
-    median (MEANS_QUANTILE), its precision rounds capped at the bound plan's EXTEND_MAX x its
-    samples (:attr:`Plan.extend`), and a budget fitting the bound plan's seconds
+    90% bound with ``margin`` or ``bounded`` (no precision rounds follow), else low
+    (MEANS_QUANTILE), its precision rounds capped at the bound plan's EXTEND_MAX x its samples
+    (:attr:`Plan.extend`), and a budget fitting the bound plan's seconds
     (:attr:`Plan.room_seconds`)."""
     if margin or bounded:
         return _plan(case, pilot, timing, ref, prof, alpha_thr, target, margin, MEANS_UCB)
@@ -428,7 +442,7 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float, m
         # the rounds' cap stays the bound's: EXTEND_MAX x its plan's samples, in batches at this spp
         b = _plan(case, pilot, timing, ref, prof, alpha_thr, target, margin, MEANS_UCB)
         p = replace(p, extend=max(1.0, b.batches * b.spp / (p.batches * p.spp)) * EXTEND_MAX,
-                    room_seconds=max(b.seconds, p.seconds))
+                    room_seconds=max(b.seconds, p.seconds), means_quantile=MEANS_QUANTILE)
     return p
 
 

@@ -243,7 +243,7 @@ class _Run:
                         if c.key in self.plans and self.plans[c.key].room_seconds is not None})
         if self.budgeted and roomy:
             self.notes.append(f"--budget: {', '.join(roomy)} (images only, pixels not declared independent) planned "
-                              "from the pilot's image means at their median and fitted into the budget at the seconds "
+                              "from the pilot's image means at their median or below it and fitted into the budget at the seconds "
                               "of their 90% upper bound's plan: room for the precision rounds that catch a pilot that "
                               "under-read the variance, which the budget's clock would otherwise cut")
         for c in self.live:
@@ -257,8 +257,9 @@ class _Run:
         (a renderer whose cost is measured: its plan's; ours: one batch timed at the planned spp
         where ``--plan`` rendered it, else None), the information limit n* with the plan's
         samples over it (None where n* is zero or unknown), the most batches its precision
-        rounds may render (:attr:`Plan.most_batches`), and for a plan from the image means' median
-        the seconds a budget fits for it (:attr:`Plan.room_seconds`; else None)."""
+        rounds may render (:attr:`Plan.most_batches`), and for a plan from the image means alone
+        the quantile they were read at (:attr:`Plan.means_quantile`) and the seconds a budget fits
+        for it (:attr:`Plan.room_seconds`; else None)."""
         out = {}
         for c in self.live:
             p = self.plans.get(c.key)
@@ -269,7 +270,7 @@ class _Run:
                            "pixel_tests_would_need_spp": p.pixel_spp or None,
                            "replanned_batches": self.replanned.get(c.key), "most_batches": p.most_batches,
                            "room_seconds": self.predicted_seconds(c, room=True) if p.room_seconds is not None
-                           else None,
+                           else None, "means_quantile": p.means_quantile,
                            "predicted_seconds": seconds, "limit_spp": p.limit_spp,
                            "planned_over_limit": p.batches * p.spp / p.limit_spp if 0 < p.limit_spp < math.inf
                            else None}
@@ -281,7 +282,7 @@ class _Run:
         plan's); ours, from one batch at the planned spp (``--plan``'s timing batch, or the first
         main batch where a budget probed it); None where neither was rendered. ``overhead``: the
         harness's own seconds per batch (:meth:`overhead_per_batch`), added per batch rendered.
-        ``room``: a plan from the image means' median counts its bound plan's seconds instead
+        ``room``: a plan from the image means alone counts its bound plan's seconds instead
         (:attr:`Plan.room_seconds`: what a budget fits)."""
         p = self.plans[c.key]
         if c.spec.adapter.capabilities.cost == "measured":
@@ -324,7 +325,7 @@ class _Run:
         """Which planned cases ``budget`` wall seconds can verify at the target, with ``spent``
         seconds gone (the references, the pilots, the probe) and ``overhead`` harness seconds per
         batch (:func:`~harness.suite.plan.fit_budget`: cases judged together kept or left out
-        together, cheapest first, over the runner's processes; a plan from the image means' median
+        together, cheapest first, over the runner's processes; a plan from the image means alone
         at its bound plan's seconds, :attr:`Plan.room_seconds`). The rest become SKIP rows saying
         what they would need; no case gets fewer samples than its plan. The choice is written to
         ``saved`` and read back from it by a resumed run (whose reused batches take no time), so
@@ -499,7 +500,7 @@ class _Run:
         """After a case's planned batches: if the spread of its batch means is wider than its plan
         expected, so that a bias test could not see the target at threshold ``a``, more main
         batches at its spp, in rounds, up to its plan's most (:attr:`Plan.most_batches`: EXTEND_MAX x
-        its batches, or for a plan from the image means' median the bound plan's EXTEND_MAX x; the
+        its batches, or for a plan from the image means alone the bound plan's EXTEND_MAX x; the
         rule reads the spread and the shape of the batch means, never their mean: the test's level
         stays within a few percent, docs/calibration.md; see plan.py). A
         case that could not see the target even at that many still gets them: the

@@ -84,13 +84,16 @@ def test_an_exact_contestant_gets_a_note_not_an_empty_curve(store):
     assert "exact (zero variance, not plotted): brdf" in page
 
 
-def test_the_plan_table_says_where_the_precision_rounds_may_take_a_median_plan():
-    """The report's plan table: a case planned at its pilot's image means' median (most_batches
-    above EXTEND_MAX x its batches) says how far its precision rounds may go; the others do not."""
+def test_the_plan_table_says_where_the_precision_rounds_may_take_a_plan_from_the_image_means():
+    """The report's plan table: a case planned from its pilot's image means alone (most_batches
+    above EXTEND_MAX x its batches) says how far its precision rounds may go and where its pilot
+    was read (the median, or below it: ``means_quantile``); the others do not."""
     from reports.html import _plans
     plan = {"batches": 24, "spp": 100, "set_by": "image-mean", "planned_over_limit": 1.2}
-    res = {"results": [], "plans": {"a / cmd:x": {**plan, "most_batches": 215},
-                                    "b / reference:light": {**plan, "most_batches": 96}}}
+    res = {"results": [], "plans": {"a / cmd:x": {**plan, "most_batches": 215, "means_quantile": 0.5},
+                                    "c / cmd:y": {**plan, "most_batches": 380, "means_quantile": 0.85},
+                                    "b / reference:light": {**plan, "most_batches": 96, "means_quantile": None}}}
     rows = _plans(res).split("<tr>")
-    a, b = (next(r for r in rows if name in r) for name in ("a / cmd:x", "b / reference:light"))
+    a, c, b = (next(r for r in rows if name in r) for name in ("a / cmd:x", "c / cmd:y", "b / reference:light"))
     assert "up to 215 batches if its spread is wider (planned at the pilot's median)" in a and "up to" not in b
+    assert "up to 380 batches if its spread is wider (planned low, at the pilot's 85% lower bound)" in c

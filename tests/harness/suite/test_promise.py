@@ -376,9 +376,10 @@ def test_the_pilot_combines_the_channels_with_their_correlation(rho):
 def test_an_images_only_pilot_reads_each_pixels_spread_where_pixels_are_independent():
     """A renderer that reports images only (no moments): with independent pixels its pilot is
     planned from each pixel's spread over the 8 batches (P x 7 degrees of freedom: within 10% of
-    the truth here), else from the 8 image means (7 degrees of freedom): their median-unbiased
-    variance where precision rounds follow (MEANS_QUANTILE, 1.10x the estimate), their 90% upper
-    bound where none do (MEANS_UCB, 2.5x the variance on average)."""
+    the truth here), else from the 8 image means (7 degrees of freedom): read low where precision
+    rounds follow (MEANS_QUANTILE, 0.65x the estimate), their 90% upper bound where none do
+    (MEANS_UCB, 2.5x the variance on average), their median-unbiased variance by default (1.10x
+    the estimate: ``furnace bench``'s prediction)."""
     from harness.suite.plan import MEANS_QUANTILE, MEANS_UCB, chi2_ppf, pilot_variance
     rng = np.random.default_rng(11)
     n, spp, side, v = 8, 8, 12, 2.0
@@ -391,24 +392,26 @@ def test_an_images_only_pilot_reads_each_pixels_spread_where_pixels_are_independ
     g = (means.sum(axis=(1, 2)) - 1.0).mean(axis=1)          # the image-mean statistic per batch
     ucb = float(np.var(g, ddof=1) * spp) * (n - 1) / float(chi2_ppf(MEANS_UCB, n - 1))
     assert pilot_variance(pilot, ref, quantile=MEANS_UCB) == pytest.approx(ucb, rel=1e-9)
-    median = float(np.var(g, ddof=1) * spp) * (n - 1) / float(chi2_ppf(MEANS_QUANTILE, n - 1))
+    median = float(np.var(g, ddof=1) * spp) * (n - 1) / float(chi2_ppf(0.5, n - 1))
     assert pilot_variance(pilot, ref) == pytest.approx(median, rel=1e-9)
     assert 2.2 < ucb / median < 2.3
+    low = float(np.var(g, ddof=1) * spp) * (n - 1) / float(chi2_ppf(MEANS_QUANTILE, n - 1))
+    assert pilot_variance(pilot, ref, quantile=MEANS_QUANTILE) == pytest.approx(low, rel=1e-9)
+    assert 0.6 < low / float(np.var(g, ddof=1) * spp) < 0.7
 
 
-def test_an_undeclared_images_only_renderer_is_planned_at_the_median_its_rounds_capped_at_the_bound():
+def test_an_undeclared_images_only_renderer_is_planned_low_its_rounds_capped_at_the_bound():
     """A renderer that reports images only and does not declare independent pixels (a ``cmd:``
-    renderer without the flag): each run draws its 8-batch pilot, plans from the image means'
-    median (MEANS_QUANTILE), renders, and adds precision rounds (the spread only) up to the bound's
-    cap (EXTEND_MAX x the samples the 90% bound would plan). Over 2000 runs: samples per verdict
-    median below 1.5x n* (1.27x here; planned at the bound, 2.31x, which this fails); a bias at
-    the target rejected at the Holm threshold in >= 97% of 1000 runs (99.6%); the detectable bias
-    left above the target (INCONCLUSIVE) in at most 0.6% of correct runs (none here; 0.14% over
-    400,000 runs of benchmarks/means_plan_rule.py; a cap of EXTEND_MAX x the median's own plan,
-    planted, leaves 1.9% here); and a correct case rejected at a = 0.05 in at most 5% of 4000 runs
-    plus three binomial sd (5.35% here, 5.11% over 200,000 runs: the precision rounds' few percent,
-    docs/calibration.md; a rule that reads the mean breaks the bound: 21.9%). Run with 130 other
-    seeds, the test failed once (seed 120: 6.48% at a = 0.05, 3.9 sd above the rounds' 5.11%)."""
+    renderer without the flag), its cost counted in samples: each run draws its 8-batch pilot,
+    plans from the image means read low (MEANS_QUANTILE: chi2_{0.85, 7}),
+    renders, and adds precision rounds (the spread only) up to the bound's cap (EXTEND_MAX x the
+    samples the 90% bound would plan). Over 2000 runs: samples per verdict median below 1.2x n*
+    (1.14x here; planned at the median, 1.28x, and at the bound, 2.31x, which this fails); a bias
+    at the target rejected at the Holm threshold in >= 97% of 1000 runs (99.1%); the detectable
+    bias left above the target (INCONCLUSIVE) in at most 0.6% of correct runs (0.15% here; a cap
+    of EXTEND_MAX x the low plan's own, planted, leaves 7%); and a correct case rejected at
+    a = 0.05 in at most 5% of 4000 runs plus three binomial sd (5.25% here: the precision rounds'
+    few percent, docs/calibration.md; a rule that reads the mean breaks the bound: 25.7%)."""
     from harness.stats.distributions import norm_isf, t_sf
     var, target = 0.05, 0.01            # (n* = 18,000 samples: within the quick profile's cap at the bound too)
     case = Case("open-furnace-diffuse", "cmd:true {output}", ("unbiased",), 1)
@@ -450,10 +453,10 @@ def test_an_undeclared_images_only_renderer_is_planned_at_the_median_its_rounds_
         return float(np.mean([detectable_bias(g.std(ddof=1) / math.sqrt(len(g)), len(g) - 1, a) > target
                               for g, _ in rs]))
     rs = runs(2000, a)
-    assert used(rs) < 1.5, used(rs)
+    assert used(rs) < 1.2, used(rs)
     assert unreached(rs) <= 0.006, unreached(rs)
     assert used(runs(200, a, bounded=True)) > 2.0            # the bound's plan: its margin in every case
-    assert unreached(runs(2000, a, own_cap=True)) > 0.008    # the cap of the median's own plan
+    assert unreached(runs(2000, a, own_cap=True)) > 0.008    # the cap of the low plan's own batches
     power = np.mean([rejects(g, a) for g, _ in runs(1000, a, bias=target)])
     assert power >= 0.97, power
     a = 0.05
@@ -635,14 +638,51 @@ def test_batches_to_reach_finds_the_count_trying_each_in_turn_would():
     assert seen == {"none", "first", "later"}
 
 
-def test_a_plan_at_the_median_keeps_its_bounds_seconds_as_a_budgets_room():
+def test_reading_an_undeclared_pilot_low_saves_samples_and_costs_batches(monkeypatch):
+    """The price of MEANS_QUANTILE, as its docstring states it: the plan reads the pilot's image
+    means low and the precision rounds add batches at its spp. Over 2000 runs of one pilot, each
+    with a true variance drawn as the pilot allows it ((n - 1) s^2 / chi2_{n-1}), and the suite's
+    rounds, the plan at 0.85 against the one at the median (0.5): with samples the whole cost it
+    takes 0.91x the seconds; with a 0.5 s start-up per call and 1e-6 s a sample (a process that
+    loads for each batch) it takes 1.44x, its rounds ending at more batches."""
+    from types import SimpleNamespace
+
+    import harness.suite.plan as P
+    case = Case("open-furnace-diffuse", "cmd:true {output}", ("unbiased",), 1)
+    a, target = 0.01 / 50, 0.01
+    rng = np.random.default_rng(8)
+    seconds, low = {}, P.MEANS_QUANTILE
+    for cost in ((0.0, 1e-4), (0.5, 1e-6)):
+        pilot = _Pilot(0.05, n=8, rng=np.random.default_rng(0), moments=False)
+        pilot.seconds = np.full(8, cost[0] + 8 * cost[1])
+        timing = SimpleNamespace(seconds=cost[0] + 32 * cost[1], spp=32)
+        ss = float(np.var(pilot.means[:, 0, 0, 0], ddof=1) * pilot.spp) * 7
+        for q in (0.5, low):
+            monkeypatch.setattr(P, "MEANS_QUANTILE", q)
+            p = plan_case(case, pilot, timing, _Ref(), PROFILES["quick"], a, target)
+            assert p.means_quantile == q
+            ends = []
+            for _ in range(2000):
+                sd = math.sqrt(ss / rng.chisquare(7) / p.spp)
+
+                def draw(k):
+                    return rng.normal(0, sd, k)
+                ends.append(len(_precision(draw(p.batches), draw, p, a, target)))
+            seconds[cost, q] = float(np.mean(ends)) * p.seconds / p.batches
+    assert seconds[(0.0, 1e-4), low] / seconds[(0.0, 1e-4), 0.5] < 0.95
+    assert seconds[(0.5, 1e-6), low] / seconds[(0.5, 1e-6), 0.5] > 1.3
+
+
+def test_a_plan_from_the_image_means_keeps_its_bounds_seconds_as_a_budgets_room():
     """A renderer that reports images only, undeclared, timed by its pilot and a timing batch: its
-    plan at the image means' median keeps the seconds of the plan their 90% bound would make
-    (``room_seconds``, 2.0-2.3x its own here: chi2_{0.5, 7} / chi2_{0.10, 7} = 2.24x the variance,
-    less the calls' overhead), and a budget's predicted seconds for it are those
+    plan from the image means (read low here: its samples cost more than its calls) keeps the
+    seconds of the plan their 90% bound would make (``room_seconds``: between 0.8x and 1x the ratio
+    of the two variances, chi2_{q, 7} / chi2_{0.10, 7}, times its own seconds, the calls' overhead
+    being the difference), and a budget's predicted seconds for it are those
     (``_Run.predicted_seconds(room=True)``); without ``room`` they are the plan's own."""
     from types import SimpleNamespace
 
+    from harness.suite.plan import MEANS_UCB, chi2_ppf
     from harness.suite.run import _Run
     case = Case("open-furnace-diffuse", "cmd:true {output}", ("unbiased",), 1)
     rng = np.random.default_rng(4)
@@ -652,7 +692,8 @@ def test_a_plan_at_the_median_keeps_its_bounds_seconds_as_a_budgets_room():
     p = plan_case(case, pilot, timing, _Ref(), PROFILES["quick"], 0.01 / 50, 0.01)
     b = plan_case(case, pilot, timing, _Ref(), PROFILES["quick"], 0.01 / 50, 0.01, bounded=True)
     assert b.room_seconds is None and p.room_seconds == pytest.approx(b.seconds, rel=1e-12)
-    assert 2.0 < p.room_seconds / p.seconds < 2.3, (p, b)
+    ratio = float(chi2_ppf(p.means_quantile, 7) / chi2_ppf(MEANS_UCB, 7))
+    assert p.means_quantile > 0.5 and 0.8 * ratio < p.room_seconds / p.seconds <= ratio, (p, b)
     run = SimpleNamespace(plans={case.key: p})
     assert _Run.predicted_seconds(run, case, room=True) == pytest.approx(p.room_seconds, rel=1e-12)
     assert _Run.predicted_seconds(run, case) == pytest.approx(p.seconds, rel=1e-12)
