@@ -177,10 +177,13 @@ def test_the_ladder_reaches_the_error_it_times_where_a_render_there_is_cheap():
     # end to end: an open furnace's uniform sampling reaches 1% within the cap, so its time is measured
     # (a cap of 60 s a render, where 2 x 10^4 spp at 8 x 8 takes well under 1 s: the cap reads the time per
     # spp from two small pilots, whose difference a loaded machine can inflate many times; at a 1 s cap
-    # this machine shared with two other jobs, on 2026-12-24, sized the ladder by the budget instead)
+    # this machine shared with two other jobs, on 2026-12-24, sized the ladder by the budget instead; and
+    # a budget of 0.01 s, whose own top is the floor MIN_TOP at any speed: at 1 s a pilot of 0.5 ms or less
+    # (16 spp at 8 x 8) gives the budget a top of 4096 spp, above the error's 2414, and the label "by the
+    # budget"; the default tests failed so on 2026-12-24 evening, the machine shared with four other jobs)
     res = run_bench(BenchSettings(scenes=("open-furnace-diffuse",), specs=(RendererSpec.parse("reference:brdf"),
                                                                            RendererSpec.parse("reference:uniform")),
-                                  budget=1, rounds=3, size=8, mitsuba=False, workers=1, measure_cap=60.0))
+                                  budget=0.01, rounds=3, size=8, mitsuba=False, workers=1, measure_cap=60.0))
     brdf, uniform = res["scenes"][0]["contestants"]
     assert uniform["ladder_sized"] == "to its 1% error" and uniform["rungs"][-1]["rrmse"] < 0.01
     assert uniform["time_to_error"]["0.01"]["how"] == "interpolated"
