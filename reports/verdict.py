@@ -186,11 +186,12 @@ def means_plan_most(p: dict) -> int | None:
 
 def means_plan_words(p: dict) -> str:
     """Where a plan from the pilot's image means alone read them (:attr:`Plan.means_quantile`):
-    "at the pilot's median", or below it, "low, at the pilot's 85% lower bound"."""
+    "at the pilot's median", or below it, "low, at an 85% lower confidence bound of the pilot's
+    variance"."""
     q = p.get("means_quantile")
     if q is None or q <= 0.5:
         return "at the pilot's median"
-    return f"low, at the pilot's {q:.0%} lower bound"
+    return f"low, at an {q:.0%} lower confidence bound of the pilot's variance"
 
 
 def plan_lines(plan: dict, *, title: str) -> list:

@@ -96,4 +96,4 @@ def test_the_plan_table_says_where_the_precision_rounds_may_take_a_plan_from_the
     rows = _plans(res).split("<tr>")
     a, c, b = (next(r for r in rows if name in r) for name in ("a / cmd:x", "c / cmd:y", "b / reference:light"))
     assert "up to 215 batches if its spread is wider (planned at the pilot's median)" in a and "up to" not in b
-    assert "up to 380 batches if its spread is wider (planned low, at the pilot's 85% lower bound)" in c
+    assert "up to 380 batches if its spread is wider (planned low, at an 85% lower confidence bound of the pilot's variance)" in c
