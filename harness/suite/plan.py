@@ -69,8 +69,7 @@ from .registry import LEVELS, level_purpose, level_spp
 __all__ = ["Plan", "pilot_variance", "plan_case", "render_cost", "expected_rows", "batches_to_reach", "LEVELS",
            "level_purpose", "level_spp", "TIMING_FACTOR", "EXTEND_MAX", "LOOK_FRACTIONS", "PIXEL_FLOOR_MAX",
            "obf_spending", "look_batches", "needed_spp", "fit_budget", "budget_groups", "spread_variance",
-           "replan_batches", "MEANS_UCB", "MEANS_QUANTILE", "pixel_dof",
-           "POOLED_QUANTILE", "chi2_ratio"]
+           "replan_batches", "MEANS_UCB", "MEANS_QUANTILE", "pixel_dof", "POOLED_QUANTILE", "chi2_ratio"]
 
 TIMING_FACTOR = 4
 """The timing batch renders this many times the pilot's spp."""
@@ -190,9 +189,10 @@ class Plan:
     extend: float = EXTEND_MAX
     """The precision rounds render at most this many times ``batches`` (:attr:`most_batches`):
     EXTEND_MAX, or for a plan from the image means alone (:attr:`means_quantile`) EXTEND_MAX x the
-    samples the means' 90% bound would have planned, in batches at this plan's spp (about 2.24 x
-    EXTEND_MAX at eight pilot batches and the median; EXTEND_MAX where both plans are at the
-    profile's cap), so that the rounds' cap is the bound's."""
+    samples the means' 90% bound would have planned, in batches at this plan's spp (about
+    chi2_{0.85, 7} / chi2_{0.10, 7} = 3.8 x EXTEND_MAX at eight pilot batches where both plans
+    choose one batch count; EXTEND_MAX where both are at the profile's cap), so that the rounds'
+    cap is the bound's."""
 
     room_seconds: float | None = None
     """For a plan from the image means alone (:attr:`means_quantile`): the predicted seconds of the

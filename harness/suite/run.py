@@ -243,7 +243,7 @@ class _Run:
                         if c.key in self.plans and self.plans[c.key].room_seconds is not None})
         if self.budgeted and roomy:
             self.notes.append(f"--budget: {', '.join(roomy)} (images only, pixels not declared independent) planned "
-                              "from the pilot's image means at their median or below it and fitted into the budget at the seconds "
+                              "from the pilot's image means read low and fitted into the budget at the seconds "
                               "of their 90% upper bound's plan: room for the precision rounds that catch a pilot that "
                               "under-read the variance, which the budget's clock would otherwise cut")
         for c in self.live:
