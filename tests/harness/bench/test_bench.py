@@ -180,7 +180,7 @@ def test_the_ladder_reaches_the_error_it_times_where_a_render_there_is_cheap():
     # this machine shared with two other jobs, on 2026-12-24, sized the ladder by the budget instead; and
     # a budget of 0.01 s, whose own top is the floor MIN_TOP at any speed: at 1 s a pilot of 0.5 ms or less
     # (16 spp at 8 x 8) gives the budget a top of 4096 spp, above the error's 2414, and the label "by the
-    # budget"; the default tests failed so on 2026-12-24 evening, the machine shared with four other jobs)
+    # budget"; the default tests failed so on 2026-12-24 evening, the machine shared with five other jobs)
     res = run_bench(BenchSettings(scenes=("open-furnace-diffuse",), specs=(RendererSpec.parse("reference:brdf"),
                                                                            RendererSpec.parse("reference:uniform")),
                                   budget=0.01, rounds=3, size=8, mitsuba=False, workers=1, measure_cap=60.0))
