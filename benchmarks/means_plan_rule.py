@@ -30,6 +30,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 from harness.stats.distributions import norm_isf, t_sf  # noqa: E402
 from harness.stats.power import detectable_bias  # noqa: E402
+from harness.suite import plan as P  # noqa: E402
 from harness.suite.cases import PROFILES, Case, Profile  # noqa: E402
 from harness.suite.plan import EXTEND_MAX, batches_to_reach, plan_case  # noqa: E402
 from harness.suite.run import PRECISION_ROUNDS  # noqa: E402
@@ -91,7 +92,6 @@ def main():
                     "(default: the suite's MEANS_QUANTILE)")
     a = ap.parse_args()
     if a.quantile is not None:
-        import harness.suite.plan as P
         P.MEANS_QUANTILE = a.quantile
     prof = PROFILES["quick"]
     if a.batches:
@@ -99,7 +99,6 @@ def main():
     for bounded in (False, True):
         t0 = time.perf_counter()
         r = simulate(a.runs, a.alpha, a.bias, a.seed, bounded, a.own_cap, prof)
-        import harness.suite.plan as P
         name = "90% bound" if bounded else f"q = {P.MEANS_QUANTILE:g}" + (" (own cap)" if a.own_cap else "")
         print(f"{name:18s} alpha {a.alpha:g} bias {a.bias:g} runs {a.runs}: rejected {r['rejected']:.4g} "
               f"+- {r['se']:.2g}, inconclusive {r['inconclusive']:.3%}, at the cap {r['at cap']:.3%}, samples / n* "

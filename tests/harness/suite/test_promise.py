@@ -406,12 +406,12 @@ def test_an_undeclared_images_only_renderer_is_planned_low_its_rounds_capped_at_
     plans from the image means read low (MEANS_QUANTILE: chi2_{0.85, 7}),
     renders, and adds precision rounds (the spread only) up to the bound's cap (EXTEND_MAX x the
     samples the 90% bound would plan). Over 2000 runs: samples per verdict median below 1.2x n*
-    (1.14x here; planned at the median, 1.28x, and at the bound, 2.31x, which this fails); a bias
-    at the target rejected at the Holm threshold in >= 97% of 1000 runs (99.1%); the detectable
+    (1.14x here; planned at the median, 1.28x, and at the bound, 2.48x, which this fails); a bias
+    at the target rejected at the Holm threshold in >= 97% of 1000 runs (99.5%); the detectable
     bias left above the target (INCONCLUSIVE) in at most 0.6% of correct runs (0.15% here; a cap
     of EXTEND_MAX x the low plan's own, planted, leaves 7%); and a correct case rejected at
     a = 0.05 in at most 5% of 4000 runs plus three binomial sd (5.25% here: the precision rounds'
-    few percent, docs/calibration.md; a rule that reads the mean breaks the bound: 25.7%)."""
+    few percent, docs/calibration.md; a rule that reads the mean breaks the bound: 26.4%)."""
     from harness.stats.distributions import norm_isf, t_sf
     var, target = 0.05, 0.01            # (n* = 18,000 samples: within the quick profile's cap at the bound too)
     case = Case("open-furnace-diffuse", "cmd:true {output}", ("unbiased",), 1)
@@ -429,16 +429,16 @@ def test_an_undeclared_images_only_renderer_is_planned_low_its_rounds_capped_at_
             assert not p.capped
             if own_cap:
                 p = replace(p, extend=EXTEND_MAX)
+            if not peek:
+                out.append((_rounds(rng, p, var, a, target, bias=bias), p.spp))
+                continue
             sd = math.sqrt(var / p.spp)
 
             def draw(k):
                 return bias + rng.normal(0, sd, k)
             g = draw(p.batches)
-            if peek:                # more batches while the test does not reject: reads the mean
-                while not rejects(g, a) and len(g) < p.most_batches:
-                    g = np.concatenate([g, draw(max(1, p.batches // 2))])
-            else:
-                g = _precision(g, draw, p, a, target)
+            while not rejects(g, a) and len(g) < p.most_batches:    # more batches while the test
+                g = np.concatenate([g, draw(max(1, p.batches // 2))])  # does not reject: reads the mean
             out.append((g, p.spp))
         return out
 
@@ -661,13 +661,7 @@ def test_reading_an_undeclared_pilot_low_saves_samples_and_costs_batches(monkeyp
             monkeypatch.setattr(P, "MEANS_QUANTILE", q)
             p = plan_case(case, pilot, timing, _Ref(), PROFILES["quick"], a, target)
             assert p.means_quantile == q
-            ends = []
-            for _ in range(2000):
-                sd = math.sqrt(ss / rng.chisquare(7) / p.spp)
-
-                def draw(k):
-                    return rng.normal(0, sd, k)
-                ends.append(len(_precision(draw(p.batches), draw, p, a, target)))
+            ends = [len(_rounds(rng, p, ss / rng.chisquare(7), a, target)) for _ in range(2000)]
             seconds[cost, q] = float(np.mean(ends)) * p.seconds / p.batches
     assert seconds[(0.0, 1e-4), low] / seconds[(0.0, 1e-4), 0.5] < 0.95
     assert seconds[(0.5, 1e-6), low] / seconds[(0.5, 1e-6), 0.5] > 1.3
