@@ -1,0 +1,79 @@
+"""The C allocator's thresholds while the reference tracer runs: freed arrays are reused,
+not returned to the operating system and faulted in again.
+
+A NumPy tracer allocates and frees arrays of 0.1-8 MB many times a render: every
+temporary row of a pool of 2^15 paths, the pool itself at each admission and
+compaction, the per-pixel sums and the output images. glibc's ``malloc`` serves
+blocks above its mmap threshold (128 KB, raised by its own rule to the size of
+the largest block freed) with fresh pages from the operating system, and gives
+the top of its heap back once more than twice that is free there. Either way the
+next array of that size is new memory, and each of its 4 KB pages costs a page
+fault on first touch (1-2 microseconds in this project's virtual machine).
+Measured on a 256 x 256 x 16 spp render, one process, the median of 7 renders
+(2026-12-24):
+
+| scene, dtype | page faults a render | ms a render, default -> raised |
+|---|---|---|
+| plane under a sphere light, float32 | 5712 -> 1 | 48.5 -> 37.6 |
+| plane under a sphere light, float64 | 4023 -> 0 | 68.7 -> 54.1 |
+| closed furnace, float32 | 2671 -> 0 | 122.6 -> 116.2 |
+| closed furnace, float64 | 4071 -> 0 | 188.5 -> 177.9 |
+
+So on first use the tracer raises glibc's mmap threshold to ``MMAP_THRESHOLD``
+(blocks below it come from the heap and are reused) and its trim threshold to
+``TRIM_THRESHOLD`` (up to that much free memory stays with the process). This is
+a setting of the whole process, as an allocator's cache is (Mitsuba's Dr.Jit
+keeps one of its own for the same reason); it changes where arrays live, never
+what is computed: renders are bit for bit the same with it and without it
+(``tests/estimators/test_memory.py``). It does nothing off glibc, and
+``FURNACE_MALLOC=system`` in the environment leaves the allocator as it is.
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+import sys
+import threading
+
+__all__ = ["keep_freed_memory", "MMAP_THRESHOLD", "TRIM_THRESHOLD", "ENV"]
+
+MMAP_THRESHOLD = 32 << 20
+"""Blocks below this many bytes come from the heap (glibc's ``M_MMAP_THRESHOLD``); the
+tracer's largest arrays, a window's output and a 256 x 256 image's sums, are 2-8 MB."""
+
+TRIM_THRESHOLD = 128 << 20
+"""Free memory at the top of the heap kept before any is returned (``M_TRIM_THRESHOLD``)."""
+
+ENV = "FURNACE_MALLOC"
+"""``FURNACE_MALLOC=system``: leave the C allocator's settings alone."""
+
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3          # glibc's malloc.h
+_lock = threading.Lock()
+_state: str | None = None
+
+
+def keep_freed_memory() -> str:
+    """Raises glibc's mmap and trim thresholds once per process; returns what was done:
+    ``"raised"``, ``"system"`` (``FURNACE_MALLOC=system``) or ``"unavailable"`` (not glibc)."""
+    global _state
+    if _state is not None:
+        return _state
+    with _lock:
+        if _state is None:
+            _state = _apply()
+    return _state
+
+
+def _apply() -> str:
+    if os.environ.get(ENV, "").strip().lower() == "system":
+        return "system"
+    if not sys.platform.startswith("linux"):
+        return "unavailable"
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return "unavailable"
+    mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
+    ok = mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD) == 1 and mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD) == 1
+    return "raised" if ok else "unavailable"
