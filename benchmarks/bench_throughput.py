@@ -28,6 +28,7 @@ ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 sys.path.insert(0, ROOT)
 
 import analytic_scenes as A  # noqa: E402
+from estimators.memory import keep_freed_memory  # noqa: E402
 from harness.renderers.reference import ReferenceRenderer  # noqa: E402
 
 SCENES = {"A: closed furnace rho 0.5": "closed-furnace-0.5", "B: plane under a sphere light": "sphere-light-plane"}
@@ -84,7 +85,7 @@ def _ours(args):
     scene_name, size, spp, seed, dtype = args
     s = A.get(scene_name).scene(size, size)
     b = ReferenceRenderer("mis-power", dtype=dtype).render(s, spp, seed)
-    return b.seconds, b.meta["kernel"]
+    return b.seconds, b.meta["kernel"], keep_freed_memory()
 
 
 def ours(ex, workers, scene_name, size, spp, dtype, seed):
@@ -92,7 +93,7 @@ def ours(ex, workers, scene_name, size, spp, dtype, seed):
     per = max(1, spp // workers)
     t0 = time.perf_counter()
     out = list(ex.map(_ours, [(scene_name, size, per, seed + k, dtype) for k in range(workers)]))
-    return size * size * per * workers / (time.perf_counter() - t0), out[0][1]
+    return size * size * per * workers / (time.perf_counter() - t0), out[0][1], out[0][2]
 
 
 def paired(x, y):
@@ -125,7 +126,7 @@ def main():
                     names[v] = f"Mitsuba {m.variant or v}"
                 for dt in ("float64", "float32"):
                     time.sleep(SETTLE)
-                    x, kernel = ours(ex, a.workers, name, a.size, a.spp, dt, 1000 * r)
+                    x, kernel, allocator = ours(ex, a.workers, name, a.size, a.spp, dt, 1000 * r)
                     rates.setdefault(dt, []).append(x)
                     names[dt] = f"reference mis-power {dt} ({kernel})"
             med = {k: (statistics.median(v) if None not in v else None) for k, v in rates.items()}
@@ -139,6 +140,7 @@ def main():
                 print(f"{label:31s} {names[k]:32s} {med[k] / 1e6:9.3f} {rng:>13s} {r1:>8s} {r2:>9s}")
             for m in mits.values():
                 m.close()
+    print(f"reference tracer's allocator thresholds: {allocator} (estimators.memory; FURNACE_MALLOC=system leaves them)")
 
 
 if __name__ == "__main__":

@@ -8,16 +8,19 @@ blocks above its mmap threshold (128 KB, raised by its own rule to the size of
 the largest block freed) with fresh pages from the operating system, and gives
 the top of its heap back once more than twice that is free there. Either way the
 next array of that size is new memory, and each of its 4 KB pages costs a page
-fault on first touch (1-2 microseconds in this project's virtual machine).
-Measured on a 256 x 256 x 16 spp render, one process, the median of 7 renders
-(2026-12-24):
+fault on first touch. Measured on 256 x 256 x 16 spp renders of the benchmark's
+scenes (``mis-power``), 2026-12-24: one process, the median over three processes
+of each one's median of 7 renders; and two processes side by side, the median of
+9 paired rounds (``benchmarks/bench_throughput.py``'s setting):
 
-| scene, dtype | page faults a render | ms a render, default -> raised |
-|---|---|---|
-| plane under a sphere light, float32 | 5712 -> 1 | 48.5 -> 37.6 |
-| plane under a sphere light, float64 | 4023 -> 0 | 68.7 -> 54.1 |
-| closed furnace, float32 | 2671 -> 0 | 122.6 -> 116.2 |
-| closed furnace, float64 | 4071 -> 0 | 188.5 -> 177.9 |
+| scene, dtype | page faults a render | ms a render, left alone -> raised | two processes, raised / left alone |
+|---|---|---|---|
+| closed furnace, float32 | 2924 -> 19 | 152.2 -> 143.2 | 1.00x |
+| closed furnace, float64 | 5796-6234 -> 0-1 | 236.0 -> 224.6 | 1.03x |
+| plane under a sphere light, float32 | 5687 -> 1 | 59.8 -> 47.5 | 1.15x |
+| plane under a sphere light, float64 | 4080-4299 -> 0 | 79.4 -> 68.6 | 1.14x |
+
+(2-3 microseconds a fault in this project's virtual machine.)
 
 So on first use the tracer raises glibc's mmap threshold to ``MMAP_THRESHOLD``
 (blocks below it come from the heap and are reused) and its trim threshold to
