@@ -85,7 +85,7 @@ def _ours(args):
     scene_name, size, spp, seed, dtype = args
     s = A.get(scene_name).scene(size, size)
     b = ReferenceRenderer("mis-power", dtype=dtype).render(s, spp, seed)
-    return b.seconds, b.meta["kernel"], keep_freed_memory()
+    return b.seconds, b.meta["kernel"], keep_freed_memory()     # (the state the initializer left)
 
 
 def ours(ex, workers, scene_name, size, spp, dtype, seed):
@@ -112,7 +112,8 @@ def main():
     print(f"{a.size}x{a.size}, {a.spp} spp, median of {a.rounds} interleaved rounds; "
           f"reference tracer with {a.workers} processes")
     print(f"{'scene':31s} {'renderer':32s} {'Mpaths/s':>9s} {'range':>13s} {'vs llvm':>8s} {'vs scalar':>9s}")
-    with ProcessPoolExecutor(a.workers) as ex:
+    # the workers keep freed arrays for reuse, as the furnace command's processes do (estimators.memory)
+    with ProcessPoolExecutor(a.workers, initializer=keep_freed_memory) as ex:
         for label, name in SCENES.items():
             list(ex.map(_ours, [(name, 16, 1, 0, dt) for dt in ("float64", "float32") for _ in range(a.workers)]))
             mits = {v: Mitsuba(name, a.size, a.spp, v) for v in ("llvm_ad_rgb", "scalar_rgb")}

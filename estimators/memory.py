@@ -1,5 +1,5 @@
-"""The C allocator's thresholds while the reference tracer runs: freed arrays are reused,
-not returned to the operating system and faulted in again.
+"""The C allocator's thresholds in furnace's processes: freed arrays are reused, not returned
+to the operating system and faulted in again.
 
 A NumPy tracer allocates and frees arrays of 0.1-8 MB many times a render: every
 temporary row of a pool of 2^15 paths, the pool itself at each admission and
@@ -22,14 +22,18 @@ of each one's median of 7 renders; and two processes side by side, the median of
 
 (2-3 microseconds a fault in this project's virtual machine.)
 
-So on first use the tracer raises glibc's mmap threshold to ``MMAP_THRESHOLD``
-(blocks below it come from the heap and are reused) and its trim threshold to
-``TRIM_THRESHOLD`` (up to that much free memory stays with the process). This is
-a setting of the whole process, as an allocator's cache is (Mitsuba's Dr.Jit
-keeps one of its own for the same reason); it changes where arrays live, never
-what is computed: renders are bit for bit the same with it and without it
+So the ``furnace`` command and its worker processes (``furnace.cli``,
+``harness.runner.default_signals``) call :func:`keep_freed_memory`, which raises
+glibc's mmap threshold to ``MMAP_THRESHOLD`` (blocks below it come from the heap
+and are reused) and its trim threshold to ``TRIM_THRESHOLD`` (up to that much free
+memory stays with the process). It is a setting of the whole process, as an
+allocator's cache is (Mitsuba's Dr.Jit keeps one of its own), so importing the
+tracer does not make it: a program that renders with the tracer from Python keeps
+its allocator as it is unless it calls this function (the throughput benchmark's
+workers call it, as furnace's own processes do). It changes where arrays live,
+never what is computed: renders are bit for bit the same with it and without it
 (``tests/estimators/test_memory.py``). It does nothing off glibc, and
-``FURNACE_MALLOC=system`` in the environment leaves the allocator as it is.
+``FURNACE_MALLOC=system`` in the environment declines it.
 """
 from __future__ import annotations
 

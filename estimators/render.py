@@ -16,7 +16,6 @@ from .config import ConfigError, EstimatorConfig
 from .fast import FastTracer, ineligible
 from . import sampling as S
 from .film import FilmRays
-from .memory import keep_freed_memory
 from .moments import add_moments
 from .tracer import PathTracer
 
@@ -114,7 +113,6 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
     seed). The general loop takes a window of ``cfg.chunk`` paths at a time;
     the fast kernel about ``WINDOW_CHUNKS`` chunks (whole pixels where spp
     allows), admitting paths into a pool of ``cfg.chunk`` live ones as others end."""
-    keep_freed_memory()
     tracer = tracer_for(scene, cfg)
     fast = isinstance(tracer, FastTracer)
     cam = scene.camera

@@ -194,6 +194,8 @@ def _main(argv) -> int:
         if not getattr(args, "command", None):
             parser.print_help()
             return EXIT_USAGE
+        from estimators.memory import keep_freed_memory
+        keep_freed_memory()             # the command's processes reuse freed arrays (its docstring)
         return int(args.func(args))
     except FurnaceError as e:
         if e.code in (EXIT_CODES["interrupted"], EXIT_CODES["terminated"]):

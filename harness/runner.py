@@ -97,11 +97,15 @@ def _render_task(task: Task, renderer=None):
 def default_signals() -> None:
     """A worker's initializer: SIGTERM back to its default (a worker forked from the CLI would
     inherit the handler that turns SIGTERM into an exception, and live on), and the worker dies
-    with the process that started it (killed with SIGKILL, that process could not end it)."""
+    with the process that started it (killed with SIGKILL, that process could not end it). It
+    also keeps freed arrays for reuse, as the ``furnace`` command does
+    (:func:`estimators.memory.keep_freed_memory`: a worker is a process of furnace's own)."""
     import signal
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     from .renderers.guard import die_with_parent
     die_with_parent()
+    from estimators.memory import keep_freed_memory
+    keep_freed_memory()
 
 
 def kill_pool(ex: ProcessPoolExecutor) -> None:

@@ -25,13 +25,14 @@ import analytic_scenes as A
 from estimators import get_variant
 from estimators.memory import keep_freed_memory
 from estimators.render import render_sums
+state = keep_freed_memory()        # "raised", or "system" under FURNACE_MALLOC=system
 out = {{}}
 for k, (s, v, dt) in enumerate({cases!r}):
     cfg = get_variant(v).replace(dtype=dt)
     s1, s2, s3, audit, truncated, kernel = render_sums(A.get(s).scene(64, 64), cfg, 8, 100 + k)
     out[f"{{k}}"] = np.stack([s1, s2, s3])
     out[f"{{k}}_meta"] = np.array([truncated, audit.nonfinite, kernel == "fast"])
-out["state"] = np.array([keep_freed_memory()])
+out["state"] = np.array([state])
 np.savez(sys.argv[1], **out)
 """
 
@@ -58,6 +59,30 @@ def test_renders_are_bit_identical_with_the_allocator_raised_and_left_alone(tmp_
         assert np.isfinite(a).all() and a[0].sum() > 0, case
         assert a.tobytes() == b.tobytes(), f"{case}: the renders differ where the allocator differs"
         assert (raised[f"{k}_meta"] == system[f"{k}_meta"]).all(), case
+
+
+_WHO = """
+import sys; sys.path.insert(0, {root!r})
+import estimators.memory as m
+{call}
+print(m._state)
+"""
+
+
+@pytest.mark.parametrize("call, want", [
+    ("from furnace.cli import main; main(['scenes'])", "raised"),                         # the command
+    ("from harness.runner import default_signals; default_signals()", "raised"),         # its workers
+    ("import analytic_scenes as A; from estimators import get_variant; from estimators.render import render_sums; "
+     "render_sums(A.get('sphere-light-plane').scene(8, 8), get_variant('mis-power'), 2, 0)", "None"),   # a library user
+])
+def test_furnaces_own_processes_raise_the_thresholds_and_a_program_using_the_tracer_does_not(call, want):
+    run = subprocess.run([sys.executable, "-c", _WHO.format(root=ROOT, call=call)], env={**os.environ, "FURNACE_MALLOC": ""},
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    got = run.stdout.split()[-1]
+    if got == "unavailable":
+        pytest.skip("not glibc")
+    assert got == want
 
 
 def test_the_setting_is_applied_once_and_can_be_declined():
