@@ -171,7 +171,14 @@ class Geometry:
         return tk, ok
 
     def normals(self, obj, p, k0):
-        """Geometric normals (3, n) at hit points p of objects obj (None: every path hit object k0)."""
+        """Geometric normals (3, n) at hit points p of objects obj (None: every path hit object k0).
+        Where every path hit one flat object the normal is one column (3, 1), which every use
+        broadcasts: no (3, n) block is written, and a dot product with it reads three rows, not six
+        (a caller that changes some paths' normals makes its own block first)."""
+        if obj is None:
+            sh = next(sh for sh in self.shapes if sh.obj == k0)
+            if sh.kind != "sphere":
+                return sh.n[:, None].copy()
         n = np.empty_like(p)
         for sh in self.shapes:
             k = sh.obj

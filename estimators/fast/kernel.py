@@ -413,6 +413,8 @@ class FastTracer:
         if not all_front and not self.chord:       # (chord mode: every cosine is >= 0)
             back = cos_o < 0
             if back.any():
+                if ng.shape[1] == 1:
+                    ng = np.repeat(ng, n, axis=1)     # one flat object's normal column: a block to turn
                 ng[:, back] *= -1.0
         # ---- Russian roulette applies from vertex rr_depth on
         rr_on = None
@@ -631,7 +633,7 @@ class FastTracer:
             shapes = [] if C.visibility_certain else self.geometry.occluders(li, k0)
             if shapes:
                 okk = np.flatnonzero(G > 0)
-                o = pg[:, okk] + ngg[:, okk] * self.eps
+                o = pg[:, okk] + (ngg if ngg.shape[1] == 1 else ngg[:, okk]) * self.eps
                 blocked = self.geometry.occluded(o, y[:, okk], shapes)
                 G[okk[blocked]] = 0.0
             contrib = sub(beta) * (sub(alb) * (self.emit[C.lights[li].obj][:, None] * S.INV_PI))
