@@ -22,8 +22,9 @@ of each one's median of 7 renders; and two processes side by side, the median of
 
 (2-3 microseconds a fault in this project's virtual machine.)
 
-So the ``furnace`` command and its worker processes (``furnace.cli``,
-``harness.runner.default_signals``) call :func:`keep_freed_memory`, which raises
+So the ``furnace`` command and its local pool's workers (``furnace.cli``, the
+initializer ``harness.runner.default_signals``; Dask's workers are left as they
+are) call :func:`keep_freed_memory`, which raises
 glibc's mmap threshold to ``MMAP_THRESHOLD`` (blocks below it come from the heap
 and are reused) and its trim threshold to ``TRIM_THRESHOLD`` (up to that much free
 memory stays with the process). It is a setting of the whole process, as an
