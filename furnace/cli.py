@@ -10,6 +10,7 @@ import textwrap
 import json
 import sys
 
+from estimators.memory import keep_freed_memory
 from harness.errors import EXIT_CODES, FurnaceError, interrupt_behind, interrupt_code
 
 from . import args as T
@@ -194,7 +195,6 @@ def _main(argv) -> int:
         if not getattr(args, "command", None):
             parser.print_help()
             return EXIT_USAGE
-        from estimators.memory import keep_freed_memory
         keep_freed_memory()             # the command's processes reuse freed arrays (its docstring)
         return int(args.func(args))
     except FurnaceError as e:
