@@ -41,7 +41,18 @@ class SampleAudit:
         """Audit the samples L (channels, n) of paths a .. a + n - 1 (numbered pixel by pixel);
         ``scale``: the fast kernel's one-channel L times its colour's largest channel (a column,
         one per row of L, where its rows are classes of different colours). Returns
-        which samples are finite (the caller zeroes the others)."""
+        which samples are finite (the caller zeroes the others), or None where all are.
+
+        First one minimum and one maximum per row (they propagate NaN): where every row's
+        least sample is >= 0 and its largest finite and within the threshold, there is
+        nothing to count, and the per-sample masks are not built (a third of the audit's
+        time on a render of the plane under a sphere light)."""
+        if L.shape[1]:
+            with np.errstate(invalid="ignore"):
+                lo, hi = L.min(axis=1), L.max(axis=1)
+                thr = self.threshold / np.asarray(scale, float).reshape(-1)
+                if (lo >= 0).all() and np.isfinite(hi).all() and (hi <= thr).all():
+                    return None
         fin = np.isfinite(L).all(axis=0)
         with np.errstate(invalid="ignore"):
             masks = {"nonfinite": ~fin, "negative": fin & (L < 0).any(axis=0),
@@ -163,7 +174,7 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
                 # class and L - that (exact; a non-finite L makes both rows non-finite, and the
                 # audit counts the path once; 15x faster than np.where)
                 L2 = np.empty((2, L.shape[1]), L.dtype)
-                np.multiply(L[0], tracer.path_class, out=L2[1])
+                np.multiply(L[0], tracer.path_class, out=L2[1])     # (path_class: 0.0 or 1.0)
                 np.subtract(L[0], L2[1], out=L2[0])
                 L = L2
         else:
@@ -172,7 +183,7 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
             L = tracer.trace(np.broadcast_to(origin, d.shape), d, rng).T
         finite = audit.add(L, a, spp, W, 1.0 if palette is None else
                            float(palette.max()) if len(palette) == 1 else palette.max(axis=1)[:, None])
-        if not finite.all():
+        if finite is not None and not finite.all():
             L[:, ~finite] = 0.0
         add_moments(sums, L, a, spp)
     if palette is not None:

@@ -193,7 +193,7 @@ class FastTracer:
         """Radiance of ``n_paths`` camera paths, in the kernel's dtype: (3, n_paths) channels,
         or with ``self.palette`` set one row (1, n_paths), to be multiplied by the colour of each
         path's class: ``palette[0]``, or with two classes ``palette[1]`` where ``path_class`` is
-        True (the camera ray hit the tinted surface) and ``palette[0]`` elsewhere.
+        1 (the camera ray hit the tinted surface) and ``palette[0]`` where it is 0.
 
         ``camera(a, b, rng, out)`` writes the unit directions (3, b - a) of paths a..b-1
         (all from the camera origin) into ``out`` and returns it. Paths are admitted ``cfg.chunk`` at a time
@@ -208,7 +208,9 @@ class FastTracer:
         the renderer counts and reports."""
         cfg, dt, nc = self.cfg, self.dt, self.nc
         self._out = np.zeros((nc, n_paths), dt)
-        self.path_class = np.zeros(n_paths, bool) if self.tinted >= 0 else None
+        # (the class as 0.0 or 1.0 in the kernel's dtype: render_sums multiplies by it, and a float
+        # product is 1.6x faster than one with a bool array, which is cast element by element)
+        self.path_class = np.zeros(n_paths, dt) if self.tinted >= 0 else None
         origin = np.asarray(self.C.scene.camera.origin, dt)[:, None]
         cap = cfg.chunk
         # state rows: 0-2 origin, 3-5 direction, then nc rows throughput, nc rows
@@ -331,7 +333,7 @@ class FastTracer:
             if only_cams:           # a fresh pool is paths i0 .. i0 + n - 1
                 np.equal(obj, self.tinted, out=self.path_class[self._idx[0]:self._idx[0] + n])
             else:
-                self.path_class[self._idx[camera_rays & (obj == self.tinted)]] = True
+                self.path_class[self._idx[camera_rays & (obj == self.tinted)]] = 1.0
         if obj is not None:
             miss = obj < 0
             if miss.any():

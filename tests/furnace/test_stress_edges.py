@@ -138,6 +138,41 @@ def test_sample_audit_counts_and_places_bad_samples():
     assert st.audit["counts"]["negative"] == 2 and st.audit["first"]["negative"]["seed"] == 11
 
 
+def _audit_by_masks(L, threshold, scale):
+    """What the audit counts, sample by sample (its definition, without its shortcut)."""
+    fin = np.isfinite(L).all(axis=0)
+    with np.errstate(invalid="ignore"):
+        return {"nonfinite": int((~fin).sum()), "negative": int((fin & (L < 0).any(axis=0)).sum()),
+                "huge": int((fin & (L > threshold / scale).any(axis=0)).sum())}, fin
+
+
+@pytest.mark.parametrize("threshold", [1e6, np.inf])
+def test_the_audits_shortcut_counts_what_its_masks_count(threshold):
+    # the audit first reads one minimum and one maximum per row and builds no masks where they are
+    # clean: over arrays with no, one or several bad samples of each kind (NaN, +-inf, negative,
+    # -0.0, huge, exactly the threshold), with one row or two scaled differently, its counts and
+    # finite mask are the masks' own
+    rng = np.random.default_rng(5)
+    bad = [np.nan, np.inf, -np.inf, -1e-3, -0.0, 2e6, 1e6, 0.0]
+    shortcut = 0
+    for trial in range(400):
+        rows = 1 + trial % 2
+        scale = 1.0 if rows == 1 else np.array([[1.0], [4.0]])
+        L = rng.random((rows, 64)).astype(np.float32 if trial % 3 else np.float64)
+        for _ in range(rng.integers(0, 3)):
+            L[rng.integers(rows), rng.integers(64)] = bad[rng.integers(len(bad))]
+        a = SampleAudit(threshold)
+        fin = a.add(L, a=0, spp=4, width=4, scale=scale)
+        want, want_fin = _audit_by_masks(L, threshold, scale)
+        assert a.counts == want, (trial, L)
+        if fin is None:
+            shortcut += 1
+            assert want_fin.all() and want == dict.fromkeys(want, 0)
+        else:
+            assert (fin == want_fin).all()
+    assert 100 < shortcut < 400                # both ways were taken
+
+
 def test_sample_range_fails_on_negative_samples_but_only_reports_negative_pixels():
     r = checks.sample_range_check(3, 0, 1000, 1e12, first_negative={"seed": 1, "row": 0, "col": 1, "sample": 2})
     assert not r.passed and "3 of 1000 samples negative" in r.message and "seed 1" in r.message
