@@ -29,7 +29,7 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 from harness.stats.distributions import norm_isf, t_sf  # noqa: E402
-from harness.stats.power import detectable_bias  # noqa: E402
+from harness.stats.power import detectable_bias, t_isf  # noqa: E402
 from harness.suite import plan as P  # noqa: E402
 from harness.suite.cases import PROFILES, Case, Profile  # noqa: E402
 from harness.suite.plan import EXTEND_MAX, batches_to_reach, plan_case  # noqa: E402
@@ -50,7 +50,8 @@ class _Pilot:
         self.seconds = np.full(n, 0.01)
 
 
-def simulate(runs: int, a: float, bias: float, seed: int, bounded: bool, own_cap: bool, prof: Profile) -> dict:
+def simulate(runs: int, a: float, bias: float, seed: int, bounded: bool, own_cap: bool, prof: Profile,
+             stein: bool = False) -> dict:
     rng = np.random.default_rng(seed)
     case = Case("open-furnace-diffuse", "cmd:true {output}", ("unbiased",), 1)
     k = float(norm_isf(a / 2) + norm_isf(0.01))
@@ -63,6 +64,21 @@ def simulate(runs: int, a: float, bias: float, seed: int, bounded: bool, own_cap
             p = replace(p, extend=EXTEND_MAX)
         sd = math.sqrt(1.0 / p.spp)
         g = rng.normal(bias * TARGET, sd, p.batches)
+        if stein:
+            # Stein's two stages: one round, sized from the planned batches' spread s1 on their
+            # B0 - 1 dof, and the test divides by s1 on B0 - 1 dof (exact for normal batch means)
+            B0, s1 = len(g), g.std(ddof=1)
+            q = float(t_isf(a / 2, B0 - 1) + t_isf(0.01, B0 - 1))
+            n = min(max(B0, math.ceil((q * s1 / TARGET) ** 2)), p.most_batches)
+            if n > B0:
+                g = np.concatenate([g, rng.normal(bias * TARGET, sd, n - B0)])
+            B = len(g)
+            r = 2 * float(t_sf(abs(g.mean() / (s1 / math.sqrt(B))), B0 - 1)) <= a
+            rejected += r
+            short += (not r) and detectable_bias(s1 / math.sqrt(B), B0 - 1, a) > TARGET
+            capped += B >= p.most_batches
+            used[i] = B * p.spp / n_star
+            continue
         for _ in range(PRECISION_ROUNDS):
             n = batches_to_reach(g.std(ddof=1), len(g), a, TARGET, p.most_batches)
             n = p.most_batches if n is None else n
@@ -88,6 +104,8 @@ def main():
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--batches", default=None, help="batch choices (default: the quick profile's)")
     ap.add_argument("--own-cap", action="store_true", help="cap the rounds at EXTEND_MAX x the plan's own batches")
+    ap.add_argument("--stein", action="store_true", help="Stein's two-stage test instead of the suite's rounds: one "
+                    "round sized from the planned batches' spread, the test dividing by it on their B0 - 1 dof")
     ap.add_argument("--quantile", type=float, default=None, help="read the image means at this chi2 quantile "
                     "(default: the suite's MEANS_QUANTILE)")
     a = ap.parse_args()
@@ -98,8 +116,9 @@ def main():
         prof = replace(prof, batch_choices_means=tuple(int(x) for x in a.batches.split(",")))
     for bounded in (False, True):
         t0 = time.perf_counter()
-        r = simulate(a.runs, a.alpha, a.bias, a.seed, bounded, a.own_cap, prof)
+        r = simulate(a.runs, a.alpha, a.bias, a.seed, bounded, a.own_cap, prof, a.stein)
         name = "90% bound" if bounded else f"q = {P.MEANS_QUANTILE:g}" + (" (own cap)" if a.own_cap else "")
+        name += " Stein" if a.stein else ""
         print(f"{name:18s} alpha {a.alpha:g} bias {a.bias:g} runs {a.runs}: rejected {r['rejected']:.4g} "
               f"+- {r['se']:.2g}, inconclusive {r['inconclusive']:.3%}, at the cap {r['at cap']:.3%}, samples / n* "
               f"median {r['samples/n* median']:.3f} mean {r['mean']:.3f} p90 {r['p90']:.3f} "
