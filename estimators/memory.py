@@ -1,7 +1,7 @@
 """The C allocator's thresholds in furnace's processes: freed arrays are reused, not returned
 to the operating system and faulted in again.
 
-A NumPy tracer allocates and frees arrays of 0.1-8 MB many times a render: every
+A NumPy tracer allocates and frees arrays of 0.1-13 MB many times a render: every
 temporary row of a pool of 2^15 paths, the pool itself at each admission and
 compaction, the per-pixel sums and the output images. glibc's ``malloc`` serves
 blocks above its mmap threshold (128 KB, raised by its own rule to the size of
@@ -47,7 +47,8 @@ __all__ = ["keep_freed_memory", "MMAP_THRESHOLD", "TRIM_THRESHOLD", "ENV"]
 
 MMAP_THRESHOLD = 32 << 20
 """Blocks below this many bytes come from the heap (glibc's ``M_MMAP_THRESHOLD``); the
-tracer's largest arrays, a window's output and a 256 x 256 image's sums, are 2-8 MB."""
+tracer's largest arrays, a window's output (2^19 paths: 2 MB for one float32 row, 13 MB for three
+float64 ones) and a 256 x 256 image's sums and moments (5 MB), are below it."""
 
 TRIM_THRESHOLD = 128 << 20
 """Free memory at the top of the heap kept before any is returned (``M_TRIM_THRESHOLD``)."""
