@@ -427,3 +427,27 @@ def test_enclosure_light_terms_equal_the_explicit_ones():
     # relative error ~ eps R^2 / |v|^2 <= 2.2e-10 for |v| > 1e-3 R; near-zero values to eps R^2
     for got, want in ((nv, nv2), (cyd, cyd2), (1 / inv2, d2)):
         np.testing.assert_allclose(got[far], want[far], rtol=1e-9, atol=1e-12 * R * R)
+
+
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+@pytest.mark.parametrize("scene_name", ["sphere-light-plane", "rect-lights-plane", "disk-light-plane"])
+def test_a_plane_seen_from_its_back_renders_bit_for_bit_as_from_its_front(scene_name, dtype):
+    # the plane's edges swapped turn its normal away from the camera: every hit on it is on its back,
+    # where a Lambertian surface's shading normal is turned towards the ray (the bounce's one-object
+    # normal, a (3, 1) column, becomes a block to turn), and every sample is the front's to the bit
+    # (the hit's t flips sign twice, the turned normal is the front's). Every hit here is on the
+    # back, so this sees a normal left unturned (planted: 6 of 6 fail), not one turned for every
+    # path where only some face away
+    from estimators.render import render_sums
+    s = A.get(scene_name).scene(16, 16)
+    back = dataclasses.replace(s, objects=tuple(
+        dataclasses.replace(o, shape=Rectangle(o.shape.corner, o.shape.edge1, o.shape.edge0))
+        if o.shape.kind == "rectangle" and o.emitter is None else o for o in s.objects))
+    assert any((o.shape.normal != p.shape.normal).any() for o, p in zip(s.objects, back.objects))
+    for v in ("mis-power", "uniform", "light"):
+        cfg = get_variant(v).replace(dtype=dtype)
+        front, behind = render_sums(s, cfg, 8, 3), render_sums(back, cfg, 8, 3)
+        assert front[5] == behind[5] == "fast"
+        assert front[0].sum() > 0
+        for a, b in zip(front[:3], behind[:3]):
+            assert a.tobytes() == b.tobytes(), (scene_name, v, dtype)
