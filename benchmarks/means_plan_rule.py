@@ -67,28 +67,24 @@ def simulate(runs: int, a: float, bias: float, seed: int, bounded: bool, own_cap
         if stein:
             # Stein's two stages: one round, sized from the planned batches' spread s1 on their
             # B0 - 1 dof, and the test divides by s1 on B0 - 1 dof (exact for normal batch means)
-            B0, s1 = len(g), g.std(ddof=1)
+            B0, s = len(g), g.std(ddof=1)
             q = float(t_isf(a / 2, B0 - 1) + t_isf(0.01, B0 - 1))
-            n = min(max(B0, math.ceil((q * s1 / TARGET) ** 2)), p.most_batches)
+            n = min(max(B0, math.ceil((q * s / TARGET) ** 2)), p.most_batches)
             if n > B0:
                 g = np.concatenate([g, rng.normal(bias * TARGET, sd, n - B0)])
-            B = len(g)
-            r = 2 * float(t_sf(abs(g.mean() / (s1 / math.sqrt(B))), B0 - 1)) <= a
-            rejected += r
-            short += (not r) and detectable_bias(s1 / math.sqrt(B), B0 - 1, a) > TARGET
-            capped += B >= p.most_batches
-            used[i] = B * p.spp / n_star
-            continue
-        for _ in range(PRECISION_ROUNDS):
-            n = batches_to_reach(g.std(ddof=1), len(g), a, TARGET, p.most_batches)
-            n = p.most_batches if n is None else n
-            if n <= len(g):
-                break
-            g = np.concatenate([g, rng.normal(bias * TARGET, sd, n - len(g))])
-        B, s = len(g), g.std(ddof=1)
-        r = 2 * float(t_sf(abs(g.mean() / (s / math.sqrt(B))), B - 1)) <= a
+            dof = B0 - 1
+        else:
+            for _ in range(PRECISION_ROUNDS):
+                n = batches_to_reach(g.std(ddof=1), len(g), a, TARGET, p.most_batches)
+                n = p.most_batches if n is None else n
+                if n <= len(g):
+                    break
+                g = np.concatenate([g, rng.normal(bias * TARGET, sd, n - len(g))])
+            s, dof = g.std(ddof=1), len(g) - 1
+        B = len(g)
+        r = 2 * float(t_sf(abs(g.mean() / (s / math.sqrt(B))), dof)) <= a
         rejected += r
-        short += (not r) and detectable_bias(s / math.sqrt(B), B - 1, a) > TARGET
+        short += (not r) and detectable_bias(s / math.sqrt(B), dof, a) > TARGET
         capped += B >= p.most_batches
         used[i] = B * p.spp / n_star
     return {"rejected": rejected / runs, "se": math.sqrt(max(rejected, 1) * (runs - rejected) / runs) / runs,

@@ -155,7 +155,9 @@ would: samples per verdict, median 2.42x n* at the bound, 1.26x at the median (q
 of 2026-12-24's first half), 1.12x here (benchmarks/means_plan_rule.py, 64 batches; tested in
 tests/harness/suite/test_promise.py; ``furnace validate`` of a ``cmd:`` renderer and a
 ``python:`` one: docs/calibration.md). The power at the target stays above 99% (99.4%); the
-level is a few percent above nominal, as wherever the precision rounds run. The price is
+level is above nominal, as wherever the precision rounds run, and here, where nearly every case
+runs them, by 1.13 +- 0.05 x at 1e-3 and at 1e-4 (Stein's two-stage test, exact, is simulated
+beside it in docs/calibration.md). The price is
 batches: the rounds add them at the plan's spp (the median run ends at 1.7x the median plan's
 batches), so where every render call costs a start-up and samples are nearly free, a case takes
 more seconds than at the median (1.44x simulated with a 0.5 s start-up and 1e-6 s a sample).

@@ -502,7 +502,8 @@ class _Run:
         batches at its spp, in rounds, up to its plan's most (:attr:`Plan.most_batches`: EXTEND_MAX x
         its batches, or for a plan from the image means alone the bound plan's EXTEND_MAX x; the
         rule reads the spread and the shape of the batch means, never their mean: the test's level
-        stays within a few percent, docs/calibration.md; see plan.py). A
+        stays within a few percent where few cases run rounds, and 1.13x nominal at Holm's
+        thresholds where nearly all do, docs/calibration.md; see plan.py). A
         case that could not see the target even at that many still gets them: the
         batches narrow an inconclusive verdict, and they calibrate it (giving them up, a correct
         renderer whose batch means are skewed, one lognormal factor per render, FAILed in 2 of 20
