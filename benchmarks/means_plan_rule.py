@@ -6,14 +6,17 @@ where precision rounds follow; ``--quantile 0.5``: at their median, the rule bef
 EXTEND_MAX x or (``--own-cap``) at the plan's own. Prints one line per setting; asserts nothing.
 
     python benchmarks/means_plan_rule.py [--runs 400000] [--alpha 1e-3] [--bias 0] [--seed 1]
-                                         [--batches 24,32,48,64] [--own-cap] [--quantile Q]
+                                         [--batches 24,32,48,64] [--own-cap] [--quantile Q] [--rounds]
 
 Each run: 8 pilot batch means at 8 spp of a 1-pixel image whose per-sample relative variance is
 1 (all scale-free), ``harness.suite.plan.plan_case`` with the quick profile's batch choices for
 such a renderer and a plan that counts samples, the planned batches drawn normal with ``bias``
-(in units of the target 0.05), then the suite's precision rounds (batches_to_reach from the
-spread so far, PRECISION_ROUNDS, up to the plan's most batches) and the t test on B - 1 dof at
-``alpha`` (Holm's strictest threshold). n* = ((z_{1-a/2} + z_{0.99}) / target)^2.
+(in units of the target 0.05), then the suite's precision round (Stein's two-stage test: one
+round, batches_to_reach from the planned batches' spread on their B0 - 1 dof, up to the plan's
+most batches) and the t test dividing by that spread on B0 - 1 dof at ``alpha`` (Holm's
+strictest threshold). ``--rounds``: the rule before it (PRECISION_ROUNDS rounds, each reading the
+spread of all batches so far; the test on that spread and B - 1 dof). n* = ((z_{1-a/2} +
+z_{0.99}) / target)^2.
 """
 from __future__ import annotations
 
@@ -29,7 +32,7 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 from harness.stats.distributions import norm_isf, t_sf  # noqa: E402
-from harness.stats.power import detectable_bias, t_isf  # noqa: E402
+from harness.stats.power import detectable_bias  # noqa: E402
 from harness.suite import plan as P  # noqa: E402
 from harness.suite.cases import PROFILES, Case, Profile  # noqa: E402
 from harness.suite.plan import EXTEND_MAX, batches_to_reach, plan_case  # noqa: E402
@@ -65,11 +68,12 @@ def simulate(runs: int, a: float, bias: float, seed: int, bounded: bool, own_cap
         sd = math.sqrt(1.0 / p.spp)
         g = rng.normal(bias * TARGET, sd, p.batches)
         if stein:
-            # Stein's two stages: one round, sized from the planned batches' spread s1 on their
-            # B0 - 1 dof, and the test divides by s1 on B0 - 1 dof (exact for normal batch means)
+            # the suite's rule (run.batches_needed): Stein's two stages, one round sized from the
+            # planned batches' spread s1 on their B0 - 1 dof, and the test divides by s1 on
+            # B0 - 1 dof (exact for normal batch means)
             B0, s = len(g), g.std(ddof=1)
-            q = float(t_isf(a / 2, B0 - 1) + t_isf(0.01, B0 - 1))
-            n = min(max(B0, math.ceil((q * s / TARGET) ** 2)), p.most_batches)
+            n = batches_to_reach(s, B0, a, TARGET, p.most_batches, dof=B0 - 1)
+            n = p.most_batches if n is None else n
             if n > B0:
                 g = np.concatenate([g, rng.normal(bias * TARGET, sd, n - B0)])
             dof = B0 - 1
@@ -100,8 +104,8 @@ def main():
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--batches", default=None, help="batch choices (default: the quick profile's)")
     ap.add_argument("--own-cap", action="store_true", help="cap the rounds at EXTEND_MAX x the plan's own batches")
-    ap.add_argument("--stein", action="store_true", help="Stein's two-stage test instead of the suite's rounds: one "
-                    "round sized from the planned batches' spread, the test dividing by it on their B0 - 1 dof")
+    ap.add_argument("--rounds", action="store_true", help="the rounds before Stein's test: each round reads the "
+                    "spread of all batches so far, and the test divides by it on B - 1 dof (liberal: 1.13x nominal)")
     ap.add_argument("--quantile", type=float, default=None, help="read the image means at this chi2 quantile "
                     "(default: the suite's MEANS_QUANTILE)")
     a = ap.parse_args()
@@ -112,9 +116,9 @@ def main():
         prof = replace(prof, batch_choices_means=tuple(int(x) for x in a.batches.split(",")))
     for bounded in (False, True):
         t0 = time.perf_counter()
-        r = simulate(a.runs, a.alpha, a.bias, a.seed, bounded, a.own_cap, prof, a.stein)
+        r = simulate(a.runs, a.alpha, a.bias, a.seed, bounded, a.own_cap, prof, not a.rounds)
         name = "90% bound" if bounded else f"q = {P.MEANS_QUANTILE:g}" + (" (own cap)" if a.own_cap else "")
-        name += " Stein" if a.stein else ""
+        name += " (rounds)" if a.rounds else ""
         print(f"{name:18s} alpha {a.alpha:g} bias {a.bias:g} runs {a.runs}: rejected {r['rejected']:.4g} "
               f"+- {r['se']:.2g}, inconclusive {r['inconclusive']:.3%}, at the cap {r['at cap']:.3%}, samples / n* "
               f"median {r['samples/n* median']:.3f} mean {r['mean']:.3f} p90 {r['p90']:.3f} "

@@ -384,10 +384,13 @@ def needed_spp(var: float, B: int, a: float, target: float, margin: bool = False
     return var * _factor(B, a, margin, per_batch) / (B * target * target) if math.isfinite(var) else math.inf
 
 
-def batches_to_reach(sd: float, B: int, a: float, target: float, most: int, per_batch: float = 1.0) -> int | None:
+def batches_to_reach(sd: float, B: int, a: float, target: float, most: int, per_batch: float = 1.0,
+                     dof: float | None = None) -> int | None:
     """The fewest batches, at least B, with which a per-batch spread ``sd`` gives a detectable bias
     within ``target`` at threshold ``a`` (99% power); None if more than ``most`` would be needed.
-    ``per_batch``: the test's degrees of freedom per batch (:func:`_dof`)."""
+    ``per_batch``: the test's degrees of freedom per batch (:func:`_dof`); ``dof``: the test's
+    degrees of freedom whatever the batch count (a spread read from the first batches only:
+    Stein's two-stage test)."""
     if not (math.isfinite(sd) and sd > 0):
         return B if sd == 0 else None
     steps, n = [], max(B, 2)
@@ -396,8 +399,8 @@ def batches_to_reach(sd: float, B: int, a: float, target: float, most: int, per_
         n += max(1, n // 32)
 
     def reached(n: int) -> bool:
-        dof = _dof(n, per_batch)
-        return (t_isf(a / 2, dof) + t_isf(1 - POWER, dof)) * sd / math.sqrt(n) <= target
+        nu = _dof(n, per_batch) if dof is None else dof
+        return (t_isf(a / 2, nu) + t_isf(1 - POWER, nu)) * sd / math.sqrt(n) <= target
 
     # the detectable bias falls with n (its t quantiles with the dof, and 1 / sqrt(n)), so the first
     # count that reaches the target is found by bisection: the same count as trying each in turn,

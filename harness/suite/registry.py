@@ -124,7 +124,7 @@ def _unbiased(d: CaseData, settings) -> list:
     if why:
         return [skip_row(c.name, "image-mean", why, alpha)]
     res = checks.global_mean_test(st.means, ref.value, ref.mask, alpha, tolerance=settings.tolerance,
-                                  independent_pixels=c.independent_pixels)
+                                  independent_pixels=c.independent_pixels, spread_batches=d.spread_batches)
     if st.precision:                 # images in float32 (or half): what their format can represent
         res = replace(res, extra={**res.extra, "format_floor": checks.FORMAT_FLOOR_ROUNDOFFS * st.precision})
     # a renderer whose filter is declared may have another one: say so where its error sits at the boundaries

@@ -54,6 +54,7 @@ class CaseData(NamedTuple):
     scene: object
     pilot: object
     batches: dict
+    spread_batches: int | None = None   # the image-mean test's spread from the first this many (Stein's test)
 
 
 def skip_row(name: str, check: str, reason: str, alpha: float) -> Row:

@@ -191,6 +191,9 @@ class _Run:
         self.budget: dict | None = None
         self.deadline = math.inf
         self.replanned: dict = {}
+        # per case, the main batches before its precision rounds: the image-mean test's spread comes
+        # from them alone where it reads the image means (Stein's two-stage test, precision_rounds)
+        self.first_stage: dict = {}
         self.budget_record = BudgetRecord(None, 0.0)
 
     def _interleaved(self, tasks: list) -> list:
@@ -519,17 +522,10 @@ class _Run:
         target = settings.target_bias
 
         def need(rows, B, most, tgt):
-            n = B
-            for r in rows:
-                if not (r.promises_bias and r.check.se is not None) or \
-                        r.check.extra.get("normality", {}).get("p", 1.0) <= checks.NORMALITY_ALPHA:
-                    continue                # (skewed batch means need their own batch count: the row says it)
-                # (a spread pooled over independent pixels has (B - 1) x its per-batch dof)
-                per_batch = float(r.check.dof) / (B - 1) if r.check.assumes_independent_pixels and r.check.dof \
-                    and B > 1 else 1.0
-                got = batches_to_reach(float(r.check.se) * math.sqrt(B), B, a, tgt, most, per_batch)
-                n = max(n, most if got is None else got)
-            return n
+            return max([B] + [batches_needed(r, B, a, tgt, most) for r in rows])
+        for c in self.live:
+            if c.key in self.running and c.spp is None and c.key in self.batches:
+                self.first_stage[c.key] = self.batches[c.key]
         added = {}
         for k_round in range(PRECISION_ROUNDS):
             open_ = {c.key: c for c in self.live if c.key in self.running and c.spp is None
@@ -639,8 +635,31 @@ class _Run:
         truncated = sum(b.meta.get("truncated_paths", 0) for b in got)
         if truncated:
             notes.append(f"{c.name}: {truncated} paths reached the hard depth cap (reported as bias)")
-        d = CaseData(c, st, e, ref, self.scenes[c.key], self.pilots.get(c.key), self.res)
+        d = CaseData(c, st, e, ref, self.scenes[c.key], self.pilots.get(c.key), self.res,
+                     self.first_stage.get(c.key))
         return [replace(r, spp=st.spp, batches=st.n, key=c.key) for r in case_rows(d, self.settings)]
+
+
+def batches_needed(r, B: int, a: float, target: float, most: int) -> int:
+    """The main batches a row's bias test needs, at least B, for a detectable bias within
+    ``target`` at threshold ``a`` (``most`` where even that many would not do), from its spread
+    alone (never its mean); B for a row that promises no bias, or whose batch means are far
+    from normal (they need their own batch count: the row says it). A spread pooled over
+    independent pixels has (B - 1) x its per-batch dof. The image-mean test on the image means
+    alone keeps the spread and dof of the batches before the rounds (Stein's two-stage test:
+    :func:`checks.global_mean_test`'s ``spread_batches``), so its need is read once, from them,
+    on their dof; a row that already says so asks for nothing more."""
+    if not (r.promises_bias and r.check.se is not None) or \
+            r.check.extra.get("normality", {}).get("p", 1.0) <= checks.NORMALITY_ALPHA:
+        return B
+    sd = float(r.check.se) * math.sqrt(B)
+    if r.check.name == "image-mean" and not r.check.assumes_independent_pixels:
+        got = batches_to_reach(sd, B, a, target, most, dof=float(r.check.dof))
+    else:
+        per_batch = float(r.check.dof) / (B - 1) if r.check.assumes_independent_pixels and r.check.dof \
+            and B > 1 else 1.0
+        got = batches_to_reach(sd, B, a, target, most, per_batch)
+    return max(B, most if got is None else got)
 
 
 def _stops(rows, settings) -> bool:

@@ -40,9 +40,13 @@ def _johnson_p(g, delta: float) -> float:
     the correction is Johnson's."""
     g = np.asarray(g, float)
     n = len(g)
-    x, s2 = float(g.mean()), float(g.var(ddof=1))
-    k3 = float(np.sum((g - x) ** 3)) * n / ((n - 1) * (n - 2))
-    return _johnson_p_of(x, s2, k3, n, n - 1, delta)
+    return _johnson_p_of(float(g.mean()), float(g.var(ddof=1)), _third_cumulant(g), n, n - 1, delta)
+
+
+def _third_cumulant(g) -> float:
+    """The unbiased third central moment (k3) of the values g (at least 3 of them)."""
+    n = len(g)
+    return float(np.sum((g - g.mean()) ** 3)) * n / ((n - 1) * (n - 2))
 
 
 def _johnson_p_of(x: float, s2: float, k3: float, n: int, dof: float, delta: float) -> float:
@@ -187,7 +191,7 @@ def unseen_event_floor(samples: float, alpha: float) -> float:
 
 def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float = 0.0,
                      name: str = "image-mean", independent_pixels: bool = False,
-                     _dark_ok: bool = True) -> CheckResult:
+                     spread_batches: int | None = None, _dark_ok: bool = True) -> CheckResult:
     """One-sample t test on the masked image total across batches.
 
     The statistic per batch is the relative error of the image total averaged
@@ -206,7 +210,17 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
     batch count, so that the test's t quantiles are nearly the z test's and its samples near
     the information limit. Where the image means spread wider than the pixels allow (their
     spread's 99% lower bound above the pooled one, POOL_GUARD) it falls back to the image means
-    alone, and says so."""
+    alone, and says so.
+
+    ``spread_batches`` B0 < B (Stein's two-stage test, Stein 1945, "A two-sample test for a linear
+    hypothesis whose power is independent of the variance", Ann. Math. Stat. 16: 243-258): where
+    the test reads the image means alone, their spread is taken from the first B0 batches only,
+    on B0 - 1 dof, and the mean from all B. The suite passes it where batches were added after
+    the first B0 for precision, sized from the spread alone: for normal batch means the mean of
+    all B is then independent of the first B0's spread and of B, so t = mean / (s_B0 / sqrt(B))
+    is t on B0 - 1 dof exactly, where the spread of all B, which decided when to stop adding,
+    makes the test liberal (1.13x nominal at 1e-3 and 1e-4, docs/calibration.md). Johnson's
+    correction then takes that spread and the skewness (k3 / s^3) of all B batches."""
     B = means.shape[0]
     if B < 2:
         raise ValueError(f"global_mean_test needs at least 2 batches, got {B}")
@@ -224,7 +238,7 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
     scale = 1.0 if unit == "relative" else max(1.0, float(np.abs(_masked(means, mask)).sum(1).mean()))
     black = False
     dof: float = B - 1
-    pooled = None
+    pooled = stein = None
     if se <= ROUNDING * scale:
         exact = abs(b) <= ROUNDING * scale
         p = 1.0 if (exact or abs(b) <= tolerance) else 0.0
@@ -248,16 +262,35 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
                 pooled = (s2, nu, k3)
                 se = s0 * math.sqrt(s2 / B)
                 dof = nu
+        if pooled is None and spread_batches is not None and 2 <= spread_batches < B:
+            s2_first = float(np.var(g[:spread_batches] / s0, ddof=1))
+            if s2_first > 0:
+                stein = (s2_first, int(spread_batches))
+                se = s0 * math.sqrt(s2_first / B)
+                dof = spread_batches - 1
         t = b / se
         # (scale-free: computed on g / s0, so that errors near 1e300 do not overflow their powers)
         if pooled is not None:
             p = _johnson_p_of(b / s0, pooled[0], pooled[2], B, dof, tolerance / s0)
             extra_msg = f" (pooled over {int(np.count_nonzero(mask))} independent pixels)"
+        elif stein is not None:
+            if B >= JOHNSON_MIN_BATCHES:
+                # (the skewness k3 / s^3 of all B batches, scaled to the first batches' spread: a
+                # spread from few batches that happens to be small must not inflate the correction)
+                s2_all = float(np.var(g / s0, ddof=1))
+                k3 = _third_cumulant(g / s0) * (stein[0] / s2_all) ** 1.5
+                p = _johnson_p_of(b / s0, stein[0], k3, B, dof, tolerance / s0)
+            else:
+                p = _tol_p(b / s0, se / s0, dof, tolerance / s0)
+            extra_msg = (f"; the spread from the first {stein[1]} of the {B} batches (Stein's two-stage test: "
+                         "the batches after them were added for precision)")
         else:
             p = (_johnson_p(g / s0, tolerance / s0) if B >= JOHNSON_MIN_BATCHES
                  else _tol_p(b / s0, se / s0, B - 1, tolerance / s0))
-            extra_msg = ("; the image means spread wider than their pixels allow (pixels correlated, or a heavy "
-                         "tail): tested on the image means alone" if independent_pixels and B > 2 else "")
+            extra_msg = ""
+        if pooled is None and independent_pixels and B > 2:
+            extra_msg += ("; the image means spread wider than their pixels allow (pixels correlated, or a heavy "
+                          "tail): tested on the image means alone")
     tcrit = _t_crit(alpha / 2, dof)
     ci = (b - tcrit * se, b + tcrit * se)
     det = detectable_bias(se, dof, alpha) + tolerance
@@ -272,7 +305,8 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
         zero = mask & np.all(tiny, axis=(0, 3)) & np.any(reference > 0, axis=-1)
         if zero.any() and (mask & ~zero).any():
             rest = global_mean_test(means, reference, mask & ~zero, alpha, tolerance=tolerance, name=name,
-                                    independent_pixels=independent_pixels, _dark_ok=False)
+                                    independent_pixels=independent_pixels, spread_batches=spread_batches,
+                                    _dark_ok=False)
             dark = {"pixels": int(zero.sum()), "of": int(np.count_nonzero(mask)), "p_rest": float(rest.p_value),
                     "bias_rest": rest.bias}
     msg = (f"bias {b:+.3g} ({unit}), CI [{ci[0]:+.3g}, {ci[1]:+.3g}], t = {t:.3g} on {dof:.4g} dof"
@@ -281,7 +315,8 @@ def global_mean_test(means, reference, mask, alpha: float, *, tolerance: float =
                        bias_unit=unit, tolerance=tolerance, se=se, assumes_independent_pixels=pooled is not None,
                        extra={"channel_bias": per.mean(0).tolist(), "normality": normality(g / s0 if s0 > 0 else g),
                               "all_zero": black, "pixels": int(np.count_nonzero(mask)), "dark": dark,
-                              "signs": batch_signs(g, tolerance)})
+                              "signs": batch_signs(g, tolerance),
+                              **({"spread_batches": stein[1]} if stein is not None else {})})
 
 
 def batch_signs(g, tolerance: float = 0.0) -> dict:
