@@ -44,8 +44,11 @@ near it in three ways:
   z test's at any batch count and the fewest batches cost no samples,
   and the plan of least predicted cost among the profile's batch counts wins.
   For another renderer the overhead is measured in the pilot (a timing batch
-  at 4x the pilot's spp beside the pilot's own; a resumed run reads the same
-  stored seconds and plans the same, a fresh repeat may not); our tracer's
+  at 4x the pilot's spp beside the pilot's own, and where the plan from them
+  takes at least twice that spp a second timing batch at the plan's spp, the
+  case planned again from it: the cost of a sample, which 8 and 32 spp at
+  12 x 12 pixels do not resolve; a resumed run reads the same stored seconds
+  and plans the same, a fresh repeat may not); our tracer's
   plan counts samples only (a call costs it 1.5-3 ms at 12 x 12 pixels, 12-34
   samples per pixel's worth, yet the quick suite took 38.5 s counting samples
   only against 38.9 s with that overhead counted: the long cases dominate), so
@@ -149,16 +152,16 @@ MEANS_QUANTILE = 0.85
 pilot's image means low, (n - 1) s^2 / chi2_{0.85, n-1}: 0.65x the estimate at eight batches, a
 variance the true one exceeds with 85% confidence. The rounds (reading the spread only) add
 batches where the final spread is wider, up to the bound's cap, so a pilot that under-reads the
-variance is left INCONCLUSIVE no more often than at the bound (0.14-0.15% of correct runs
-simulated, as at the median), and a pilot that over-read it spends fewer samples than the plan
+variance is seldom left INCONCLUSIVE (0.20% of correct runs simulated at 1e-3; 0.14% with the
+spread of all the batches, the rule before Stein's), and a pilot that over-read it spends fewer samples than the plan
 would: samples per verdict, median 2.42x n* at the bound, 1.26x at the median (q = 0.5, the rule
 of 2026-12-24's first half), 1.12x here (benchmarks/means_plan_rule.py, 64 batches; tested in
 tests/harness/suite/test_promise.py; ``furnace validate`` of a ``cmd:`` renderer and a
-``python:`` one: docs/calibration.md). The power at the target stays above 99% (99.4%); the
-level is above nominal, as wherever the precision rounds run, and here, where nearly every case
-runs them, by 1.13 +- 0.05 x at 1e-3 and at 1e-4 (Stein's two-stage test, exact, is simulated
-beside it in docs/calibration.md). The price is
-batches: the rounds add them at the plan's spp (the median run ends at 1.7x the median plan's
+``python:`` one: docs/calibration.md). The power at the target stays above 99% (99.2%
+at 1e-4); the test after the rounds divides by the planned batches' spread on their dof (Stein's
+two-stage test, ``run.batches_needed``), which keeps its level: 0.99 +- 0.035 x nominal at
+1e-3, where the spread of all the batches gave 1.13 +- 0.05 x at 1e-3 and 1e-4
+(docs/calibration.md). The price is batches: the rounds add them at the plan's spp (the median run ends at 1.7x the median plan's
 batches), so where every render call costs a start-up and samples are nearly free, a case takes
 more seconds than at the median (1.44x simulated with a 0.5 s start-up and 1e-6 s a sample).
 Choosing the quantile by the predicted seconds instead was tried: the pilot's timings (8 calls
@@ -305,10 +308,14 @@ def _pixel_variances(st, ref) -> np.ndarray:
 
 
 def render_cost(pilot, timing, pixels: int) -> tuple[float, float]:
-    """(seconds per render call, seconds per sample) from the pilot (median) and the timing batch;
-    without a timing batch, a cost in samples: (0, 1)."""
+    """(seconds per render call, seconds per sample) from the pilot (median) and the timing batch
+    (of several, the one of most spp: the first at TIMING_FACTOR x the pilot's spp, a second at
+    the plan's where that is far above it, ``_Run.pilot_and_plan``); without a timing batch, a cost
+    in samples: (0, 1)."""
     if timing is None:
         return 0.0, 1.0
+    if isinstance(timing, (list, tuple)):
+        timing = max(timing, key=lambda b: b.spp)
     t1 = float(np.median(pilot.seconds))
     t4, s1, s4 = float(timing.seconds), pilot.spp * pixels, timing.spp * pixels
     per_sample = max((t4 - t1) / (s4 - s1), 0.0) if s4 > s1 else t1 / s1

@@ -34,6 +34,8 @@ from .verdict import CaseData, Row, Verdict, case_rows, comparison_rows, decide,
 
 __all__ = ["run_suite"]
 
+RETIME_FACTOR = 2
+"""A plan whose spp is this many times the timing batch's (or more) is timed again at its spp."""
 PRECISION_ROUNDS = 6
 """Rounds of batches added for precision (each reads the spread of all batches so far)."""
 TIME_ROUNDS = 6
@@ -194,6 +196,7 @@ class _Run:
         # per case, the main batches before its precision rounds: the image-mean test's spread comes
         # from them alone where it reads the image means (Stein's two-stage test, precision_rounds)
         self.first_stage: dict = {}
+        self.timed_spp: dict = {}      # per case whose cost is measured, the spp its cost was timed at
         self.budget_record = BudgetRecord(None, 0.0)
 
     def _interleaved(self, tasks: list) -> list:
@@ -218,22 +221,40 @@ class _Run:
         pil = self.runner.run(tasks, "pilot")
         alpha_thr = settings.alpha / self.m
         two_sample_only = {x.key for ab in self.comparisons for x in ab if not A.get(x.scene).closed_form}
-        for c in self.live:
-            got = [pil.get((c.key, "pilot", i)) for i in range(prof.pilots(c.spec))]
-            if any(b is None for b in got):
-                continue
-            self.pilots[c.key] = stack(got)
+
+        def plan(c):
             target = c.target or settings.tolerance or settings.target_bias
             if c.key in two_sample_only:     # a scene without closed form: its Welch test carries both sides'
                 target /= math.sqrt(2.0)     # variances; each side plans for half of the squared target
             # the plan's 99% margin where no precision rounds follow: with a tolerance (its promise reads
             # the bias) and for the consistency ladder (its limit's spread is not a bias row's)
             margin = settings.tolerance > 0 or any(registry.get(n).bias_unit == "relative-limit" for n in c.checks)
-            plan = plan_case(c, self.pilots[c.key], pil.get((c.key, "timing", 0)), self.refs[c.key][1], prof,
-                             alpha_thr, target, margin=margin, bounded=c.spp is not None)
+            timing = [b for b in (pil.get((c.key, "timing", i)) for i in range(2)) if b is not None]
+            self.timed_spp[c.key] = max((b.spp for b in timing), default=None)
+            p = plan_case(c, self.pilots[c.key], timing or None, self.refs[c.key][1], prof,
+                          alpha_thr, target, margin=margin, bounded=c.spp is not None)
             if c.spp is not None:            # a fixed spp (furnace diagnose's sample-count axis)
-                plan = replace(plan, spp=c.spp, capped=False, set_by="fixed spp")
-            self.plans[c.key] = plan
+                p = replace(p, spp=c.spp, capped=False, set_by="fixed spp")
+            return p
+        for c in self.live:
+            got = [pil.get((c.key, "pilot", i)) for i in range(prof.pilots(c.spec))]
+            if any(b is None for b in got):
+                continue
+            self.pilots[c.key] = stack(got)
+            self.plans[c.key] = plan(c)
+        # a second timing batch at the plan's spp, where that is far above the first's: the pilot's
+        # calls and the first timing batch differ by a few thousand samples at 12 x 12 pixels, too few
+        # to time a sample by, and the plan's batch count and predicted seconds read that cost
+        # (docs/calibration.md); planned again with it, once
+        again = [c for c in self.live if c.key in self.plans and c.spp is None
+                 and c.spec.adapter.capabilities.cost == "measured" and (c.key, "timing", 0) in pil
+                 and self.plans[c.key].batches > 1
+                 and self.plans[c.key].spp >= RETIME_FACTOR * TIMING_FACTOR * prof.pilot_spp]
+        if again:
+            pil.update(self.runner.run([t for c in again for t in self._tasks(c, "timing", 2, self.plans[c.key].spp,
+                                                                              start=1)], "timing"))
+            for c in again:
+                self.plans[c.key] = plan(c)
         for a, b in self.ties:                  # the same plan for both: their batches pair up
             if a.key in self.plans and b.key in self.plans:
                 pa, pb = self.plans[a.key], self.plans[b.key]
@@ -274,10 +295,18 @@ class _Run:
                            "replanned_batches": self.replanned.get(c.key), "most_batches": p.most_batches,
                            "room_seconds": self.predicted_seconds(c, room=True) if p.room_seconds is not None
                            else None, "means_quantile": p.means_quantile,
-                           "predicted_seconds": seconds, "limit_spp": p.limit_spp,
+                           "predicted_seconds": seconds, "timed_spp": self._timed_spp(c), "limit_spp": p.limit_spp,
                            "planned_over_limit": p.batches * p.spp / p.limit_spp if 0 < p.limit_spp < math.inf
                            else None}
         return out
+
+    def _timed_spp(self, c) -> int | None:
+        """The spp of the batch a case's predicted seconds were timed by: for a renderer whose cost is
+        measured, its timing batch of most spp; for ours, the batch ``predicted_seconds`` reads."""
+        if c.spec.adapter.capabilities.cost == "measured":
+            return self.timed_spp.get(c.key)
+        b = self.timings.get(c.key) or self.res.get((c.key, "main", 0))
+        return None if b is None else int(b.spp)
 
     def predicted_seconds(self, c, overhead: float = 0.0, room: bool = False) -> float | None:
         """A planned case's predicted seconds of rendering in one process, main batches and
@@ -504,9 +533,13 @@ class _Run:
         expected, so that a bias test could not see the target at threshold ``a``, more main
         batches at its spp, in rounds, up to its plan's most (:attr:`Plan.most_batches`: EXTEND_MAX x
         its batches, or for a plan from the image means alone the bound plan's EXTEND_MAX x; the
-        rule reads the spread and the shape of the batch means, never their mean: the test's level
-        stays within a few percent where few cases run rounds, and 1.13x nominal at Holm's
-        thresholds where nearly all do, docs/calibration.md; see plan.py). A
+        rule reads the spread and the shape of the batch means, never their mean). An image-mean
+        test on the image means alone then divides by the spread of the batches before the rounds
+        (``first_stage``), on their dof, and its round is sized from it once (Stein's two-stage
+        test, :func:`batches_needed`): exact for normal batch means, where the spread of all the
+        batches made it 1.13x nominal at Holm's thresholds (docs/calibration.md). A spread pooled
+        over independent pixels, whose hundreds of dof hardly move, is read after each round as
+        before. A
         case that could not see the target even at that many still gets them: the
         batches narrow an inconclusive verdict, and they calibrate it (giving them up, a correct
         renderer whose batch means are skewed, one lognormal factor per render, FAILed in 2 of 20
