@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The runs whose JSON must not change under a refactor (issue 23): suite, validate (our tracer,
-# Mitsuba LLVM, a cmd: renderer), bench (fixed spp ladder), stress and diagnose, each in a fresh
+# Mitsuba LLVM, a cmd: renderer, a python: one that reports images only), bench (fixed spp
+# ladder), stress and diagnose, each in a fresh
 # store under OUT. Compare two such folders with benchmarks/same_json.py.
 #   benchmarks/json_identity.sh OUT        (with the furnace under test on PATH)
 # RESUME_FROM=DIR: each run resumes (--resume latest) a copy of DIR's store instead: every batch,
@@ -29,6 +30,10 @@ run validate-brdf furnace validate --renderer reference:brdf
 run validate-mitsuba furnace validate --renderer mitsuba --mitsuba-variant llvm_ad_rgb
 run validate-cmd furnace validate --renderer 'cmd:python /tmp/furnace-identity/exr_renderer.py {scene} {spp} {seed} {output}' \
     --scene-format json --independent-pixels --scenes closed-furnace-0.5 sphere-light-plane mirror-furnace
+# a renderer that reports images only and does not declare independent pixels: planned from its
+# pilot's image means read low, its precision round and Stein's test (our tracer as a function)
+PYTHONPATH="${PYTHONPATH:-$here/..}" run validate-python furnace validate --renderer python:tests.fixtures.planted:correct \
+    --scenes sphere-light-plane rect-lights-plane
 run stress furnace stress --families scaled random-ends-lights
 run diagnose furnace diagnose --renderer reference:broken:mis-ignores-pick --scene rect-lights-plane
 run diagnose-mitsuba furnace diagnose --renderer 'mitsuba?variant=llvm_ad_rgb' --scene closed-furnace-0.5 --axes depth technique roulette
