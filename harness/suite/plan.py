@@ -150,20 +150,22 @@ images-only renderers keep 8 spp per batch (``Profile.floor_spp``)."""
 MEANS_QUANTILE = 0.85
 """Where precision rounds follow, the undeclared images-only renderer of MEANS_UCB reads its
 pilot's image means low, (n - 1) s^2 / chi2_{0.85, n-1}: 0.65x the estimate at eight batches, a
-variance the true one exceeds with 85% confidence. The rounds (reading the spread only) add
-batches where the final spread is wider, up to the bound's cap, so a pilot that under-reads the
-variance is seldom left INCONCLUSIVE (0.20% of correct runs simulated at 1e-3; 0.14% with the
-spread of all the batches, the rule before Stein's), and a pilot that over-read it spends fewer samples than the plan
-would: samples per verdict, median 2.42x n* at the bound, 1.26x at the median (q = 0.5, the rule
-of 2026-12-24's first half), 1.12x here (benchmarks/means_plan_rule.py, 64 batches; tested in
-tests/harness/suite/test_promise.py; ``furnace validate`` of a ``cmd:`` renderer and a
-``python:`` one: docs/calibration.md). The power at the target stays above 99% (99.2%
-at 1e-4); the test after the rounds divides by the planned batches' spread on their dof (Stein's
-two-stage test, ``run.batches_needed``), which keeps its level: 0.99 +- 0.035 x nominal at
-1e-3, where the spread of all the batches gave 1.13 +- 0.05 x at 1e-3 and 1e-4
-(docs/calibration.md). The price is batches: the rounds add them at the plan's spp (the median run ends at 1.7x the median plan's
-batches), so where every render call costs a start-up and samples are nearly free, a case takes
-more seconds than at the median (1.44x simulated with a 0.5 s start-up and 1e-6 s a sample).
+variance the true one exceeds with 85% confidence. The round (reading the spread only) adds
+batches where the planned batches' spread is wider, up to the bound's cap, so a pilot that
+under-reads the variance is seldom left INCONCLUSIVE (0.20% of correct runs simulated at 1e-3;
+0.14% with the spread of all the batches, the rule before Stein's), and a pilot that over-read
+it spends fewer samples than the plan would: samples per verdict, median 2.42x n* at the bound,
+1.26x at the median (q = 0.5, the rule of 2026-12-24's first half), 1.12x here
+(benchmarks/means_plan_rule.py, 64 batches; tested in tests/harness/suite/test_promise.py;
+``furnace validate`` of a ``cmd:`` renderer and a ``python:`` one: docs/calibration.md). The
+power at the target stays above 99% (99.2% at 1e-4); the test after the round divides by the
+planned batches' spread on their dof (Stein's two-stage test, ``run.batches_needed``), which
+keeps its level: 0.99 +- 0.035 x nominal at 1e-3, where the spread of all the batches gave
+1.13 +- 0.05 x at 1e-3 and 1e-4 (docs/calibration.md). The price is batches: the round adds
+them at the plan's spp (with the rounds before Stein's, the median run ended at 1.7x the median
+plan's batches), so where every render call costs a start-up and samples are nearly free, a
+case takes more seconds than at the median (1.59x simulated for a 0.5 s start-up and 1e-6 s a
+sample; 1.44x with the rounds before), and where samples are the whole cost fewer (0.85x).
 Choosing the quantile by the predicted seconds instead was tried: the pilot's timings (8 calls
 at 8 spp and one at 32) do not resolve a cost per sample at 12 x 12 pixels, and their noise made
 the choice at random (docs/calibration.md)."""

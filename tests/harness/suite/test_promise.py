@@ -135,7 +135,7 @@ class _Ref:
     mask = np.ones((1, 1), bool)
 
 
-def _rounds(rng, plan, true_var, a, target, bias=0.0, rounds=None, skew=0.0):
+def _rounds(rng, plan, true_var, a, target, bias=0.0, rounds=None, skew=0.0, stein=False):
     """Per-batch errors of a case run as the suite runs it: the plan's batches, then rounds of
     batches_to_reach from the spread so far (never the mean), up to EXTEND_MAX x the plan."""
     sd = math.sqrt(true_var / plan.spp)
@@ -147,13 +147,19 @@ def _rounds(rng, plan, true_var, a, target, bias=0.0, rounds=None, skew=0.0):
         else:
             z = rng.normal(0, 1, n)
         return bias + sd * z
-    return _precision(draw(plan.batches), draw, plan, a, target, rounds)
+    return _precision(draw(plan.batches), draw, plan, a, target, rounds, stein)
 
 
-def _precision(g, draw, plan, a, target, rounds=None):
+def _precision(g, draw, plan, a, target, rounds=None, stein=False):
     """The precision rounds after per-batch errors g: batches_to_reach from the spread so far,
-    up to the plan's most batches (EXTEND_MAX x, or the bound's: ``draw(n)``: n more per-batch errors)."""
+    up to the plan's most batches (EXTEND_MAX x, or the bound's: ``draw(n)``: n more per-batch errors).
+    ``stein``: the one round of a test on the image means alone (run.batches_needed), from the
+    spread of g on its dof."""
     from harness.suite.run import PRECISION_ROUNDS
+    if stein:
+        n = batches_to_reach(g.std(ddof=1), len(g), a, target, plan.most_batches, dof=len(g) - 1)
+        n = plan.most_batches if n is None else n
+        return np.concatenate([g, draw(n - len(g))]) if n > len(g) else g
     for _ in range(PRECISION_ROUNDS if rounds is None else rounds):
         n = batches_to_reach(g.std(ddof=1), len(g), a, target, plan.most_batches)
         n = plan.most_batches if n is None else n
@@ -404,23 +410,27 @@ def test_an_undeclared_images_only_renderer_is_planned_low_its_rounds_capped_at_
     """A renderer that reports images only and does not declare independent pixels (a ``cmd:``
     renderer without the flag), its cost counted in samples: each run draws its 8-batch pilot,
     plans from the image means read low (MEANS_QUANTILE: chi2_{0.85, 7}),
-    renders, and adds precision rounds (the spread only) up to the bound's cap (EXTEND_MAX x the
-    samples the 90% bound would plan). Over 2000 runs: samples per verdict median below 1.2x n*
-    (1.14x here; planned at the median, 1.28x, and at the bound, 2.48x, which this fails); a bias
-    at the target rejected at the Holm threshold in >= 97% of 1000 runs (99.5%); the detectable
-    bias left above the target (INCONCLUSIVE) in at most 0.6% of correct runs (0.15% here; a cap
-    of EXTEND_MAX x the low plan's own, planted, leaves 7%); and a correct case rejected at
-    a = 0.05 in at most 5% of 4000 runs plus three binomial sd (5.25% here: the precision rounds'
-    few percent, docs/calibration.md; a rule that reads the mean breaks the bound: 26.4%)."""
+    renders, and adds the suite's precision round (Stein's: sized from the planned batches' spread
+    on their dof, run.batches_needed) up to the bound's cap (EXTEND_MAX x the samples the 90% bound
+    would plan), then tests with that spread on those dof. Over 2000 runs: samples per verdict
+    median below 1.2x n* (1.15x here; planned at the median, 1.28x with the rounds before Stein's,
+    and at the bound, 2.58x, which this fails); a bias at the target rejected at the Holm threshold
+    in >= 97% of 1000 runs (99.3%); the detectable bias left above the target (INCONCLUSIVE) in at
+    most 0.6% of correct runs (none here; a cap of EXTEND_MAX x the low plan's own, planted,
+    leaves 8.4%); and a correct case rejected at a = 0.05 in at most 5% of 4000 runs plus three
+    binomial sd (5.3% here, 5.0% +- 0.34% expected; a rule that reads the mean breaks the bound:
+    26.3%)."""
     from harness.stats.distributions import norm_isf, t_sf
     var, target = 0.05, 0.01            # (n* = 18,000 samples: within the quick profile's cap at the bound too)
     case = Case("open-furnace-diffuse", "cmd:true {output}", ("unbiased",), 1)
     assert not case.spec.independent_pixels and not case.spec.adapter.capabilities.moments
     rng = np.random.default_rng(21)
 
-    def rejects(g, a):
-        t = g.mean() / (g.std(ddof=1) / math.sqrt(len(g)))
-        return 2 * float(t_sf(abs(t), len(g) - 1)) <= a
+    def se(g, B0):                      # Stein's: the planned batches' spread, over all the batches
+        return g[:B0].std(ddof=1) / math.sqrt(len(g))
+
+    def rejects(g, B0, a):
+        return 2 * float(t_sf(abs(g.mean() / se(g, B0)), B0 - 1)) <= a
 
     def runs(n, a, bias=0.0, bounded=False, own_cap=False, peek=False):
         out = []
@@ -429,17 +439,19 @@ def test_an_undeclared_images_only_renderer_is_planned_low_its_rounds_capped_at_
             assert not p.capped
             if own_cap:
                 p = replace(p, extend=EXTEND_MAX)
-            if not peek:
-                out.append((_rounds(rng, p, var, a, target, bias=bias), p.spp))
-                continue
             sd = math.sqrt(var / p.spp)
 
             def draw(k):
                 return bias + rng.normal(0, sd, k)
             g = draw(p.batches)
-            while not rejects(g, a) and len(g) < p.most_batches:    # more batches while the test
-                g = np.concatenate([g, draw(max(1, p.batches // 2))])  # does not reject: reads the mean
-            out.append((g, p.spp))
+            if not peek:                # the suite's round (run.batches_needed): from the planned batches' spread
+                m = batches_to_reach(g.std(ddof=1), len(g), a, target, p.most_batches, dof=len(g) - 1)
+                m = p.most_batches if m is None else m
+                out.append((np.concatenate([g, draw(m - len(g))]), len(g), p.spp))
+                continue
+            while not rejects(g, len(g), a) and len(g) < p.most_batches:    # more batches while the test
+                g = np.concatenate([g, draw(max(1, p.batches // 2))])      # does not reject: reads the mean
+            out.append((g, len(g), p.spp))
         return out
 
     a = 0.01 / 50
@@ -447,23 +459,22 @@ def test_an_undeclared_images_only_renderer_is_planned_low_its_rounds_capped_at_
     n_star = k * k * var / target ** 2
 
     def used(rs):
-        return float(np.median([len(g) * spp / n_star for g, spp in rs]))
+        return float(np.median([len(g) * spp / n_star for g, _, spp in rs]))
 
     def unreached(rs):
-        return float(np.mean([detectable_bias(g.std(ddof=1) / math.sqrt(len(g)), len(g) - 1, a) > target
-                              for g, _ in rs]))
+        return float(np.mean([detectable_bias(se(g, B0), B0 - 1, a) > target for g, B0, _ in rs]))
     rs = runs(2000, a)
     assert used(rs) < 1.2, used(rs)
     assert unreached(rs) <= 0.006, unreached(rs)
     assert used(runs(200, a, bounded=True)) > 2.0            # the bound's plan: its margin in every case
     assert unreached(runs(2000, a, own_cap=True)) > 0.008    # the cap of the low plan's own batches
-    power = np.mean([rejects(g, a) for g, _ in runs(1000, a, bias=target)])
+    power = np.mean([rejects(g, B0, a) for g, B0, _ in runs(1000, a, bias=target)])
     assert power >= 0.97, power
     a = 0.05
     bound = a + 3 * math.sqrt(a * (1 - a) / 4000)
-    fp = np.mean([rejects(g, a) for g, _ in runs(4000, a)])
+    fp = np.mean([rejects(g, B0, a) for g, B0, _ in runs(4000, a)])
     assert fp <= bound, fp
-    assert np.mean([rejects(g, a) for g, _ in runs(4000, a, peek=True)]) > bound
+    assert np.mean([rejects(g, B0, a) for g, B0, _ in runs(4000, a, peek=True)]) > bound
 
 
 def _replanned(rng, plan, var, a, target, bias=0.0, peek=False):
@@ -642,9 +653,11 @@ def test_reading_an_undeclared_pilot_low_saves_samples_and_costs_batches(monkeyp
     """The price of MEANS_QUANTILE, as its docstring states it: the plan reads the pilot's image
     means low and the precision rounds add batches at its spp. Over 2000 runs of one pilot, each
     with a true variance drawn as the pilot allows it ((n - 1) s^2 / chi2_{n-1}), and the suite's
-    rounds, the plan at 0.85 against the one at the median (0.5): with samples the whole cost it
-    takes 0.91x the seconds; with a 0.5 s start-up per call and 1e-6 s a sample (a process that
-    loads for each batch) it takes 1.44x, its rounds ending at more batches."""
+    round (Stein's, from the planned batches' spread), the plan at 0.85 against the one at the
+    median (0.5): with samples the whole cost it takes 0.85x the seconds; with a 0.5 s start-up per
+    call and 1e-6 s a sample (a process that loads for each batch) it takes 1.59x, its round ending
+    at more batches (0.91x and 1.44x with the rounds before Stein's, which read the spread of all
+    the batches after each round)."""
     from types import SimpleNamespace
 
     import harness.suite.plan as P
@@ -661,7 +674,7 @@ def test_reading_an_undeclared_pilot_low_saves_samples_and_costs_batches(monkeyp
             monkeypatch.setattr(P, "MEANS_QUANTILE", q)
             p = plan_case(case, pilot, timing, _Ref(), PROFILES["quick"], a, target)
             assert p.means_quantile == q
-            ends = [len(_rounds(rng, p, ss / rng.chisquare(7), a, target)) for _ in range(2000)]
+            ends = [len(_rounds(rng, p, ss / rng.chisquare(7), a, target, stein=True)) for _ in range(2000)]
             seconds[cost, q] = float(np.mean(ends)) * p.seconds / p.batches
     assert seconds[(0.0, 1e-4), low] / seconds[(0.0, 1e-4), 0.5] < 0.95
     assert seconds[(0.5, 1e-6), low] / seconds[(0.5, 1e-6), 0.5] > 1.3
