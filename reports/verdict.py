@@ -214,8 +214,8 @@ def plan_lines(plan: dict, *, title: str) -> list:
         out.append(f"{name:{w}s}  {p['batches']:>5d} x {p['spp']:<7d}  {p['set_by']:22s}  {pred:>10s}  {over:>12s}")
     out.append(f"total: {sum(p['batches'] * p['spp'] for p in ps.values())} batch-spp over {len(ps)} cases, predicted "
                f"{total:.0f} s of rendering in one process (ours: one batch timed at each case's planned spp; "
-               "other renderers: their pilot and timing batches, the last at the plan's spp where that is far "
-               "above the first's)")
+               "other renderers: their pilot and timing batches, the last two at half the plan's spp where that is "
+               "far above the first's)")
     from harness.suite.plan import EXTEND_MAX, PIXEL_FLOOR_MAX
     for name, p in ps.items():
         if means_plan_most(p):

@@ -45,10 +45,10 @@ near it in three ways:
   and the plan of least predicted cost among the profile's batch counts wins.
   For another renderer the overhead is measured in the pilot (a timing batch
   at 4x the pilot's spp beside the pilot's own, and where the plan from them
-  takes at least twice that spp a second timing batch at the plan's spp, the
-  case planned again from it: the cost of a sample, which 8 and 32 spp at
-  12 x 12 pixels do not resolve; a resumed run reads the same stored seconds
-  and plans the same, a fresh repeat may not); our tracer's
+  takes at least 4x that spp two more at half the plan's spp, the case planned
+  again from the faster: the cost of a sample, which 8 and 32 spp at 12 x 12
+  pixels do not resolve; a resumed run reads the same stored seconds and
+  plans the same, a fresh repeat may not); our tracer's
   plan counts samples only (a call costs it 1.5-3 ms at 12 x 12 pixels, 12-34
   samples per pixel's worth, yet the quick suite took 38.5 s counting samples
   only against 38.9 s with that overhead counted: the long cases dominate), so
@@ -311,13 +311,14 @@ def _pixel_variances(st, ref) -> np.ndarray:
 
 def render_cost(pilot, timing, pixels: int) -> tuple[float, float]:
     """(seconds per render call, seconds per sample) from the pilot (median) and the timing batch
-    (of several, the one of most spp: the first at TIMING_FACTOR x the pilot's spp, a second at
-    the plan's where that is far above it, ``_Run.pilot_and_plan``); without a timing batch, a cost
-    in samples: (0, 1)."""
+    (of several, the fastest of those of most spp: the first at TIMING_FACTOR x the pilot's spp,
+    two more at half the plan's where that is far above it, ``_Run.pilot_and_plan``); without a
+    timing batch, a cost in samples: (0, 1)."""
     if timing is None:
         return 0.0, 1.0
     if isinstance(timing, (list, tuple)):
-        timing = max(timing, key=lambda b: b.spp)
+        most = max(b.spp for b in timing)
+        timing = min((b for b in timing if b.spp == most), key=lambda b: float(b.seconds))
     t1 = float(np.median(pilot.seconds))
     t4, s1, s4 = float(timing.seconds), pilot.spp * pixels, timing.spp * pixels
     per_sample = max((t4 - t1) / (s4 - s1), 0.0) if s4 > s1 else t1 / s1

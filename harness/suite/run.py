@@ -34,8 +34,10 @@ from .verdict import CaseData, Row, Verdict, case_rows, comparison_rows, decide,
 
 __all__ = ["run_suite"]
 
-RETIME_FACTOR = 2
-"""A plan whose spp is this many times the timing batch's (or more) is timed again at its spp."""
+RETIME_FACTOR = 4
+"""A plan whose spp is this many times the first timing batch's (or more) is timed again: two
+batches at half its spp, the faster read (the first render at a size may pay for memory it
+touches for the first time: 20 against 13 ms for our tracer in-process at 584 spp)."""
 PRECISION_ROUNDS = 6
 """Rounds of batches added for precision (each reads the spread of all batches so far)."""
 TIME_ROUNDS = 6
@@ -229,7 +231,7 @@ class _Run:
             # the plan's 99% margin where no precision rounds follow: with a tolerance (its promise reads
             # the bias) and for the consistency ladder (its limit's spread is not a bias row's)
             margin = settings.tolerance > 0 or any(registry.get(n).bias_unit == "relative-limit" for n in c.checks)
-            timing = [b for b in (pil.get((c.key, "timing", i)) for i in range(2)) if b is not None]
+            timing = [b for b in (pil.get((c.key, "timing", i)) for i in range(3)) if b is not None]
             self.timed_spp[c.key] = max((b.spp for b in timing), default=None)
             p = plan_case(c, self.pilots[c.key], timing or None, self.refs[c.key][1], prof,
                           alpha_thr, target, margin=margin, bounded=c.spp is not None)
@@ -242,16 +244,16 @@ class _Run:
                 continue
             self.pilots[c.key] = stack(got)
             self.plans[c.key] = plan(c)
-        # a second timing batch at the plan's spp, where that is far above the first's: the pilot's
-        # calls and the first timing batch differ by a few thousand samples at 12 x 12 pixels, too few
-        # to time a sample by, and the plan's batch count and predicted seconds read that cost
-        # (docs/calibration.md); planned again with it, once
+        # two more timing batches at half the plan's spp, where that is far above the first's: the
+        # pilot's calls and the first timing batch differ by a few thousand samples at 12 x 12 pixels,
+        # too few to time a sample by, and the plan's batch count and predicted seconds read that cost
+        # (docs/calibration.md); planned again with the faster, once
         again = [c for c in self.live if c.key in self.plans and c.spp is None
                  and c.spec.adapter.capabilities.cost == "measured" and (c.key, "timing", 0) in pil
                  and self.plans[c.key].batches > 1
                  and self.plans[c.key].spp >= RETIME_FACTOR * TIMING_FACTOR * prof.pilot_spp]
         if again:
-            pil.update(self.runner.run([t for c in again for t in self._tasks(c, "timing", 2, self.plans[c.key].spp,
+            pil.update(self.runner.run([t for c in again for t in self._tasks(c, "timing", 3, self.plans[c.key].spp // 2,
                                                                               start=1)], "timing"))
             for c in again:
                 self.plans[c.key] = plan(c)
