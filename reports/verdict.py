@@ -212,8 +212,9 @@ def plan_lines(plan: dict, *, title: str) -> list:
         over = "-" if q is None else f"{q:.3g}x"
         pred = "?" if sec is None else f"{sec:.3g}s"
         out.append(f"{name:{w}s}  {p['batches']:>5d} x {p['spp']:<7d}  {p['set_by']:22s}  {pred:>10s}  {over:>12s}")
+    said = f"{total:.0f}" if total >= 10 else f"{total:.2g}"     # (a plan of a few tenths of a second is not "0 s")
     out.append(f"total: {sum(p['batches'] * p['spp'] for p in ps.values())} batch-spp over {len(ps)} cases, predicted "
-               f"{total:.0f} s of rendering in one process (ours: one batch timed at each case's planned spp; "
+               f"{said} s of rendering in one process (ours: one batch timed at each case's planned spp; "
                "other renderers: their pilot and timing batches, the last two at half the plan's spp where that is "
                "far above the first's)")
     from harness.suite.plan import EXTEND_MAX, PIXEL_FLOOR_MAX
