@@ -70,12 +70,17 @@ from . import registry
 from .registry import LEVELS, level_purpose, level_spp
 
 __all__ = ["Plan", "pilot_variance", "plan_case", "render_cost", "expected_rows", "batches_to_reach", "LEVELS",
-           "level_purpose", "level_spp", "TIMING_FACTOR", "EXTEND_MAX", "LOOK_FRACTIONS", "PIXEL_FLOOR_MAX",
+           "level_purpose", "level_spp", "TIMING_FACTOR", "RETIME_FACTOR", "EXTEND_MAX", "LOOK_FRACTIONS", "PIXEL_FLOOR_MAX",
            "obf_spending", "look_batches", "needed_spp", "fit_budget", "budget_groups", "spread_variance",
            "replan_batches", "MEANS_UCB", "MEANS_QUANTILE", "pixel_dof", "POOLED_QUANTILE", "chi2_ratio"]
 
 TIMING_FACTOR = 4
 """The timing batch renders this many times the pilot's spp."""
+RETIME_FACTOR = 4
+"""A plan whose spp is this many times the first timing batch's (or more) is timed again: two
+batches at half its spp, the faster read (:func:`render_cost`; the first render at a size may
+pay for memory it touches for the first time: 20 against 13 ms for our tracer in-process at 584
+spp)."""
 
 EXTEND_MAX = 4
 """A case whose final spread is wider than its plan's renders more batches, up to this many

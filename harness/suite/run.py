@@ -26,7 +26,7 @@ from .budget import BudgetRecord
 from .cases import PROFILES
 from .images import write_case_images
 from . import registry
-from .plan import (TIMING_FACTOR, batches_to_reach, budget_groups, expected_rows, fit_budget,
+from .plan import (RETIME_FACTOR, TIMING_FACTOR, batches_to_reach, budget_groups, expected_rows, fit_budget,
                    level_purpose, level_spp, look_batches, obf_spending, pixel_dof, plan_case, replan_batches,
                    spread_variance)
 from .settings import Settings
@@ -34,10 +34,6 @@ from .verdict import CaseData, Row, Verdict, case_rows, comparison_rows, decide,
 
 __all__ = ["run_suite"]
 
-RETIME_FACTOR = 4
-"""A plan whose spp is this many times the first timing batch's (or more) is timed again: two
-batches at half its spp, the faster read (the first render at a size may pay for memory it
-touches for the first time: 20 against 13 ms for our tracer in-process at 584 spp)."""
 PRECISION_ROUNDS = 6
 """Rounds of batches added for precision (each reads the spread of all batches so far)."""
 TIME_ROUNDS = 6

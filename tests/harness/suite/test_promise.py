@@ -445,9 +445,7 @@ def test_an_undeclared_images_only_renderer_is_planned_low_its_rounds_capped_at_
                 return bias + rng.normal(0, sd, k)
             g = draw(p.batches)
             if not peek:                # the suite's round (run.batches_needed): from the planned batches' spread
-                m = batches_to_reach(g.std(ddof=1), len(g), a, target, p.most_batches, dof=len(g) - 1)
-                m = p.most_batches if m is None else m
-                out.append((np.concatenate([g, draw(m - len(g))]), len(g), p.spp))
+                out.append((_precision(g, draw, p, a, target, stein=True), len(g), p.spp))
                 continue
             while not rejects(g, len(g), a) and len(g) < p.most_batches:    # more batches while the test
                 g = np.concatenate([g, draw(max(1, p.batches // 2))])      # does not reject: reads the mean

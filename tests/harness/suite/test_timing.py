@@ -16,8 +16,7 @@ import numpy as np
 import pytest
 
 from furnace.cli import main
-from harness.suite.plan import TIMING_FACTOR, render_cost
-from harness.suite.run import RETIME_FACTOR
+from harness.suite.plan import RETIME_FACTOR, TIMING_FACTOR, render_cost
 
 
 def test_the_cost_is_read_from_the_fastest_timing_batch_of_most_spp():
