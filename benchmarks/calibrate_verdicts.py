@@ -36,6 +36,9 @@ CONFIGS = {
     # our tracer as a Python function returning images only, its pixels not declared independent:
     # planned from its pilot's image means alone, in-process (no start-up per batch)
     "python": (["--renderer", "python:tests.fixtures.planted:correct"], SCENES),
+    # the same, with two-sample comparisons against our tracer (each a case of its own below: its
+    # sides' spreads from their planned batches, the Behrens-Fisher distribution)
+    "python-against": (["--renderer", "python:tests.fixtures.planted:correct", "--against", "reference"], SCENES),
     "heavy": (["--renderer", "python:benchmarks.heavy_tails:random_factor"], SCENES),
     "heavy-few-paths": (["--renderer", "python:benchmarks.heavy_tails:few_light_paths"], SCENES),
 }
@@ -62,8 +65,9 @@ def run(config, gain, seed, target, keep=None):
     # else INCONCLUSIVE if any was, else PASS
     cases: dict = {}
     for r in v["results"]:
-        if r["status"] != "SKIP":
-            cases.setdefault(r["case"].split(" / ")[0], set()).add(r["status"])
+        if r["status"] != "SKIP":         # (a two-sample comparison is a case of its own)
+            key = r["case"].split(" / ")[0] + (" vs" if "  vs  " in r["case"] else "")
+            cases.setdefault(key, set()).add(r["status"])
     verdict = {c: "FAIL" if "FAIL" in st else "INCONCLUSIVE" if "INCONCLUSIVE" in st else "PASS"
                for c, st in cases.items()}
     return {"rc": p.returncode, "seconds": dt, "fail_any": v["counts"]["FAIL"] > 0,

@@ -195,7 +195,8 @@ def plan_against_baseline(plan, base_doc: dict, alpha: float, target: float):
             cases.append(c)
             continue
         import numpy as np
-        se_b = float(np.std(errs, ddof=1) / np.sqrt(len(errs)))
+        k0 = base[k].get("spread_batches") or len(errs)    # (a Stein side: the spread its comparison reads)
+        se_b = float(np.std(errs[:max(2, k0)], ddof=1) / np.sqrt(len(errs)))
         det_b = detectable_bias(se_b, None, a)
         room = target * target - det_b * det_b
         if room <= (0.25 * target) ** 2:

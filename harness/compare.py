@@ -9,7 +9,9 @@ side, case by case:
 
 bias
     the difference of the mean relative errors (Welch's two-sample t on the per-batch errors;
-    valid whatever the pixels' correlation), judged as the verdicts judge a bias: *worse* if it
+    valid whatever the pixels' correlation; a side whose summary names ``spread_batches``, its
+    batch count chosen from the spread of that many, has its spread read from them and the
+    difference goes to the Behrens-Fisher distribution), judged as the verdicts judge a bias: *worse* if it
     differs at the Holm threshold and the new run lies farther from the closed form, *better* if
     nearer, *same* if it does not differ and could have seen a difference of the target with 99%
     power, else *inconclusive* with what it would need.
@@ -44,9 +46,9 @@ import numpy as np
 from .errors import FurnaceError
 from .stats import multiple
 from .stats import distributions as D
-from .stats.checks import per_batch_relative
+from .stats.checks import per_batch_relative, two_stage_p, two_stage_terms
 from .stats.checks._base import _welch as _welch_arrays
-from .stats.power import detectable_bias
+from .stats.power import bf_quantile, detectable_bias
 
 __all__ = ["case_stats", "compare", "Comparison", "CaseComparison", "Measure", "WORDS", "BASELINE_FORMAT",
            "baseline", "load_stats", "machine_matches", "time_pairs_needed", "TIME_PROMISE"]
@@ -86,16 +88,19 @@ def _relative_variance(st, ref) -> tuple[float, float, str]:
     return v_all, se, "batch means (jackknife)"
 
 
-def case_stats(case, st, ref) -> dict:
+def case_stats(case, st, ref, spread_batches: int | None = None) -> dict:
     """A case's summary for comparisons (JSON-ready, a few kB): its scene, renderer, size, spp and
     batches, the per-batch relative errors of the image mean, the per-sample relative variance
-    with its error and source, and the per-batch render seconds."""
+    with its error and source, and the per-batch render seconds. ``spread_batches``: where the
+    run chose the case's batch count from the spread of its first this many image means (its
+    precision rounds, Stein's design), which the bias comparison then reads its spread from."""
     g, _, _ = per_batch_relative(st.means, ref.value, ref.mask)
     v, se, src = _relative_variance(st, ref)
     return {"scene": case.scene, "renderer": case.spec.text, "size": int(case.size), "spp": int(st.spp),
             "batches": int(st.n), "pixels": int(ref.mask.size), "errors": [float(x) for x in g],
             "variance": v, "variance_se": se, "variance_source": src,
-            "seconds": [float(s) for s in st.seconds]}
+            "seconds": [float(s) for s in st.seconds],
+            **({"spread_batches": int(spread_batches)} if spread_batches is not None else {})}
 
 
 @dataclass(frozen=True)
@@ -173,6 +178,13 @@ def _bias(base: dict, new: dict) -> dict:
     gb, gn = base["errors"], new["errors"]
     if len(gb) < 2 or len(gn) < 2:
         return {"skip": "fewer than 2 batches on a side"}
+    first = (new.get("spread_batches"), base.get("spread_batches"))
+    if any(first):
+        # a side whose batch count followed its own image means' spread: that side's variance from
+        # the batches before its rounds, and the Behrens-Fisher distribution (checks.welch_global)
+        d, se, bf, dof = two_stage_terms(gn, gb, first)
+        return {"estimate": d, "se": se, "dof": dof, "bf": bf, "p": two_stage_p(d, se, bf),
+                "base": float(np.mean(gb)), "new": float(np.mean(gn))}
     d, se, dof = _welch(gn, gb)
     return {"estimate": d, "se": se, "dof": dof, "p": _p_two(d / se, dof) if se > 0 else (1.0 if d == 0 else 0.0),
             "base": float(np.mean(gb)), "new": float(np.mean(gn))}
@@ -310,9 +322,10 @@ def compare(base: dict, new: dict, *, alpha: float = 0.01, target: float = 0.01,
                 continue
             p, rj, ad = decided.get((k, m), (math.nan, False, None))
             if m == "bias":
-                q = _q(a, x["dof"])
+                bf = x.get("bf")
+                q = _q(a, x["dof"]) if bf is None else bf_quantile(a / 2, bf)
                 ci = (x["estimate"] - q * x["se"], x["estimate"] + q * x["se"])
-                det = detectable_bias(x["se"], x["dof"], a)
+                det = detectable_bias(x["se"], x["dof"], a, bf=bf)
                 if rj:
                     word = "worse" if abs(x["new"]) > abs(x["base"]) else "better"
                     why = f"the mean error moved from {x['base']:+.3g} to {x['new']:+.3g}"

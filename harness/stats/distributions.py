@@ -1,5 +1,6 @@
 """Distributions written here (no SciPy): normal, Student t, chi-square, F,
-and the Kolmogorov-Smirnov one-sample test.
+the Behrens-Fisher distribution (a weighted sum of two Student t variables), and the
+Kolmogorov-Smirnov one-sample test.
 
 Accuracy: ~1e-14 relative in the body; tails computed directly (sf never as
 1 - cdf), so p-values down to ~1e-300 keep their relative accuracy.
@@ -16,7 +17,7 @@ import math
 import numpy as np
 
 __all__ = ["norm_cdf", "norm_sf", "norm_ppf", "norm_isf", "t_cdf", "t_sf", "t_ppf", "t_isf",
-           "chi2_cdf", "chi2_sf", "chi2_ppf", "chi2_isf", "f_sf", "betainc", "gammainc",
+           "chi2_cdf", "chi2_sf", "chi2_ppf", "chi2_isf", "f_sf", "bf_sf", "bf_isf", "betainc", "gammainc",
            "ks_statistic", "ks_sf", "kolmogorov_sf", "ks_test"]
 
 _erfc_u = np.frompyfunc(math.erfc, 1, 1)
@@ -463,6 +464,97 @@ def f_sf(x, d1, d2):
     x = _f(x)
     i, j = betainc(_f(d2) / 2, _f(d1) / 2, _f(d2) / (_f(d2) + _f(d1) * np.maximum(x, 0)))
     return _out(np.where(x <= 0, 1.0, i), x)
+
+
+# ------------------------------------------------------- Behrens-Fisher
+_BF_STEP = 0.05
+"""The trapezoid's widest step in s, where a t variable is sinh(s): the integrand is analytic in
+s and decays exponentially at both ends, so the rule converges geometrically (at this step the
+sums agree with steps of 0.02 to ~1e-12 relative; tests/harness/stats/test_distributions.py)."""
+_BF_NODES = 40000
+"""Beyond this many nodes (a far tail of a t variable on few dof) the sum is split (bf_sf)."""
+
+
+def _t_sf_any(t, df: float):
+    return norm_sf(t) if df == math.inf else t_sf(t, df)
+
+
+def _t_pdf_rows(t, df: float):
+    if df == math.inf:
+        return np.exp(-0.5 * t * t) / math.sqrt(2 * math.pi)
+    c = math.lgamma((df + 1) / 2) - math.lgamma(df / 2) - 0.5 * math.log(df * math.pi)
+    return np.exp(c - (df + 1) / 2 * np.log1p(t * t / df))
+
+
+def _reach(df: float) -> float:
+    """The s beyond which a t density on df dof, times cosh(s), is below ~1e-17 of its peak."""
+    return 40.0 / min(df, 40.0) + 6.0
+
+
+def _bf_sum(x: float, fa: float, wa: float, fb: float, wb: float, top: float, h: float) -> float:
+    """The trapezoid in s (Tb = sinh(s)) of f(Tb) P(wa Ta > x - wb Tb) from -reach up to s = top
+    (the last node weighted 1/2 where top ends the range inside it)."""
+    lo = -_reach(fb)
+    s = top - h * np.arange(int((top - lo) / h) + 1)
+    t = np.sinh(s)
+    w = _t_pdf_rows(t, fb) * np.cosh(s)
+    w[0] *= 0.5
+    return float(h * np.sum(w * np.asarray(_t_sf_any((x - wb * t) / wa, fa))))
+
+
+def bf_sf(x: float, fa: float, fb: float, wa: float, wb: float) -> float:
+    """P(wa Ta + wb Tb > x) for independent Student t variables Ta, Tb on fa, fb dof (math.inf:
+    normal) and weights wa, wb >= 0: the Behrens-Fisher distribution. It is that of the
+    difference of two normal means over the root of the sum of their estimated variances when
+    the weights are s_a / sqrt(N_a), s_b / sqrt(N_b) over that root and each mean is independent
+    of its own spread.
+
+    One integral over the variable of the smaller weight, B = wb Tb (wb <= wa):
+    E[P(wa Ta > x - B)], a trapezoid in s where Tb = sinh(s), its step fine enough to resolve
+    the step of P(wa Ta > x - B) near B = x (width ~ wa). In a far tail of few dof, where that
+    would take more than ``_BF_NODES`` nodes, it is split at c = x / 2:
+    int_{v < c} f_B(v) S_A(x - v) dv + int_{u < c} f_A(u) S_B(x - u) du + S_A(c) S_B(c), each
+    integrand smooth on its range and its cut-off end deep in both tails. Negative x by
+    symmetry."""
+    x, fa, fb, wa, wb = float(x), float(fa), float(fb), float(wa), float(wb)
+    if not (fa > 0 and fb > 0 and wa >= 0 and wb >= 0) or math.isnan(x):
+        raise ValueError(f"bf_sf needs dof > 0 and weights >= 0, got fa={fa!r}, fb={fb!r}, wa={wa!r}, wb={wb!r}")
+    if wb > wa:
+        fa, fb, wa, wb = fb, fa, wb, wa
+    if wa == 0:
+        return 1.0 if x < 0 else 0.0
+    if wb == 0:
+        return float(_t_sf_any(x / wa, fa))
+    if x == 0:
+        return 0.5
+    if x < 0:
+        return 1.0 - bf_sf(-x, fa, fb, wa, wb)
+    if math.isinf(x):
+        return 0.0
+    h = min(_BF_STEP, 0.25 * wa / (wa + x))
+    if (_reach(fb) * 2 + 1) / h <= _BF_NODES:
+        return min(1.0, _bf_sum(x, fa, wa, fb, wb, _reach(fb), h))
+    c = 0.5 * x
+    tails = float(_t_sf_any(c / wa, fa)) * float(_t_sf_any(c / wb, fb))
+    return min(1.0, _bf_sum(x, fa, wa, fb, wb, math.asinh(c / wb), _BF_STEP)
+               + _bf_sum(x, fb, wb, fa, wa, math.asinh(c / wa), _BF_STEP) + tails)
+
+
+def bf_isf(q: float, fa: float, fb: float, wa: float, wb: float) -> float:
+    """x with bf_sf(x, fa, fb, wa, wb) = q."""
+    q = float(q)
+    if not (0 < q < 1):
+        if q == 0:
+            return math.inf
+        if q == 1:
+            return -math.inf
+        raise ValueError(f"bf_isf needs q in [0, 1], got {q!r}")
+    if q > 0.5:
+        return -bf_isf(1 - q, fa, fb, wa, wb)
+    if q == 0.5 or (wa == 0 and wb == 0):
+        return 0.0
+    x0 = float(norm_isf(q)) * math.hypot(wa, wb)
+    return _solve_positive(lambda x: bf_sf(x, fa, fb, wa, wb), q, increasing=False, x0=max(x0, 1e-12))
 
 
 # ------------------------------------------------------- Kolmogorov-Smirnov

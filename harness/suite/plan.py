@@ -400,12 +400,13 @@ def needed_spp(var: float, B: int, a: float, target: float, margin: bool = False
 
 
 def batches_to_reach(sd: float, B: int, a: float, target: float, most: int, per_batch: float = 1.0,
-                     dof: float | None = None) -> int | None:
+                     dof: float | None = None, quantiles: float | None = None) -> int | None:
     """The fewest batches, at least B, with which a per-batch spread ``sd`` gives a detectable bias
     within ``target`` at threshold ``a`` (99% power); None if more than ``most`` would be needed.
     ``per_batch``: the test's degrees of freedom per batch (:func:`_dof`); ``dof``: the test's
     degrees of freedom whatever the batch count (a spread read from the first batches only:
-    Stein's two-stage test)."""
+    Stein's two-stage test); ``quantiles``: the sum of the test's two quantiles whatever the
+    batch count, in place of t's (a Behrens-Fisher test on each side's first batches)."""
     if not (math.isfinite(sd) and sd > 0):
         return B if sd == 0 else None
     steps, n = [], max(B, 2)
@@ -414,6 +415,8 @@ def batches_to_reach(sd: float, B: int, a: float, target: float, most: int, per_
         n += max(1, n // 32)
 
     def reached(n: int) -> bool:
+        if quantiles is not None:
+            return quantiles * sd / math.sqrt(n) <= target
         nu = _dof(n, per_batch) if dof is None else dof
         return (t_isf(a / 2, nu) + t_isf(1 - POWER, nu)) * sd / math.sqrt(n) <= target
 

@@ -19,6 +19,7 @@ from ..batch import stack
 from ..compare import TIME_PROMISE, case_stats, time_pairs_needed
 from ..runner import Observer, Runner, Task, batch_seeds
 from ..stats import checks
+from ..stats.power import bf_quantiles
 from ..stats.result import CheckResult
 from ..store import RunStore
 from .applicability import reference_for, skip_reason
@@ -26,7 +27,7 @@ from .budget import BudgetRecord
 from .cases import PROFILES
 from .images import write_case_images
 from . import registry
-from .plan import (RETIME_FACTOR, TIMING_FACTOR, batches_to_reach, budget_groups, expected_rows, fit_budget,
+from .plan import (POWER, RETIME_FACTOR, TIMING_FACTOR, batches_to_reach, budget_groups, expected_rows, fit_budget,
                    level_purpose, level_spp, look_batches, obf_spending, pixel_dof, plan_case, replan_batches,
                    spread_variance)
 from .settings import Settings
@@ -110,7 +111,8 @@ def run_suite(cases, pairs=(), comparisons=(), *, settings: Settings, store: Run
     for r in rows:
         if r.status != "SKIP":
             worst[r.case] = min(worst.get(r.case, "PASS"), r.status, key=("FAIL", "INCONCLUSIVE", "PASS").index)
-    stats = {c.name: {**case_stats(c, run.stacks[c.key], run.refs[c.key][1]), "status": worst.get(c.name, "PASS")}
+    stats = {c.name: {**case_stats(c, run.stacks[c.key], run.refs[c.key][1], run.spread_stage(c, rows)),
+                      "status": worst.get(c.name, "PASS")}
              for c in run.cases if c.key in run.stacks and c.key in run.refs}
     for c in run.cases:                         # the timing pairs' seconds follow the main batches'
         if c.name in stats and run.time_seconds.get(c.key):
@@ -475,7 +477,8 @@ class _Run:
         for a_case, b_case in self.comparisons:
             st = stacks.get(a_case.key)
             rows += [replace(r, spp=st.spp if st else None, batches=st.n if st else None)
-                     for r in comparison_rows(a_case, b_case, stacks, self.skips, self.refs, settings, self.pilots)]
+                     for r in comparison_rows(a_case, b_case, stacks, self.skips, self.refs, settings, self.pilots,
+                                              self.first_stage)]
         return rows
 
     def replan(self, stages: dict, a: float) -> None:
@@ -545,8 +548,9 @@ class _Run:
         whose batch means are far from normal: more batches of fireflies widen their range, and
         a planted clamp's -72% bias, FAILed by the shape-free rule at its planned batches, was
         INCONCLUSIVE at 90 (tests/harness/suite/test_shape_free.py). A two-sample
-        comparison extends both its sides alike. Not with a tolerance (its promise reads the bias),
-        nor at a fixed spp."""
+        comparison extends both its sides alike, sized from both sides' spreads before the rounds,
+        which its test then divides by (:func:`verdict.comparison_rows`). Not with a tolerance
+        (its promise reads the bias), nor at a fixed spp."""
         settings = self.settings
         if settings.tolerance > 0:
             return
@@ -570,10 +574,12 @@ class _Run:
                     want[c.key] = n
             for x, y in self.comparisons:
                 if x.key in open_ and y.key in open_ and x.key in self.stacks and y.key in self.stacks:
-                    # Welch's se^2 = s_x^2 / B_x + s_y^2 / B_y: both sides' batches grow by one factor f,
-                    # found on the pooled count (about Welch's degrees of freedom)
+                    # the difference's se^2 = s_x^2 / B_x + s_y^2 / B_y, each s from the side's batches
+                    # before the rounds (first_stage: the Behrens-Fisher row, whose quantiles stay put as
+                    # both sides grow): both sides' batches grow by one factor f, found on the pooled count
                     Bv = self.batches[x.key] + self.batches[y.key]
-                    n = need(comparison_rows(x, y, self.stacks, self.skips, self.refs, settings, self.pilots), Bv,
+                    n = need(comparison_rows(x, y, self.stacks, self.skips, self.refs, settings, self.pilots,
+                                             self.first_stage), Bv,
                              int(math.ceil(max(self.plans[x.key].extend, self.plans[y.key].extend) * Bv)), target)
                     f = n / Bv
                     for c in (x, y):
@@ -604,6 +610,17 @@ class _Run:
         if added:
             self.notes.append(f"{len(added)} cases' final spread was wider than planned: {sum(added.values())} "
                               "batches added until their bias tests could see the target")
+
+    def spread_stage(self, c, rows) -> int | None:
+        """The batches before the precision rounds where the rounds sized this case's batch count
+        from its image means' own spread (its image-mean test not pooled over pixels: Stein's
+        design), else None. A comparison of two runs (``furnace compare``) reads that side's
+        spread from them (:func:`harness.compare.case_stats`)."""
+        b0 = self.first_stage.get(c.key)
+        if b0 is None:
+            return None
+        mean = [r for r in rows if r.key == c.key and r.check.name == "image-mean" and r.status != "SKIP"]
+        return b0 if mean and not mean[0].check.assumes_independent_pixels and mean[0].check.se else None
 
     # ---------------------------------------------------------------- timing pairs
     def time_pairs(self, alpha_thr: float, tol: float) -> None:
@@ -684,7 +701,10 @@ def batches_needed(r, B: int, a: float, target: float, most: int) -> int:
             r.check.extra.get("normality", {}).get("p", 1.0) <= checks.NORMALITY_ALPHA:
         return B
     sd = float(r.check.se) * math.sqrt(B)
-    if r.check.name == "image-mean" and not r.check.assumes_independent_pixels:
+    bf = r.check.extra.get("behrens_fisher")
+    if bf is not None:                      # (a comparison on its sides' first spreads: fixed quantiles)
+        got = batches_to_reach(sd, B, a, target, most, quantiles=bf_quantiles(a / 2, 1 - POWER, bf))
+    elif r.check.name == "image-mean" and not r.check.assumes_independent_pixels:
         got = batches_to_reach(sd, B, a, target, most, dof=float(r.check.dof))
     else:
         per_batch = float(r.check.dof) / (B - 1) if r.check.assumes_independent_pixels and r.check.dof \

@@ -133,12 +133,16 @@ def pair_row(p, stacks, skips, refs, alpha) -> Row:
     return Row(p.name, r)
 
 
-def comparison_rows(a_case, b_case, stacks, skips, refs, settings, pilots=None) -> list:
+def comparison_rows(a_case, b_case, stacks, skips, refs, settings, pilots=None, first_stage=None) -> list:
     """Two-sample tests of a case against a second renderer on the same scene. The per-pixel
     Welch tests, like the one-sample ones, need near-normal pixel means on both sides (each
     side's per-sample skewness from its pilot, else from its batch means): where they are not,
     the row is a SKIP with the samples it would need (a max-|z| over many pixels is where a
-    skewed t's heavy tail shows first)."""
+    skewed t's heavy tail shows first). ``first_stage`` (case key -> its batches before the
+    precision rounds): a side whose batch count the rounds may have grown, from the spreads of
+    its own rows and of this comparison, is read on the spread of those batches alone
+    (:func:`checks.welch_global`'s ``spread_batches``), and the comparison's round reads that
+    spread too, so that no batch count follows a spread the test then divides by."""
     alpha = settings.alpha
     a, b = stacks.get(a_case.key), stacks.get(b_case.key)
     label = f"{a_case.name}  vs  {b_case.renderer}"
@@ -146,7 +150,9 @@ def comparison_rows(a_case, b_case, stacks, skips, refs, settings, pilots=None) 
         why = skips.get(a_case.key) or skips.get(b_case.key) or "a side failed to render"
         return [skip_row(label, "welch", why, alpha)]
     mask = refs[a_case.key][1].mask
-    rows = [Row(label, checks.welch_global(a.means, b.means, mask, alpha, tolerance=settings.tolerance))]
+    first = tuple((first_stage or {}).get(c.key) for c in (a_case, b_case))
+    rows = [Row(label, checks.welch_global(a.means, b.means, mask, alpha, tolerance=settings.tolerance,
+                                           spread_batches=first if any(first) else None))]
     if a_case.independent_pixels:
         why = ""
         for case, st in ((a_case, a), (b_case, b)):
@@ -287,7 +293,7 @@ def _promise(r: Row, a: float, settings) -> Row:
     c = r.check
     target, tol = settings.target_bias, settings.tolerance
     se, dof = float(c.se), c.dof
-    det = detectable_bias(se, dof, a) + tol
+    det = detectable_bias(se, dof, a, bf=c.extra.get("behrens_fisher")) + tol
     r = replace(r, detectable=det)
     if tol == 0 and c.name == "image-mean" and se > 0 and math.isfinite(se):
         # samples used over the fewest any test could use for this promise: a z test's with known

@@ -20,13 +20,13 @@ from .mean import BOUNDARY_REACH, POOL_GUARD, _johnson_p, batch_signs, boundary_
 from .pixels import pixel_skew_ok, pixel_tests, testable_pixels
 from .samples import nonfinite_check, pixel_range, sample_range_check, seed_check
 from .shape import normality
-from .twosample import welch_global, welch_pixels
+from .twosample import two_stage_p, two_stage_terms, welch_global, welch_pixels
 from .variance import variance_ordering, variance_test, variance_test_samples, zero_variance
 
 __all__ = ["normality", "NORMALITY_ALPHA", "pixel_tests",
            "testable_pixels", "pixel_skew_ok", "global_mean_test",
-           "pooled_spread", "POOL_GUARD", "channel_weights", "welch_global", "welch_pixels", "variance_test",
-           "variance_test_samples", "variance_ordering", "zero_variance", "convergence_rate", "consistency_test",
+           "pooled_spread", "POOL_GUARD", "channel_weights", "welch_global", "welch_pixels", "two_stage_terms", "two_stage_p",
+           "variance_test", "variance_test_samples", "variance_ordering", "zero_variance", "convergence_rate", "consistency_test",
            "fit_power_law", "rung_biases",
            "nonfinite_check", "seed_check", "ROUNDING",
            "sample_range_check", "pixel_range", "unseen_event_floor", "per_batch_relative", "boundary_concentration",

@@ -164,3 +164,68 @@ def test_scalar_paths_are_the_array_paths_bit_for_bit():
     for bad in (-0.1, 1.1):
         with pytest.raises(ValueError):
             D.norm_ppf(bad)
+
+
+# ---------------------------------------------------------------- Behrens-Fisher
+def _bf_oracle(x, fa, fb, wa, wb):
+    """P(wa Ta + wb Tb > x) by mpmath's adaptive quadrature at 30 digits, with breaks where the
+    integrand turns (Tb near x / wb): an oracle independent of bf_sf's trapezoid in sinh."""
+    with mp.workdps(30):
+        def sf(t, f):
+            t = mp.mpf(t)
+            h = 0.5 * mp.betainc(mp.mpf(f) / 2, 0.5, 0, f / (f + t * t), regularized=True) if t != 0 else 0.5
+            return h if t > 0 else 1 - h
+
+        def pdf(v, f):
+            f = mp.mpf(f)
+            return mp.gamma((f + 1) / 2) / (mp.sqrt(f * mp.pi) * mp.gamma(f / 2)) * (1 + v * v / f) ** (-(f + 1) / 2)
+        k = mp.mpf(x) / wb
+        return float(mp.quad(lambda v: pdf(v, fb) * sf((x - wb * v) / wa, fa), [-mp.inf, 0, k - 2, k, k + 2, mp.inf]))
+
+
+@pytest.mark.parametrize("x,fa,fb,wa,wb", [(2.0, 3, 7, 0.6, 0.8), (9.0, 3, 7, 0.6, 0.8), (40.0, 2, 5, 0.3, 0.95),
+                                            (6.0, 23, 23, 0.9, 0.436), (25.0, 11, 4, 0.5, 0.866),
+                                            (0.7, 1, 30, 0.8, 0.6)])
+def test_behrens_fisher_against_mpmath(x, fa, fb, wa, wb):
+    assert D.bf_sf(x, fa, fb, wa, wb) == pytest.approx(_bf_oracle(x, fa, fb, wa, wb), rel=1e-12)
+    assert D.bf_sf(x, fb, fa, wb, wa) == pytest.approx(D.bf_sf(x, fa, fb, wa, wb), rel=1e-13)   # (either order)
+    assert D.bf_sf(-x, fa, fb, wa, wb) == pytest.approx(1 - D.bf_sf(x, fa, fb, wa, wb), rel=1e-13)
+
+
+@pytest.mark.parametrize("x", [0.3, 2.0, 40.0, 150.0, 4000.0, 4e6])
+def test_behrens_fisher_of_two_cauchy_variables_is_cauchy(x):
+    """t on 1 dof is Cauchy, and wa Ta + wb Tb is Cauchy of scale wa + wb: P = atan2(wa + wb, x) / pi
+    exactly, from the body to tails where the sum is split (bf_sf's far-tail branch)."""
+    assert D.bf_sf(x, 1, 1, 0.6, 0.8) == pytest.approx(math.atan2(1.4, x) / math.pi, rel=1e-9)
+
+
+def test_behrens_fisher_limits():
+    """One weight zero: Student t; infinite dof: the normal of variance wa^2 + wb^2."""
+    assert D.bf_sf(2.0, 10, 4, 1.0, 0.0) == pytest.approx(D.t_sf(2.0, 10), rel=1e-14)
+    assert D.bf_sf(2.0, 10, 4, 0.0, 1.0) == pytest.approx(D.t_sf(2.0, 4), rel=1e-14)
+    for x, wa, wb in ((2.0, 1.0, 1.0), (12.0, 1.0, 1.0), (5.0, 0.3, 4.0), (35.0, 0.3, 4.0)):
+        h = math.hypot(wa, wb)
+        assert D.bf_sf(x * h, math.inf, math.inf, wa, wb) == pytest.approx(float(D.norm_sf(x)), rel=1e-11)
+    assert D.bf_sf(0.0, 3, 3, 0.6, 0.8) == 0.5
+
+
+@pytest.mark.parametrize("q,fa,fb", [(0.025, 23, 23), (0.005, 11, 4), (1e-7, 3, 3), (1e-7, 1, 1), (0.9, 5, 8)])
+def test_behrens_fisher_quantile_inverts(q, fa, fb):
+    x = D.bf_isf(q, fa, fb, 0.6, 0.8)
+    assert D.bf_sf(x, fa, fb, 0.6, 0.8) == pytest.approx(q, rel=1e-10)
+    if fa == fb == 1:
+        assert x == pytest.approx(1.4 / math.tan(math.pi * q), rel=1e-9)
+
+
+def test_behrens_fisher_step_is_converged(monkeypatch):
+    """Halving the trapezoid's widest step moves no value by more than 1e-12 relative."""
+    cases = [(2.0, 3, 7, 0.6, 0.8), (9.0, 23, 5, 0.9, 0.436), (300.0, 2, 2, 0.6, 0.8)]
+    before = [D.bf_sf(*c) for c in cases]
+    monkeypatch.setattr(D, "_BF_STEP", D._BF_STEP / 2)
+    assert [D.bf_sf(*c) for c in cases] == pytest.approx(before, rel=1e-12)
+
+
+def test_behrens_fisher_arguments_are_checked():
+    for bad in ((1.0, 0, 3, 0.5, 0.5), (1.0, 3, 3, -0.1, 0.5), (math.nan, 3, 3, 0.5, 0.5)):
+        with pytest.raises(ValueError):
+            D.bf_sf(*bad)
