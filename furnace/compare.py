@@ -105,11 +105,14 @@ def _time_mode(base_doc, new_doc, args, paired: bool) -> tuple[str, str]:
     same = machine_matches(base_doc.get("machine"), new_doc.get("machine"))
     if args.ignore_time:
         return "not compared", "--ignore-time"
-    where = "at different times on the same machine" if same else "on different machines"
+    known = bool(base_doc.get("machine")) and bool(new_doc.get("machine"))
+    where = ("at different times on the same machine" if same else "on different machines" if known else
+             "on machines not named on both sides, a --json verdict naming none")
     if args.compare_time:
         return "unpaired", f"taken {where}: judged because --compare-time was given"
     why = ("this machine's speed drifts (2x within minutes was measured here), so times of runs made apart are not "
-           "samples of one distribution" if same else "another machine's speed says nothing of this one's")
+           "samples of one distribution" if same else "another machine's speed says nothing of this one's" if known
+           else "times from machines not known to be the same say nothing of each other")
     return "not compared", (f"taken {where}: {why}; --compare-time judges them anyway, furnace compare --render "
                             "interleaves the two (paired)")
 

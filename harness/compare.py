@@ -370,7 +370,13 @@ def compare(base: dict, new: dict, *, alpha: float = 0.01, target: float = 0.01,
             cases.append(CaseComparison(k, "only in new", new=new[k], note="in the new run only"))
     order = {w: i for i, w in enumerate(WORDS + ("only in base", "only in new"))}
     cases.sort(key=lambda c: order[c.word])
-    return Comparison(cases, alpha, target, variance_tolerance, time_tolerance, time, time_note)
+    out = Comparison(cases, alpha, target, variance_tolerance, time_tolerance, time, time_note)
+    two_stage = sum(1 for k in shared if raw[k]["bias"].get("bf") is not None)
+    if two_stage:
+        out.notes.append(f"bias: {two_stage} case(s) with a side whose batch count followed its own image means' "
+                         "spread (spread_batches): that side's spread is read from its batches before the rounds, and "
+                         "the difference from the Behrens-Fisher distribution")
+    return out
 
 
 def baseline(result: dict) -> dict:

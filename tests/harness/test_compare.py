@@ -279,3 +279,19 @@ def test_compare_render_times_a_slower_renderer_as_worse_and_its_twin_not(tmp_pa
     rc, doc = out["twin"]
     m = {x["name"]: x for x in doc["cases"][0]["measures"]}
     assert rc != 1 and m["time"]["verdict"] != "worse", m
+
+
+def test_the_time_words_say_what_is_known_of_the_machines():
+    """Two --json verdicts name no machine: the time is not compared, and the words do not claim
+    different machines; stored runs that name the same machine say so."""
+    from argparse import Namespace
+
+    from furnace.compare import _time_mode
+    args = Namespace(ignore_time=False, compare_time=False)
+    m = {"cpu": "x", "cores": 2, "platform": "linux"}
+    mode, why = _time_mode({}, {}, args, paired=False)
+    assert mode == "not compared" and "not named on both sides" in why and "different machines" not in why
+    mode, why = _time_mode({"machine": m}, {"machine": m}, args, paired=False)
+    assert mode == "not compared" and "the same machine" in why
+    mode, why = _time_mode({"machine": m}, {"machine": {**m, "cpu": "y"}}, args, paired=False)
+    assert "on different machines" in why

@@ -111,11 +111,13 @@ def test_furnace_compare_reads_a_stein_sides_spread_from_its_first_batches():
     d, se, bf, _ = two_stage_terms(gn, gb, (24, 20))
     assert m.estimate == pytest.approx(d) and m.p_value == pytest.approx(two_stage_p(d, se, bf), rel=1e-12)
     assert m.detectable == pytest.approx(bf_quantiles(0.005, 0.01, bf) * se, rel=1e-12)    # (one measure: a / 1)
+    assert any("Behrens-Fisher" in n for n in one.notes)
     # a baseline stored before (no spread_batches on either side): Welch on all the batches, as before
     old = compare({"c": _stats(gb)}, {"c": _stats(gn)}, target=0.01, time="not compared")
     (w,) = [x for x in old.cases[0].measures if x.name == "bias"]
     dw, sw, nu = _welch(gn[:, None], gb[:, None])
     assert w.p_value == pytest.approx(2 * float(D.t_sf(abs(dw[0] / sw[0]), nu[0])), rel=1e-12)
+    assert not any("Behrens-Fisher" in n for n in old.notes)
 
 
 def test_a_suite_comparison_of_a_stein_side_reads_first_spreads_and_resumes_identically(tmp_path, monkeypatch,
