@@ -33,6 +33,10 @@ CONFIGS = {
     "cmd-one-scene": (["--renderer", f"cmd:{sys.executable} {ROOT}/benchmarks/exr_renderer.py {{scene}} {{spp}} {{seed}} "
                        "{output}", "--scene-format", "json"], ["sphere-light-plane"]),
     "mitsuba": (["--renderer", "mitsuba", "--mitsuba-variant", "llvm_ad_rgb"], SCENES),
+    # Mitsuba against our tracer: both sides pooled over their pixels, the comparisons' round and
+    # test on both sides' planned batches
+    "mitsuba-against": (["--renderer", "mitsuba", "--mitsuba-variant", "llvm_ad_rgb", "--against", "reference"],
+                        SCENES),
     # our tracer as a Python function returning images only, its pixels not declared independent:
     # planned from its pilot's image means alone, in-process (no start-up per batch)
     "python": (["--renderer", "python:tests.fixtures.planted:correct"], SCENES),

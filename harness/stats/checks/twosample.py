@@ -29,7 +29,7 @@ def welch_global(means_a, means_b, mask, alpha: float, *, tolerance: float = 0.0
     those two terms' shares) instead of Welch's t. Each side's mean given its first spread is
     normal with variance sigma^2 / N whatever N that spread chose, so the statistic is that
     distribution exactly where N follows s1^2 (Chapman's test) and conservative where N is fixed
-    (the Behrens-Fisher test); Welch's t on all the batches was 1.3-1.7x nominal there
+    (the Behrens-Fisher test); Welch's t on all the batches was 1.2-1.7x nominal there
     (``benchmarks/welch_two_stage.py``). Without a tolerance only (the rounds do not run with one)."""
     if not np.any(mask):
         return CheckResult.skip(name, "no pixel where the reference is exact", alpha)
@@ -102,14 +102,16 @@ def _two_stage(ga, gb, s0: float, first: tuple, alpha: float, name: str) -> Chec
         (fa, fb), (ua, ub) = bf["dof"], bf["weights"]
         q = D.bf_isf(alpha / 2, fa, fb, ua, ub)
         ci = (diff - q * se, diff + q * se)
-        used = f"the spreads of the first {fa + 1} and {fb + 1} of the {len(ga)} and {len(gb)} batches"
+        added = len(ga) > fa + 1 or len(gb) > fb + 1
+        used = (f"the spreads of the first {fa + 1} and {fb + 1} of the {len(ga)} and {len(gb)} batches "
+                "(Behrens-Fisher: " + ("the batches after those were added for precision)" if added else
+                                      "the precision rounds read those spreads and added none)"))
     else:
         ci, used = (diff, diff), "zero spread"
     det = detectable_bias(se, dof, alpha, bf=bf)
     na, nb = normality(ga), normality(gb)
     return CheckResult(name, t, p, alpha, p > alpha,
-                       f"difference {diff:+.3g} (relative), CI [{ci[0]:+.3g}, {ci[1]:+.3g}], t = {t:.3g} on {used} "
-                       "(Behrens-Fisher: the batches after those were added for precision)",
+                       f"difference {diff:+.3g} (relative), CI [{ci[0]:+.3g}, {ci[1]:+.3g}], t = {t:.3g} on {used}",
                        dof=dof, detectable_bias=det, bias=diff, ci=ci, tolerance=0.0, se=se,
                        extra={"normality": na if na["p"] <= nb["p"] else nb,
                               **({"behrens_fisher": bf} if bf is not None else {})})

@@ -185,8 +185,9 @@ def _bf_oracle(x, fa, fb, wa, wb):
 
 @pytest.mark.parametrize("x,fa,fb,wa,wb", [(2.0, 3, 7, 0.6, 0.8), (9.0, 3, 7, 0.6, 0.8), (40.0, 2, 5, 0.3, 0.95),
                                             (6.0, 23, 23, 0.9, 0.436), (25.0, 11, 4, 0.5, 0.866),
-                                            (0.7, 1, 30, 0.8, 0.6)])
+                                            (0.7, 1, 30, 0.8, 0.6), (400.0, 3, 3, 0.6, 0.8)])
 def test_behrens_fisher_against_mpmath(x, fa, fb, wa, wb):
+    """(400 on 3 dof: the split far-tail branch; the others the one integral.)"""
     assert D.bf_sf(x, fa, fb, wa, wb) == pytest.approx(_bf_oracle(x, fa, fb, wa, wb), rel=1e-12)
     assert D.bf_sf(x, fb, fa, wb, wa) == pytest.approx(D.bf_sf(x, fa, fb, wa, wb), rel=1e-13)   # (either order)
     assert D.bf_sf(-x, fa, fb, wa, wb) == pytest.approx(1 - D.bf_sf(x, fa, fb, wa, wb), rel=1e-13)

@@ -85,10 +85,11 @@ def _level(bf: bool, runs: int = 2000, B0: int = 4, a: float = 0.05, sigma: floa
 
 
 def test_the_behrens_fisher_comparison_keeps_its_level_where_welch_on_all_batches_does_not():
-    """At a = 0.05 over 2000 runs (se 0.0049): Behrens-Fisher on the first spreads 0.028 with this
+    """At a = 0.05 over 2000 runs (se 0.0049): Behrens-Fisher on the first spreads 0.027 with this
     seed (at these 4 planned batches, 3 dof, it is conservative: N follows s1^2 only in part),
-    Welch's t on all the batches 0.099 (0.114 with seed 4). The bound is 4 se above a; the
-    planted rule, dividing by the spreads that decided when to stop, falls above it."""
+    Welch's t on all the batches 0.1005 (over 4000 runs 0.028 and 0.099; seed 4: 0.029 and
+    0.114). The bound is 4 se above a; the planted rule, dividing by the spreads that decided
+    when to stop, falls above it."""
     runs, a = 2000, 0.05
     half = 4 * math.sqrt(a * (1 - a) / runs)
     level, added = _level(True, runs)
