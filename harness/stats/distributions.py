@@ -339,6 +339,8 @@ def _solve_positive(g, target, *, increasing: bool, x0: float = 1.0):
     variant of regula falsi, which keeps the bracket and converges
     superlinearly, to ~1e-15 relative."""
     lt = math.log(target)
+    if not x0 > 0:                    # (NaN: a bracket of NaN never closes)
+        return math.nan
 
     def h(u):
         v = g(math.exp(u))
@@ -399,6 +401,8 @@ def t_isf(q, df):
         if q == 1:
             return -math.inf
         raise ValueError(f"t_isf needs q in [0, 1], got {q!r}")
+    if math.isnan(df):   # (no distribution: the root search would never bracket)
+        return math.nan
     if q > 0.5:
         return -t_isf(1 - q, df)
     if q == 0.5:

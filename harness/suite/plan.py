@@ -190,7 +190,8 @@ class Plan:
     """What set the spp: "image-mean" (the bias test's need), "<check> minimum" (a check's floor
     of samples per batch), "pixel skew floor" (near-normal pixel means for the per-pixel tests),
     "profile cap" (the profile's most spp per batch), "fixed spp", "tied" (a compared pair), or
-    "exact: one batch" (theory's exact estimators: only deterministic checks), "sample checks only"
+    "exact: one batch" (theory's exact estimators: only deterministic checks; "exact: two batches"
+    where the case is a side of a two-sample comparison), "sample checks only"
     (every other check skips the case before it renders)."""
     limit_spp: float = math.nan
     """The information limit of the image-mean test, in samples per pixel over all batches: a z

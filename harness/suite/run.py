@@ -221,6 +221,7 @@ class _Run:
         pil = self.runner.run(tasks, "pilot")
         alpha_thr = settings.alpha / self.m
         two_sample_only = {x.key for ab in self.comparisons for x in ab if not A.get(x.scene).closed_form}
+        compared = {x.key for ab in self.comparisons for x in ab}
 
         def plan(c):
             target = c.target or settings.tolerance or settings.target_bias
@@ -235,6 +236,9 @@ class _Run:
                           alpha_thr, target, margin=margin, bounded=c.spp is not None)
             if c.spp is not None:            # a fixed spp (furnace diagnose's sample-count axis)
                 p = replace(p, spp=c.spp, capped=False, set_by="fixed spp")
+            if p.batches < 2 and c.key in compared:
+                # an exact case's one batch: its comparison needs the spread of two a side
+                p = replace(p, batches=2, seconds=2 * p.seconds, set_by="exact: two batches (a two-sample comparison)")
             return p
         for c in self.live:
             got = [pil.get((c.key, "pilot", i)) for i in range(prof.pilots(c.spec))]

@@ -33,6 +33,9 @@ def welch_global(means_a, means_b, mask, alpha: float, *, tolerance: float = 0.0
     (``benchmarks/welch_two_stage.py``). Without a tolerance only (the rounds do not run with one)."""
     if not np.any(mask):
         return CheckResult.skip(name, "no pixel where the reference is exact", alpha)
+    if min(len(means_a), len(means_b)) < 2:
+        return CheckResult.skip(name, f"{min(len(means_a), len(means_b))} batch on a side: a two-sample test needs "
+                                      "two on each (the spread of each side's batch means)", alpha)
     with np.errstate(all="ignore"):
         xa = _masked(means_a, mask).sum(1)
         xb = _masked(means_b, mask).sum(1)

@@ -230,3 +230,9 @@ def test_behrens_fisher_arguments_are_checked():
     for bad in ((1.0, 0, 3, 0.5, 0.5), (1.0, 3, 3, -0.1, 0.5), (math.nan, 3, 3, 0.5, 0.5)):
         with pytest.raises(ValueError):
             D.bf_sf(*bad)
+
+
+def test_a_t_quantile_of_nan_dof_is_nan_at_once():
+    """(A comparison with one batch on a side once asked for one, and the root search's bracket,
+    NaN, never closed.)"""
+    assert math.isnan(D.t_isf(0.005, math.nan)) and math.isnan(D.t_ppf(0.995, math.nan))

@@ -145,3 +145,29 @@ def test_a_suite_comparison_of_a_stein_side_reads_first_spreads_and_resumes_iden
     stats = docs[0]["case_stats"]
     assert stats["sphere-light-plane / python:correct"]["spread_batches"] == first[0]
     assert "spread_batches" not in stats["sphere-light-plane / mis-power"]
+
+
+def test_a_comparison_with_one_batch_on_a_side_is_a_skip_not_a_hang():
+    """One batch has no spread: before, Welch's dof came out NaN and the t quantile's root search
+    never closed its bracket (a suite comparing an exact case hung)."""
+    rng = np.random.default_rng(1)
+    one, many = _images([0.0]), _images(rng.normal(0.0, 0.01, 6))
+    for a, b in ((one, many), (many, one), (one, one)):
+        for first in (None, (1, 6)):
+            r = welch_global(a, b, MASK, 0.01, spread_batches=first)
+            assert r.skipped and "two on each" in r.message
+
+
+def test_an_exact_case_in_a_comparison_gets_two_batches_and_a_verdict(tmp_path, capsys):
+    """theory's exact estimator (brdf-nrr in the open furnace) is planned at one batch; as a side of
+    a comparison it gets two, and the comparison a verdict on the other side's spread."""
+    assert main(["validate", "--renderer", "reference:brdf-nrr", "--scenes", "open-furnace-diffuse", "--against",
+                 "reference", "--no-progress", "--workers", "1", "--store", str(tmp_path / "s"),
+                 "--json", str(tmp_path / "a.json")]) == 0
+    capsys.readouterr()
+    doc = json.loads((tmp_path / "a.json").read_text())
+    plan = doc["plans"]["open-furnace-diffuse / brdf-nrr"]
+    assert plan["batches"] == 2 and plan["set_by"] == "exact: two batches (a two-sample comparison)"
+    (row,) = [r for r in doc["results"] if r["name"] == "welch-image-mean"]
+    assert row["status"] == "PASS" and row["batches"] == 2
+    assert row["detectable_at_threshold"] <= doc["target_bias"]
