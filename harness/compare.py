@@ -327,7 +327,8 @@ def compare(base: dict, new: dict, *, alpha: float = 0.01, target: float = 0.01,
                 ci = (x["estimate"] - q * x["se"], x["estimate"] + q * x["se"])
                 det = detectable_bias(x["se"], x["dof"], a, bf=bf)
                 if rj:
-                    word = "worse" if abs(x["new"]) > abs(x["base"]) else "better"
+                    # (nearer the closed form is better; a NaN error is worse, never better)
+                    word = "better" if abs(x["new"]) < abs(x["base"]) else "worse"
                     why = f"the mean error moved from {x['base']:+.3g} to {x['new']:+.3g}"
                 elif det <= target:
                     word, why = "same", ""

@@ -295,3 +295,14 @@ def test_the_time_words_say_what_is_known_of_the_machines():
     assert mode == "not compared" and "the same machine" in why
     mode, why = _time_mode({"machine": m}, {"machine": {**m, "cpu": "y"}}, args, paired=False)
     assert "on different machines" in why
+
+
+def test_a_nan_error_in_the_new_run_is_worse_never_better():
+    """(A NaN's comparisons are all false: "worse if |new| > |base|, else better" called it better.)"""
+    st = lambda e, sp=None: {"errors": e, "variance": math.nan, "variance_se": math.nan,  # noqa: E731
+                             "seconds": [1.0] * len(e), "spp": 4, "pixels": 2,
+                             **({"spread_batches": sp} if sp else {})}
+    for sp in (None, 3):
+        c = compare({"c": st([0.0, 0.01, 0.02])}, {"c": st([0.0, math.nan, 0.1], sp)}, time="not compared")
+        (m,) = [x for x in c.cases[0].measures if x.name == "bias"]
+        assert m.word == "worse" and c.cases[0].word == "worse"

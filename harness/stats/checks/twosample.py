@@ -81,16 +81,17 @@ def two_stage_terms(ga, gb, first: tuple) -> tuple:
         terms.append((float(np.var(g[:k], ddof=1)) / len(g), k - 1))
     (va, fa), (vb, fb) = terms
     diff, se = float(np.mean(ga) - np.mean(gb)), math.sqrt(va + vb)
-    if se == 0:
-        return diff, 0.0, None, None
+    if se == 0 or not (math.isfinite(se) and math.isfinite(diff)):
+        return diff, se, None, None
     bf = {"dof": [fa, fb], "weights": [math.sqrt(va) / se, math.sqrt(vb) / se]}
     return diff, se, bf, (va + vb) ** 2 / (va ** 2 / fa + vb ** 2 / fb)
 
 
 def two_stage_p(diff: float, se: float, bf: dict | None) -> float:
-    """Two-sided p of :func:`two_stage_terms`'s difference (Behrens-Fisher)."""
+    """Two-sided p of :func:`two_stage_terms`'s difference (Behrens-Fisher); 0 where a value is
+    not finite (a NaN is never a PASS), 1 or 0 at zero spread (the difference exact or not)."""
     if bf is None:
-        return 1.0 if abs(diff) <= ROUNDING else 0.0
+        return 1.0 if (se == 0 and abs(diff) <= ROUNDING) else 0.0
     (fa, fb), (ua, ub) = bf["dof"], bf["weights"]
     return min(1.0, 2.0 * D.bf_sf(abs(diff) / se, fa, fb, ua, ub))
 
