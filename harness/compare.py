@@ -183,11 +183,11 @@ def _bias(base: dict, new: dict) -> dict:
         # a side whose batch count followed its own image means' spread: that side's variance from
         # the batches before its rounds, and the Behrens-Fisher distribution (checks.welch_global)
         d, se, bf, dof = two_stage_terms(gn, gb, first)
-        return {"estimate": d, "se": se, "dof": dof, "bf": bf, "p": two_stage_p(d, se, bf),
-                "base": float(np.mean(gb)), "new": float(np.mean(gn))}
-    d, se, dof = _welch(gn, gb)
-    return {"estimate": d, "se": se, "dof": dof, "p": _p_two(d / se, dof) if se > 0 else (1.0 if d == 0 else 0.0),
-            "base": float(np.mean(gb)), "new": float(np.mean(gn))}
+        got = {"estimate": d, "se": se, "dof": dof, "bf": bf, "p": two_stage_p(d, se, bf)}
+    else:
+        d, se, dof = _welch(gn, gb)
+        got = {"estimate": d, "se": se, "dof": dof, "p": _p_two(d / se, dof) if se > 0 else (1.0 if d == 0 else 0.0)}
+    return {**got, "base": float(np.mean(gb)), "new": float(np.mean(gn))}
 
 
 def _log_ratio(vn, sn, vb, sb) -> dict:

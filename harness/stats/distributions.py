@@ -392,15 +392,21 @@ def _t_pdf(x, df):
                     - (df + 1) / 2 * math.log1p(x * x / df))
 
 
+def _isf_end(q: float, name: str) -> float:
+    """An upper quantile at an end of [0, 1] (q = 0: inf; q = 1: -inf) of a distribution on the
+    whole line; any other q outside (0, 1) is refused."""
+    if q == 0:
+        return math.inf
+    if q == 1:
+        return -math.inf
+    raise ValueError(f"{name} needs q in [0, 1], got {q!r}")
+
+
 def t_isf(q, df):
     """x with P(T > x) = q."""
     q, df = float(q), float(df)
     if not (0 < q < 1):
-        if q == 0:
-            return math.inf
-        if q == 1:
-            return -math.inf
-        raise ValueError(f"t_isf needs q in [0, 1], got {q!r}")
+        return _isf_end(q, "t_isf")
     if math.isnan(df):   # (no distribution: the root search would never bracket)
         return math.nan
     if q > 0.5:
@@ -548,11 +554,7 @@ def bf_isf(q: float, fa: float, fb: float, wa: float, wb: float) -> float:
     """x with bf_sf(x, fa, fb, wa, wb) = q."""
     q = float(q)
     if not (0 < q < 1):
-        if q == 0:
-            return math.inf
-        if q == 1:
-            return -math.inf
-        raise ValueError(f"bf_isf needs q in [0, 1], got {q!r}")
+        return _isf_end(q, "bf_isf")
     if q > 0.5:
         return -bf_isf(1 - q, fa, fb, wa, wb)
     if q == 0.5 or (wa == 0 and wb == 0):

@@ -624,7 +624,7 @@ class _Run:
         if b0 is None:
             return None
         mean = [r for r in rows if r.key == c.key and r.check.name == "image-mean" and r.status != "SKIP"]
-        return b0 if mean and not mean[0].check.assumes_independent_pixels and mean[0].check.se else None
+        return b0 if mean and _on_image_means(mean[0].check) and mean[0].check.se else None
 
     # ---------------------------------------------------------------- timing pairs
     def time_pairs(self, alpha_thr: float, tol: float) -> None:
@@ -692,6 +692,12 @@ class _Run:
         return [replace(r, spp=st.spp, batches=st.n, key=c.key) for r in case_rows(d, self.settings)]
 
 
+def _on_image_means(check) -> bool:
+    """An image-mean test on the image means alone (not pooled over independent pixels): its
+    round and, after it, its spread read the batches before the rounds (Stein's design)."""
+    return check.name == "image-mean" and not check.assumes_independent_pixels
+
+
 def batches_needed(r, B: int, a: float, target: float, most: int) -> int:
     """The main batches a row's bias test needs, at least B, for a detectable bias within
     ``target`` at threshold ``a`` (``most`` where even that many would not do), from its spread
@@ -708,7 +714,7 @@ def batches_needed(r, B: int, a: float, target: float, most: int) -> int:
     bf = r.check.extra.get("behrens_fisher")
     if bf is not None:                      # (a comparison on its sides' first spreads: fixed quantiles)
         got = batches_to_reach(sd, B, a, target, most, quantiles=bf_quantiles(a / 2, 1 - POWER, bf))
-    elif r.check.name == "image-mean" and not r.check.assumes_independent_pixels:
+    elif _on_image_means(r.check):
         got = batches_to_reach(sd, B, a, target, most, dof=float(r.check.dof))
     else:
         per_batch = float(r.check.dof) / (B - 1) if r.check.assumes_independent_pixels and r.check.dof \
