@@ -4,8 +4,12 @@ Each function states the quantity, its measure and where it comes from.
 """
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import tempfile
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -257,19 +261,86 @@ GGX_KINDS = {"separable": "ggx", "correlated": "ggx-correlated", "schlick": "ggx
 
 @lru_cache(maxsize=32)
 def albedo_table(kind: str, param: float, n: int = 2049) -> tuple[np.ndarray, np.ndarray]:
-    """Tabulated directional albedo on a grid in mu_o = cos(theta_o) (0, 1]."""
+    """Tabulated directional albedo on a grid in mu_o = cos(theta_o) (0, 1]. A GGX table takes
+    0.4-0.5 s, so it is kept on disk too (:func:`_table_file`): a run reads what an earlier one computed
+    with the same code."""
+    if kind not in ("phong", *GGX_KINDS.values()):
+        raise ValueError(kind)
     # uniform in mu, and geometric towards grazing, where near-delta lobes (GGX alpha 1e-4:
     # A falls from 0.994 to 0.88 between mu = 1e-3 and 1e-4) change within one uniform step
     mu = np.unique(np.concatenate([np.linspace(0.0, 1.0, n)[1:], np.geomspace(1e-7, 1e-2, 161)]))
     if kind == "phong":
         return mu, phong_albedo(mu, param)
-    if kind == "ggx":
-        return mu, ggx_albedo(mu, param)
-    if kind == "ggx-correlated":
-        return mu, ggx_albedo(mu, param, shadowing="correlated")
-    if kind == "ggx-schlick":
-        return mu, ggx_albedo(mu, param, shadowing="schlick")
-    raise ValueError(kind)
+    path = _table_file(kind, param, n)
+    a = _read_table(path, mu)
+    if a is None:
+        shadowing = {v: k for k, v in GGX_KINDS.items()}[kind]
+        a = ggx_albedo(mu, param, shadowing=shadowing)
+        _write_table(path, mu, a)
+    return mu, a
+
+
+TABLE_CACHE = "FURNACE_CACHE"
+"""The environment variable naming the directory albedo tables are kept in ("off": none kept);
+default ``$XDG_CACHE_HOME/furnace``, else ``~/.cache/furnace``."""
+
+
+@lru_cache(maxsize=1)
+def _code_key() -> str:
+    """What a kept table depends on: this module's source, NumPy's version and the machine (its
+    vector maths may round tan and cos differently)."""
+    import platform
+    h = hashlib.sha256(Path(__file__).read_bytes())
+    h.update(f"{np.__version__}:{platform.machine()}".encode())
+    return h.hexdigest()[:20]
+
+
+def _table_file(kind: str, param: float, n: int) -> Path | None:
+    where = os.environ.get(TABLE_CACHE)
+    if where == "off":
+        return None
+    if not where:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        where = os.path.join(base, "furnace")
+    return Path(where) / f"albedo-{kind}-{float(param).hex()}-{n}-{_code_key()}.npz"
+
+
+def _digest(a: np.ndarray) -> str:
+    return hashlib.sha256(np.ascontiguousarray(a, dtype="<f8").tobytes()).hexdigest()
+
+
+def _read_table(path: Path | None, mu: np.ndarray) -> np.ndarray | None:
+    """A kept table's albedos, or None where there is none or it is not this grid's, whole and unedited."""
+    if path is None:
+        return None
+    try:
+        with open(path, "rb") as fh, np.load(fh) as z:
+            got_mu, a, sha = z["mu"], z["a"], str(z["sha"][()])
+    except Exception:  # noqa: BLE001 - missing, truncated, not an npz: computed again
+        return None
+    if got_mu.shape != mu.shape or not np.array_equal(got_mu, mu) or a.shape != mu.shape or sha != _digest(a):
+        return None
+    return np.asarray(a, dtype=float)
+
+
+def _write_table(path: Path | None, mu: np.ndarray, a: np.ndarray) -> None:
+    """Keeps a table (a temporary file, then ``os.replace``: a reader sees a whole file or none); a
+    directory that cannot be written keeps none, silently (the cache is only a cache)."""
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, mu=mu, a=a, sha=np.array(_digest(a)))
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+    except OSError:
+        pass
 
 
 def lobe_albedo_kind(material) -> tuple[str, float]:

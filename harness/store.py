@@ -162,6 +162,7 @@ class RunStore:
     def __init__(self, root: str | os.PathLike | None = None, *, create: bool = True, open_index: bool = True):
         self.root = Path(root) if root is not None else default_root()
         self.db_path = self.root / "index.sqlite"
+        self._kept: dict = {}            # (pid, thread) -> ((device, inode) of the index, connection)
         if open_index and self.db_path.exists() and not self.db_path.is_file():
             raise FurnaceError(f"run store index {self.db_path} is not a file: move it aside and run 'furnace runs "
                                f"--store {self.root} --rebuild-index' (the index is rebuilt from the batch files)")
@@ -179,20 +180,61 @@ class RunStore:
     @contextmanager
     def _db(self, forced: bool = True):
         """A connection to the index, committed on leaving; ``forced=False``: its commit is not
-        forced to disk (a batch's row: see the module)."""
+        forced to disk (a batch's row: see the module), on the connection this process and thread
+        keep for that (:meth:`_kept_db`)."""
+        kept = not forced
         try:
-            db = sqlite3.connect(self.db_path, timeout=30)
-            if not forced:
-                db.execute("PRAGMA synchronous = OFF")
+            db = self._kept_db() if kept else sqlite3.connect(self.db_path, timeout=30)
         except sqlite3.Error as e:
             raise FurnaceError(self._unreadable(e)) from None
+        ok = False
         try:
             yield db
             db.commit()
+            ok = True
         except sqlite3.DatabaseError as e:
             raise FurnaceError(self._unreadable(e)) from None
         finally:
+            if not ok or not kept:
+                db.close()              # (a kept one that failed is dropped: the next use opens anew)
+                if kept:
+                    self._kept.pop((os.getpid(), threading.get_ident()), None)
+
+    def _kept_db(self) -> sqlite3.Connection:
+        """The connection batch rows are indexed with (``synchronous = OFF``), kept open by this
+        process and thread: opening one per batch was 0.3 ms of a 1.2 ms ``put``, and a run's
+        ``get`` opened another. It is opened again where the index file is no longer the one it
+        opened (moved aside, rebuilt): every batch row goes to the file at ``db_path``, as when each
+        had a connection of its own."""
+        key = (os.getpid(), threading.get_ident())
+        try:
+            st = os.stat(self.db_path)
+            ident = (st.st_dev, st.st_ino)
+        except OSError:
+            ident = None
+        have = self._kept.get(key)
+        if have is not None:
+            if ident is not None and have[0] == ident:
+                return have[1]
+            self._kept.pop(key)
+            have[1].close()
+        db = sqlite3.connect(self.db_path, timeout=30)
+        try:
+            db.execute("PRAGMA synchronous = OFF")
+        except BaseException:
             db.close()
+            raise
+        try:
+            st = os.stat(self.db_path)
+            self._kept[key] = ((st.st_dev, st.st_ino), db)
+        except OSError:
+            self._kept[key] = (None, db)         # (never matched: the next use opens anew)
+        return db
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["_kept"] = {}              # (connections stay with the process that opened them)
+        return state
 
     def _unreadable(self, e) -> str:
         if "readonly" in str(e) or "read-only" in str(e):
@@ -301,9 +343,21 @@ class RunStore:
         here = None if self.root.is_absolute() else os.getcwd()
         cached = getattr(self, "_resolved_root", None)
         if cached is None or cached[0] != here:
-            cached = self._resolved_root = (here, self.root.resolve())
-        root = cached[1]
-        if not path.resolve().is_relative_to(root):
+            cached = self._resolved_root = (here, self.root.resolve(), {})
+        root, dirs = cached[1], cached[2]
+        # a plain name (no separator, not '.' or '..') that is not a symlink resolves to its
+        # directory's resolution and itself: each directory is resolved once (a batch's file is
+        # checked with one lstat, not one per component)
+        name = path.name
+        plain = name not in ("", ".", "..") and len(parts) > 0 and str(parts[-1]) == name
+        if plain and not os.path.islink(path):
+            parent = dirs.get(path.parent)
+            if parent is None:
+                parent = dirs[path.parent] = path.parent.resolve()
+            real = parent / name
+        else:
+            real = path.resolve()
+        if not real.is_relative_to(root):
             raise FurnaceError(f"{path} lies outside the run store {self.root}: the store's index may have been edited")
         return path
 
@@ -389,7 +443,7 @@ class RunStore:
                        (run_id, case_id, purpose, idx, seed, spp, seconds, nonfinite, path, meta))
 
     def get(self, run_id, case_id, purpose, idx) -> Batch | None:
-        with self._db() as db:
+        with self._db(forced=False) as db:           # (a read: on the kept connection)
             row = db.execute("SELECT seed, spp, seconds, nonfinite, path, meta FROM batches "
                              "WHERE run_id=? AND case_id=? AND purpose=? AND idx=?",
                              (run_id, case_id, purpose, idx)).fetchone()

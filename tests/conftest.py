@@ -34,8 +34,10 @@ import signal as _signal
 if _signal.getsignal(_signal.SIGINT) == _signal.SIG_IGN:
     _signal.signal(_signal.SIGINT, _signal.default_int_handler)
 
-# drjit keeps its kernel cache in $HOME/.drjit; keep tests from touching a user's home.
+# drjit keeps its kernel cache in $HOME/.drjit, and furnace its albedo tables in ~/.cache/furnace;
+# keep tests from touching a user's home.
 os.environ.setdefault("DRJIT_CACHE_DIR", os.path.join(os.path.dirname(__file__), "..", ".pytest_cache", "drjit"))
+os.environ.setdefault("FURNACE_CACHE", os.path.join(os.path.dirname(__file__), "..", ".pytest_cache", "furnace"))
 
 
 @pytest.fixture(scope="session")

@@ -66,17 +66,20 @@ def test_cmd_options_travel_in_the_spec_not_the_environment(monkeypatch):
     monkeypatch.setenv("FURNACE_CMD_TIMEOUT", "1")
     r = make_renderer(RendererSpec.parse("cmd:r {scene} {output}", scene_format="json", timeout=7.5))
     assert (r.scene_format, r.timeout) == ("json", 7.5)
-    # and nothing of ours reads a FURNACE_* variable but three places on this machine, none of which
+    # and nothing of ours reads a FURNACE_* variable but four places on this machine, none of which
     # changes a result: the store's home, the interpreter that has bpy (Cycles' own environment;
-    # the Blender version that rendered is recorded with every batch), and whether the C allocator
+    # the Blender version that rendered is recorded with every batch), whether the C allocator
     # keeps freed arrays (speed only: renders are bit-identical either way, tests/estimators/test_memory.py)
+    # and where albedo tables are kept (speed only: a kept table is the computed one to the bit,
+    # tests/analytic_scenes/test_albedo_tables.py)
     reads = []
     for p in ("harness", "estimators", "analytic_scenes", "reports", "furnace"):
         for f in (ROOT / p).rglob("*.py"):
             for node in ast.walk(ast.parse(f.read_text())):
                 if isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value.startswith("FURNACE_"):
                     reads.append((f.name, node.value))
-    assert sorted(reads) == [("cycles.py", "FURNACE_CYCLES_PYTHON"), ("memory.py", "FURNACE_MALLOC"), ("store.py", "FURNACE_HOME")]
+    assert sorted(reads) == [("closed_forms.py", "FURNACE_CACHE"), ("cycles.py", "FURNACE_CYCLES_PYTHON"),
+                             ("memory.py", "FURNACE_MALLOC"), ("store.py", "FURNACE_HOME")]
 
 
 def test_declared_independence_and_display_names():
