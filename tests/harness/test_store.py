@@ -1,6 +1,8 @@
 """The run store's batch path under changes around it: an index rebuilt or replaced while a store
-is kept, a case name that would leave the store, a relative store across a chdir (the resolved
-root is cached per working directory: a cache that ignored it fails the last test, planted)."""
+is kept (its batch rows go on one kept connection, reopened where the file changed), a case name
+that would leave the store, a relative store across a chdir (the resolved root is cached per
+working directory: a cache that ignored it fails that test, planted), a batch file that is a
+symlink out of the store."""
 import os
 
 import numpy as np
@@ -64,3 +66,26 @@ def test_a_relative_store_follows_the_working_directory(tmp_path, monkeypatch):
     store.put(run, "case", "main", 1, _batch(1))
     assert RunStore(tmp_path / "b" / "s").get("r1", "case", "main", 1) is not None
     assert RunStore(tmp_path / "a" / "s").get("r1", "case", "main", 1) is None
+
+
+def test_a_batch_file_that_is_a_symlink_out_of_the_store_is_neither_written_nor_read(tmp_path):
+    """A batch's path is checked with one lstat where its name is plain and its directory resolved
+    once (``RunStore.inside``): a symlink at that name still resolves, and one leading out of the store
+    is refused on writing and ignored on reading (the batch is rendered again). Without the lstat,
+    planted, both pass through."""
+    store = RunStore(tmp_path / "s")
+    run = store.create_run("suite", {"seed": 0})
+    store.put(run, "case", "main", 0, _batch(0))
+    outside = tmp_path / "outside.npz"
+    outside.write_bytes((tmp_path / "s" / "batches" / run / "case-main-00000.npz").read_bytes())
+    link = tmp_path / "s" / "batches" / run / "case-main-00001.npz"
+    link.symlink_to(outside)
+    with pytest.raises(FurnaceError, match="outside the run store"):
+        store.put(run, "case", "main", 1, _batch(1))
+    assert outside.read_bytes() == (tmp_path / "s" / "batches" / run / "case-main-00000.npz").read_bytes()
+    # a stored batch whose file was replaced by such a link is not read
+    target = tmp_path / "s" / "batches" / run / "case-main-00000.npz"
+    target.unlink()
+    target.symlink_to(outside)
+    assert store.get(run, "case", "main", 0) is None
+    assert RunStore(tmp_path / "s").get(run, "case", "main", 0) is None
