@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
@@ -324,15 +323,22 @@ def _fmt(x) -> str:
     return repr(float(x))
 
 
+def _quoteattr(v: str) -> str:
+    """``xml.sax.saxutils.quoteattr``, imported when a file is written: the module imports
+    ``urllib.request`` (http, ssl, email), 30 ms of every furnace command's start."""
+    from xml.sax.saxutils import quoteattr as q
+    return q(v)
+
+
 def _xml_node(name: str, node: dict, indent: int, tag: str | None = None) -> list[str]:
     pad = "    " * indent
     tag = tag or _CATEGORY.get(name) or ("shape" if name.startswith("shape_") else
                                           "emitter" if name.startswith("point_") else "bsdf")
-    attrs = f"type={quoteattr(node['type'])}"
+    attrs = f"type={_quoteattr(node['type'])}"
     if name not in _CATEGORY and not name.startswith(("shape_", "point_")) and tag != "scene":
-        attrs += f" name={quoteattr(name)}"
+        attrs += f" name={_quoteattr(name)}"
     elif name in ("bsdf_0", "bsdf_1", "nested"):
-        attrs += f" name={quoteattr(name)}"
+        attrs += f" name={_quoteattr(name)}"
     lines = [f"{pad}<{tag} {attrs}>"]
     for k, v in node.items():
         if k == "type":
@@ -353,7 +359,7 @@ def _xml_value(k, v, indent) -> list[str]:
     if isinstance(v, float):
         return [f'{pad}<float name="{k}" value="{_fmt(v)}"/>']
     if isinstance(v, str):
-        return [f'{pad}<string name="{k}" value={quoteattr(v)}/>']
+        return [f'{pad}<string name="{k}" value={_quoteattr(v)}/>']
     if isinstance(v, tuple):
         tag = v[0]
         if tag == "rgb":
