@@ -110,11 +110,49 @@ class Geometry:
         for sh in self.shapes:
             if sh.obj == skip and sh.kind != "sphere":
                 continue
+            if sh.kind == "sphere":
+                # most rays miss a light sphere: the roots are taken only where the discriminant
+                # is >= 0, the same operations on those rays alone (``candidate``'s, bit for bit)
+                k, tk = self._sphere_hits(sh, o, d, t_eps)
+                closer = tk < t[k]
+                k = k[closer]
+                t[k] = tk[closer]
+                obj[k] = sh.obj
+                continue
             tk, ok = self.candidate(sh, o, d, t_eps)
             ok &= tk < t
             np.copyto(t, tk, where=ok)
             obj[ok] = sh.obj
         return Hits(t, obj, None)
+
+    def _sphere_hits(self, sh, o, d, t_eps):
+        """(indices, t) of the rays that hit sphere ``sh`` at t > t_eps: :meth:`candidate`'s roots,
+        computed where the discriminant is >= 0 only."""
+        n = d.shape[1]
+        oc = o if sh.at0 else o - sh.c
+        b = dot(oc, d, np.empty(n, self.dt))
+        if oc.shape[1] == 1:
+            cc = float(oc[:, 0] @ oc[:, 0]) - sh.r2
+        else:
+            cc = dot(oc, oc, np.empty(n, self.dt))
+            cc -= sh.r2
+        disc = np.multiply(b, b)
+        disc -= cc
+        k = np.flatnonzero(disc >= 0)
+        disc = disc[k]
+        np.maximum(disc, 0.0, out=disc)   # (as candidate's: -0.0 becomes 0.0)
+        np.sqrt(disc, out=disc)
+        tk = np.negative(b[k])
+        tk -= disc                        # near root, or the far one where the near is behind
+        eps = t_eps if np.ndim(t_eps) == 0 else t_eps[k]
+        if not (np.ndim(cc) == 0 and cc > 0):
+            far = tk <= eps
+            if far.any():
+                disc += disc
+                disc *= far
+                tk += disc
+        ok = tk > eps
+        return k[ok], tk[ok]
 
     def candidate(self, sh, o, d, t_eps, tmax=None):
         """Ray parameter of the hit with one shape and whether it is one (t_eps < t < tmax)."""
