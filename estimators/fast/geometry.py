@@ -125,19 +125,24 @@ class Geometry:
             obj[ok] = sh.obj
         return Hits(t, obj, None)
 
-    def _sphere_hits(self, sh, o, d, t_eps):
-        """(indices, t) of the rays that hit sphere ``sh`` at t > t_eps: :meth:`candidate`'s roots,
-        computed where the discriminant is >= 0 only."""
-        n = d.shape[1]
+    def _sphere_disc(self, sh, o, d):
+        """(b, c, discriminant) of the rays' quadratic with sphere ``sh``: b = (o - c).d,
+        c = |o - c|^2 - r^2 (one number where every ray shares its origin), b^2 - c."""
         oc = o if sh.at0 else o - sh.c
-        b = dot(oc, d, np.empty(n, self.dt))
+        b = dot(oc, d, np.empty(d.shape[1], self.dt))
         if oc.shape[1] == 1:
             cc = float(oc[:, 0] @ oc[:, 0]) - sh.r2
         else:
-            cc = dot(oc, oc, np.empty(n, self.dt))
+            cc = dot(oc, oc, np.empty(d.shape[1], self.dt))
             cc -= sh.r2
         disc = np.multiply(b, b)
         disc -= cc
+        return b, cc, disc
+
+    def _sphere_hits(self, sh, o, d, t_eps):
+        """(indices, t) of the rays that hit sphere ``sh`` at t > t_eps: :meth:`candidate`'s roots,
+        computed where the discriminant is >= 0 only."""
+        b, cc, disc = self._sphere_disc(sh, o, d)
         k = np.flatnonzero(disc >= 0)
         disc = disc[k]
         np.maximum(disc, 0.0, out=disc)   # (as candidate's: -0.0 becomes 0.0)
@@ -159,15 +164,7 @@ class Geometry:
         n = d.shape[1]
         kind = sh.kind
         if kind == "sphere":
-            oc = o if sh.at0 else o - sh.c
-            b = dot(oc, d, np.empty(n, self.dt))
-            if oc.shape[1] == 1:
-                cc = float(oc[:, 0] @ oc[:, 0]) - sh.r2
-            else:
-                cc = dot(oc, oc, np.empty(n, self.dt))
-                cc -= sh.r2
-            disc = np.multiply(b, b)
-            disc -= cc
+            b, cc, disc = self._sphere_disc(sh, o, d)
             ok = disc >= 0
             np.maximum(disc, 0.0, out=disc)
             np.sqrt(disc, out=disc)
