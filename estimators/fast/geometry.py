@@ -72,6 +72,24 @@ def build_shapes(C: Compiled, dt) -> list:
     return shapes
 
 
+def _sphere_roots(b, disc, cc, t_eps):
+    """The ray parameter of a sphere hit from the quadratic's b, discriminant and c
+    (:meth:`Geometry._sphere_disc`): the near root -b - sqrt(disc), or the far one where the near
+    is at or behind t_eps (from outside, c > 0, the roots have the same sign: the far one is never
+    needed). ``b`` and ``disc`` are overwritten (``b`` becomes the result)."""
+    np.maximum(disc, 0.0, out=disc)
+    np.sqrt(disc, out=disc)
+    tk = np.negative(b, out=b)
+    tk -= disc
+    if not (np.ndim(cc) == 0 and cc > 0):
+        far = tk <= t_eps
+        if far.any():
+            disc += disc
+            disc *= far
+            tk += disc
+    return tk
+
+
 class Geometry:
     """The shapes of a compiled scene. ``enclosure``: the camera inside one inward sphere and
     nothing else, so every ray's hit is that sphere's far root and no shadow ray can be blocked."""
@@ -144,18 +162,8 @@ class Geometry:
         computed where the discriminant is >= 0 only."""
         b, cc, disc = self._sphere_disc(sh, o, d)
         k = np.flatnonzero(disc >= 0)
-        disc = disc[k]
-        np.maximum(disc, 0.0, out=disc)   # (as candidate's: -0.0 becomes 0.0)
-        np.sqrt(disc, out=disc)
-        tk = np.negative(b[k])
-        tk -= disc                        # near root, or the far one where the near is behind
         eps = t_eps if np.ndim(t_eps) == 0 else t_eps[k]
-        if not (np.ndim(cc) == 0 and cc > 0):
-            far = tk <= eps
-            if far.any():
-                disc += disc
-                disc *= far
-                tk += disc
+        tk = _sphere_roots(b[k], disc[k], cc, eps)
         ok = tk > eps
         return k[ok], tk[ok]
 
@@ -166,17 +174,7 @@ class Geometry:
         if kind == "sphere":
             b, cc, disc = self._sphere_disc(sh, o, d)
             ok = disc >= 0
-            np.maximum(disc, 0.0, out=disc)
-            np.sqrt(disc, out=disc)
-            np.negative(b, out=b)
-            tk = b - disc                 # near root, or the far one where the near is behind
-            # from outside (cc > 0) the roots have the same sign: the far one is never needed
-            if not (np.ndim(cc) == 0 and cc > 0):
-                far = tk <= t_eps
-                if far.any():
-                    disc += disc
-                    disc *= far
-                    tk += disc
+            tk = _sphere_roots(b, disc, cc, t_eps)
             ok &= tk > t_eps
         else:
             num = sh.nc - lin(o, sh.n)    # one number when all rays share an origin

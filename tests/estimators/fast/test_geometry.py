@@ -2,7 +2,8 @@
 a sphere's roots only where its discriminant is >= 0 (most rays miss a light sphere), and must
 give the hits :meth:`Geometry.candidate` gives ray by ray, bit for bit. The catalogue's scenes
 cannot tell: no ray there meets a plane before a sphere, nor starts inside a sphere that is not the
-enclosure, so both planted faults below pass the kernel's statistical tests and fail this one."""
+enclosure, so both planted faults (no far root, no nearer-hit test) pass the kernel's statistical
+tests and fail this one; the far root is also checked apart from the roots' code the reference shares."""
 import numpy as np
 import pytest
 
@@ -60,3 +61,19 @@ def test_closest_hits_are_the_per_shape_rule_bit_for_bit(dtype, origins):
     need = (1, 2) if origins == "inside" else (0, 1, 2, 3)
     assert all(hit[k] > 20 for k in need), hit
     assert got.t.dtype == dtype
+    # and independently of the roots' shared code (``_sphere_roots``, which the reference above uses
+    # too): a ray from inside a sphere always hits something, every sphere hit lies on its sphere
+    if origins == "inside":
+        inside = np.zeros(n, bool)
+        for sh in geo.shapes:
+            if sh.kind == "sphere":
+                inside |= np.einsum("ij,ij->j", o - sh.c, o - sh.c) < 0.99 * sh.r2
+        assert inside.sum() > n // 2 and (got.obj[inside] >= 0).all()
+    for sh in geo.shapes:
+        if sh.kind != "sphere":
+            continue
+        on = got.obj == sh.obj
+        oo = o if o.shape[1] == 1 else o[:, on]
+        q = (oo + got.t[on] * d[:, on]).astype(float) - sh.c.astype(float)
+        r = np.sqrt(np.einsum("ij,ij->j", q, q))
+        assert np.allclose(r, sh.r, rtol=1e-4 if dtype is np.float32 else 1e-10), (sh.obj, np.abs(r - sh.r).max())
