@@ -33,6 +33,10 @@ CONFIGS = {
     "cmd-one-scene": (["--renderer", f"cmd:{sys.executable} {ROOT}/benchmarks/exr_renderer.py {{scene}} {{spp}} {{seed}} "
                        "{output}", "--scene-format", "json"], ["sphere-light-plane"]),
     "mitsuba": (["--renderer", "mitsuba", "--mitsuba-variant", "llvm_ad_rgb"], SCENES),
+    # Mitsuba with its default pixel filter (gaussian, stddev 0.5): each sample spreads over several
+    # pixels, so they are not independent; planned and tested on its image means (Stein's design)
+    "mitsuba-gaussian": (["--renderer", "mitsuba", "--mitsuba-variant", "llvm_ad_rgb", "--pixel-filter", "gaussian:0.5"],
+                         SCENES),
     # Mitsuba against our tracer: both sides pooled over their pixels, the comparisons' round and
     # test on both sides' planned batches
     "mitsuba-against": (["--renderer", "mitsuba", "--mitsuba-variant", "llvm_ad_rgb", "--against", "reference"],
@@ -40,6 +44,9 @@ CONFIGS = {
     # our tracer as a Python function returning images only, its pixels not declared independent:
     # planned from its pilot's image means alone, in-process (no start-up per batch)
     "python": (["--renderer", "python:tests.fixtures.planted:correct"], SCENES),
+    # the same function declaring its pixels independent (as ``cmd-independent``, without the EXR and the
+    # process a batch): planned from each pixel's spread, judged by the per-pixel tests too
+    "python-independent": (["--renderer", "python:tests.fixtures.planted:correct", "--independent-pixels"], SCENES),
     # the same, with two-sample comparisons against our tracer (each a case of its own below: its
     # sides' spreads from their planned batches, the Behrens-Fisher distribution)
     "python-against": (["--renderer", "python:tests.fixtures.planted:correct", "--against", "reference"], SCENES),

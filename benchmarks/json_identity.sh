@@ -31,7 +31,8 @@ run validate-mitsuba furnace validate --renderer mitsuba --mitsuba-variant llvm_
 run validate-cmd furnace validate --renderer 'cmd:python /tmp/furnace-identity/exr_renderer.py {scene} {spp} {seed} {output}' \
     --scene-format json --independent-pixels --scenes closed-furnace-0.5 sphere-light-plane mirror-furnace
 # a renderer that reports images only and does not declare independent pixels: planned from its
-# pilot's image means read low, its precision round and Stein's test (our tracer as a function)
+# pilot's pixels guarded by its image means, its first batches low, its precision round and
+# Stein's test (our tracer as a function)
 PYTHONPATH="${PYTHONPATH:-$here/..}" run validate-python furnace validate --renderer python:tests.fixtures.planted:correct \
     --scenes sphere-light-plane rect-lights-plane
 run stress furnace stress --families scaled random-ends-lights

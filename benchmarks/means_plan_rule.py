@@ -1,15 +1,19 @@
 """The plan of a renderer that reports images only and does not declare independent pixels, and
 its precision rounds, simulated: level, power, INCONCLUSIVE share and samples per verdict of the
-image-mean t test, for the pilot's image means read low (MEANS_QUANTILE, what the suite does
-where precision rounds follow; ``--quantile 0.5``: at their median, the rule before) or at their
-90% upper bound (MEANS_UCB, where no rounds follow), with the rounds capped at the bound plan's
+image-mean t test, for the suite's plan where precision rounds follow (the pilot's pixels guarded
+by its image means' 90% lower bound, MEANS_LCB, the planned batches sized for their spread's
+FIRST_STAGE_QUANTILE; ``--first-stage 0.5``: about their expectation) or the image means' 90%
+upper bound (MEANS_UCB, where no rounds follow), with the rounds capped at the bound plan's
 EXTEND_MAX x or (``--own-cap``) at the plan's own. Prints one line per setting; asserts nothing.
 
     python benchmarks/means_plan_rule.py [--runs 400000] [--alpha 1e-3] [--bias 0] [--seed 1]
-                                         [--batches 24,32,48,64] [--own-cap] [--quantile Q] [--rounds]
+                                         [--batches 24,32,48,64] [--own-cap] [--first-stage Q]
+                                         [--pixels P] [--rounds]
 
-Each run: 8 pilot batch means at 8 spp of a 1-pixel image whose per-sample relative variance is
-1 (all scale-free), ``harness.suite.plan.plan_case`` with the quick profile's batch choices for
+Each run: 8 pilot batches at 8 spp of an image of ``--pixels`` independent pixels (1 by default:
+its pixels' spread is then its image means'; 144: the quick profile's 12 x 12) whose image
+mean's per-sample relative variance is 1 (all scale-free), ``harness.suite.plan.plan_case`` with
+the quick profile's batch choices for
 such a renderer and a plan that counts samples, the planned batches drawn normal with ``bias``
 (in units of the target 0.05), then the suite's precision round (Stein's two-stage test: one
 round, batches_to_reach from the planned batches' spread on their B0 - 1 dof, up to the plan's
@@ -42,27 +46,31 @@ TARGET = 0.05
 
 
 class _Ref:
-    value = np.ones((1, 1, 3))
-    mask = np.ones((1, 1), bool)
+    def __init__(self, pixels=1):
+        self.value = np.full((1, pixels, 3), 1.0 / pixels)
+        self.mask = np.ones((1, pixels), bool)
 
 
 class _Pilot:
-    def __init__(self, rng, n=8, spp=8):
+    """Each pixel's relative error of the image total has per-sample variance 1 / P: the image's, 1."""
+    def __init__(self, rng, n=8, spp=8, pixels=1):
         self.spp, self.variances, self.skewness = spp, None, None
-        self.means = 1.0 + rng.normal(0, math.sqrt(1.0 / spp), (n, 1, 1, 1)) * np.ones((n, 1, 1, 3))
+        e = rng.normal(0, math.sqrt(1.0 / (pixels * spp)), (n, 1, pixels, 1))
+        self.means = (1.0 / pixels + e) * np.ones((n, 1, pixels, 3))
         self.seconds = np.full(n, 0.01)
 
 
 def simulate(runs: int, a: float, bias: float, seed: int, bounded: bool, own_cap: bool, prof: Profile,
-             stein: bool = False) -> dict:
+             stein: bool = False, pixels: int = 1) -> dict:
     rng = np.random.default_rng(seed)
     case = Case("open-furnace-diffuse", "cmd:true {output}", ("unbiased",), 1)
     k = float(norm_isf(a / 2) + norm_isf(0.01))
     n_star = k * k / TARGET ** 2
     rejected = short = capped = 0
     used = np.empty(runs)
+    ref = _Ref(pixels)
     for i in range(runs):
-        p = plan_case(case, _Pilot(rng), None, _Ref(), prof, a, TARGET, bounded=bounded)
+        p = plan_case(case, _Pilot(rng, pixels=pixels), None, ref, prof, a, TARGET, bounded=bounded)
         if own_cap:
             p = replace(p, extend=EXTEND_MAX)
         sd = math.sqrt(1.0 / p.spp)
@@ -106,18 +114,21 @@ def main():
     ap.add_argument("--own-cap", action="store_true", help="cap the rounds at EXTEND_MAX x the plan's own batches")
     ap.add_argument("--rounds", action="store_true", help="the rounds before Stein's test: each round reads the "
                     "spread of all batches so far, and the test divides by it on B - 1 dof (liberal: 1.13x nominal)")
-    ap.add_argument("--quantile", type=float, default=None, help="read the image means at this chi2 quantile "
-                    "(default: the suite's MEANS_QUANTILE)")
+    ap.add_argument("--first-stage", type=float, default=None, help="size the planned batches for this lower "
+                    "quantile of their spread (default: the suite's FIRST_STAGE_QUANTILE)")
+    ap.add_argument("--pixels", type=int, default=1, help="independent pixels in the image (1: its pixels' spread "
+                    "is its image means')")
     a = ap.parse_args()
-    if a.quantile is not None:
-        P.MEANS_QUANTILE = a.quantile
+    if a.first_stage is not None:
+        P.FIRST_STAGE_QUANTILE = a.first_stage
     prof = PROFILES["quick"]
     if a.batches:
         prof = replace(prof, batch_choices_means=tuple(int(x) for x in a.batches.split(",")))
     for bounded in (False, True):
         t0 = time.perf_counter()
-        r = simulate(a.runs, a.alpha, a.bias, a.seed, bounded, a.own_cap, prof, not a.rounds)
-        name = "90% bound" if bounded else f"q = {P.MEANS_QUANTILE:g}" + (" (own cap)" if a.own_cap else "")
+        r = simulate(a.runs, a.alpha, a.bias, a.seed, bounded, a.own_cap, prof, not a.rounds, a.pixels)
+        name = "90% bound" if bounded else f"first stage {P.FIRST_STAGE_QUANTILE:g}" + (" (own cap)" if a.own_cap else "")
+        name += f", {a.pixels} px"
         name += " (rounds)" if a.rounds else ""
         print(f"{name:18s} alpha {a.alpha:g} bias {a.bias:g} runs {a.runs}: rejected {r['rejected']:.4g} "
               f"+- {r['se']:.2g}, inconclusive {r['inconclusive']:.3%}, at the cap {r['at cap']:.3%}, samples / n* "

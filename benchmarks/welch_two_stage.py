@@ -9,8 +9,8 @@ comparisons use since 2026-12-25); asserts nothing.
     python benchmarks/welch_two_stage.py [--runs 40000] [--alpha 0.01] [--seed 1] [--planned 24] [--spread 1]
 
 Each run, each side: ``--planned`` normal batch means (no bias, per-batch spread such that the
-round typically doubles them at ``--spread 1``: the regime of a plan read low; 0.5: few rounds;
-1.5: the round adds 3-4x), the round ``batches_to_reach`` asks for on the planned batches' dof
+round typically doubles them at ``--spread 1``: the regime of a plan whose first batches are
+sized low; 0.5: few rounds; 1.5: the round adds 3-4x), the round ``batches_to_reach`` asks for on the planned batches' dof
 (capped at 8x), then both sides compared: the difference of their means over
 sqrt(s_a^2 / N_a + s_b^2 / N_b), with each side's spread from all its batches (on
 Welch-Satterthwaite dof: what the comparisons used before) or from its planned batches alone

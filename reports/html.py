@@ -133,8 +133,10 @@ def _plans(res: dict) -> str:
         got = (im.get(name) or {}).get("batches")
         done = f" (rendered {got})" if got and got != p["batches"] else ""
         if means_plan_most(p):
+            expect = p.get("expected_batches")
             done += (f"<br><span class=muted>up to {p['most_batches']} batches if its spread is wider "
-                     f"(planned {means_plan_words(p)})</span>")
+                     f"(planned {means_plan_words(p)}" + (f"; its round expected to take it to {expect}" if expect else "")
+                     + ")</span>")
         rows.append(f"<tr><td>{_e(name)}</td><td class=num>{p['batches']} x {p['spp']}{done}</td><td>{_e(p['set_by'])}</td>"
                     f"<td class=num>{planned}</td>"
                     f"<td class=num>{fmt_number(used.get(name), '.3g')}</td></tr>")

@@ -177,7 +177,7 @@ def budget_lines(budget: dict | None) -> list:
 
 
 def means_plan_most(p: dict) -> int | None:
-    """For a plan (JSON) from the pilot's image means alone, whose precision rounds may go beyond
+    """For an undeclared images-only plan (JSON), whose precision rounds may go beyond
     EXTEND_MAX x its batches (to the bound plan's samples): its most batches; else None."""
     from harness.suite.plan import EXTEND_MAX
     most = p.get("most_batches", 0)
@@ -185,9 +185,14 @@ def means_plan_most(p: dict) -> int | None:
 
 
 def means_plan_words(p: dict) -> str:
-    """Where a plan from the pilot's image means alone read them (:attr:`Plan.means_quantile`):
-    "at the pilot's median", or below it, "low, at an 85% lower confidence bound of the pilot's
-    variance"."""
+    """How an undeclared images-only plan (JSON) read its pilot: "from each pixel's spread, guarded
+    by the image means; its batches for their spread's 3% lower quantile"
+    (:attr:`Plan.first_stage_quantile`); a result written before that rule (its ``means_quantile``,
+    the chi2 quantile its image means were read at): "at the pilot's median" or "low, at an 85%
+    lower confidence bound of the pilot's variance"."""
+    f = p.get("first_stage_quantile")
+    if f is not None:
+        return f"from each pixel's spread, guarded by the image means; its batches for their spread's {f:.0%} lower quantile"
     q = p.get("means_quantile")
     if q is None or q <= 0.5:
         return "at the pilot's median"
@@ -220,9 +225,12 @@ def plan_lines(plan: dict, *, title: str) -> list:
     from harness.suite.plan import EXTEND_MAX, PIXEL_FLOOR_MAX
     for name, p in ps.items():
         if means_plan_most(p):
-            out.append(f"planned {means_plan_words(p)}: {name}: from its image means alone (pixels not declared "
-                       f"independent); a final spread wider than planned may take it to {p['most_batches']} batches "
-                       f"({EXTEND_MAX}x the samples their 90% upper bound would plan)")
+            expect = p.get("expected_batches")
+            out.append(f"{name}: images only, pixels not declared independent: planned {means_plan_words(p)}"
+                       + (f" (Stein's round is expected to take it to {expect} batches, which its predicted seconds "
+                          "count)" if expect else "")
+                       + f"; a final spread wider than planned may take it to {p['most_batches']} batches "
+                       f"({EXTEND_MAX}x the samples the image means' 90% upper bound would plan)")
     for name, p in ps.items():
         if p.get("pixel_tests_would_need_spp"):
             out.append(f"per-pixel tests skipped: {name}: near-normal pixel means would need "
@@ -233,5 +241,6 @@ def plan_lines(plan: dict, *, title: str) -> list:
     for note in plan.get("notes", []):
         out.append(f"note: {note}")
     out.append("samples / n*: the plan's samples over the fewest a z test with known variance would need for the "
-               "image-mean promise (\"-\": the pilot saw no variance in the image mean, so n* = 0)")
+               "image-mean promise (\"-\": the pilot saw no variance in the image mean, so n* = 0; below 1x for an "
+               "undeclared images-only case, whose planned batches its round completes)")
     return out

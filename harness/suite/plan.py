@@ -15,11 +15,12 @@ near it in three ways:
   freedom; the channels combined with their correlation over the pilot's
   batches), guarded by the pilot's batch means (a heavy tail that the moments
   of a few samples miss shows there), from each pixel's spread for a renderer
-  that reports images only and declares its pixels independent, and otherwise
-  from the batch means alone: read low, (n - 1) s^2 / chi2_{0.85, n-1},
-  where precision rounds follow (MEANS_QUANTILE), the rounds capped at what
-  the 90% upper bound would plan, that bound (n - 1) s^2 / chi2_{0.10, n-1}
-  where none follow (MEANS_UCB);
+  that reports images only and declares its pixels independent, and for one
+  that does not: where precision rounds follow, from each pixel's spread too,
+  guarded by the image means' 90% lower bound (MEANS_LCB), its planned batches
+  sized for the 3% lower quantile of their own spread (FIRST_STAGE_QUANTILE)
+  and the rounds capped at what the image means' 90% upper bound would plan;
+  that bound (n - 1) s^2 / chi2_{0.10, n-1} where none follow (MEANS_UCB);
 * at the first look the batch count is planned again, at the same spp, from the
   main batches' per-sample variance (:func:`spread_variance`: each pixel's
   spread, never the image mean's own), which has many more degrees of freedom
@@ -72,7 +73,7 @@ from .registry import LEVELS, level_purpose, level_spp
 __all__ = ["Plan", "pilot_variance", "plan_case", "render_cost", "expected_rows", "batches_to_reach", "LEVELS",
            "level_purpose", "level_spp", "TIMING_FACTOR", "RETIME_FACTOR", "EXTEND_MAX", "LOOK_FRACTIONS", "PIXEL_FLOOR_MAX",
            "obf_spending", "look_batches", "needed_spp", "fit_budget", "budget_groups", "spread_variance",
-           "replan_batches", "MEANS_UCB", "MEANS_QUANTILE", "pixel_dof", "POOLED_QUANTILE", "chi2_ratio"]
+           "replan_batches", "MEANS_UCB", "MEANS_LCB", "FIRST_STAGE_QUANTILE", "pixel_dof", "POOLED_QUANTILE", "chi2_ratio"]
 
 TIMING_FACTOR = 4
 """The timing batch renders this many times the pilot's spp."""
@@ -152,28 +153,37 @@ far from normal at the first look, where its per-pixel tests failed and stopped 
 image-mean bias INCONCLUSIVE. Such a row now keeps its case running (``_stops`` in run.py), and
 images-only renderers keep 8 spp per batch (``Profile.floor_spp``)."""
 
-MEANS_QUANTILE = 0.85
-"""Where precision rounds follow, the undeclared images-only renderer of MEANS_UCB reads its
-pilot's image means low, (n - 1) s^2 / chi2_{0.85, n-1}: 0.65x the estimate at eight batches, a
-variance the true one exceeds with 85% confidence. The round (reading the spread only) adds
-batches where the planned batches' spread is wider, up to the bound's cap, so a pilot that
-under-reads the variance is seldom left INCONCLUSIVE (0.20% of correct runs simulated at 1e-3;
-0.14% with the spread of all the batches, the rule before Stein's), and a pilot that over-read
-it spends fewer samples than the plan would: samples per verdict, median 2.42x n* at the bound,
-1.26x at the median (q = 0.5, the rule of 2026-12-24's first half), 1.12x here
-(benchmarks/means_plan_rule.py, 64 batches; tested in tests/harness/suite/test_promise.py;
-``furnace validate`` of a ``cmd:`` renderer and a ``python:`` one: docs/calibration.md). The
-power at the target stays above 99% (99.2% at 1e-4); the test after the round divides by the
-planned batches' spread on their dof (Stein's two-stage test, ``run.batches_needed``), which
-keeps its level: 0.99 +- 0.035 x nominal at 1e-3, where the spread of all the batches gave
-1.13 +- 0.05 x at 1e-3 and 1e-4 (docs/calibration.md). The price is batches: the round adds
-them at the plan's spp (with the rounds before Stein's, the median run ended at 1.7x the median
-plan's batches), so where every render call costs a start-up and samples are nearly free, a
-case takes more seconds than at the median (1.59x simulated for a 0.5 s start-up and 1e-6 s a
-sample; 1.44x with the rounds before), and where samples are the whole cost fewer (0.85x).
-Choosing the quantile by the predicted seconds instead was tried: the pilot's timings (8 calls
-at 8 spp and one at 32) do not resolve a cost per sample at 12 x 12 pixels, and their noise made
-the choice at random (docs/calibration.md)."""
+MEANS_LCB = 0.10
+"""Where precision rounds follow, the undeclared images-only renderer of MEANS_UCB is planned from
+each pixel's spread over its pilot as well (:func:`spread_variance`: P (n - 1) degrees of freedom
+where its pixels happen to be independent), guarded by its image means' 90% lower confidence
+bound (n - 1) s^2 / chi2_{0.90, n-1} (0.58x their estimate at eight batches): where a filter
+correlates the pixels, or a tail shows in the image means only, that bound lies above the
+pixels' sum and sets the plan. Which pixels are independent changes no verdict here: the plan
+reads the pilot, which the test never does, and the test after the round divides by the planned
+batches' spread on their dof (Stein's two-stage test, ``run.batches_needed``), which keeps its
+level whatever the plan (0.99 +- 0.035 x nominal at 1e-3, docs/calibration.md). Before
+(MEANS_QUANTILE, 2026-12-24 to 12-25): the image means alone, read low at chi2_{0.85, 7}, whose
+seven degrees of freedom left a plan whose first batches already reached the target with
+samples to spare in a fifth of the runs (41 of 200 image-mean rows; 17 now): samples per
+verdict 1.25x n* at the median, 1.51x at the 90th percentile (``python:``, 100 seeds; now 1.20x
+and 1.27x; docs/calibration.md)."""
+
+FIRST_STAGE_QUANTILE = 0.03
+"""The planned batches of a plan read through MEANS_LCB are sized for the 3% lower quantile of
+their spread, chi2_{0.03, B-1} / (B - 1) (0.50x at 24 batches), rather than its expectation.
+Stein's round, sized from that spread alone, then adds what the target needs in about 97% of
+the runs, and a run's samples are its t quantiles' share over n*, (t_{B0-1} quantiles / z)^2
+(1.24x at 24 batches at Holm's threshold of three cases, a rounding of its batch count on top).
+The other runs end at their planned batches with samples to spare, which no round gives back:
+in ``furnace validate`` of a ``python:`` renderer (100 seeds) 10 of its 200 image-mean rows ended
+above 1.3x n* (at most 2.05x), against 34 (at most 4.27x) with the rule before (see MEANS_LCB);
+sized for the 10% quantile, 19 rows did (at most 3.1x; an experiment whose batch count was
+chosen by its first stage's seconds). The batch count is chosen by the seconds
+of the whole case, the round's expected batches included (:func:`_plan`), and the plan's
+predicted seconds count them. The price is batches where each call costs a start-up (1.71x the
+seconds of a first stage at the median spread, simulated, against 1.59x for the rule before:
+tests/harness/suite/test_promise.py); where samples are the cost it saves (0.93x)."""
 
 
 @dataclass(frozen=True)
@@ -201,21 +211,27 @@ class Plan:
     case's other need): the spp per batch they would need; they are skipped, saying so."""
     extend: float = EXTEND_MAX
     """The precision rounds render at most this many times ``batches`` (:attr:`most_batches`):
-    EXTEND_MAX, or for a plan from the image means alone (:attr:`means_quantile`) EXTEND_MAX x the
+    EXTEND_MAX, or for an undeclared images-only plan (:attr:`first_stage_quantile`) EXTEND_MAX x the
     samples the means' 90% bound would have planned, in batches at this plan's spp (about
-    chi2_{0.85, 7} / chi2_{0.10, 7} = 3.8 x EXTEND_MAX at eight pilot batches where both plans
-    choose one batch count; EXTEND_MAX where both are at the profile's cap), so that the rounds'
-    cap is the bound's."""
+    2.5 / 0.50 = 5 x EXTEND_MAX at eight pilot batches where both plans choose 24 batches and
+    the pixels' spread reads the means' estimate: the bound is 2.5x it on average, the first stage
+    its 3% quantile; EXTEND_MAX where both are at the profile's cap), so that the rounds' cap is
+    the bound's."""
 
     room_seconds: float | None = None
-    """For a plan from the image means alone (:attr:`means_quantile`): the predicted seconds of the
+    """For an undeclared images-only plan (:attr:`first_stage_quantile`): the predicted seconds of the
     plan their 90% bound would have made, which a ``--budget`` fits in its place (the room for the
     precision rounds that catch a pilot that under-read the variance, as the bound's own plan would
     have had it)."""
 
-    means_quantile: float | None = None
-    """For a plan from the image means alone where precision rounds follow: the quantile of chi2
-    its variance was read at (MEANS_QUANTILE; 0.5 would be the median); else None."""
+    first_stage_quantile: float | None = None
+    """For a plan of a renderer that reports images only, undeclared, where precision rounds follow:
+    the lower quantile of its planned batches' spread they were sized for (FIRST_STAGE_QUANTILE),
+    its variance read from each pixel's spread guarded by the image means (MEANS_LCB); else None."""
+
+    expected_batches: int | None = None
+    """For such a plan: the batches Stein's round is expected to take it to, at the expected spread
+    (its :attr:`seconds` count them); else None."""
 
     @property
     def most_batches(self) -> int:
@@ -257,28 +273,29 @@ def _combined(v, rho, ref) -> float:
     return float(max(0.0, (a * sd) @ rho @ (a * sd)))
 
 
-def _spread_lcb(g, spp: int) -> float:
-    """The 99% lower confidence bound of the per-sample variance from per-batch statistics ``g``
-    at ``spp``: the guard of the pilot and of the re-plan (a heavy tail, or pixels a filter
-    correlates, show in the batch means' spread)."""
+def _spread_lcb(g, spp: int, q: float = 0.01) -> float:
+    """The 1 - q lower confidence bound (99% by default) of the per-sample variance from per-batch
+    statistics ``g`` at ``spp``: the guard of the pilot and of the re-plan (a heavy tail, or pixels a
+    filter correlates, show in the batch means' spread)."""
     n = len(g)
-    return float(np.var(g, ddof=1) * spp) * (n - 1) / float(chi2_isf(0.01, n - 1)) if n > 1 else 0.0
+    return float(np.var(g, ddof=1) * spp) * (n - 1) / float(chi2_isf(q, n - 1)) if n > 1 else 0.0
 
 
-def pilot_variance(pilot, ref, independent_pixels: bool = False, quantile: float = 0.5) -> float:
+def pilot_variance(pilot, ref, independent_pixels: bool = False, quantile: float | None = 0.5) -> float:
     """Per-sample variance of the image-mean statistic for planning (see the module): from the
     moments (channels combined with their correlation), guarded by the image mean's 99% lower
     bound; for a renderer that reports images only, from its pixels' spread where they are
-    independent (:func:`spread_variance`), else from the image means through
-    (n - 1) s^2 / chi2_{quantile, n-1}: read low (MEANS_QUANTILE) where the plan's precision rounds
-    follow, their 90% upper bound (MEANS_UCB) where none do, their median-unbiased variance by
-    default (``furnace bench``'s prediction of a verdict's cost)."""
+    independent (:func:`spread_variance`); else with ``quantile`` None (precision rounds follow)
+    from its pixels' spread too, guarded by the image means' MEANS_LCB lower bound, and with a
+    ``quantile`` from the image means alone, (n - 1) s^2 / chi2_{quantile, n-1}: their 90% upper
+    bound (MEANS_UCB) where no rounds follow, their median-unbiased variance by default
+    (``furnace bench``'s prediction of a verdict's cost)."""
     g, _, _ = checks.per_batch_relative(pilot.means, ref.value, ref.mask)
     n = len(g)
     var_means = float(np.var(g, ddof=1) * pilot.spp) if n > 1 else math.inf
     if pilot.variances is None:
-        if independent_pixels:
-            return spread_variance(pilot, ref)
+        if independent_pixels or quantile is None:
+            return spread_variance(pilot, ref, 0.01 if independent_pixels else MEANS_LCB)
         return var_means * (n - 1) / float(chi2_ppf(quantile, n - 1)) if n > 1 else math.inf
     rho = _channel_correlation(pilot, ref) if n > 1 else np.ones((3, 3))
     var_m = _combined(pilot.variances[:, ref.mask, :].mean(0).sum(0), rho, ref)
@@ -286,7 +303,7 @@ def pilot_variance(pilot, ref, independent_pixels: bool = False, quantile: float
     return max(var_m, _spread_lcb(g, pilot.spp))
 
 
-def spread_variance(st, ref) -> float:
+def spread_variance(st, ref, guard: float = 0.01) -> float:
     """Per-sample variance of the image-mean statistic from a case's first main batches, for the
     re-plan at the first look (``_Run.replan`` in run.py), from each pixel's spread over the
     batches, P (B - 1) degrees of freedom: the statistic is sum_p y_p with y_p = sum_c a_c x_pc
@@ -300,13 +317,14 @@ def spread_variance(st, ref) -> float:
     does not move the level measurably (tests/harness/suite/test_promise.py,
     benchmarks/calibrate_verdicts.py). Guarded, as the pilot is, by
     the 99% lower confidence bound of the image means' spread (a heavy tail, or pixels a filter
-    correlates, show there)."""
+    correlates, show there; ``guard``: 1 - the bound's confidence, MEANS_LCB for an undeclared
+    pilot)."""
     g, _, _ = checks.per_batch_relative(st.means, ref.value, ref.mask)
     n = len(g)
     if n < 2:
         return math.inf
     pixels = float(_pixel_variances(st, ref).sum() * st.spp)
-    return max(pixels, _spread_lcb(g, st.spp))
+    return max(pixels, _spread_lcb(g, st.spp, guard))
 
 
 def _pixel_variances(st, ref) -> np.ndarray:
@@ -372,32 +390,36 @@ def chi2_ratio(q: float, dof: float) -> float:
     return (1.0 - c + float(norm_isf(q)) * math.sqrt(c)) ** 3
 
 
-def _quantile(dof: float, margin: bool, per_batch: float) -> float:
+def _quantile(dof: float, margin: bool, per_batch: float, low: float | None = None) -> float:
     """The planned final s^2 / sigma^2: its 99% upper quantile with ``margin``, its POOLED_QUANTILE
-    upper quantile for a pooled spread, else 1 (the expectation)."""
+    upper quantile for a pooled spread, its ``low`` lower quantile where given (a first stage that
+    Stein's round completes: FIRST_STAGE_QUANTILE), else 1 (the expectation)."""
     if margin:
         return chi2_ratio(0.01, dof)
-    return chi2_ratio(POOLED_QUANTILE, dof) if per_batch > 1.0 else 1.0
+    if per_batch > 1.0:
+        return chi2_ratio(POOLED_QUANTILE, dof)
+    return float(chi2_ppf(low, int(dof))) / dof if low is not None else 1.0
 
 
-def _factor(B: int, a: float, margin: bool = False, per_batch: float = 1.0) -> float:
+def _factor(B: int, a: float, margin: bool = False, per_batch: float = 1.0, low: float | None = None) -> float:
     """k^2 x q for B batches at threshold a: k = t_{1-a/2, dof} + t_{power, dof} (the detectable
     bias per standard error) and q the planned quantile of the final s^2 / sigma^2
     (:func:`_quantile`); dof = B - 1, or (B - 1) ``per_batch`` for a spread pooled over
     independent pixels (:func:`_dof`)."""
     dof = _dof(B, per_batch)
     k = t_isf(a / 2, dof) + t_isf(1 - POWER, dof)
-    return k * k * _quantile(dof, margin, per_batch)
+    return k * k * _quantile(dof, margin, per_batch, low)
 
 
-def needed_spp(var: float, B: int, a: float, target: float, margin: bool = False, per_batch: float = 1.0) -> float:
+def needed_spp(var: float, B: int, a: float, target: float, margin: bool = False, per_batch: float = 1.0,
+               low: float | None = None) -> float:
     """Samples per pixel per batch at which B batches of a statistic with per-sample variance
     ``var`` reach ``target`` at threshold ``a`` with 99% power, for the expected final spread (its
-    99% upper quantile with ``margin``, its POOLED_QUANTILE one for a pooled spread:
-    :func:`_quantile`): the plan's rule; ``furnace bench`` predicts a
-    verdict's cost with it too. ``per_batch``: the test's degrees of freedom per batch
+    99% upper quantile with ``margin``, its POOLED_QUANTILE one for a pooled spread, its ``low``
+    lower quantile for a first stage: :func:`_quantile`): the plan's rule; ``furnace bench``
+    predicts a verdict's cost with it too. ``per_batch``: the test's degrees of freedom per batch
     (:func:`_dof`)."""
-    return var * _factor(B, a, margin, per_batch) / (B * target * target) if math.isfinite(var) else math.inf
+    return var * _factor(B, a, margin, per_batch, low) / (B * target * target) if math.isfinite(var) else math.inf
 
 
 def batches_to_reach(sd: float, B: int, a: float, target: float, most: int, per_batch: float = 1.0,
@@ -454,25 +476,31 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float, m
     spread, where no batches follow), within the profile's spp cap; at least 64 spp for a
     convergence check and enough per pixel for near-normal pixel means where the pilot's samples
     are skewed (up to PIXEL_FLOOR_MAX x the rest). If none reaches the target, the most batches at
-    the cap (``capped``). A renderer planned from its image means alone reads them through their
-    90% bound with ``margin`` or ``bounded`` (no precision rounds follow), else low
-    (MEANS_QUANTILE), its precision rounds capped at the bound plan's EXTEND_MAX x its samples
-    (:attr:`Plan.extend`), and a budget fitting the bound plan's seconds
-    (:attr:`Plan.room_seconds`)."""
+    the cap (``capped``). A renderer that reports images only and does not declare independent
+    pixels is planned from its image means' 90% bound with ``margin`` or ``bounded`` (no precision
+    rounds follow), else from its pixels' spread guarded by its image means (MEANS_LCB), its
+    planned batches sized for their spread's FIRST_STAGE_QUANTILE, its precision rounds capped at
+    the bound plan's EXTEND_MAX x its samples (:attr:`Plan.extend`), and a budget fitting the bound
+    plan's seconds (:attr:`Plan.room_seconds`)."""
     if margin or bounded:
         return _plan(case, pilot, timing, ref, prof, alpha_thr, target, margin, MEANS_UCB)
-    p = _plan(case, pilot, timing, ref, prof, alpha_thr, target, margin, MEANS_QUANTILE)
+    p = _plan(case, pilot, timing, ref, prof, alpha_thr, target, margin, None)
     if pilot.variances is None and not case.spec.independent_pixels:
         # the rounds' cap stays the bound's: EXTEND_MAX x its plan's samples, in batches at this spp
         b = _plan(case, pilot, timing, ref, prof, alpha_thr, target, margin, MEANS_UCB)
         p = replace(p, extend=max(1.0, b.batches * b.spp / (p.batches * p.spp)) * EXTEND_MAX,
-                    room_seconds=max(b.seconds, p.seconds), means_quantile=MEANS_QUANTILE)
+                    room_seconds=max(b.seconds, p.seconds), first_stage_quantile=FIRST_STAGE_QUANTILE)
     return p
 
 
-def _plan(case, pilot, timing, ref, prof, alpha_thr: float, target: float, margin: bool, quantile: float) -> Plan:
-    """:func:`plan_case` with the image means (where they alone plan) read at ``quantile``."""
+def _plan(case, pilot, timing, ref, prof, alpha_thr: float, target: float, margin: bool,
+          quantile: float | None) -> Plan:
+    """:func:`plan_case` with the image means (where they alone plan) read at ``quantile``; None:
+    where precision rounds follow (the pixels' spread guarded by the image means, MEANS_LCB, and
+    for an undeclared images-only renderer a first stage at FIRST_STAGE_QUANTILE)."""
     var = pilot_variance(pilot, ref, case.spec.independent_pixels, quantile)
+    first = FIRST_STAGE_QUANTILE if quantile is None and pilot.variances is None \
+        and not case.spec.independent_pixels else None
     # the bias test pools its spread over independent pixels (checks.global_mean_test): its t
     # quantiles are then nearly the z test's at any batch count
     per_batch = pixel_dof(pilot, ref) if case.spec.independent_pixels else 1.0
@@ -496,7 +524,7 @@ def _plan(case, pilot, timing, ref, prof, alpha_thr: float, target: float, margi
     limit = k * k * var / (target * target) if math.isfinite(var) else math.inf
     plans = []
     for B in prof.choices(case.spec):
-        need = needed_spp(var, B, alpha_thr, target, margin, per_batch)
+        need = needed_spp(var, B, alpha_thr, target, margin, per_batch, first)
         spp = max(floor, int(math.ceil(need)) if math.isfinite(need) else prof.max_spp)
         by = "image-mean" if spp > floor else floor_by
         pixel_spp = 0
@@ -512,7 +540,16 @@ def _plan(case, pilot, timing, ref, prof, alpha_thr: float, target: float, margi
         capped = spp > prof.max_spp
         spp = min(spp, prof.max_spp)
         seconds = B * (overhead + spp * pixels * per_sample)
-        plans.append(Plan(B, spp, capped, var, seconds, "profile cap" if capped else by, limit, pixel_spp))
+        expect = None
+        if first is not None and math.isfinite(need):
+            # a first stage: Stein's round is expected to take it to the expected spread's need, in
+            # more batches at this spp (so the batch count is chosen by the seconds of the whole, its
+            # t quantiles' share included, not of the first stage alone)
+            grow = max(1.0, needed_spp(var, B, alpha_thr, target, margin, per_batch) / spp)
+            seconds *= grow
+            expect = int(math.ceil(B * grow - 1e-9))
+        plans.append(Plan(B, spp, capped, var, seconds, "profile cap" if capped else by, limit, pixel_spp,
+                          expected_batches=expect))
     # a plan that reaches the target before one that does not; the quickest of those; else most batches
     return min(plans, key=lambda p: (p.capped, -p.batches if p.capped else p.seconds))
 

@@ -271,7 +271,7 @@ class _Run:
                         if c.key in self.plans and self.plans[c.key].room_seconds is not None})
         if self.budgeted and roomy:
             self.notes.append(f"--budget: {', '.join(roomy)} (images only, pixels not declared independent) planned "
-                              "from the pilot's image means read low and fitted into the budget at the seconds "
+                              "from the pilot's pixels guarded by its image means and fitted into the budget at the seconds "
                               "of their 90% upper bound's plan: room for the precision rounds that catch a pilot that "
                               "under-read the variance, which the budget's clock would otherwise cut")
         for c in self.live:
@@ -285,9 +285,11 @@ class _Run:
         (a renderer whose cost is measured: its plan's; ours: one batch timed at the planned spp
         where ``--plan`` rendered it, else None), the information limit n* with the plan's
         samples over it (None where n* is zero or unknown), the most batches its precision
-        rounds may render (:attr:`Plan.most_batches`), and for a plan from the image means alone
-        the quantile they were read at (:attr:`Plan.means_quantile`) and the seconds a budget fits
-        for it (:attr:`Plan.room_seconds`; else None)."""
+        rounds may render (:attr:`Plan.most_batches`), and for an undeclared images-only plan the
+        lower quantile of its planned batches' spread they were sized for
+        (:attr:`Plan.first_stage_quantile`), the batches its round is expected to take it to
+        (:attr:`Plan.expected_batches`) and the seconds a budget fits for it
+        (:attr:`Plan.room_seconds`; else None)."""
         out = {}
         for c in self.live:
             p = self.plans.get(c.key)
@@ -298,7 +300,7 @@ class _Run:
                            "pixel_tests_would_need_spp": p.pixel_spp or None,
                            "replanned_batches": self.replanned.get(c.key), "most_batches": p.most_batches,
                            "room_seconds": self.predicted_seconds(c, room=True) if p.room_seconds is not None
-                           else None, "means_quantile": p.means_quantile,
+                           else None, "first_stage_quantile": p.first_stage_quantile, "expected_batches": p.expected_batches,
                            "predicted_seconds": seconds, "timed_spp": self._timed_spp(c), "limit_spp": p.limit_spp,
                            "planned_over_limit": p.batches * p.spp / p.limit_spp if 0 < p.limit_spp < math.inf
                            else None}

@@ -362,13 +362,16 @@ def _promise(r: Row, a: float, settings) -> Row:
 
 
 def _within_floor(c, floor: float, a: float) -> bool:
-    """Whether |bias| <= floor is not rejected at level ``a`` (the tolerance test at the floor)."""
+    """Whether the floor turns the rejection: the t test rejects zero bias at level ``a`` and does
+    not reject |bias| <= floor (the tolerance test at the floor). A row that rejected by another p
+    (its skewness-corrected one) where this t test does not reject zero either is not the floor's:
+    a +0.80% bias at t = 3.72 on 23 dof was once credited to a floor of 2.4e-7 so."""
     se = float(c.se or 0.0)
     if not math.isfinite(c.bias):
         return False
     if se <= 0:
         return abs(c.bias) <= floor
-    return checks._tol_p(c.bias, se, c.dof, floor) > a
+    return checks._tol_p(c.bias, se, c.dof, 0.0) <= a < checks._tol_p(c.bias, se, c.dof, floor)
 
 
 SHAPE_FREE_GAP = 4

@@ -132,13 +132,13 @@ def test_a_resumed_run_replays_the_runs_precision_round_cut(tmp_path):
 
 def test_a_budget_fits_an_undeclared_images_only_renderer_at_its_bounds_seconds(tmp_path, monkeypatch, capsys):
     """A renderer that reports images only and does not declare independent pixels is planned from
-    its pilot's image means at their median or below it, and ``--plan`` says where and how far its
-    precision rounds may go (4x the samples the means' 90% bound would plan: 9x its own batches or
-    more). A ``--budget``, whose clock may cut those rounds, renders the same kind of plan but fits
-    it at the seconds of the bound's plan (room for the rounds), and says so: the same pilot (one
-    seed), so the same variance estimate (the plans' variances times chi2_{q, 7} at their
-    quantiles q), and about chi2_{q, 7} / chi2_{0.10, 7} x the plan's seconds fitted."""
-    from harness.suite.plan import chi2_ppf
+    its pilot's pixels guarded by its image means, its first batches for their spread's 3% lower
+    quantile, and ``--plan`` says so and how far its precision rounds may go (4x the samples the
+    means' 90% bound would plan: 9x its own batches or more). A ``--budget``, whose clock may cut
+    those rounds, renders the same kind of plan but fits it at the seconds of the bound's plan
+    (room for the rounds), and says so: the same pilot (one seed), so the same variance estimate
+    and information limit."""
+    from harness.suite.plan import FIRST_STAGE_QUANTILE
     from reports.verdict import means_plan_words
     from pathlib import Path
 
@@ -151,13 +151,15 @@ def test_a_budget_fits_an_undeclared_images_only_renderer_at_its_bounds_seconds(
         docs.append(json.loads((tmp_path / f"{name}.json").read_text()))
         printed.append(" ".join(capsys.readouterr().out.split()))
     (free,), (budgeted,) = (list(d["plans"].values()) for d in docs)
-    # (the plans' variances: the information limit is proportional to them, whichever batch count and
-    # quantile each run's timing batch made cheapest)
-    est = [p["limit_spp"] * float(chi2_ppf(p["means_quantile"], 7)) for p in (free, budgeted)]
-    assert est[1] == pytest.approx(est[0], rel=1e-9), (free, budgeted)
+    # (the plans' variances: the information limit is proportional to them, whichever batch count
+    # each run's timing batch made cheapest)
+    assert free["limit_spp"] == pytest.approx(budgeted["limit_spp"], rel=1e-9), (free, budgeted)
+    assert free["first_stage_quantile"] == budgeted["first_stage_quantile"] == FIRST_STAGE_QUANTILE
     for p, out in zip((free, budgeted), printed):
         assert p["most_batches"] >= 6 * p["batches"]      # (4x the bound's samples: 9x its own batches or more)
-        assert f"planned {means_plan_words(p)}: " in out and f"may take it to {p['most_batches']} batches" in out
+        assert p["most_batches"] > p["expected_batches"] > p["batches"]
+        assert (f"planned {means_plan_words(p)} (Stein's round is expected to take it to {p['expected_batches']} "
+                "batches") in out and f"may take it to {p['most_batches']} batches" in out
     # the budget fits the bound plan's seconds, the harness's own per batch on top (about 2.2x the
     # plan's on a quiet machine; the same where a loaded one timed its samples as free)
     assert budgeted["room_seconds"] >= budgeted["predicted_seconds"] and free["room_seconds"] is not None

@@ -85,15 +85,22 @@ def test_an_exact_contestant_gets_a_note_not_an_empty_curve(store):
 
 
 def test_the_plan_table_says_where_the_precision_rounds_may_take_a_plan_from_the_image_means():
-    """The report's plan table: a case planned from its pilot's image means alone (most_batches
-    above EXTEND_MAX x its batches) says how far its precision rounds may go and where its pilot
-    was read (the median, or below it: ``means_quantile``); the others do not."""
+    """The report's plan table: an undeclared images-only case (most_batches above EXTEND_MAX x its
+    batches) says how far its precision rounds may go and how its pilot was read (its pixels
+    guarded by its image means, its batches for their spread's lower quantile:
+    ``first_stage_quantile``; a result written before that rule: the median, or below it,
+    ``means_quantile``); the others do not."""
     from reports.html import _plans
     plan = {"batches": 24, "spp": 100, "set_by": "image-mean", "planned_over_limit": 1.2}
     res = {"results": [], "plans": {"a / cmd:x": {**plan, "most_batches": 215, "means_quantile": 0.5},
                                     "c / cmd:y": {**plan, "most_batches": 380, "means_quantile": 0.85},
-                                    "b / reference:light": {**plan, "most_batches": 96, "means_quantile": None}}}
+                                    "d / cmd:z": {**plan, "most_batches": 480, "first_stage_quantile": 0.03,
+                                                  "expected_batches": 47},
+                                    "b / reference:light": {**plan, "most_batches": 96, "first_stage_quantile": None}}}
     rows = _plans(res).split("<tr>")
-    a, c, b = (next(r for r in rows if name in r) for name in ("a / cmd:x", "c / cmd:y", "b / reference:light"))
+    a, c, d, b = (next(r for r in rows if name in r)
+                  for name in ("a / cmd:x", "c / cmd:y", "d / cmd:z", "b / reference:light"))
     assert "up to 215 batches if its spread is wider (planned at the pilot's median)" in a and "up to" not in b
     assert "up to 380 batches if its spread is wider (planned low, at an 85% lower confidence bound of the pilot's variance)" in c
+    assert ("up to 480 batches if its spread is wider (planned from each pixel's spread, guarded by the image "
+            "means; its batches for their spread's 3% lower quantile; its round expected to take it to 47)") in d

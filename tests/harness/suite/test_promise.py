@@ -382,11 +382,14 @@ def test_the_pilot_combines_the_channels_with_their_correlation(rho):
 def test_an_images_only_pilot_reads_each_pixels_spread_where_pixels_are_independent():
     """A renderer that reports images only (no moments): with independent pixels its pilot is
     planned from each pixel's spread over the 8 batches (P x 7 degrees of freedom: within 10% of
-    the truth here), else from the 8 image means (7 degrees of freedom): read low where precision
-    rounds follow (MEANS_QUANTILE, 0.65x the estimate), their 90% upper bound where none do
-    (MEANS_UCB, 2.5x the variance on average), their median-unbiased variance by default (1.10x
-    the estimate: ``furnace bench``'s prediction)."""
-    from harness.suite.plan import MEANS_QUANTILE, MEANS_UCB, chi2_ppf, pilot_variance
+    the truth here), declared or not where precision rounds follow (``quantile`` None), and
+    undeclared, guarded by the image means' 90% lower bound (MEANS_LCB): where one random factor
+    per batch correlates every pixel, the pixels' sum reads 1/144 of the image mean's variance and
+    the bound, (n - 1) s^2 / chi2_{0.90, n-1}, is the plan's. Where no rounds follow, from the 8
+    image means (7 degrees of freedom) alone: their 90% upper bound (MEANS_UCB, 2.5x the variance
+    on average), their median-unbiased variance by default (1.10x the estimate: ``furnace
+    bench``'s prediction)."""
+    from harness.suite.plan import MEANS_LCB, MEANS_UCB, chi2_isf, chi2_ppf, pilot_variance
     rng = np.random.default_rng(11)
     n, spp, side, v = 8, 8, 12, 2.0
     means = 1.0 + rng.normal(size=(n, side, side, 1)) * math.sqrt(v / spp) * np.ones((1, 1, 1, 3))
@@ -401,25 +404,34 @@ def test_an_images_only_pilot_reads_each_pixels_spread_where_pixels_are_independ
     median = float(np.var(g, ddof=1) * spp) * (n - 1) / float(chi2_ppf(0.5, n - 1))
     assert pilot_variance(pilot, ref) == pytest.approx(median, rel=1e-9)
     assert 2.2 < ucb / median < 2.3
-    low = float(np.var(g, ddof=1) * spp) * (n - 1) / float(chi2_ppf(MEANS_QUANTILE, n - 1))
-    assert pilot_variance(pilot, ref, quantile=MEANS_QUANTILE) == pytest.approx(low, rel=1e-9)
-    assert 0.6 < low / float(np.var(g, ddof=1) * spp) < 0.7
+    assert abs(pilot_variance(pilot, ref, quantile=None) / true - 1) < 0.10
+    lcb = float(np.var(g, ddof=1) * spp) * (n - 1) / float(chi2_isf(MEANS_LCB, n - 1))
+    assert lcb < pilot_variance(pilot, ref, quantile=None)
+    assert 0.55 < lcb / float(np.var(g, ddof=1) * spp) < 0.6
+    # one factor per batch shared by every pixel: the pixels spread as if independent of it
+    shared = np.broadcast_to(1.0 + rng.normal(size=(n, 1, 1, 1)) * math.sqrt(v / spp), means.shape).copy()
+    pilot.means = shared
+    g = (shared.sum(axis=(1, 2)) - 1.0).mean(axis=1)
+    lcb = float(np.var(g, ddof=1) * spp) * (n - 1) / float(chi2_isf(MEANS_LCB, n - 1))
+    assert pilot_variance(pilot, ref, quantile=None) == pytest.approx(lcb, rel=1e-9)
+    assert pilot_variance(pilot, ref, independent_pixels=True) < lcb
 
 
 def test_an_undeclared_images_only_renderer_is_planned_low_its_rounds_capped_at_the_bound():
     """A renderer that reports images only and does not declare independent pixels (a ``cmd:``
     renderer without the flag), its cost counted in samples: each run draws its 8-batch pilot,
-    plans from the image means read low (MEANS_QUANTILE: chi2_{0.85, 7}),
-    renders, and adds the suite's precision round (Stein's: sized from the planned batches' spread
-    on their dof, run.batches_needed) up to the bound's cap (EXTEND_MAX x the samples the 90% bound
-    would plan), then tests with that spread on those dof. Over 2000 runs: samples per verdict
-    median below 1.2x n* (1.15x here; planned at the median, 1.28x with the rounds before Stein's,
-    and at the bound, 2.58x, which this fails); a bias at the target rejected at the Holm threshold
-    in >= 97% of 1000 runs (99.3%); the detectable bias left above the target (INCONCLUSIVE) in at
-    most 0.6% of correct runs (none here; a cap of EXTEND_MAX x the low plan's own, planted,
-    leaves 8.4%); and a correct case rejected at a = 0.05 in at most 5% of 4000 runs plus three
-    binomial sd (5.3% here, 5.0% +- 0.34% expected; a rule that reads the mean breaks the bound:
-    26.3%)."""
+    plans from its pixels' spread guarded by the image means (MEANS_LCB; one pixel here, so the
+    pixel's spread is the image means' own, 7 dof), its planned batches sized for their spread's
+    3% lower quantile (FIRST_STAGE_QUANTILE), renders, and adds the suite's precision round
+    (Stein's: sized from the planned batches' spread on their dof, run.batches_needed) up to the
+    bound's cap (EXTEND_MAX x the samples the 90% bound would plan), then tests with that spread
+    on those dof. Over 2000 runs: samples per verdict median below 1.2x n* (1.14x here; 1.15x with
+    the image means read low at chi2_{0.85, 7}, the rule before; at the bound, 2.79x, which this
+    fails); a bias at the target rejected at the Holm threshold in >= 97% of 1000 runs (99.2%); the
+    detectable bias left above the target (INCONCLUSIVE) in at most 0.6% of correct runs (0.2%
+    here; a cap of EXTEND_MAX x the low plan's own, planted, leaves 7.2%); and a correct case
+    rejected at a = 0.05 in at most 5% of 4000 runs plus three binomial sd (4.98% here, 5.0% +-
+    0.34% expected; a rule that reads the mean breaks the bound: 25.9%)."""
     from harness.stats.distributions import norm_isf, t_sf
     var, target = 0.05, 0.01            # (n* = 18,000 samples: within the quick profile's cap at the bound too)
     case = Case("open-furnace-diffuse", "cmd:true {output}", ("unbiased",), 1)
@@ -535,6 +547,32 @@ def test_the_first_looks_replan_keeps_the_level_the_power_and_returns_the_pilots
     assert peeked > bound, peeked
 
 
+def test_the_formats_rounding_floor_is_credited_only_where_it_turns_the_rejection():
+    """A float32 renderer's images carry a rounding floor (FORMAT_FLOOR_ROUNDOFFS unit roundoffs,
+    2.4e-7 relative): a bias test that rejects only because of a bias at that level is not evidence
+    of one (a PASS, saying so). But a rejection the floor does not turn is the test's own: `cmd:`
+    seed 10, sphere-light-plane, a planted +1% measured +0.80% (t = 3.72 on 23 dof, the plain t's
+    p = 1.1e-3 just above Holm's threshold, its skewness-corrected p 1.8e-6 below it) was called
+    "within the rounding floor ... not evidence of a bias", because the floor test read the plain t
+    where the row had rejected by the corrected one: 33,000 times the floor."""
+    from harness.stats.result import CheckResult
+    from harness.suite.verdict import _promise
+    a, floor = 0.0011, checks.FORMAT_FLOOR_ROUNDOFFS * 2.0 ** -24
+
+    def row(bias, se, p):
+        extra = {"format_floor": floor, "normality": {"p": 1.0}, "pixels": 0}
+        c = CheckResult("image-mean", bias / se, p, a, False, f"bias {bias:+.3g}", bias=bias, se=se, dof=23,
+                        bias_unit="relative", extra=extra)
+        return _promise(Row("c", c, status="FAIL", spp=680, batches=24), a, Settings())
+    big = row(0.00797, 0.00214, 1.84e-6)
+    assert big.status == "FAIL" and "rounding floor" not in big.check.message, (big.status, big.check.message)
+    # a bias of a few roundoffs, resolved by a tiny spread: the floor turns it
+    tiny = row(2.0e-7, 2.0e-8, 1e-12)
+    assert tiny.status == "PASS" and "rounding floor" in tiny.check.message, (tiny.status, tiny.check.message)
+    # beyond the floor by many standard errors: still a FAIL
+    assert row(3.0e-6, 2.0e-8, 1e-30).status == "FAIL"
+
+
 def test_a_rejection_withheld_for_its_shape_keeps_its_case_running():
     """An interim look ends a case where a row FAILs, but not while a bias test's rejection is
     withheld because its batch means are far from normal: stopped there, that row would stay
@@ -647,47 +685,51 @@ def test_batches_to_reach_finds_the_count_trying_each_in_turn_would():
     assert seen == {"none", "first", "later"}
 
 
-def test_reading_an_undeclared_pilot_low_saves_samples_and_costs_batches(monkeypatch):
-    """The price of MEANS_QUANTILE, as its docstring states it: the plan reads the pilot's image
-    means low and the precision rounds add batches at its spp. Over 2000 runs of one pilot, each
-    with a true variance drawn as the pilot allows it ((n - 1) s^2 / chi2_{n-1}), and the suite's
-    round (Stein's, from the planned batches' spread), the plan at 0.85 against the one at the
-    median (0.5): with samples the whole cost it takes 0.85x the seconds; with a 0.5 s start-up per
-    call and 1e-6 s a sample (a process that loads for each batch) it takes 1.59x, its round ending
-    at more batches (0.91x and 1.44x with the rounds before Stein's, which read the spread of all
-    the batches after each round)."""
+def test_a_low_first_stage_saves_samples_and_costs_batches(monkeypatch):
+    """The price of FIRST_STAGE_QUANTILE, as its docstring states it: the planned batches are sized
+    for their spread's 3% lower quantile, and Stein's round adds the rest at the plan's spp. Over
+    2000 runs of one pilot, each with a true variance drawn as the pilot allows it ((n - 1) s^2 /
+    chi2_{n-1}), the plan at 0.03 against one at the median of that spread (0.5, about its
+    expectation): with samples the whole cost it takes 0.93x the seconds (both plans at 64
+    batches); with a 0.5 s start-up per call and 1e-6 s a sample (a process that loads for each
+    batch) it takes 1.71x, its round ending at more batches (both at 24 planned). (Reading the
+    image means low at chi2_{0.85, 7}, the rule before, took 0.85x and 1.59x against its median.)
+    Each batch count is chosen by the seconds of the whole case, the round's expected batches
+    included: by its first stage's alone, the plan at 0.03 chose 24 batches where samples are the
+    cost (their t quantiles 1.24x n*, against 1.08x at 64) and took 1.12x the seconds."""
     from types import SimpleNamespace
 
     import harness.suite.plan as P
     case = Case("open-furnace-diffuse", "cmd:true {output}", ("unbiased",), 1)
     a, target = 0.01 / 50, 0.01
     rng = np.random.default_rng(8)
-    seconds, low = {}, P.MEANS_QUANTILE
+    seconds, low = {}, P.FIRST_STAGE_QUANTILE
     for cost in ((0.0, 1e-4), (0.5, 1e-6)):
         pilot = _Pilot(0.05, n=8, rng=np.random.default_rng(0), moments=False)
         pilot.seconds = np.full(8, cost[0] + 8 * cost[1])
         timing = SimpleNamespace(seconds=cost[0] + 32 * cost[1], spp=32)
         ss = float(np.var(pilot.means[:, 0, 0, 0], ddof=1) * pilot.spp) * 7
         for q in (0.5, low):
-            monkeypatch.setattr(P, "MEANS_QUANTILE", q)
+            monkeypatch.setattr(P, "FIRST_STAGE_QUANTILE", q)
             p = plan_case(case, pilot, timing, _Ref(), PROFILES["quick"], a, target)
-            assert p.means_quantile == q
+            assert p.first_stage_quantile == q
             ends = [len(_rounds(rng, p, ss / rng.chisquare(7), a, target, stein=True)) for _ in range(2000)]
-            seconds[cost, q] = float(np.mean(ends)) * p.seconds / p.batches
-    assert seconds[(0.0, 1e-4), low] / seconds[(0.0, 1e-4), 0.5] < 0.95
-    assert seconds[(0.5, 1e-6), low] / seconds[(0.5, 1e-6), 0.5] > 1.3
+            seconds[cost, q] = float(np.mean(ends)) * (cost[0] + p.spp * cost[1])       # (one pixel)
+    assert seconds[(0.0, 1e-4), low] / seconds[(0.0, 1e-4), 0.5] < 0.97
+    assert seconds[(0.5, 1e-6), low] / seconds[(0.5, 1e-6), 0.5] > 1.5
 
 
 def test_a_plan_from_the_image_means_keeps_its_bounds_seconds_as_a_budgets_room():
     """A renderer that reports images only, undeclared, timed by its pilot and a timing batch: its
-    plan from the image means (read low here: its samples cost more than its calls) keeps the
-    seconds of the plan their 90% bound would make (``room_seconds``: between 0.8x and 1x the ratio
-    of the two variances, chi2_{q, 7} / chi2_{0.10, 7}, times its own seconds, the calls' overhead
-    being the difference), and a budget's predicted seconds for it are those
+    plan (a first stage at FIRST_STAGE_QUANTILE from its one pixel's spread, which is its image
+    means': 7 / chi2_{0.10, 7} = 2.47x less than their 90% bound) keeps the seconds of the plan that
+    bound would make (``room_seconds``: between 0.8x and 1x the ratio of the two variances times
+    its own predicted seconds, which count the round's expected batches: the calls' overhead is the
+    difference; 1.98x here), and a budget's predicted seconds for it are those
     (``_Run.predicted_seconds(room=True)``); without ``room`` they are the plan's own."""
     from types import SimpleNamespace
 
-    from harness.suite.plan import MEANS_UCB, chi2_ppf
+    from harness.suite.plan import FIRST_STAGE_QUANTILE, MEANS_UCB, chi2_ppf
     from harness.suite.run import _Run
     case = Case("open-furnace-diffuse", "cmd:true {output}", ("unbiased",), 1)
     rng = np.random.default_rng(4)
@@ -697,8 +739,9 @@ def test_a_plan_from_the_image_means_keeps_its_bounds_seconds_as_a_budgets_room(
     p = plan_case(case, pilot, timing, _Ref(), PROFILES["quick"], 0.01 / 50, 0.01)
     b = plan_case(case, pilot, timing, _Ref(), PROFILES["quick"], 0.01 / 50, 0.01, bounded=True)
     assert b.room_seconds is None and p.room_seconds == pytest.approx(b.seconds, rel=1e-12)
-    ratio = float(chi2_ppf(p.means_quantile, 7) / chi2_ppf(MEANS_UCB, 7))
-    assert p.means_quantile > 0.5 and 0.8 * ratio < p.room_seconds / p.seconds <= ratio, (p, b)
+    ratio = b.variance / p.variance
+    assert ratio == pytest.approx(7 / float(chi2_ppf(MEANS_UCB, 7)), rel=1e-9)      # (one pixel: its spread is the means')
+    assert p.first_stage_quantile == FIRST_STAGE_QUANTILE and 0.8 * ratio < p.room_seconds / p.seconds <= ratio, (p, b)
     run = SimpleNamespace(plans={case.key: p})
     assert _Run.predicted_seconds(run, case, room=True) == pytest.approx(p.room_seconds, rel=1e-12)
     assert _Run.predicted_seconds(run, case) == pytest.approx(p.seconds, rel=1e-12)

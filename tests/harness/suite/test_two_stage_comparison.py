@@ -123,8 +123,8 @@ def test_furnace_compare_reads_a_stein_sides_spread_from_its_first_batches():
 
 def test_a_suite_comparison_of_a_stein_side_reads_first_spreads_and_resumes_identically(tmp_path, monkeypatch,
                                                                                        capsys):
-    """A renderer that reports images only, undeclared, against our tracer: its plan is read low
-    and its rounds add batches (seed 1); the comparison row reads both sides' spreads from their
+    """A renderer that reports images only, undeclared, against our tracer: its first batches are planned
+    low (FIRST_STAGE_QUANTILE) and its rounds add batches (seed 1); the comparison row reads both sides' spreads from their
     planned batches, its round is sized from them, its promise holds, and the resumed run gives
     the same rows and summaries. The undeclared side's summary for ``furnace compare`` names its
     planned batches; our tracer's (a spread pooled over its pixels) does not."""
