@@ -145,7 +145,9 @@ def _plans(res: dict) -> str:
             "<th>planned / n*</th><th>used / n*</th></tr>" + "".join(rows) + "</table>"
             "<p class=muted>n* = ((z<sub>1-a/2</sub> + z<sub>0.99</sub>) &sigma; / target)<sup>2</sup>: the fewest "
             "samples per pixel a z test with known variance needs to see the target at Holm's strictest threshold "
-            "a with 99% power; used / n* from the final data (se, batches, spp).</p></details>")
+            "a with 99% power; used / n* from the final data (se, batches, spp); planned below 1 where a case's "
+            "planned batches are sized low for its round to complete (images only, pixels not declared "
+            "independent).</p></details>")
 
 
 def _zmap(images: dict, case: str | None, store):

@@ -271,9 +271,9 @@ class _Run:
                         if c.key in self.plans and self.plans[c.key].room_seconds is not None})
         if self.budgeted and roomy:
             self.notes.append(f"--budget: {', '.join(roomy)} (images only, pixels not declared independent) planned "
-                              "from the pilot's pixels guarded by its image means and fitted into the budget at the seconds "
-                              "of their 90% upper bound's plan: room for the precision rounds that catch a pilot that "
-                              "under-read the variance, which the budget's clock would otherwise cut")
+                              "from the pilot's pixels guarded by its image means and fitted into the budget at the "
+                              "seconds of the plan the image means' 90% upper bound would make: room for the precision "
+                              "rounds that complete the planned batches, which the budget's clock would otherwise cut")
         for c in self.live:
             plan = self.plans.get(c.key)
             if plan is not None and plan.capped:

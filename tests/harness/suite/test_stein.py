@@ -125,8 +125,8 @@ def test_steins_test_keeps_its_level_where_the_spread_of_all_batches_does_not():
 def test_a_validate_run_takes_the_spread_of_its_planned_batches_and_resumes_identically(tmp_path, monkeypatch,
                                                                                         capsys):
     """A renderer that reports images only, undeclared: its first batches are planned low
-    (FIRST_STAGE_QUANTILE), its precision round adds batches (seed 1), and its image-mean row's spread and dof are those of the planned
-    batches; the resumed run gives the same row."""
+    (FIRST_STAGE_QUANTILE), its precision round adds batches (seed 1), and its image-mean row's
+    spread and dof are those of the planned batches; the resumed run gives the same row."""
     monkeypatch.syspath_prepend(str(Path(__file__).parents[2] / "fixtures"))
     args = ["validate", "--renderer", "python:planted:correct", "--scenes", "sphere-light-plane", "--seed", "1",
             "--no-progress", "--workers", "1", "--store", str(tmp_path / "s")]
