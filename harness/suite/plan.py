@@ -485,12 +485,18 @@ def plan_case(case, pilot, timing, ref, prof, alpha_thr: float, target: float, m
     if margin or bounded:
         return _plan(case, pilot, timing, ref, prof, alpha_thr, target, margin, MEANS_UCB)
     p = _plan(case, pilot, timing, ref, prof, alpha_thr, target, margin, None)
-    if pilot.variances is None and not case.spec.independent_pixels:
+    if _undeclared(case, pilot):
         # the rounds' cap stays the bound's: EXTEND_MAX x its plan's samples, in batches at this spp
         b = _plan(case, pilot, timing, ref, prof, alpha_thr, target, margin, MEANS_UCB)
         p = replace(p, extend=max(1.0, b.batches * b.spp / (p.batches * p.spp)) * EXTEND_MAX,
                     room_seconds=max(b.seconds, p.seconds), first_stage_quantile=FIRST_STAGE_QUANTILE)
     return p
+
+
+def _undeclared(case, pilot) -> bool:
+    """Whether the case's renderer reports images only (no moments) and does not declare
+    independent pixels: planned from its pixels guarded by its image means, in a first stage."""
+    return pilot.variances is None and not case.spec.independent_pixels
 
 
 def _plan(case, pilot, timing, ref, prof, alpha_thr: float, target: float, margin: bool,
@@ -499,8 +505,7 @@ def _plan(case, pilot, timing, ref, prof, alpha_thr: float, target: float, margi
     where precision rounds follow (the pixels' spread guarded by the image means, MEANS_LCB, and
     for an undeclared images-only renderer a first stage at FIRST_STAGE_QUANTILE)."""
     var = pilot_variance(pilot, ref, case.spec.independent_pixels, quantile)
-    first = FIRST_STAGE_QUANTILE if quantile is None and pilot.variances is None \
-        and not case.spec.independent_pixels else None
+    first = FIRST_STAGE_QUANTILE if quantile is None and _undeclared(case, pilot) else None
     # the bias test pools its spread over independent pixels (checks.global_mean_test): its t
     # quantiles are then nearly the z test's at any batch count
     per_batch = pixel_dof(pilot, ref) if case.spec.independent_pixels else 1.0
