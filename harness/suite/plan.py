@@ -22,9 +22,10 @@ near it in three ways:
   and the rounds capped at what the image means' 90% upper bound would plan;
   that bound (n - 1) s^2 / chi2_{0.10, n-1} where none follow (MEANS_UCB);
 * at the first look the batch count is planned again, at the same spp, from the
-  main batches' per-sample variance (:func:`spread_variance`: each pixel's
-  spread, never the image mean's own), which has many more degrees of freedom
-  than the pilot's;
+  main batches' per-sample variance (:func:`look_variance`: their moments where
+  the renderer reports them, guarded by each pixel's spread; else each pixel's
+  spread, :func:`spread_variance`; never the image mean's own), which has many
+  more degrees of freedom than the pilot's;
 * the plan aims det at delta for the *expected* final spread, s^2 = sigma^2 /
   spp, with no margin (a spread pooled over independent pixels, whose
   hundreds of dof make a margin cheap: its 90% upper quantile,
@@ -73,7 +74,8 @@ from .registry import LEVELS, level_purpose, level_spp
 __all__ = ["Plan", "pilot_variance", "plan_case", "render_cost", "expected_rows", "batches_to_reach", "LEVELS",
            "level_purpose", "level_spp", "TIMING_FACTOR", "RETIME_FACTOR", "EXTEND_MAX", "LOOK_FRACTIONS", "PIXEL_FLOOR_MAX",
            "obf_spending", "look_batches", "needed_spp", "fit_budget", "budget_groups", "spread_variance",
-           "replan_batches", "MEANS_UCB", "MEANS_LCB", "FIRST_STAGE_QUANTILE", "pixel_dof", "POOLED_QUANTILE", "chi2_ratio"]
+           "replan_batches", "look_variance", "LOOK_GUARD", "MEANS_UCB", "MEANS_LCB", "FIRST_STAGE_QUANTILE", "pixel_dof",
+           "POOLED_QUANTILE", "chi2_ratio"]
 
 TIMING_FACTOR = 4
 """The timing batch renders this many times the pilot's spp."""
@@ -297,34 +299,71 @@ def pilot_variance(pilot, ref, independent_pixels: bool = False, quantile: float
         if independent_pixels or quantile is None:
             return spread_variance(pilot, ref, 0.01 if independent_pixels else MEANS_LCB)
         return var_means * (n - 1) / float(chi2_ppf(quantile, n - 1)) if n > 1 else math.inf
-    rho = _channel_correlation(pilot, ref) if n > 1 else np.ones((3, 3))
-    var_m = _combined(pilot.variances[:, ref.mask, :].mean(0).sum(0), rho, ref)
     # the batch means' 99% lower confidence bound: above the moments' estimate only for a heavy tail
-    return max(var_m, _spread_lcb(g, pilot.spp))
+    return max(_moments_variance(pilot, ref), _spread_lcb(g, pilot.spp))
+
+
+def _moments_variance(st, ref) -> float:
+    """Per-sample variance of the image-mean statistic from a stack's moments: each channel's
+    variance of the masked image total (the batches' mean of each pixel's), combined with the
+    channels' correlation (:func:`_combined`)."""
+    rho = _channel_correlation(st, ref) if st.means.shape[0] > 1 else np.ones((3, 3))
+    return _combined(st.variances[:, ref.mask, :].mean(0).sum(0), rho, ref)
 
 
 def spread_variance(st, ref, guard: float = 0.01) -> float:
     """Per-sample variance of the image-mean statistic from a case's first main batches, for the
-    re-plan at the first look (``_Run.replan`` in run.py), from each pixel's spread over the
-    batches, P (B - 1) degrees of freedom: the statistic is sum_p y_p with y_p = sum_c a_c x_pc
-    (:func:`_weights`), so for independent pixels its variance is sum_p Var(y_p), the channels'
-    correlation included. For normal samples each pixel's spread is independent of every mean, so
-    a batch count chosen from it leaves the t test's level (the image mean's own spread, B - 1
-    dof, would not: stopping where it happens to be small makes the test liberal, 1.2-1.4x its
-    level in a simulation of that rule). Where the bias test pools its spread over the pixels
-    (:func:`checks.pooled_spread`) this is the spread it divides by, but with P (B - 1) degrees of
-    freedom it hardly varies (1/sqrt(P) of the image mean's relative scatter), so choosing by it
-    does not move the level measurably (tests/harness/suite/test_promise.py,
-    benchmarks/calibrate_verdicts.py). Guarded, as the pilot is, by
-    the 99% lower confidence bound of the image means' spread (a heavy tail, or pixels a filter
-    correlates, show there; ``guard``: 1 - the bound's confidence, MEANS_LCB for an undeclared
-    pilot)."""
+    re-plan at the first look of a renderer without moments (``_Run.replan`` in run.py,
+    :func:`look_variance`), from each pixel's spread over the batches, P (B - 1) degrees of
+    freedom: the statistic is sum_p y_p with y_p = sum_c a_c x_pc (:func:`_weights`), so for
+    independent pixels its variance is sum_p Var(y_p), the channels' correlation included. For
+    normal samples each pixel's spread is independent of every mean, so a batch count chosen from
+    it leaves the t test's level (the image mean's own spread, B - 1 dof, would not: stopping
+    where it happens to be small makes the test liberal, 1.2-1.4x its level in a simulation of
+    that rule). Where the bias test pools its spread over the pixels (:func:`checks.pooled_spread`)
+    this is the spread it divides by, but with P (B - 1) degrees of freedom it hardly varies
+    (1/sqrt(P) of the image mean's relative scatter), so choosing by it does not move the level
+    measurably where many pixels carry the variance (tests/harness/suite/test_promise.py,
+    benchmarks/calibrate_verdicts.py); where few do, it may (2 x 2 pixels, a = 0.05: 5.8% over
+    1000 simulated runs, 4.6% re-planned from moments). Guarded, as the pilot is, by the 99% lower
+    confidence bound of the image means' spread (a heavy tail, or pixels a filter correlates, show
+    there; ``guard``: 1 - the bound's confidence, MEANS_LCB for an undeclared pilot)."""
     g, _, _ = checks.per_batch_relative(st.means, ref.value, ref.mask)
     n = len(g)
     if n < 2:
         return math.inf
     pixels = float(_pixel_variances(st, ref).sum() * st.spp)
     return max(pixels, _spread_lcb(g, st.spp, guard))
+
+
+LOOK_GUARD = 0.01
+"""The first look of a renderer with moments reads its variance from them, guarded by the
+1 - LOOK_GUARD lower confidence bounds of each pixel's spread and of the image means'
+(:func:`look_variance`)."""
+
+
+def look_variance(st, ref) -> tuple[float, bool]:
+    """(per-sample variance of the image-mean statistic, whether it is read from moments) for the
+    re-plan at the first look (``_Run.replan``), from a case's first main batches. Without moments,
+    each pixel's spread (:func:`spread_variance`: P (B - 1) degrees of freedom, at the look's few
+    batches a scatter the re-plan's margin must cover). With moments, from them: each pixel's
+    thousands of samples, not its B - 1 batch means, so the estimate hardly scatters and the
+    re-plan's margin is the final spread's alone (:func:`replan_batches`). Read from the spread, the
+    quick suite's first looks scattered the batch counts of the cases where few pixels carry the
+    variance (sphere-light-plane / light: 10-15 effective pixels, 15 batches) by about 10%, so a
+    sixth of those rows ended at more than 1.3x the information limit. For normal samples a
+    batch's variance is independent of its mean, as a pixel's spread over the batches is, so the
+    choice does not read the mean. Guarded by the LOOK_GUARD lower confidence bounds of the pixels'
+    spread (on their Welch-Satterthwaite dof, :func:`pixel_dof`) and of the image means': a renderer
+    whose moments understate the spread of its batch means (samples correlated within a batch)
+    shows there."""
+    spread = spread_variance(st, ref)
+    if st.variances is None or st.means.shape[0] < 2:
+        return spread, False
+    g, _, _ = checks.per_batch_relative(st.means, ref.value, ref.mask)
+    nu = float(max(1, math.floor((st.means.shape[0] - 1) * pixel_dof(st, ref))))   # (whole: cached quantiles)
+    pixels = float(_pixel_variances(st, ref).sum() * st.spp) / chi2_ratio(LOOK_GUARD, nu)
+    return max(_moments_variance(st, ref), pixels, _spread_lcb(g, st.spp, LOOK_GUARD)), True
 
 
 def _pixel_variances(st, ref) -> np.ndarray:
@@ -457,15 +496,34 @@ def batches_to_reach(sd: float, B: int, a: float, target: float, most: int, per_
 
 
 def replan_batches(var: float, spp: int, have: int, least: int, most: int, a: float, target: float,
-                   per_batch: float = 1.0) -> int | None:
+                   per_batch: float = 1.0, moments: bool = False) -> int | None:
     """The first look's batch count (``_Run.replan``): the fewest batches, at least ``least`` and
-    the ``have`` rendered, at which a per-sample variance ``var`` (:func:`spread_variance`) at
+    the ``have`` rendered, at which a per-sample variance ``var`` (:func:`look_variance`) at
     ``spp`` gives a detectable bias within ``target`` at threshold ``a`` with 99% power; None
-    where more than ``most`` would be needed."""
+    where more than ``most`` would be needed. Planned, as the pilot's plan, for the pooled
+    spread's upper quantile (:func:`_quantile`): on the look's degrees of freedom where ``var``
+    is read from the spread (its own scatter), on the final batches' where it is read from the
+    ``moments`` (the final spread's scatter only)."""
     least = max(have, least)
-    # (planned, as the pilot's plan, for the pooled spread's upper quantile: _quantile)
+    if not math.isfinite(var):
+        return None
     q = _quantile(_dof(least, per_batch), False, per_batch) if least > 1 else 1.0
-    n = batches_to_reach(math.sqrt(var * q / spp), least, a, target, most, per_batch) if math.isfinite(var) else None
+    n = batches_to_reach(math.sqrt(var * q / spp), least, a, target, most, per_batch)
+    if moments and n is not None and n > least:
+        # the fewest batches that reach the target at their own final spread's quantile (the look's
+        # quantile, on fewer dof, is the larger: n reaches it): a bisection, the condition monotone
+        def reached(m: int) -> bool:
+            nu = _dof(m, per_batch)
+            k = t_isf(a / 2, nu) + t_isf(1 - POWER, nu)
+            return k * math.sqrt(var * _quantile(nu, False, per_batch) / (spp * m)) <= target
+        lo, hi = least, n
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if reached(mid):
+                hi = mid
+            else:
+                lo = mid + 1
+        n = lo
     return None if n is None else max(least, n)
 
 

@@ -28,8 +28,8 @@ from .cases import PROFILES
 from .images import write_case_images
 from . import registry
 from .plan import (POWER, RETIME_FACTOR, TIMING_FACTOR, batches_to_reach, budget_groups, expected_rows, fit_budget,
-                   level_purpose, level_spp, look_batches, obf_spending, pixel_dof, plan_case, replan_batches,
-                   spread_variance)
+                   level_purpose, level_spp, look_batches, look_variance, obf_spending, pixel_dof, plan_case,
+                   replan_batches)
 from .settings import Settings
 from .verdict import CaseData, Row, Verdict, case_rows, comparison_rows, decide, pair_row, skip_row, write_diagnostics
 
@@ -469,8 +469,9 @@ class _Run:
         if self.replanned:
             fewer = sum(max(0, self.plans[k].batches - n) for k, n in self.replanned.items())
             more = sum(max(0, n - self.plans[k].batches) for k, n in self.replanned.items())
-            self.notes.append(f"the first look re-planned {len(self.replanned)} cases' batch counts from their pixels' "
-                              f"spread: {fewer} planned batches not needed, {more} added")
+            self.notes.append(f"the first look re-planned {len(self.replanned)} cases' batch counts from their first "
+                              f"batches (their moments, or each pixel's spread): {fewer} planned batches not needed, "
+                              f"{more} added")
         if saved:
             stopped = [k for k in final if k != "rest"]
             self.notes.append(f"sequential looks stopped {len(stopped)} cases early: {saved} planned batches not "
@@ -489,7 +490,7 @@ class _Run:
 
     def replan(self, stages: dict, a: float) -> None:
         """After the first look: each running case's batch count planned again from its main batches
-        so far (:func:`plan.spread_variance`, at the same spp, for Holm's strictest threshold ``a``),
+        so far (:func:`plan.look_variance`, at the same spp, for Holm's strictest threshold ``a``),
         between the batches it has and its plan's most (:attr:`Plan.most_batches`: EXTEND_MAX x),
         at least the profile's fewest and what the per-pixel tests' skew floor needs at the case's
         spp; its
@@ -518,7 +519,7 @@ class _Run:
             if have < 2 or any(b is None for b in got):
                 continue
             st = stack(got)
-            var = spread_variance(st, self.refs[key][1])
+            var, moments = look_variance(st, self.refs[key][1])
             tgt = (c.target or settings.target_bias) / registry.target_scale(c.checks)
             most = p.batches if self.budget is not None else p.most_batches
             least = min(self.prof.choices(c.spec))
@@ -528,7 +529,7 @@ class _Run:
                 # the per-pixel tests' skew floor is in samples per pixel: fewer batches than it needs
                 # would leave their pixel means too skewed, and those tests skipped
                 least = max(least, math.ceil((pil.skewness / checks.MAX_MEAN_SKEW) ** 2 / p.spp))
-            n = replan_batches(var, p.spp, have, least, most, a, tgt, pixel_dof(st, self.refs[key][1]))
+            n = replan_batches(var, p.spp, have, least, most, a, tgt, pixel_dof(st, self.refs[key][1]), moments)
             if n is None or n == p.batches:
                 continue
             self.replanned[key] = n

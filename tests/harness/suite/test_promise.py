@@ -547,6 +547,82 @@ def test_the_first_looks_replan_keeps_the_level_the_power_and_returns_the_pilots
     assert peeked > bound, peeked
 
 
+class _MomentStack:
+    """First main batches of a side x side image of independent pixels whose samples are normal
+    (per-sample variance ``var`` per pixel, the channels of a sample equal), drawn as their
+    sufficient statistics: each batch's pixel means and, where the renderer reports moments, each
+    batch's within-batch variances (independent of the means for normal samples), ``understate``
+    times the true one (a renderer whose samples are correlated within a batch reports too small
+    a one)."""
+
+    def __init__(self, rng, n, spp, var, side, bias=0.0, moments=True, understate=1.0):
+        shape = (n, side, side, 1)
+        self.spp = spp
+        self.means = np.broadcast_to(1.0 + bias + rng.normal(0, math.sqrt(var / spp), shape), (n, side, side, 3))
+        w = var * understate * rng.chisquare(spp - 1, shape) / (spp - 1)
+        self.variances = np.broadcast_to(w, (n, side, side, 3)) if moments else None
+
+
+def test_the_first_look_reads_a_renderers_moments_where_it_has_them():
+    """For a renderer that reports moments, the first look's re-plan reads its variance from them
+    (look_variance): each pixel's thousands of samples, where its spread over the look's batches
+    has B - 1 dof a pixel. On a 2 x 2 image (few pixels carry the variance, as in
+    sphere-light-plane / light) the re-plan from the spread scatters: samples / n* at its 90th
+    percentile 1.58x over 300 runs (measured), against 1.17x from the moments (the pilot's plan
+    alone, 1.10x). For normal samples a batch's variance is independent of every mean, so the
+    test's level holds (measured 4.6% at a = 0.05 over 2000 runs; the re-plan from the spread,
+    5.8%: stopping where the spread the test divides by is small) and its power (>= 97% of 400
+    runs at Holm's threshold; measured 99.8%). With lognormal samples (skewness 6.2) a simulation
+    measured 5.0% for both the moments' re-plan and the plan without one. The level test has
+    teeth: a re-plan that reads the mean breaks it. Moments that understate the spread 2x are
+    caught by the pixels' lower bound (LOOK_GUARD)."""
+    from harness.stats.distributions import norm_isf
+    from harness.suite.plan import (LOOK_GUARD, _moments_variance, chi2_ratio, look_batches, look_variance,
+                                    pixel_dof, replan_batches)
+    side, var, target = 2, 0.3, 0.01
+    img = var / side ** 2                               # the image-mean statistic's per-sample variance
+    ref = type("R", (), {"value": np.ones((side, side, 3)), "mask": np.ones((side, side), bool)})()
+    case = Case("open-furnace-diffuse", "reference:light", ("unbiased",), 1)
+    rng = np.random.default_rng(21)
+
+    plans = {}
+
+    def run(a, bias=0.0, moments=True, peek=None):
+        p = plans.get(a) or plans.setdefault(a, plan_case(case, _Pilot(img), None, _Ref(), PROFILES["quick"], a, target))
+        first = _MomentStack(rng, look_batches(p.batches)[0], p.spp, var, side, bias, moments)
+        if peek is not None and peek(first):
+            return first.means, p.spp
+        v, mom = look_variance(first, ref)
+        n = replan_batches(v, p.spp, first.means.shape[0], 12, EXTEND_MAX * p.batches, a, target,
+                           pixel_dof(first, ref), mom) or p.batches
+        rest = _MomentStack(rng, n - first.means.shape[0], p.spp, var, side, bias, moments)
+        return np.concatenate([first.means, rest.means]), p.spp
+
+    def rejects(means, a):
+        return checks.global_mean_test(means, ref.value, ref.mask, a, independent_pixels=True).p_value <= a
+    a = 0.01 / 50
+    k = float(norm_isf(a / 2) + norm_isf(0.01))
+    n_star = k * k * img / target ** 2
+
+    def used(moments):
+        return [len(m) * spp / n_star for m, spp in (run(a, moments=moments) for _ in range(300))]
+    assert np.percentile(used(True), 90) < 1.25
+    assert np.percentile(used(False), 90) > 1.4                    # from the spread (no moments)
+    assert np.mean([rejects(run(a, bias=target)[0], a) for _ in range(400)]) >= 0.97
+    a = 0.05
+    bound = a + 3 * math.sqrt(a * (1 - a) / 2000)
+    assert np.mean([rejects(run(a)[0], a) for _ in range(2000)]) <= bound
+    assert np.mean([rejects(run(a, peek=lambda s: rejects(s.means, a))[0], a) for _ in range(2000)]) > bound
+    # the guard: on an 8 x 8 image, moments that understate the spread 2x read the pixels' 99% lower
+    # bound, on average 1 / chi2_ratio(0.01, 15 x 64) = 0.90x the truth (its median over 50 looks
+    # scatters by ~1%); right moments read as they are
+    ref = type("R", (), {"value": np.ones((8, 8, 3)), "mask": np.ones((8, 8), bool)})()
+    low = [look_variance(_MomentStack(rng, 16, 64, var, 8, understate=0.5), ref)[0] / (var / 64) for _ in range(50)]
+    assert np.median(low) * chi2_ratio(LOOK_GUARD, 15 * 64) == pytest.approx(1.0, abs=0.03), np.median(low)
+    right = _MomentStack(rng, 16, 64, var, 8)
+    assert look_variance(right, ref) == (_moments_variance(right, ref), True)
+
+
 def test_the_formats_rounding_floor_is_credited_only_where_it_turns_the_rejection():
     """A float32 renderer's images carry a rounding floor (FORMAT_FLOOR_ROUNDOFFS unit roundoffs,
     2.4e-7 relative): a bias test that rejects only because of a bias at that level is not evidence
