@@ -350,16 +350,15 @@ def look_variance(st, ref) -> tuple[float, bool]:
     thousands of samples, not its B - 1 batch means, so the estimate hardly scatters and the
     re-plan's margin is the final spread's alone (:func:`replan_batches`). Read from the spread, the
     quick suite's first looks scattered the batch counts of the cases where few pixels carry the
-    variance (sphere-light-plane / light: 10-15 effective pixels, 15 batches) by about 10%, so a
+    variance (sphere-light-plane / light: 10-15 effective pixels, 16 batches) by about 10%, so a
     sixth of those rows ended at more than 1.3x the information limit. For normal samples a
     batch's variance is independent of its mean, as a pixel's spread over the batches is, so the
     choice does not read the mean. Guarded by the LOOK_GUARD lower confidence bounds of the pixels'
     spread (on their Welch-Satterthwaite dof, :func:`pixel_dof`) and of the image means': a renderer
     whose moments understate the spread of its batch means (samples correlated within a batch)
     shows there."""
-    spread = spread_variance(st, ref)
     if st.variances is None or st.means.shape[0] < 2:
-        return spread, False
+        return spread_variance(st, ref), False
     g, _, _ = checks.per_batch_relative(st.means, ref.value, ref.mask)
     nu = float(max(1, math.floor((st.means.shape[0] - 1) * pixel_dof(st, ref))))   # (whole: cached quantiles)
     pixels = float(_pixel_variances(st, ref).sum() * st.spp) / chi2_ratio(LOOK_GUARD, nu)
