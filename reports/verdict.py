@@ -206,7 +206,8 @@ def plan_lines(plan: dict, *, title: str) -> list:
     ps = plan["plans"]
     out = [f"{title} --plan: {len(ps)} cases planned at Holm's strictest threshold {plan['threshold']:.2g}, "
            "before any main batch renders (where a renderer's pixels are independent the first look re-plans each "
-           "batch count from their spread, and a case whose final spread is wider than planned renders more)"]
+           "batch count from its first batches' moments, or without moments from their pixels' spread, and a case "
+           "whose final spread is wider than planned renders more)"]
     w = max([len(k) for k in ps] + [4])
     out.append(f"{'case':{w}s}  {'batches x spp':>15s}  {'set by':22s}  {'predicted':>10s}  {'samples / n*':>12s}")
     total = 0.0

@@ -126,7 +126,15 @@ def test_mitsuba_validate_path_quick(tmp_path):
 def test_a_command_sees_a_seed_that_fits_a_32_bit_int(tmp_path):
     # issue 15 item 6: the template's {seed} was the batch's 64-bit seed (the scene file got it
     # modulo 2^31), so a renderer that reads its seed as int32 failed every batch
+    # (what is asserted is that every batch rendered and was judged, not the verdict: the plan of a
+    # command is timed, so a loaded machine can give it other batches, and a correct renderer
+    # fails a bias test at alpha 0.01 in 1% of them -- CI at 7c8f0e0 drew one, t = 3.15 on 23 dof;
+    # with the old seed the run ends in a "render" row, "renderer failed: ... out of range for int")
     rc, d = _validate(tmp_path, _cmd("int32"), "--scene-format", "json", scenes=("open-furnace-diffuse",))
-    assert rc == 0, d
+    rows = {r["name"]: r for r in d["results"]}
+    assert rc in (0, 1) and "render" not in rows, d
+    assert not any("renderer failed" in r["message"] for r in d["results"]), d
+    mean = rows["image-mean"]
+    assert mean["se"] > 0 and mean["batches"] >= 24 and mean["status"] in ("PASS", "FAIL"), mean
     from harness.renderers.command import command_seed
     assert command_seed(2**63 + 5) == 5 and 0 <= command_seed(-1) < 2**31
