@@ -15,7 +15,11 @@ SCRIPT = ROOT / "docs" / "ci" / "furnace-check.sh"
 
 
 def _spec(kind):
-    return f"cmd:{sys.executable} {TOY} {kind} {{scene}} {{spp}} {{seed}} {{output}}"
+    """The toy renderer ``kind`` as a command whose template, and so whose batch seeds, are the
+    same in every checkout (tests/fixtures/stable_command.py)."""
+    sys.path.insert(0, str(TOY.parent))
+    from stable_command import toy_command
+    return toy_command(kind)
 
 
 @pytest.mark.slow        # (a cmd: renderer starts a process per batch: about a minute)

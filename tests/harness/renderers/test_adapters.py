@@ -14,9 +14,13 @@ from harness.renderers import RendererError, make_renderer
 TOY = Path(__file__).parents[2] / "fixtures" / "toy_renderers.py"
 sys.path.insert(0, str(TOY.parent))
 
+from stable_command import toy_command  # noqa: E402
+
 
 def _cmd(kind):
-    return f"cmd:{sys.executable} {TOY} {kind} {{scene}} {{spp}} {{seed}} {{output}}"
+    """The toy renderer ``kind`` as a command whose template, and so whose batch seeds, are the
+    same in every checkout (tests/fixtures/stable_command.py)."""
+    return toy_command(kind)
 
 
 def _validate(tmp_path, renderer, *extra, scenes=("open-furnace-diffuse", "disk-light-plane")):
