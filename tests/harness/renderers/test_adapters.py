@@ -130,10 +130,11 @@ def test_mitsuba_validate_path_quick(tmp_path):
 def test_a_command_sees_a_seed_that_fits_a_32_bit_int(tmp_path):
     # issue 15 item 6: the template's {seed} was the batch's 64-bit seed (the scene file got it
     # modulo 2^31), so a renderer that reads its seed as int32 failed every batch
-    # (what is asserted is that every batch rendered and was judged, not the verdict: the plan of a
-    # command is timed, so a loaded machine can give it other batches, and a correct renderer
-    # fails a bias test at alpha 0.01 in 1% of them -- CI at 7c8f0e0 drew one, t = 3.15 on 23 dof;
-    # with the old seed the run ends in a "render" row, "renderer failed: ... out of range for int")
+    # (what is asserted is that every batch rendered and was judged, not the verdict, which is
+    # test_external_command_good_renderer_passes's: with the old seed the run ends in a "render"
+    # row, "renderer failed: ... out of range for int". Asserting rc == 0 here had failed in a
+    # clone at /tmp/s29/ci, whose template's paths drew batches where this correct renderer gave
+    # t = 3.15 on 23 dof; the template is now the same in every checkout, stable_command.py)
     rc, d = _validate(tmp_path, _cmd("int32"), "--scene-format", "json", scenes=("open-furnace-diffuse",))
     rows = {r["name"]: r for r in d["results"]}
     assert rc in (0, 1) and "render" not in rows, d
