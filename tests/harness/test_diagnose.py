@@ -117,8 +117,10 @@ def test_a_command_renderer_takes_the_diagnosis_fields_from_its_template(tmp_pat
     """A cmd: renderer whose template has {max_depth}: the depth axis runs through it and finds a
     defect planted from vertex 3 on; the axes it does not offer say which field they need."""
     import sys
-    tpl = (f"cmd:{sys.executable} {FIX}/planted.py from_depth_3 {{scene}} {{spp}} {{seed}} {{output}} {{max_depth}} "
-           "{technique} {light_pick} {roulette}")
+    sys.path.insert(0, FIX)
+    from stable_command import fixture_command      # (the same template, and batches, in every checkout)
+    tpl = fixture_command("planted", "from_depth_3 {scene} {spp} {seed} {output} {max_depth} {technique} {light_pick} "
+                          "{roulette}")
     d = _diagnose(tmp_path, tpl, "closed-furnace-0.5", "--scene-format", "json", "--axes", "depth")
     assert "depth>=3" in d["components"], d["conclusion"]
     assert [s["status"] for s in d["steps"]][:2] == ["unbiased", "unbiased"]
