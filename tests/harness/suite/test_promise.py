@@ -570,12 +570,13 @@ def test_the_first_look_reads_a_renderers_moments_where_it_has_them():
     sphere-light-plane / light) the re-plan from the spread scatters: samples / n* at its 90th
     percentile 1.58x over 300 runs (measured), against 1.17x from the moments (the pilot's plan
     alone, 1.10x). For normal samples a batch's variance is independent of every mean, so the
-    test's level holds (measured 4.6% at a = 0.05 over 2000 runs; the re-plan from the spread,
-    5.8%: stopping where the spread the test divides by is small) and its power (>= 97% of 400
-    runs at Holm's threshold; measured 99.8%). With lognormal samples (skewness 6.2) a simulation
+    test's level holds (measured here 5.15% at a = 0.05 over 2000 runs, the bound 6.46%; a
+    separate simulation of 1000 runs each, 4.6% from the moments and 5.8% from the spread:
+    stopping where the spread the test divides by is small) and its power (>= 97% of 400 runs at
+    Holm's threshold; measured 99.0%). With lognormal samples (skewness 6.2) that simulation
     measured 5.0% for both the moments' re-plan and the plan without one. The level test has
-    teeth: a re-plan that reads the mean breaks it. Moments that understate the spread 2x are
-    caught by the pixels' lower bound (LOOK_GUARD)."""
+    teeth: a re-plan that reads the mean breaks it (8.55%). Moments that understate the spread 2x
+    are caught by the pixels' lower bound (LOOK_GUARD; their median read 0.895x the truth)."""
     from harness.stats.distributions import norm_isf
     from harness.suite.plan import (LOOK_GUARD, _moments_variance, chi2_ratio, look_batches, look_variance,
                                     pixel_dof, replan_batches)
