@@ -445,8 +445,25 @@ def _factor(B: int, a: float, margin: bool = False, per_batch: float = 1.0, low:
     (:func:`_quantile`); dof = B - 1, or (B - 1) ``per_batch`` for a spread pooled over
     independent pixels (:func:`_dof`)."""
     dof = _dof(B, per_batch)
-    k = t_isf(a / 2, dof) + t_isf(1 - POWER, dof)
+    k = _k(a, dof)
     return k * k * _quantile(dof, margin, per_batch, low)
+
+
+def _k(a: float, dof: float) -> float:
+    """t_{1-a/2, dof} + t_{POWER, dof}: the detectable bias per standard error at threshold ``a``."""
+    return t_isf(a / 2, dof) + t_isf(1 - POWER, dof)
+
+
+def _first(reached, lo: int, hi: int) -> int:
+    """The first i in [lo, hi) with ``reached(i)`` true, for a condition that stays true once it is
+    (hi if none): a bisection, a few evaluations instead of one per i."""
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if reached(mid):
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
 
 
 def needed_spp(var: float, B: int, a: float, target: float, margin: bool = False, per_batch: float = 1.0,
@@ -479,19 +496,13 @@ def batches_to_reach(sd: float, B: int, a: float, target: float, most: int, per_
         if quantiles is not None:
             return quantiles * sd / math.sqrt(n) <= target
         nu = _dof(n, per_batch) if dof is None else dof
-        return (t_isf(a / 2, nu) + t_isf(1 - POWER, nu)) * sd / math.sqrt(n) <= target
+        return _k(a, nu) * sd / math.sqrt(n) <= target
 
     # the detectable bias falls with n (its t quantiles with the dof, and 1 / sqrt(n)), so the first
     # count that reaches the target is found by bisection: the same count as trying each in turn,
     # with a few t quantiles instead of dozens (each a root search, ~1 ms at a pooled spread's dof)
-    lo, hi = 0, len(steps)
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if reached(steps[mid]):
-            hi = mid
-        else:
-            lo = mid + 1
-    return steps[lo] if lo < len(steps) else None
+    i = _first(lambda j: reached(steps[j]), 0, len(steps))
+    return steps[i] if i < len(steps) else None
 
 
 def replan_batches(var: float, spp: int, have: int, least: int, most: int, a: float, target: float,
@@ -510,19 +521,11 @@ def replan_batches(var: float, spp: int, have: int, least: int, most: int, a: fl
     n = batches_to_reach(math.sqrt(var * q / spp), least, a, target, most, per_batch)
     if moments and n is not None and n > least:
         # the fewest batches that reach the target at their own final spread's quantile (the look's
-        # quantile, on fewer dof, is the larger: n reaches it): a bisection, the condition monotone
+        # quantile, on fewer dof, is the larger: n reaches it; the condition stays true once it is)
         def reached(m: int) -> bool:
             nu = _dof(m, per_batch)
-            k = t_isf(a / 2, nu) + t_isf(1 - POWER, nu)
-            return k * math.sqrt(var * _quantile(nu, False, per_batch) / (spp * m)) <= target
-        lo, hi = least, n
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if reached(mid):
-                hi = mid
-            else:
-                lo = mid + 1
-        n = lo
+            return _k(a, nu) * math.sqrt(var * _quantile(nu, False, per_batch) / (spp * m)) <= target
+        n = _first(reached, least, n)
     return None if n is None else max(least, n)
 
 
