@@ -11,7 +11,14 @@ the median over rounds with the range, and ratios as the median over rounds
 of the per-round ratio. Prints; asserts nothing (speed is measured here, not
 in unit tests).
 
-    python benchmarks/bench_throughput.py [--size 256] [--spp 32] [--rounds 5]
+Each of our rows names the kernel and the shortcuts the scene let it take
+(``FastTracer.shortcuts``). On A those include the constant light terms: between
+two points of the enclosing sphere light sampling's G / p_l and a BSDF hit's MIS
+ratio are constants, so our kernel computes no light-sampling geometry there,
+which Mitsuba does; ``--computed-light-terms`` adds rows with them computed from
+the sampled points.
+
+    python benchmarks/bench_throughput.py [--size 256] [--spp 32] [--rounds 5] [--computed-light-terms]
 """
 from __future__ import annotations
 
@@ -29,6 +36,7 @@ sys.path.insert(0, ROOT)
 
 import analytic_scenes as A  # noqa: E402
 from estimators.memory import keep_freed_memory  # noqa: E402
+from estimators.render import tracer_for  # noqa: E402
 from harness.renderers.reference import ReferenceRenderer  # noqa: E402
 
 SCENES = {"A: closed furnace rho 0.5": "closed-furnace-0.5", "B: plane under a sphere light": "sphere-light-plane"}
@@ -82,17 +90,28 @@ class Mitsuba:
 
 
 def _ours(args):
-    scene_name, size, spp, seed, dtype = args
+    scene_name, size, spp, seed, dtype, constants = args
     s = A.get(scene_name).scene(size, size)
-    b = ReferenceRenderer("mis-power", dtype=dtype).render(s, spp, seed)
-    return b.seconds, b.meta["kernel"], keep_freed_memory()     # (the state the initializer left)
+    r = ReferenceRenderer("mis-power", dtype=dtype)
+    tracer = tracer_for(s, r.config)            # (the one ``render`` uses: kept per process)
+    if hasattr(tracer, "lean"):
+        # ``constants=False``: the enclosure's light terms computed from the sampled points, as
+        # Mitsuba computes them (the flags as the tracer set them, or off)
+        own = tracer.__dict__.setdefault("_bench_flags", (tracer.lean, tracer.nee_const))
+        tracer.lean, tracer.nee_const = (own if constants else (False, False))
+    b = r.render(s, spp, seed)
+    # which kernel ran, and the shortcuts the scene let it take (FastTracer.shortcuts): on A the
+    # constant light terms mean no light-sampling geometry is computed, which Mitsuba computes
+    short = getattr(tracer, "shortcuts", ())
+    kernel = b.meta["kernel"]
+    return b.seconds, f"{kernel}: {', '.join(short)}" if short else kernel, keep_freed_memory()
 
 
-def ours(ex, workers, scene_name, size, spp, dtype, seed):
+def ours(ex, workers, scene_name, size, spp, dtype, seed, constants=True):
     """Paths/s with ``workers`` processes, each rendering its share of the spp (wall time)."""
     per = max(1, spp // workers)
     t0 = time.perf_counter()
-    out = list(ex.map(_ours, [(scene_name, size, per, seed + k, dtype) for k in range(workers)]))
+    out = list(ex.map(_ours, [(scene_name, size, per, seed + k, dtype, constants) for k in range(workers)]))
     return size * size * per * workers / (time.perf_counter() - t0), out[0][1], out[0][2]
 
 
@@ -108,14 +127,20 @@ def main():
     ap.add_argument("--spp", type=int, default=32)
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--computed-light-terms", action="store_true",
+                    help="also time our tracer with the enclosure's constant light terms off (computed from "
+                         "the sampled points, the work Mitsuba does): two more rows on A")
     a = ap.parse_args()
+    plain_rows = [(dt, True) for dt in ("float64", "float32")]
     print(f"{a.size}x{a.size}, {a.spp} spp, median of {a.rounds} interleaved rounds; "
           f"reference tracer with {a.workers} processes")
-    print(f"{'scene':31s} {'renderer':32s} {'Mpaths/s':>9s} {'range':>13s} {'vs llvm':>8s} {'vs scalar':>9s}")
+    print(f"{'scene':31s} {'renderer':72s} {'Mpaths/s':>9s} {'range':>13s} {'vs llvm':>8s} {'vs scalar':>9s}")
     # the workers keep freed arrays for reuse, as the furnace command's processes do (estimators.memory)
     with ProcessPoolExecutor(a.workers, initializer=keep_freed_memory) as ex:
         for label, name in SCENES.items():
-            list(ex.map(_ours, [(name, 16, 1, 0, dt) for dt in ("float64", "float32") for _ in range(a.workers)]))
+            ours_rows = plain_rows + ([(dt, False) for dt in ("float64", "float32")]
+                                      if a.computed_light_terms and name == "closed-furnace-0.5" else [])
+            list(ex.map(_ours, [(name, 16, 1, 0, dt, c) for dt, c in ours_rows for _ in range(a.workers)]))
             mits = {v: Mitsuba(name, a.size, a.spp, v) for v in ("llvm_ad_rgb", "scalar_rgb")}
             rates: dict[str, list] = {}
             names: dict[str, str] = {}
@@ -125,20 +150,21 @@ def main():
                     x = m.rate(r)
                     rates.setdefault(v, []).append(x)
                     names[v] = f"Mitsuba {m.variant or v}"
-                for dt in ("float64", "float32"):
+                for dt, c in ours_rows:
                     time.sleep(SETTLE)
-                    x, kernel, allocator = ours(ex, a.workers, name, a.size, a.spp, dt, 1000 * r)
-                    rates.setdefault(dt, []).append(x)
-                    names[dt] = f"reference mis-power {dt} ({kernel})"
+                    x, kernel, allocator = ours(ex, a.workers, name, a.size, a.spp, dt, 1000 * r, c)
+                    key = dt if c else f"{dt}, computed"
+                    rates.setdefault(key, []).append(x)
+                    names[key] = f"reference mis-power {dt} ({kernel})"
             med = {k: (statistics.median(v) if None not in v else None) for k, v in rates.items()}
             for k, v in rates.items():
                 if med[k] is None:
-                    print(f"{label:31s} {names[k]:32s} {'n/a':>9s}  {mits[k].error() if k in mits else ''}")
+                    print(f"{label:31s} {names[k]:72s} {'n/a':>9s}  {mits[k].error() if k in mits else ''}")
                     continue
                 r1 = f"{paired(v, rates.get('llvm_ad_rgb')):.2f}x" if med.get("llvm_ad_rgb") else "-"
                 r2 = f"{paired(v, rates.get('scalar_rgb')):.2f}x" if med.get("scalar_rgb") else "-"
                 rng = f"{min(v) / 1e6:.2f}-{max(v) / 1e6:.2f}"
-                print(f"{label:31s} {names[k]:32s} {med[k] / 1e6:9.3f} {rng:>13s} {r1:>8s} {r2:>9s}")
+                print(f"{label:31s} {names[k]:72s} {med[k] / 1e6:9.3f} {rng:>13s} {r1:>8s} {r2:>9s}")
             for m in mits.values():
                 m.close()
     print(f"reference tracer's allocator thresholds: {allocator} (estimators.memory; FURNACE_MALLOC=system leaves them)")

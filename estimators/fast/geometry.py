@@ -226,7 +226,7 @@ class Geometry:
                 if obj is None:
                     np.multiply(p if sh.at0 else p - sh.c, s, out=n)
                 else:
-                    n[:, sel] = (p[:, sel] - sh.c) * s
+                    n[:, sel] = (p.take(sel, axis=1) - sh.c) * s
             else:
                 nk = sh.n
                 if obj is None:

@@ -34,7 +34,10 @@ apply) on it at 40-100 ns per vertex. How (each step measured, after
   light; in the enclosure no intersection after the camera ray (a
   cosine-distributed direction from a point of a sphere points at a point
   uniform on it, so the next vertex is sampled as that point: chord mode),
-  and (float64) light sampling's geometry from two dot products;
+  and there no light-sampling geometry and no densities either: between two
+  points of the sphere G / p_l and a BSDF hit's ratio p_l / (q p_b) are
+  constants, so only q varies (lean chord mode; the light point's uniforms
+  are drawn all the same, and the random stream stays the plain one's);
   with grey albedos and one light colour, or one tinted plane under lights
   of one colour (``nc = 1``), throughput and radiance are one row each and
   the colour of each path's class is applied to the per-pixel sums
@@ -157,7 +160,29 @@ class FastTracer:
                           and not self.lights.any_cone)
         self._sphere = self.geometry.shapes[0] if self.chord else None      # the enclosure
         self._half_inv_r = 0.5 / self._sphere.r if self.chord else None     # cos = t / 2R
+        # lean chord mode: the MIS ratio of a BSDF hit in the enclosure, p_l / (q p_b), is K / q with
+        # the constant K below (p_l = t^2 pick / (A cos_y), p_b = cos_i / pi, cos_y = cos_i = t / 2R:
+        # the distance cancels), so the pool's pdf row holds q alone (1 without roulette in the
+        # weights; inf for camera rays) and the chord's length and cosine are not computed. The
+        # cosine-as-uniform fault weights each direction by its cosine, and keeps them.
+        self.lean = self.chord and cfg.fault != "cosine-as-uniform"
+        # chord mode's light sampling is a constant (``_nee``; the no-cos fault's is not)
+        self.nee_const = self.chord and cfg.fault != "no-cos"
+        if self.lean:
+            pick = float(self.pmf[0]) if cfg.fault != "mis-ignores-pick" else 1.0
+            self._chord_k = pick * 4.0 * np.pi * self._sphere.r ** 2 / C.lights[0].area if C.n_lights else None
+        # chord mode's G / p_l of light sampling by area, without the pick: A / (4 R^2) (``_nee``)
+        self._chord_g = C.lights[0].area / (4.0 * self._sphere.r ** 2) if self.chord and C.n_lights else None
         self.n_obj = n_obj
+
+    @property
+    def shortcuts(self) -> tuple[str, ...]:
+        """The shortcuts this scene and configuration take (the module docstring): ``classes``
+        (one radiance row per colour class), ``chord`` (the enclosure's next vertex sampled as a
+        point of the sphere), ``constant light terms`` (there G / p_l and the MIS ratio of a
+        BSDF hit are constants: no light-sampling geometry, no densities)."""
+        return tuple(name for name, on in (("classes", self.palette is not None), ("chord", self.chord),
+                                           ("constant light terms", self.lean and self.nee_const)) if on)
 
     # ------------------------------------------------------------ estimator pieces
     def _weight(self, r, x=None):
@@ -220,6 +245,7 @@ class FastTracer:
         self._idx = np.empty(0, np.int64)
         self._live, self._n_live = None, 0
         self._from = None           # a flat object every live ray starts on, if any
+        self._lrng = None           # the light points' generator (``_light_stream``)
         self._dmin = self._dmax = 0
         self._fresh = False         # the pool holds camera rays (the bounce after an admission)
         nxt = 0
@@ -263,8 +289,15 @@ class FastTracer:
                 self._bounce(rng)
                 if self._live is not None and self._idx.size - self._n_live > self._idx.size // 8:
                     self._compact()
-        out, self._out, self._st, self._idx = self._out, None, None, None
+        out, self._out, self._st, self._idx, self._lrng = self._out, None, None, None, None
         return out
+
+    def _light_stream(self, rng):
+        """The generator of light points' uniforms for the paths of ``run``'s ``rng``: spawned
+        from it once (its seed sequence's next child), so it depends on nothing but that seed."""
+        if self._lrng is None:
+            self._lrng = rng.spawn(1)[0]
+        return self._lrng
 
     def _kill(self, mask, unlit=None):
         """Ends the live paths where mask is True: their radiance is final. ``unlit``: paths
@@ -317,10 +350,11 @@ class FastTracer:
             # its cosine is t / 2R. (For camera rays that is not their cosine, the camera being
             # off the sphere; they take it only where it cannot matter: the front test, true for
             # every ray from inside, and the MIS ratio p_l / p_b, 0 for them with p_b = inf.)
-            cos_o = t * self._half_inv_r
-            # the float64 enclosure's light terms (``LightSampler.area_terms``) and chord sampling
-            # use no normal; float32's light terms and the no-cos fault's light sampling do
-            ng = None if dt is np.float64 and fault != "no-cos" else self.geometry.normals(None, p, 0)
+            # Lean chord mode needs neither (None: every hit is a front one, the ratio is K / q).
+            cos_o = None if self.lean else t * self._half_inv_r
+            # chord sampling and the constant light terms (``_nee``) use no normal; light sampling
+            # that computes its terms (the no-cos fault's) does
+            ng = None if self.nee_const else self.geometry.normals(None, p, 0)
             all_front = self._emission(0, o, t, cos_o, pb, beta, L, cams, only_cams)
         elif only_cams:
             # a fresh pool: every ray starts at the camera, so origin terms are constants
@@ -376,7 +410,7 @@ class FastTracer:
                 all_front = self._emission(k0, o, t, cos_o, pb, beta, L, cams, only_cams)
             else:
                 all_front = None
-                self._emission_some(obj, o, d, t, p, pb, beta, L, cams)
+                self._emission_some(obj, o, d, t, p, pb, beta, L, cams, only_cams)
         depth += 1
         self._dmin += 1
         self._dmax += 1
@@ -390,7 +424,7 @@ class FastTracer:
         if one and self.black[k0]:
             self._kill(np.ones(n, bool))
             return
-        ends = at_limit if one else (self.black[obj] if at_limit is None else at_limit | self.black[obj])
+        ends = at_limit if one else (self.black.take(obj) if at_limit is None else at_limit | self.black.take(obj))
         if ends is not None and ends.any():
             self._kill(ends)
             if self._n_live == 0:
@@ -428,15 +462,18 @@ class FastTracer:
         # with cosine sampling of a Lambertian surface the weight is the albedo, so q does not
         # depend on the direction: one q serves light sampling's MIS weight and the roulette
         q_brdf = self._q(amax, bw, alb_q, rr_on) if brdf else None
-        # uniforms: float32 ones for the direction (rows 0, 1) and the light point (2, 3); in the
-        # kernel's dtype for decisions, the roulette and the light pick (in float64, 2^-53 steps:
-        # a survival probability rounded to 2^-23 would bias 1/q by up to 1e-7)
+        # uniforms: float32 ones for the direction; in the kernel's dtype for decisions, the
+        # roulette and the light pick (in float64, 2^-53 steps: a survival probability rounded to
+        # 2^-23 would bias 1/q by up to 1e-7); float32 ones for the light point, from a stream of
+        # their own (``_light_stream``): chord mode, whose light terms are constants, draws none,
+        # and its main stream stays the plain computation's
         n_dec = (rr_on is not None) + (explicit and self.select)
-        us = self.sampler.uniform(rng, 4 if explicit else 2, n, single=True)
+        us = self.sampler.uniform(rng, 2, n, single=True)
         ud = self.sampler.uniform(rng, n_dec, n) if n_dec else None
         # ---- next-event estimation
         if explicit:
-            self._nee(p, ng, beta, L, alb, amax, alb_q, bw, rr_on, q_brdf, us[2:4],
+            ul = None if self.nee_const else self.sampler.uniform(self._light_stream(rng), 2, n, single=True)
+            self._nee(p, ng, beta, L, alb, amax, alb_q, bw, rr_on, q_brdf, ul,
                       ud[n_dec - 1] if self.select else None, k0 if one else None)
         # ---- continue: Russian roulette first where q does not depend on the direction (cosine
         # sampling of a Lambertian surface), so the paths it ends sample no direction: at
@@ -463,14 +500,19 @@ class FastTracer:
             y *= sh.r
             if not sh.at0:
                 y += sh.c
-            v = y - p
-            t = dot(v, v, st[8 + 2 * nc])
-            np.sqrt(t, out=t)
-            cos_i = t * self._half_inv_r
-            good = t > 0                              # (y = p: s = -n, probability ~2^-46)
-            wscal = cos_i * 2.0 if fault == "cosine-as-uniform" else None
-            pdf = cos_i
-            pdf *= S.INV_PI
+            if self.lean:
+                # (y = p, s = -n with probability ~2^-46, is not tested for: the next bounce's
+                # terms do not divide by the chord's length)
+                good, wscal, pdf = None, None, None
+            else:
+                v = y - p
+                t = dot(v, v, st[8 + 2 * nc])
+                np.sqrt(t, out=t)
+                cos_i = t * self._half_inv_r
+                good = t > 0                              # (y = p: s = -n, probability ~2^-46)
+                wscal = cos_i * 2.0 if fault == "cosine-as-uniform" else None
+                pdf = cos_i
+                pdf *= S.INV_PI
         elif brdf:
             s, cos_i, good = self.sampler.cosine_direction(us[0], us[1], ng, out=st[3:6])
             wscal = cos_i * 2.0 if fault == "cosine-as-uniform" else None   # weight = albedo * 2 cos
@@ -501,10 +543,13 @@ class FastTracer:
         if q is not None:
             if fault != "no-rr-division":
                 beta /= q
-            if cfg.mis_rr:
+            if cfg.mis_rr and pdf is not None:
                 pdf *= q
-        st[6 + 2 * nc] = pdf
-        if not good.all():
+        if pdf is None:                               # lean chord mode: q alone
+            st[6 + 2 * nc] = q if (q is not None and cfg.mis_rr) else 1.0
+        else:
+            st[6 + 2 * nc] = pdf
+        if good is not None and not good.all():
             self._kill(~good)
         self._from = k0 if one else None
 
@@ -516,8 +561,11 @@ class FastTracer:
         li = self.obj_light[k0]
         if li < 0 or (emission == "explicit" and not cams):
             return None
-        front = cos_o > 0
-        all_front = bool(front.all())
+        if cos_o is None:                           # lean chord mode: hits from inside
+            front, all_front = True, True
+        else:
+            front = cos_o > 0
+            all_front = bool(front.all())
         w = None if all_front else front.astype(self.dt)
         if only_cams:
             pass                                    # camera rays count emission in full
@@ -525,8 +573,11 @@ class FastTracer:
             w = ~np.isfinite(pb) & front
         elif emission == "mis":
             # back-facing hits (cos_o <= 0) get weight 0 from ``front`` below
-            r = self.lights.pdf_at_hit(li, o, t, cos_o)
-            r /= pb                                 # camera rays: pb = inf, weight 1
+            if cos_o is None:
+                r = np.divide(self._chord_k, pb)    # the pdf row holds q (``lean``)
+            else:
+                r = self.lights.pdf_at_hit(li, o, t, cos_o)
+                r /= pb                             # camera rays: pb = inf, weight 1
             wm = self._weight(r)
             if w is not None:
                 wm *= w
@@ -543,12 +594,14 @@ class FastTracer:
         L += contrib
         return all_front
 
-    def _emission_some(self, obj, o, d, t, p, pb, beta, L, cams):
-        """Emission for rays that hit several objects: only the paths that hit a light are touched."""
+    def _emission_some(self, obj, o, d, t, p, pb, beta, L, cams, only_cams=False):
+        """Emission for rays that hit several objects: only the paths that hit a light are touched.
+        Camera rays alone (``only_cams``) count it in full, as ``_emission``'s do (their MIS ratio
+        is p_l / inf = 0)."""
         emission = self.cfg.emission
         if emission == "explicit" and not cams:
             return
-        li_hit = self.obj_light[obj]
+        li_hit = self.obj_light.take(obj)
         lit = li_hit >= 0
         if self._live is not None:
             lit &= self._live
@@ -557,12 +610,12 @@ class FastTracer:
         sel = np.flatnonzero(lit)
         if sel.size == 0:
             return
-        ps, ds = p[:, sel], d[:, sel]
-        ng = self.geometry.normals(obj[sel], ps, 0)
+        ps, ds = p.take(sel, axis=1), d.take(sel, axis=1)     # (take: 4x faster than p[:, sel])
+        ng = self.geometry.normals(obj.take(sel), ps, 0)
         cos_o = -(ng[0] * ds[0] + ng[1] * ds[1] + ng[2] * ds[2])
-        contrib = beta[:, sel] * self.emit[obj[sel]].T
+        contrib = beta.take(sel, axis=1) * self.emit.take(obj.take(sel), axis=0).T
         w = (cos_o > 0).astype(self.dt)
-        if emission == "mis":
+        if emission == "mis" and not only_cams:
             lis = li_hit[sel]
             for li in np.unique(lis):
                 s2 = np.flatnonzero(lis == li)
@@ -599,6 +652,32 @@ class FastTracer:
             scale = 1.0 / float(self.pmf[li])
             if cfg.fault == "light-pdf-x2":
                 scale *= 0.5
+            if self.nee_const:
+                # chord mode: p and the light point y both lie on the enclosing sphere (the one
+                # light), p = c + R s_p and y = c + R s, so with w = s.s_p the terms below are
+                # n.v = cos_y |v| = R (1 - w) and |v|^2 = 2 R^2 (1 - w): G = A / (4 R^2) for every y
+                # (0 only at y = p, probability ~2^-46), and the MIS ratio r = q G / pi is q times a
+                # constant. The light point's uniforms are drawn all the same (the random stream
+                # stays that of the plain computation, which tests/estimators/fast pins).
+                g0 = self._chord_g * scale
+                col = sub(alb) * (self.emit[C.lights[li].obj][:, None] * S.INV_PI)
+                qq = sub(q_brdf) if (mis and cfg.mis_rr and rr_on is not None) else 1.0
+                if not mis:
+                    contrib = sub(beta) * (col * g0)
+                elif np.ndim(qq) == 0:
+                    contrib = sub(beta) * (col * float(self._weight(np.float64(qq * g0 * S.INV_PI), g0)))
+                else:
+                    r = qq * (g0 * S.INV_PI)
+                    contrib = sub(beta) * (col * g0)
+                    if self.cfg.heuristic == "power":
+                        r *= r
+                    r += 1.0
+                    contrib /= r
+                if g is None:
+                    L += contrib
+                else:
+                    L[:, g] += contrib
+                continue
             if brdf and not Ld.cone and cfg.fault != "no-cos":
                 # area sampling with cosine BSDF sampling, without normalising wi: with
                 # v = y - p, G = cos_i cos_y A / |v|^2 = (n.v)(n_y.v) A / |v|^4 (no square root)

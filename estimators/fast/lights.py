@@ -161,32 +161,9 @@ class LightSampler:
         return y, v, cyd
 
     def area_terms(self, Ld, p, n, u1, u2):
-        """For a point y sampled by area on light Ld from points p with normals n: y (None where
-        no shadow ray will need it), n.v, cos_y |v| (signed as in ``area_point``) and 1 / |v|^2,
-        v = y - p.
-
-        In the float64 enclosure the light is the enclosing sphere (centre c, radius R) and n is
-        -(p - c) / R (``Geometry.normals``), so with q = p - c and w = s.q for the unit normal s at y:
-        cos_y |v| = R - w, n.v = |q|^2 / R - w, |v|^2 = R^2 + |q|^2 - 2 R w -- two dot products
-        instead of forming y and v (float64 A: +6.5%; float32 gains nothing). The forms cancel
-        where y nears p (relative error ~ eps R^2 / |v|^2: 1e-10 at |v| = 1e-3 R, a point
-        that close has probability 2.5e-7); the general path forms v."""
-        if self.enclosure and self.dt is np.float64:
-            R = Ld.r
-            s = self.sampler.unit_sphere(u1, u2, unit=False)
-            m = s.shape[1]
-            q = p - Ld.c[:, None] if Ld.off_origin else p
-            w = dot(s, q, np.empty(m))
-            w *= renorm(s)
-            qq = dot(q, q, np.empty(m))
-            cyd = R - w
-            nv = qq * (1.0 / R)
-            nv -= w
-            inv2 = qq + R * R
-            w *= 2.0 * R
-            inv2 -= w
-            np.reciprocal(inv2, out=inv2)
-            return None, nv, cyd, inv2
+        """For a point y sampled by area on light Ld from points p with normals n: y, n.v,
+        cos_y |v| (signed as in ``area_point``) and 1 / |v|^2, v = y - p. (In the enclosure's chord
+        mode these terms are constants: ``FastTracer._nee``.)"""
         y, v, cyd = self.area_point(Ld, p, u1, u2)
         m = v.shape[1]
         nv = dot(v, n, np.empty(m, self.dt))

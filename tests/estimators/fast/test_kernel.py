@@ -272,6 +272,11 @@ def test_which_scenes_take_which_shortcut():
     # chord mode: the enclosure with cosine sampling, not with uniform directions
     c = A.get("closed-furnace-0.5").scene(8, 8)
     assert tracer(c).chord and not tracer(c, "uniform").chord and tracer(c).palette.shape == (1, 3)
+    # and there constant light terms, but for the fault that weights directions by their cosine
+    assert tracer(c).shortcuts == ("classes", "chord", "constant light terms")
+    assert tracer(c, "broken:cosine-as-uniform").shortcuts == ("classes", "chord")
+    assert tracer(c, "uniform").shortcuts == ("classes",)
+    assert tracer(A.get("sphere-light-plane").scene(8, 8)).shortcuts == ("classes",)
 
 
 def test_memory_is_bounded_by_windows():
@@ -405,12 +410,13 @@ def test_sphere_light_point_and_cosine(dtype, radius):
     np.testing.assert_allclose(cyd, want, rtol=tol, atol=tol)
 
 
-def test_enclosure_light_terms_equal_the_explicit_ones():
-    """In the float64 enclosure, light sampling's n.v, cos_y |v| and 1/|v|^2 come from two dot
-    products instead of the vector v = y - p; they must equal the explicit ones (the same
-    uniforms) to rounding, up to the cancellation of points y near p."""
+def test_the_chord_modes_light_terms_are_the_constants_it_uses():
+    """In the enclosure's chord mode light sampling's G / p_l is the constant A / (4 R^2) and a
+    BSDF hit's MIS ratio p_l / p_b the constant K (``FastTracer.lean``): from the explicit terms
+    of 50,000 pairs of points on the sphere (the same uniforms), to rounding, up to the
+    cancellation of light points y near p."""
     kern = _kernel("float64")
-    assert kern.geometry.enclosure
+    assert kern.chord and kern.lean
     R = kern.geometry.shapes[0].r
     u = _u32(kern, 17, 50_000)
     p = kern.sampler.unit_sphere(u[0], u[1]) * R
@@ -418,15 +424,17 @@ def test_enclosure_light_terms_equal_the_explicit_ones():
     w = _u32(kern, 18, 50_000)
     Ld = kern.lights.light_data[0]
     y, nv, cyd, inv2 = kern.lights.area_terms(Ld, p, ng, w[0], w[1])
-    assert y is None                                           # no shadow rays in the enclosure
-    y2, v, cyd2 = kern.lights.area_point(Ld, p, w[0], w[1])
-    nv2 = np.einsum("ij,ij->j", v, ng)
-    d2 = np.einsum("ij,ij->j", v, v)
-    far = d2 > (1e-3 * R) ** 2                                  # (all but ~1e-7 of the samples)
+    far = inv2 < (1e-3 * R) ** -2                               # (all but ~1e-7 of the samples)
     assert far.mean() > 0.999
-    # relative error ~ eps R^2 / |v|^2 <= 2.2e-10 for |v| > 1e-3 R; near-zero values to eps R^2
-    for got, want in ((nv, nv2), (cyd, cyd2), (1 / inv2, d2)):
-        np.testing.assert_allclose(got[far], want[far], rtol=1e-9, atol=1e-12 * R * R)
+    assert (nv[far] > 0).all() and (cyd[far] > 0).all()         # every point of the sphere sees every other
+    G = nv * cyd * inv2 * inv2 * Ld.area
+    # relative error ~ eps R^2 / |v|^2 <= 2.2e-10 for |v| > 1e-3 R
+    np.testing.assert_allclose(G[far], kern._chord_g, rtol=1e-9)
+    t = 1 / np.sqrt(inv2)                                       # the chord p -> y, its cosines t / 2R
+    cos = t / (2 * R)
+    np.testing.assert_allclose(nv / t, cos, rtol=1e-9)
+    r = kern.lights.pdf_at_hit(0, p, t, cos) / (cos / np.pi)    # p_l / p_b, q = 1
+    np.testing.assert_allclose(r[far], kern._chord_k, rtol=1e-9)
 
 
 @pytest.mark.parametrize("dtype", ["float32", "float64"])
