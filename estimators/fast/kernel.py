@@ -36,8 +36,9 @@ apply) on it at 40-100 ns per vertex. How (each step measured, after
   uniform on it, so the next vertex is sampled as that point: chord mode),
   and there no light-sampling geometry and no densities either: between two
   points of the sphere G / p_l and a BSDF hit's ratio p_l / (q p_b) are
-  constants, so only q varies (lean chord mode; the light point's uniforms
-  are drawn all the same, and the random stream stays the plain one's);
+  constants, so only q varies (lean chord mode; light points take their
+  uniforms from a stream of their own, so none are drawn there and the main
+  stream stays the plain computation's);
   with grey albedos and one light colour, or one tinted plane under lights
   of one colour (``nc = 1``), throughput and radiance are one row each and
   the colour of each path's class is applied to the per-pixel sums
@@ -657,8 +658,8 @@ class FastTracer:
                 # light), p = c + R s_p and y = c + R s, so with w = s.s_p the terms below are
                 # n.v = cos_y |v| = R (1 - w) and |v|^2 = 2 R^2 (1 - w): G = A / (4 R^2) for every y
                 # (0 only at y = p, probability ~2^-46), and the MIS ratio r = q G / pi is q times a
-                # constant. The light point's uniforms are drawn all the same (the random stream
-                # stays that of the plain computation, which tests/estimators/fast pins).
+                # constant. No light point is drawn (its stream is its own: the main stream stays
+                # that of the plain computation, which tests/estimators/fast pins path by path).
                 g0 = self._chord_g * scale
                 col = sub(alb) * (self.emit[C.lights[li].obj][:, None] * S.INV_PI)
                 qq = sub(q_brdf) if (mis and cfg.mis_rr and rr_on is not None) else 1.0
