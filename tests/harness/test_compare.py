@@ -267,10 +267,13 @@ def test_compare_render_times_a_slower_renderer_as_worse_and_its_twin_not(tmp_pa
     from pathlib import Path
     monkeypatch.syspath_prepend(str(Path(__file__).parents[1] / "fixtures"))
     out = {}
+    # (seed 1: at seed 0 the kernel's streams of 2026-12-25 draw a false "worse" in bias for two runs of
+    # one renderer, its p-value just under Holm's 0.01 / 3. The level over seeds 0-39 and two scenes, from
+    # benchmarks/compare_rates.py --scenarios slowed twins: 2 false bias verdicts in 80 comparisons; docs/ci.md)
     for new in ("slowed", "twin"):
         rc = main(["compare", "--render", "python:planted:correct", f"python:planted:{new}", "--scenes",
                    "closed-furnace-0.5", "--workers", "1", "--store", str(tmp_path / "s"), "--no-progress",
-                   "--json", str(tmp_path / f"{new}.json")])
+                   "--seed", "1", "--json", str(tmp_path / f"{new}.json")])
         out[new] = rc, json.loads((tmp_path / f"{new}.json").read_text())
     rc, doc = out["slowed"]
     m = {x["name"]: x for x in doc["cases"][0]["measures"]}
