@@ -2,6 +2,7 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from furnace.cli import main
@@ -39,13 +40,42 @@ PLANTED = [
 DESCRIPTIVE = {"shared", "1/N"}
 
 
+def _truly_concentrated(renderer, scene_name, spp=1 << 16, renders=4) -> set:
+    """The regions where the renderer's bias truly concentrates by the diagnosis's own standard
+    (``diagnose._region_clue``: the rest's bias below a third of the region's), from its renders of
+    ``renders`` x ``spp`` samples a pixel against the closed form (a quadrant's relative bias to
+    ~0.1%), at the quick profile's 12 x 12. The MIS weights without the pick probability bias
+    rect-lights-plane by -12% on its right half and -2% on its left (the lights' layout), so
+    a diagnosis may say so, and must not name a region where the bias is not so confined."""
+    import analytic_scenes as A
+    from harness.diagnose import _complement, _regions
+    from harness.renderers import make_renderer
+    entry = A.get(scene_name)
+    s = entry.scene(12, 12)
+    ref = entry.reference(s)
+    r = make_renderer(renderer)
+    img = sum(np.asarray(r.render(s, spp, 1000 + k).mean) for k in range(renders)) / renders
+    live = ref.mask & ~np.all(img == ref.value, axis=2)
+    bias = {}
+    for name, sel in _regions(s, live):
+        m = sel & live
+        if m.sum() >= 4 and ref.value[m].sum() > 0:
+            bias[name] = float(img[m].sum() / ref.value[m].sum() - 1)
+    return {f"region:{n}" for n, b in bias.items()
+            if _complement(n) in bias and abs(bias[_complement(n)]) < abs(b) / 3}
+
+
 @pytest.mark.parametrize("renderer, scene, components, phrase", PLANTED, ids=[p[0].split(":")[-1] for p in PLANTED])
 def test_a_planted_defect_is_named_and_nothing_else(tmp_path, renderer, scene, components, phrase):
     d = _diagnose(tmp_path, renderer, scene)
     depth = any(c.startswith("depth") for c in components)
     named = [c for c in d["components"] if c not in DESCRIPTIVE and not c.startswith("depth>=")] \
         + [c for c in d["components"] if c.startswith("depth>=") and depth]
-    assert components <= set(d["components"]) and set(named) == components, (d["components"], d["conclusion"])
+    # beyond the planted components, only a region where the bias truly concentrates (read from
+    # the renderer itself at 2^18 samples a pixel, only when the diagnosis names one)
+    extra = set(named) - components
+    allowed = _truly_concentrated(renderer, scene) if extra else set()
+    assert components <= set(d["components"]) and extra <= allowed, (d["components"], d["conclusion"], allowed)
     assert phrase in d["conclusion"]
     assert d["base"]["status"] == "FAIL"
 
