@@ -665,15 +665,10 @@ class FastTracer:
                 qq = sub(q_brdf) if (mis and cfg.mis_rr and rr_on is not None) else 1.0
                 if not mis:
                     contrib = sub(beta) * (col * g0)
-                elif np.ndim(qq) == 0:
-                    contrib = sub(beta) * (col * float(self._weight(np.float64(qq * g0 * S.INV_PI), g0)))
+                elif np.ndim(qq) == 0:               # (one q: the weight is one number)
+                    contrib = sub(beta) * (col * self._weight(float(qq * g0 * S.INV_PI), g0))
                 else:
-                    r = qq * (g0 * S.INV_PI)
-                    contrib = sub(beta) * (col * g0)
-                    if self.cfg.heuristic == "power":
-                        r *= r
-                    r += 1.0
-                    contrib /= r
+                    contrib = self._weight(qq * (g0 * S.INV_PI), sub(beta) * (col * g0))
                 if g is None:
                     L += contrib
                 else:
