@@ -22,11 +22,15 @@ exact pixels and non-zero channels):
 * **ranking**: per scene, every pair's log efficiency ratio, paired by round
   (renders of one round run seconds apart, so the machine's drift cancels), by a
   two-sided t test with Holm's correction over the scene's pairs at alpha.
-* **error floors**: the mean relative error at the top rung (two-sided t over
-  rounds), and the RMSE floor f of MSE(N) = f^2 + v / N solved from the top two
-  rungs (per round; one-sided t over rounds that f^2 > 0): an error that does
-  not fall as N^-1/2, whatever its sign pattern over the pixels.
-  Holm over both tests of every contestant of the bench.
+* **error floors**: the mean bias at the top rung, by the suite's image-mean test
+  over the rounds' top renders (two-sided; its spread pooled over the pixels where
+  the renderer declares them independent, with Johnson's skewness correction), and
+  the RMSE floor f, an error that does not fall as N^-1/2 whatever its sign
+  pattern over the pixels (one-sided t over rounds that f^2 > 0). Per round f^2 is
+  the top rung's mean squared relative error less its moments' variance / N where
+  the renderer reports moments (unbiased for the pixels' mean squared bias), else
+  solved from the top two rungs of MSE(N) = f^2 + v / N. Holm over both tests of
+  every contestant of the bench.
 * **time to error e**: interpolated (log-log) on the measured curve of relative
   RMSE against median wall time; past the top rung, extrapolated along N^-1/2 and
   flagged; never, where a significant floor (mean bias or RMSE floor) exceeds e.
@@ -46,6 +50,7 @@ import analytic_scenes as A
 from estimators.theory import single_bounce
 
 from ..batch import stack
+from ..stats import checks
 from ..stats.distributions import t_sf
 from ..stats.multiple import holm
 from ..stats.power import t_isf
@@ -183,17 +188,16 @@ def summarise(tr, *, alpha: float, size: int) -> dict:
         m, lo, hi = _t_interval(le, level)
         out["efficiency"] = {"value": _exp(m), "ci": None if lo is None else [_exp(lo), _exp(hi)],
                              "log_rounds": le.tolist()}
-    b, blo, bhi = _t_interval(Bs[:, -1], level)
-    # an exact estimator's error is rounding, not a bias a user could see: not tested
-    out["bias"] = {"value": b, "ci": None if blo is None else [blo, bhi], "p": 1.0 if exact else _t_p(Bs[:, -1]),
-                   "significant": False}
-    f2 = _floor_rounds(spp, M)
+    out["bias"] = _bias_test(tr, Bs[:, -1], level, exact)
+    f2, how = _floor_moments(tr), "the top rung's squared error less its moments' variance"
+    if f2 is None:
+        f2, how = _floor_rounds(spp, M), "the top two rungs' fit"
     if f2 is None or exact:
         out["floor"] = {"value": None, "f2": None, "ci": None, "p": 1.0, "significant": False}
     else:
         m, lo, hi = _t_interval(f2, level)
         out["floor"] = {"value": math.sqrt(max(m, 0.0)), "f2": m, "ci": [lo, hi], "p": _t_p_greater(f2),
-                        "significant": False}
+                        "significant": False, "from": how}
     out["curve"] = [(r["seconds"], r["rrmse"]) for r in rungs]
     # theory's per-sample variance where the catalogue has it
     e = A.get(tr.scene)
@@ -207,6 +211,42 @@ def summarise(tr, *, alpha: float, size: int) -> dict:
             out["theory_variance"] = float(np.mean(img[w] / tr.ref.value[w] ** 2))
     out["_verdict_inputs"] = (tr, overhead, per_spp)
     return out
+
+
+def _bias_test(tr, bias_rounds, level: float, exact: bool) -> dict:
+    """The mean bias at the top rung: the suite's image-mean test over the rounds' top renders
+    (their spread pooled over the pixels where the renderer declares them independent, with
+    Johnson's skewness correction from the pixels' third cumulants), else the t test over the
+    rounds' mean relative errors. An exact estimator's error is rounding, not a bias a user could
+    see: not tested."""
+    b, blo, bhi = _t_interval(bias_rounds, level)
+    if exact or len(tr.top) < 2 or tr.ref is None:
+        return {"value": b, "ci": None if blo is None else [blo, bhi], "p": 1.0 if exact else _t_p(bias_rounds),
+                "significant": False, "test": "t over rounds"}
+    st = stack(tr.top)
+    res = checks.global_mean_test(st.means, tr.ref.value, tr.ref.mask, 1 - level,
+                                  independent_pixels=bool(tr.spec.independent_pixels))
+    return {"value": res.bias, "ci": list(res.ci), "p": float(res.p_value), "significant": False,
+            "test": "image mean" + (", pooled over independent pixels" if res.assumes_independent_pixels else "")}
+
+
+def _floor_moments(tr):
+    """Per round, the squared error floor f^2 at the top rung from the renderer's moments, where it
+    reports them: the mean over pixels of e^2 - s^2 / N, e the pixel's relative error and s^2 its
+    samples' unbiased variance (relative). e^2 - s^2 / N is the mean over pairs of distinct samples
+    of the product of their errors, so E f^2 = the mean squared bias of the pixels exactly, 0 for an
+    unbiased estimator whatever the sign pattern of a bias; and a rare large sample enters e^2 and
+    s^2 / N alike, so it nearly cancels (the two-rung fit's squared errors carry it whole). None
+    without moments."""
+    if not tr.top or tr.ref is None or any(b.second_moment is None or b.spp < 2 for b in tr.top):
+        return None
+    w = tr.ref.mask[..., None] & (tr.ref.value > 0)
+    r = tr.ref.value[w]
+    out = []
+    for b in tr.top:
+        e = (b.mean[w] - r) / r
+        out.append(float(np.mean(e * e - b.sample_variance()[w] / (b.spp * r * r))))
+    return np.asarray(out)
 
 
 def _floor_rounds(spp, M):

@@ -133,3 +133,56 @@ def test_a_verdicts_predicted_cost_reads_an_independent_images_only_renderers_pi
     truth = samples(trace(400))
     ratios = [samples(trace(3)) / truth for _ in range(20)]
     assert all(1 / 1.35 < r < 1.35 for r in ratios), ratios
+
+
+def _trace_of(samples, ref_value):
+    """A Trace whose top rung's rounds are the given per-sample values (rounds, N, H, W, 3)."""
+    from types import SimpleNamespace
+
+    from harness.batch import Batch
+    from harness.bench.measure import Trace
+    from harness.renderers.spec import RendererSpec
+    tr = Trace("open-furnace-diffuse", RendererSpec.parse("reference:light"))
+    tr.ref = SimpleNamespace(value=ref_value, mask=np.ones(ref_value.shape[:2], bool))
+    for r, x in enumerate(samples):
+        tr.top.append(Batch(mean=x.mean(0), spp=x.shape[0], seed=r, second_moment=(x * x).mean(0),
+                            third_moment=(x ** 3).mean(0)))
+    return tr
+
+
+def test_the_moments_floor_is_the_mean_over_sample_pairs_of_the_errors_product():
+    """Per round, e^2 - s^2 / N (s^2 the unbiased sample variance) is, per pixel, the mean over
+    ordered pairs i != j of d_i d_j (d = relative error of a sample): its expectation is the
+    pixel's squared bias, whatever the samples' distribution. Checked against that sum directly,
+    on lognormal samples with a checkerboard bias."""
+    from harness.bench.analysis import _floor_moments
+    rng = np.random.default_rng(3)
+    ref = np.full((4, 4, 3), 2.0)
+    sign = np.where(np.add.outer(np.arange(4), np.arange(4)) % 2 == 0, 1.0, -1.0)[None, None, :, :, None]
+    x = ref * (1 + 0.05 * sign) * rng.lognormal(-0.5, 1.0, (3, 7, 4, 4, 3))   # 3 rounds of 7 spp
+    got = _floor_moments(_trace_of(x, ref))
+    d = x / ref - 1
+    N = d.shape[1]
+    pairs = (d.sum(1) ** 2 - (d * d).sum(1)) / (N * (N - 1))               # sum_{i != j} d_i d_j / (N (N - 1))
+    assert got == pytest.approx(pairs.reshape(3, -1).mean(1), rel=1e-9, abs=1e-12)
+
+
+def test_the_moments_floor_is_unbiased_where_the_two_rung_fit_is_not_needed():
+    """Over many rounds of a heavy-tailed unbiased estimator the moments' floor averages to 0
+    within its standard error, and with a +-3% checkerboard to 0.03^2; the variance without
+    Bessel's N / (N - 1) (a planted error) leaves v / N^2 and is seen as a floor."""
+    from harness.bench.analysis import _floor_moments
+    rng = np.random.default_rng(5)
+    ref = np.full((8, 8, 3), 1.0)
+    R, N = 400, 8
+    x = rng.lognormal(-0.5, 1.0, (R, N, 8, 8, 3))                            # mean 1, relative variance e - 1
+    f0 = _floor_moments(_trace_of(x, ref))
+    se = f0.std(ddof=1) / math.sqrt(R)
+    assert abs(f0.mean()) < 4 * se
+    sign = np.where(np.add.outer(np.arange(8), np.arange(8)) % 2 == 0, 1.0, -1.0)[None, None, :, :, None]
+    f1 = _floor_moments(_trace_of(x * (1 + 0.03 * sign), ref))
+    assert f1.mean() == pytest.approx(0.03 ** 2, abs=4 * f1.std(ddof=1) / math.sqrt(R))
+    # the planted error: the variance without Bessel's correction, E = v / N^2 = (e - 1) / 64
+    d = x - 1
+    wrong = ((d.mean(1) ** 2) - (d * d).mean(1) / N + d.mean(1) ** 2 / N).reshape(R, -1).mean(1)
+    assert wrong.mean() > 0.5 * (math.e - 1) / N ** 2 and wrong.mean() > 4 * wrong.std(ddof=1) / math.sqrt(R)

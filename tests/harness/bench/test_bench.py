@@ -65,6 +65,8 @@ def test_a_planted_bias_is_a_floor_that_no_budget_gets_below(bench):
     ok = _by(bench, "reference:mis-power")
     assert not ok["bias"]["significant"]
     assert ok["time_to_error"]["0.01"]["seconds"] > 0
+    # the suite's image-mean test, its spread pooled over our tracer's independent pixels
+    assert g["bias"]["test"] == ok["bias"]["test"] == "image mean, pooled over independent pixels"
     tv = ok["time_to_verdict"]
     assert tv["0.001"]["seconds"] > tv["0.01"]["seconds"] > 0     # 10x smaller bias: ~100x the samples
 
@@ -128,6 +130,7 @@ def test_an_error_that_does_not_fall_with_n_is_an_rmse_floor_even_without_a_mean
     ok, bad = res["scenes"][0]["contestants"]
     assert not ok["floor"]["significant"] and not ok["bias"]["significant"]
     assert bad["floor"]["significant"] and bad["floor"]["value"] == pytest.approx(0.02, rel=0.25)
+    assert bad["floor"]["from"] == ok["floor"]["from"] == "the top rung's squared error less its moments' variance"
     assert not bad["bias"]["significant"]                      # the checkerboard averages out
     assert bad["time_to_error"]["0.01"]["how"] == "never: error floor"
 
@@ -142,6 +145,7 @@ def test_a_biased_contestant_is_marked_in_the_ranking(tmp_path, capsys):
     d = json.loads((tmp_path / "b.json").read_text())
     rows = {r["renderer"]: r for r in d["scenes"][0]["contestants"]}
     assert rows["python:toy_renderers:biased"]["bias"]["significant"]
+    assert rows["python:toy_renderers:biased"]["floor"]["from"] == "the top two rungs' fit"     # images only
     assert not rows["reference:mis-power"]["bias"]["significant"]
     line = next(ln for ln in out.splitlines() if ln.strip().startswith("open-furnace-diffuse:"))
     import re

@@ -35,3 +35,24 @@ def test_theory_claims_false_alarm_rate_and_power():
     assert alarms <= 2
     assert floors <= 2
     assert caught == 20
+
+
+def test_a_heavy_tailed_estimator_is_not_marked_and_a_small_bias_on_it_is():
+    """Light sampling of the GGX furnace (a light sample that lands in the lobe's peak is a rare,
+    large one) at small ladders, where the round means are skewed: the bench alone on it marks no
+    bias or floor beyond its family's 1%, and a planted +1.5% (gain 1.015) at 64 spp is marked in
+    most seeds. (Measured 2026-12-25 over 1000 seeds at 32 and at 64 spp: 8 and 6 marked, where
+    the t test over 8 round means and the two-rung fit marked 14 and 12; the planted gain 169 of
+    200, against their 74; docs/findings/bench-default.md.)"""
+    def bench(spec, spp, seed):
+        res = run_bench(BenchSettings(scenes=("ggx-furnace",), specs=(RendererSpec.parse(spec),), rounds=8, size=16,
+                                      spp=spp, seed=seed, mitsuba=False, workers=1))
+        c = res["scenes"][0]["contestants"][0]
+        return c["bias"]["significant"] or c["floor"]["significant"]
+    marked = sum(bench("reference:light", 32, seed) for seed in range(100))
+    caught = sum(bench("reference:light?gain=1.015", 64, seed) for seed in range(40))
+    print(f"ggx-furnace / light: marked in {marked} of 100 benches at 32 spp; gain 1.015 marked in {caught} of 40 "
+          "at 64 spp")
+    # P(Binomial(100, 0.01) > 4) = 0.003; at the measured power 0.845, P(Binomial(40, 0.845) < 26) < 0.001
+    assert marked <= 4
+    assert caught >= 26
