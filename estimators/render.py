@@ -37,8 +37,9 @@ class SampleAudit:
     def nonfinite(self) -> int:
         return self.counts["nonfinite"]
 
-    def add(self, L, a: int, spp: int, width: int, scale: float = 1.0) -> np.ndarray:
-        """Audit the samples L (channels, n) of paths a .. a + n - 1 (numbered pixel by pixel);
+    def add(self, L, a: int, spp: int, width: int, scale: float = 1.0, pixels=None) -> np.ndarray:
+        """Audit the samples L (channels, n) of paths a .. a + n - 1 (numbered pixel by pixel, over
+        the flat pixel indices ``pixels`` where only those are traced);
         ``scale``: the fast kernel's one-channel L times its colour's largest channel (a column,
         one per row of L, where its rows are classes of different colours). Returns
         which samples are finite (the caller zeroes the others), or None where all are.
@@ -64,7 +65,7 @@ class SampleAudit:
             self.counts[kind] += n
             if kind not in self.first:
                 j = a + int(np.argmax(m))
-                row, col = divmod(j // spp, width)
+                row, col = divmod(int(j // spp if pixels is None else pixels[j // spp]), width)
                 self.first[kind] = (int(row), int(col), int(j % spp))
         return fin
 
@@ -123,13 +124,17 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
     memory is bounded and the result depends on nothing but (scene, cfg, spp,
     seed). The general loop takes a window of ``cfg.chunk`` paths at a time;
     the fast kernel about ``WINDOW_CHUNKS`` chunks (whole pixels where spp
-    allows), admitting paths into a pool of ``cfg.chunk`` live ones as others end."""
+    allows), admitting paths into a pool of ``cfg.chunk`` live ones as others end. The fast
+    kernel traces no path of a pixel whose every ray leaves the scene (``FastTracer.dark``):
+    its sums are 0, and the paths are numbered over the other pixels."""
     tracer = tracer_for(scene, cfg)
     fast = isinstance(tracer, FastTracer)
     cam = scene.camera
     H, W = cam.height, cam.width
     npix = H * W
-    total = npix * spp
+    # the fast kernel's dark pixels see nothing (every sample 0): paths are numbered over the others
+    live = np.flatnonzero(~tracer.dark) if fast and tracer.dark is not None else None
+    total = (npix if live is None else live.size) * spp
     window = cfg.chunk
     if fast:
         window *= WINDOW_CHUNKS
@@ -143,7 +148,7 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
     # per class, and the classes' colours scale them at the end (a third or two thirds of the
     # work of summing three channels)
     palette = tracer.palette if fast else None
-    sums = np.zeros((3, 3 if palette is None else len(palette), npix))
+    sums = np.zeros((3, 3 if palette is None else len(palette), npix if live is None else live.size))
     audit = SampleAudit(scene.absurd_sample)
     origin = np.asarray(cam.origin, float)
 
@@ -157,7 +162,7 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
             uv = np.full((2, b - a), 0.5)
         return rows, cols, uv
 
-    rays = FilmRays(cam, spp, cfg.pixel, tracer.dt) if fast else None
+    rays = FilmRays(cam, spp, cfg.pixel, tracer.dt, live) if fast else None
     for wi in range(n_win):
         # the fast kernel draws ~7 numbers per vertex: SFC64 is the fastest of NumPy's generators
         rng = np.random.Generator((np.random.SFC64 if fast else np.random.PCG64)(seqs[wi]))
@@ -182,10 +187,14 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
             d = cam.directions(rows, cols, uv[0], uv[1])
             L = tracer.trace(np.broadcast_to(origin, d.shape), d, rng).T
         finite = audit.add(L, a, spp, W, 1.0 if palette is None else
-                           float(palette.max()) if len(palette) == 1 else palette.max(axis=1)[:, None])
+                           float(palette.max()) if len(palette) == 1 else palette.max(axis=1)[:, None], live)
         if finite is not None and not finite.all():
             L[:, ~finite] = 0.0
         add_moments(sums, L, a, spp)
+    if live is not None:
+        full = np.zeros(sums.shape[:2] + (npix,))
+        full[:, :, live] = sums
+        sums = full
     if palette is not None:
         powers = palette[None, :, :] ** np.arange(1, 4)[:, None, None]      # (power, class, channel)
         rgb = sums[:, :1] * powers[:, 0, :, None]

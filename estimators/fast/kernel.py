@@ -38,7 +38,9 @@ apply) on it at 40-100 ns per vertex. How (each step measured, after
   points of the sphere G / p_l and a BSDF hit's ratio p_l / (q p_b) are
   constants, so only q varies (lean chord mode; light points take their
   uniforms from a stream of their own, so none are drawn there and the main
-  stream stays the plain computation's);
+  stream stays the plain computation's); no camera ray through a pixel whose
+  every ray leaves the scene (its samples are 0: ``dark`` pixels, which
+  ``render_sums`` skips);
   with grey albedos and one light colour, or one tinted plane under lights
   of one colour (``nc = 1``), throughput and radiance are one row each and
   the colour of each path's class is applied to the per-pixel sums
@@ -57,6 +59,7 @@ from .. import sampling as S
 from ..compiled import Compiled, light_selection
 from ..config import EDGE_FAULTS
 from ..config import EstimatorConfig
+from ..film import dark_pixels
 from ..precision import precision
 from ..tracer import hard_depth
 from .geometry import Geometry
@@ -82,6 +85,13 @@ def ineligible(C: Compiled, cfg: EstimatorConfig) -> str | None:
         if comps and (len(comps) != 1 or comps[0].kind != "lambertian" or comps[0].weight != 1.0):
             return "a material is not plain Lambertian or black"
     return None
+
+
+def _bounds(C: Compiled) -> tuple[list, list]:
+    """The shapes of C as :func:`~estimators.film.dark_pixels` takes them: spheres (each disk's
+    bounding sphere among them) and rectangles."""
+    spheres = [(c, r) for c, r in zip(C.sph_c, C.sph_r)] + [(c, r) for c, r in zip(C.disk_c, C.disk_r)]
+    return spheres, list(zip(C.rect_c, C.rect_e0, C.rect_e1))
 
 
 class FastTracer:
@@ -175,15 +185,20 @@ class FastTracer:
         # chord mode's G / p_l of light sampling by area, without the pick: A / (4 R^2) (``_nee``)
         self._chord_g = C.lights[0].area / (4.0 * self._sphere.r ** 2) if self.chord and C.n_lights else None
         self.n_obj = n_obj
+        # pixels whose every ray leaves the scene: with no environment light their samples are 0,
+        # and ``render_sums`` traces none of them (None: no such pixel)
+        self.dark = dark_pixels(C.scene.camera, *_bounds(C)) if shortcuts else None
 
     @property
     def shortcuts(self) -> tuple[str, ...]:
         """The shortcuts this scene and configuration take (the module docstring): ``classes``
         (one radiance row per colour class), ``chord`` (the enclosure's next vertex sampled as a
         point of the sphere), ``constant light terms`` (there G / p_l and the MIS ratio of a
-        BSDF hit are constants: no light-sampling geometry, no densities)."""
+        BSDF hit are constants: no light-sampling geometry, no densities), ``dark pixels`` (pixels
+        whose every ray leaves the scene are not traced: their samples are 0)."""
         return tuple(name for name, on in (("classes", self.palette is not None), ("chord", self.chord),
-                                           ("constant light terms", self.lean and self.nee_const)) if on)
+                                           ("constant light terms", self.lean and self.nee_const),
+                                           ("dark pixels", self.dark is not None)) if on)
 
     # ------------------------------------------------------------ estimator pieces
     def _weight(self, r, x=None):

@@ -14,6 +14,7 @@ from analytic_scenes.model import Lambertian, Rectangle
 from estimators import ConfigError, applicable, get_variant
 from estimators.compiled import compile_scene
 from estimators.fast import FastTracer, ineligible
+from estimators.fast.geometry import Geometry
 from estimators.film import FilmRays
 from estimators.moments import add_moments
 from estimators.theory import finite_variance
@@ -276,7 +277,99 @@ def test_which_scenes_take_which_shortcut():
     assert tracer(c).shortcuts == ("classes", "chord", "constant light terms")
     assert tracer(c, "broken:cosine-as-uniform").shortcuts == ("classes", "chord")
     assert tracer(c, "uniform").shortcuts == ("classes",)
-    assert tracer(A.get("sphere-light-plane").scene(8, 8)).shortcuts == ("classes",)
+    assert tracer(A.get("sphere-light-plane").scene(8, 8)).shortcuts == ("classes", "dark pixels")
+    assert tracer(A.get("rect-lights-plane").scene(8, 8)).shortcuts == ("dark pixels",)
+    assert FastTracer(compile_scene(c), get_variant("mis-power"), shortcuts=False).shortcuts == ()
+
+
+def _footprint_rays(cam, pixels, per=64, seed=0):
+    """Rays (3, n) through the footprints of ``pixels``: ``per`` each, the four corners (the
+    last float below 1 for the far edges) and uniform offsets."""
+    rng = np.random.default_rng(seed)
+    rows, cols = np.divmod(np.repeat(pixels, per), cam.width)
+    u, v = rng.random((2, rows.size))
+    top = np.nextafter(1.0, 0.0)
+    for k, (a, b) in enumerate(((0.0, 0.0), (top, 0.0), (0.0, top), (top, top))):
+        u[k::per], v[k::per] = a, b
+    return np.ascontiguousarray(cam.directions(rows, cols, u, v).T)
+
+
+@pytest.mark.parametrize("scene_name", ["sphere-light-plane", "disk-light-plane", "rect-lights-plane", "small-plane",
+                                        "tilted-small-plane"])
+def test_dark_pixels_see_nothing_and_are_most_of_what_sees_nothing(scene_name):
+    """The pixels the kernel skips (``FastTracer.dark``): no ray through their footprint, corners
+    included, meets a shape (the kernel's float64 closest hit); and of the pixels with no such
+    ray among 64, at most 2% are not marked dark (the test is conservative by a margin, not
+    vacuous: on these scenes 40-99% of the pixels are dark)."""
+    s = _small_plane() if "small-plane" in scene_name else A.get(scene_name).scene(48, 32)
+    if scene_name == "tilted-small-plane":
+        plane, light = s.objects
+        tilted = Rectangle((-0.15, -0.15, 0.0), (0.3, 0.0, 0.1), (0.0, 0.25, 0.05))   # edges not orthogonal
+        s = dataclasses.replace(s, objects=(dataclasses.replace(plane, shape=tilted), light))
+    C = compile_scene(s)
+    dark = FastTracer(C, get_variant("mis-power")).dark
+    cam = s.camera
+    g = Geometry(C, np.float64, 1.0)
+    o = np.asarray(cam.origin, float)[:, None]
+    every = np.arange(cam.width * cam.height)
+    hit = np.isfinite(g.intersect(o, _footprint_rays(cam, every), 0.0).t).reshape(-1, 64).any(axis=1)
+    assert not (hit & dark).any(), np.flatnonzero(hit & dark)
+    assert 0.4 <= dark.mean() and np.count_nonzero(~hit & ~dark) <= 0.02 * every.size, (dark.mean(), (~hit & ~dark).sum())
+
+
+def test_dark_pixels_planted_faults_are_seen(monkeypatch):
+    """The check above fails on a pixel test that forgets the footprint (the centre ray alone:
+    some pixel's centre misses every shape while a ray through its corner meets one) and on one
+    that takes a parallelogram's edges for orthogonal (its coordinates as projections on the
+    edges, not the dual basis)."""
+    import estimators.film as F
+
+    def footprint_hits(s):
+        C = compile_scene(s)
+        g = Geometry(C, np.float64, 1.0)
+        every = np.arange(s.camera.width * s.camera.height)
+        o = np.asarray(s.camera.origin, float)[:, None]
+        return C, np.isfinite(g.intersect(o, _footprint_rays(s.camera, every), 0.0).t).reshape(-1, 64).any(axis=1)
+
+    s = A.get("sphere-light-plane").scene(48, 32)
+    C, hit = footprint_hits(s)
+    cam = s.camera
+    every = np.arange(cam.width * cam.height)
+    centre = np.ascontiguousarray(cam.directions(*np.divmod(every, cam.width), np.full(every.size, 0.5),
+                                                 np.full(every.size, 0.5)).T)
+    centre_misses = ~np.isfinite(Geometry(C, np.float64, 1.0).intersect(
+        np.asarray(cam.origin, float)[:, None], centre, 0.0).t)
+    assert (hit & centre_misses).any()
+    plane, light = s.objects
+    slanted = Rectangle((-1.2, -1.0, 0.0), (1.2, 0.0, 0.0), (1.0, 1.6, 0.0))       # a parallelogram
+    s2 = dataclasses.replace(s, objects=(dataclasses.replace(plane, shape=slanted), light))
+    C2, hit2 = footprint_hits(s2)
+    shapes = ([(C2.sph_c[0], C2.sph_r[0])], [(C2.rect_c[0], C2.rect_e0[0], C2.rect_e1[0])])
+    right = F.dark_pixels(cam, *shapes)
+    assert not (hit2 & right).any()
+    monkeypatch.setattr(F.np.linalg, "inv", lambda m: np.diag(1.0 / np.diag(m)))   # the planted fault
+    wrong = F.dark_pixels(cam, *shapes)
+    assert (hit2 & wrong).any()
+
+
+def test_dark_pixels_are_skipped_and_their_sums_are_zero():
+    """render_sums traces no path through a dark pixel: its sums are 0, and the audit's first
+    position of a sample maps through the pixels traced. (That the other pixels keep their
+    distribution is the statistical tests' above: ``render_stack`` renders through render_sums,
+    so the fast kernel is checked against the closed forms and the general loop with its dark
+    pixels skipped.)"""
+    from estimators.render import SampleAudit, render_sums, tracer_for
+    s = A.get("sphere-light-plane").scene(32, 24)
+    cfg = get_variant("mis-power")
+    dark = tracer_for(s, cfg).dark.reshape(24, 32)
+    s1, s2, s3, audit, _, kernel = render_sums(s, cfg, 16, 3)
+    assert kernel == "fast" and np.all(s1[dark] == 0) and np.all(s2[dark] == 0) and audit.nonfinite == 0
+    assert 0.3 < dark.mean() < 0.7 and (s1[~dark].sum(-1) > 0).mean() > 0.9
+    a = SampleAudit(10.0)
+    L = np.zeros((1, 6))
+    L[0, 3] = np.nan
+    a.add(L, 0, 2, 32, pixels=np.array([5, 40, 77]))
+    assert a.first["nonfinite"] == (1, 8, 1)           # pixel 40 = row 1, column 8, its second sample
 
 
 def test_memory_is_bounded_by_windows():
