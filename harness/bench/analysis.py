@@ -220,12 +220,15 @@ def _bias_test(tr, bias_rounds, level: float, exact: bool) -> dict:
     rounds' mean relative errors. An exact estimator's error is rounding, not a bias a user could
     see: not tested."""
     b, blo, bhi = _t_interval(bias_rounds, level)
+    plain = {"value": b, "ci": None if blo is None else [blo, bhi], "p": 1.0 if exact else _t_p(bias_rounds),
+             "significant": False, "test": "t over rounds"}
     if exact or len(tr.top) < 2 or tr.ref is None:
-        return {"value": b, "ci": None if blo is None else [blo, bhi], "p": 1.0 if exact else _t_p(bias_rounds),
-                "significant": False, "test": "t over rounds"}
+        return plain
     st = stack(tr.top)
     res = checks.global_mean_test(st.means, tr.ref.value, tr.ref.mask, 1 - level,
                                   independent_pixels=bool(tr.spec.independent_pixels))
+    if res.skipped:             # (no exact pixel, or image means beyond float64: the rounds' errors say it)
+        return plain
     return {"value": res.bias, "ci": list(res.ci), "p": float(res.p_value), "significant": False,
             "test": "image mean" + (", pooled over independent pixels" if res.assumes_independent_pixels else "")}
 

@@ -186,3 +186,21 @@ def test_the_moments_floor_is_unbiased_where_the_two_rung_fit_is_not_needed():
     d = x - 1
     wrong = ((d.mean(1) ** 2) - (d * d).mean(1) / N + d.mean(1) ** 2 / N).reshape(R, -1).mean(1)
     assert wrong.mean() > 0.5 * (math.e - 1) / N ** 2 and wrong.mean() > 4 * wrong.std(ddof=1) / math.sqrt(R)
+
+
+def test_the_bias_test_is_the_suites_pooled_one_and_falls_back_to_the_rounds():
+    """Over independent pixels the bench's bias test is the suite's image-mean test pooled over
+    them (its p-value, exactly); where that test cannot run (no pixel with an exact answer) the
+    t test over the rounds' errors, not a traceback."""
+    from harness.batch import stack
+    from harness.bench.analysis import _bias_test
+    from harness.stats import checks
+    rng = np.random.default_rng(2)
+    ref = np.full((4, 4, 3), 1.0)
+    tr = _trace_of(rng.lognormal(-0.5, 1.0, (6, 9, 4, 4, 3)), ref)
+    rounds = [float(np.mean(b.mean / ref - 1)) for b in tr.top]
+    got = _bias_test(tr, rounds, 0.99, False)
+    want = checks.global_mean_test(stack(tr.top).means, ref, tr.ref.mask, 0.01, independent_pixels=True)
+    assert got["test"] == "image mean, pooled over independent pixels" and got["p"] == want.p_value
+    tr.ref.mask = np.zeros((4, 4), bool)
+    assert _bias_test(tr, rounds, 0.99, False)["test"] == "t over rounds"
