@@ -15,10 +15,13 @@ Each of our rows names the kernel and the shortcuts the scene let it take
 (``FastTracer.shortcuts``). On A those include the constant light terms: between
 two points of the enclosing sphere light sampling's G / p_l and a BSDF hit's MIS
 ratio are constants, so our kernel computes no light-sampling geometry there,
-which Mitsuba does; ``--computed-light-terms`` adds rows with them computed from
-the sampled points.
+which Mitsuba does. On B they include the dark pixels: 46% of its pixels see
+nothing, and our kernel traces none of their rays, which Mitsuba traces.
+``--like-for-like`` (formerly ``--computed-light-terms``) adds rows on both
+scenes with that work done: the light terms computed from the sampled points,
+every pixel traced.
 
-    python benchmarks/bench_throughput.py [--size 256] [--spp 32] [--rounds 5] [--computed-light-terms]
+    python benchmarks/bench_throughput.py [--size 256] [--spp 32] [--rounds 5] [--like-for-like]
 """
 from __future__ import annotations
 
@@ -90,28 +93,30 @@ class Mitsuba:
 
 
 def _ours(args):
-    scene_name, size, spp, seed, dtype, constants = args
+    scene_name, size, spp, seed, dtype, skips = args
     s = A.get(scene_name).scene(size, size)
     r = ReferenceRenderer("mis-power", dtype=dtype)
     tracer = tracer_for(s, r.config)            # (the one ``render`` uses: kept per process)
     if hasattr(tracer, "lean"):
-        # ``constants=False``: the enclosure's light terms computed from the sampled points, as
-        # Mitsuba computes them (the flags as the tracer set them, or off)
-        own = tracer.__dict__.setdefault("_bench_flags", (tracer.lean, tracer.nee_const))
-        tracer.lean, tracer.nee_const = (own if constants else (False, False))
+        # ``skips=False``: the work Mitsuba does, which the scene lets our kernel skip, done: the
+        # enclosure's light terms computed from the sampled points, and every pixel traced (the
+        # flags as the tracer set them, or off)
+        own = tracer.__dict__.setdefault("_bench_flags", (tracer.lean, tracer.nee_const, tracer.dark))
+        tracer.lean, tracer.nee_const, tracer.dark = (own if skips else (False, False, None))
     b = r.render(s, spp, seed)
     # which kernel ran, and the shortcuts the scene let it take (FastTracer.shortcuts): on A the
-    # constant light terms mean no light-sampling geometry is computed, which Mitsuba computes
+    # constant light terms mean no light-sampling geometry is computed, on B the pixels that see
+    # nothing are not traced; Mitsuba does both
     short = getattr(tracer, "shortcuts", ())
     kernel = b.meta["kernel"]
     return b.seconds, f"{kernel}: {', '.join(short)}" if short else kernel, keep_freed_memory()
 
 
-def ours(ex, workers, scene_name, size, spp, dtype, seed, constants=True):
+def ours(ex, workers, scene_name, size, spp, dtype, seed, skips=True):
     """Paths/s with ``workers`` processes, each rendering its share of the spp (wall time)."""
     per = max(1, spp // workers)
     t0 = time.perf_counter()
-    out = list(ex.map(_ours, [(scene_name, size, per, seed + k, dtype, constants) for k in range(workers)]))
+    out = list(ex.map(_ours, [(scene_name, size, per, seed + k, dtype, skips) for k in range(workers)]))
     return size * size * per * workers / (time.perf_counter() - t0), out[0][1], out[0][2]
 
 
@@ -127,9 +132,10 @@ def main():
     ap.add_argument("--spp", type=int, default=32)
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    ap.add_argument("--computed-light-terms", action="store_true",
-                    help="also time our tracer with the enclosure's constant light terms off (computed from "
-                         "the sampled points, the work Mitsuba does): two more rows on A")
+    ap.add_argument("--like-for-like", "--computed-light-terms", dest="like_for_like", action="store_true",
+                    help="also time our tracer doing the work Mitsuba does that the scene lets it skip: the "
+                         "enclosure's light terms computed from the sampled points (A), every pixel traced "
+                         "(B); two more rows on each scene")
     a = ap.parse_args()
     plain_rows = [(dt, True) for dt in ("float64", "float32")]
     print(f"{a.size}x{a.size}, {a.spp} spp, median of {a.rounds} interleaved rounds; "
@@ -138,8 +144,7 @@ def main():
     # the workers keep freed arrays for reuse, as the furnace command's processes do (estimators.memory)
     with ProcessPoolExecutor(a.workers, initializer=keep_freed_memory) as ex:
         for label, name in SCENES.items():
-            ours_rows = plain_rows + ([(dt, False) for dt in ("float64", "float32")]
-                                      if a.computed_light_terms and name == "closed-furnace-0.5" else [])
+            ours_rows = plain_rows + ([(dt, False) for dt in ("float64", "float32")] if a.like_for_like else [])
             list(ex.map(_ours, [(name, 16, 1, 0, dt, c) for dt, c in ours_rows for _ in range(a.workers)]))
             mits = {v: Mitsuba(name, a.size, a.spp, v) for v in ("llvm_ad_rgb", "scalar_rgb")}
             rates: dict[str, list] = {}
@@ -153,7 +158,7 @@ def main():
                 for dt, c in ours_rows:
                     time.sleep(SETTLE)
                     x, kernel, allocator = ours(ex, a.workers, name, a.size, a.spp, dt, 1000 * r, c)
-                    key = dt if c else f"{dt}, computed"
+                    key = dt if c else f"{dt}, like for like"
                     rates.setdefault(key, []).append(x)
                     names[key] = f"reference mis-power {dt} ({kernel})"
             med = {k: (statistics.median(v) if None not in v else None) for k, v in rates.items()}
