@@ -1,9 +1,10 @@
-"""Camera rays of the fast kernel, as rows (3, n) in the tracer's dtype.
+"""Camera rays of the fast kernel, as rows (3, n) in the tracer's dtype, and the
+pixels none of whose rays meets the scene (which it does not trace).
 
 ``Camera.directions`` rearranged for speed: the per-pixel part is computed
 once per image, and zero basis components cost nothing. A test pins the two
 equal; a change of the camera model must be made in ``Camera.directions``
-and here.
+and here (``dark_pixels`` reads the camera through ``Camera.directions``).
 """
 from __future__ import annotations
 
