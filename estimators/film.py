@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-__all__ = ["FilmRays", "dark_pixels", "DARK_MARGIN"]
+__all__ = ["FilmRays", "dark_pixels", "scene_dark_pixels", "DARK_MARGIN"]
 
 
 class FilmRays:
@@ -152,6 +152,16 @@ def dark_pixels(cam, spheres=(), rects=()) -> np.ndarray | None:
             beyond |= np.all(st[:, a] < -DARK_MARGIN, axis=0) | np.all(st[:, a] > 1 + DARK_MARGIN, axis=0)
         dark &= away | (front & beyond)
     return dark if dark.any() else None
+
+
+def scene_dark_pixels(C) -> np.ndarray | None:
+    """:func:`dark_pixels` of a compiled scene's camera and shapes (spheres, each disk's bounding
+    sphere, rectangles), or None where it has an environment light (a ray that leaves the scene
+    sees it) or no dark pixel."""
+    if C.env is not None:
+        return None
+    spheres = [(c, r) for c, r in zip(C.sph_c, C.sph_r)] + [(c, r) for c, r in zip(C.disk_c, C.disk_r)]
+    return dark_pixels(C.scene.camera, spheres, list(zip(C.rect_c, C.rect_e0, C.rect_e1)))
 
 
 def _angle(a, b):

@@ -15,7 +15,7 @@ from .compiled import compile_scene
 from .config import ConfigError, EstimatorConfig
 from .fast import FastTracer, ineligible
 from . import sampling as S
-from .film import FilmRays
+from .film import FilmRays, scene_dark_pixels
 from .moments import add_moments
 from .tracer import PathTracer
 
@@ -86,7 +86,9 @@ def make_tracer(C, cfg: EstimatorConfig):
         raise ConfigError(f"EstimatorConfig.kernel='fast' cannot render this scene: {why}")
     if cfg.kernel == "fast" or (cfg.kernel == "auto" and C.specialised and why is None):
         return FastTracer(C, cfg)
-    return PathTracer(C, cfg)
+    tracer = PathTracer(C, cfg)
+    tracer.dark = scene_dark_pixels(C)
+    return tracer
 
 
 _LOCAL = threading.local()
@@ -124,16 +126,17 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
     memory is bounded and the result depends on nothing but (scene, cfg, spp,
     seed). The general loop takes a window of ``cfg.chunk`` paths at a time;
     the fast kernel about ``WINDOW_CHUNKS`` chunks (whole pixels where spp
-    allows), admitting paths into a pool of ``cfg.chunk`` live ones as others end. The fast
-    kernel traces no path of a pixel whose every ray leaves the scene (``FastTracer.dark``):
-    its sums are 0, and the paths are numbered over the other pixels."""
+    allows), admitting paths into a pool of ``cfg.chunk`` live ones as others end. Neither
+    traces a path of a pixel whose every ray leaves a scene without an environment light
+    (the tracer's ``dark``, :func:`~estimators.film.scene_dark_pixels`): its sums are 0, and the
+    paths are numbered over the other pixels."""
     tracer = tracer_for(scene, cfg)
     fast = isinstance(tracer, FastTracer)
     cam = scene.camera
     H, W = cam.height, cam.width
     npix = H * W
-    # the fast kernel's dark pixels see nothing (every sample 0): paths are numbered over the others
-    live = np.flatnonzero(~tracer.dark) if fast and tracer.dark is not None else None
+    # dark pixels see nothing (every sample 0): paths are numbered over the others
+    live = np.flatnonzero(~tracer.dark) if tracer.dark is not None else None
     total = (npix if live is None else live.size) * spp
     window = cfg.chunk
     if fast:
@@ -155,6 +158,8 @@ def render_sums(scene: Scene, cfg: EstimatorConfig, spp: int, seed: int):
     def film(a, b, rng):
         """Rows, columns and film offsets of paths a..b-1."""
         pix = np.arange(a, b) // spp
+        if live is not None:
+            pix = live[pix]
         rows, cols = np.divmod(pix, W)
         if cfg.pixel == "box":
             uv = rng.random((2, b - a))

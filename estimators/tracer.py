@@ -139,6 +139,9 @@ class PathTracer:
         self.truncated = 0
         self.hard_depth = hard_depth(C, cfg)
         self.env_li = next((i for i, lt in enumerate(C.lights) if lt.kind == "environment"), -1)
+        # pixels whose every ray leaves a scene without an environment light: their samples are 0,
+        # and ``render_sums`` traces none of them (None: no such pixel; set by ``make_tracer``)
+        self.dark = None
 
     # ------------------------------------------------------------ lights
     def _cone_solid_angle(self, cos_max):

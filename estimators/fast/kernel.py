@@ -59,7 +59,7 @@ from .. import sampling as S
 from ..compiled import Compiled, light_selection
 from ..config import EDGE_FAULTS
 from ..config import EstimatorConfig
-from ..film import dark_pixels
+from ..film import scene_dark_pixels
 from ..precision import precision
 from ..tracer import hard_depth
 from .geometry import Geometry
@@ -85,13 +85,6 @@ def ineligible(C: Compiled, cfg: EstimatorConfig) -> str | None:
         if comps and (len(comps) != 1 or comps[0].kind != "lambertian" or comps[0].weight != 1.0):
             return "a material is not plain Lambertian or black"
     return None
-
-
-def _bounds(C: Compiled) -> tuple[list, list]:
-    """The shapes of C as :func:`~estimators.film.dark_pixels` takes them: spheres (each disk's
-    bounding sphere among them) and rectangles."""
-    spheres = [(c, r) for c, r in zip(C.sph_c, C.sph_r)] + [(c, r) for c, r in zip(C.disk_c, C.disk_r)]
-    return spheres, list(zip(C.rect_c, C.rect_e0, C.rect_e1))
 
 
 class FastTracer:
@@ -185,9 +178,9 @@ class FastTracer:
         # chord mode's G / p_l of light sampling by area, without the pick: A / (4 R^2) (``_nee``)
         self._chord_g = C.lights[0].area / (4.0 * self._sphere.r ** 2) if self.chord and C.n_lights else None
         self.n_obj = n_obj
-        # pixels whose every ray leaves the scene: with no environment light their samples are 0,
-        # and ``render_sums`` traces none of them (None: no such pixel)
-        self.dark = dark_pixels(C.scene.camera, *_bounds(C)) if shortcuts else None
+        # pixels whose every ray leaves the scene: with no environment light (none in this class)
+        # their samples are 0, and ``render_sums`` traces none of them (None: no such pixel)
+        self.dark = scene_dark_pixels(C) if shortcuts else None
 
     @property
     def shortcuts(self) -> tuple[str, ...]:

@@ -352,7 +352,8 @@ def test_dark_pixels_planted_faults_are_seen(monkeypatch):
     assert (hit2 & wrong).any()
 
 
-def test_dark_pixels_are_skipped_and_their_sums_are_zero():
+@pytest.mark.parametrize("kernel", ["fast", "general"])
+def test_dark_pixels_are_skipped_and_their_sums_are_zero(kernel):
     """render_sums traces no path through a dark pixel: its sums are 0, and the audit's first
     position of a sample maps through the pixels traced. (That the other pixels keep their
     distribution is the statistical tests' above: ``render_stack`` renders through render_sums,
@@ -360,10 +361,10 @@ def test_dark_pixels_are_skipped_and_their_sums_are_zero():
     pixels skipped.)"""
     from estimators.render import SampleAudit, render_sums, tracer_for
     s = A.get("sphere-light-plane").scene(32, 24)
-    cfg = get_variant("mis-power")
+    cfg = get_variant("mis-power").replace(kernel=kernel)
     dark = tracer_for(s, cfg).dark.reshape(24, 32)
-    s1, s2, s3, audit, _, kernel = render_sums(s, cfg, 16, 3)
-    assert kernel == "fast" and np.all(s1[dark] == 0) and np.all(s2[dark] == 0) and audit.nonfinite == 0
+    s1, s2, s3, audit, _, ran = render_sums(s, cfg, 16, 3)
+    assert ran == kernel and np.all(s1[dark] == 0) and np.all(s2[dark] == 0) and audit.nonfinite == 0
     assert 0.3 < dark.mean() < 0.7 and (s1[~dark].sum(-1) > 0).mean() > 0.9
     a = SampleAudit(10.0)
     L = np.zeros((1, 6))
