@@ -189,7 +189,8 @@ def summarise(tr, *, alpha: float, size: int) -> dict:
         out["efficiency"] = {"value": _exp(m), "ci": None if lo is None else [_exp(lo), _exp(hi)],
                              "log_rounds": le.tolist()}
     out["bias"] = _bias_test(tr, Bs[:, -1], level, exact)
-    f2, how = _floor_moments(tr), "the top rung's squared error less its moments' variance"
+    f2, how = (_floor_moments(M[:, -1], v_r, top) if source == "moments" else None), \
+        "the top rung's squared error less its moments' variance"
     if f2 is None:
         f2, how = _floor_rounds(spp, M), "the top two rungs' fit"
     if f2 is None or exact:
@@ -233,23 +234,16 @@ def _bias_test(tr, bias_rounds, level: float, exact: bool) -> dict:
             "test": "image mean" + (", pooled over independent pixels" if res.assumes_independent_pixels else "")}
 
 
-def _floor_moments(tr):
-    """Per round, the squared error floor f^2 at the top rung from the renderer's moments, where it
-    reports them: the mean over pixels of e^2 - s^2 / N, e the pixel's relative error and s^2 its
-    samples' unbiased variance (relative). e^2 - s^2 / N is the mean over pairs of distinct samples
-    of the product of their errors, so E f^2 = the mean squared bias of the pixels exactly, 0 for an
-    unbiased estimator whatever the sign pattern of a bias; and a rare large sample enters e^2 and
-    s^2 / N alike, so it nearly cancels (the two-rung fit's squared errors carry it whole). None
-    without moments."""
-    if not tr.top or tr.ref is None or any(b.second_moment is None or b.spp < 2 for b in tr.top):
-        return None
-    w = tr.ref.mask[..., None] & (tr.ref.value > 0)
-    r = tr.ref.value[w]
-    out = []
-    for b in tr.top:
-        e = (b.mean[w] - r) / r
-        out.append(float(np.mean(e * e - b.sample_variance()[w] / (b.spp * r * r))))
-    return np.asarray(out)
+def _floor_moments(mse, var, n: int):
+    """Per round, the squared error floor f^2 at the top rung (``n`` spp) from the renderer's
+    moments: its mean squared relative error ``mse`` less the mean relative per-sample variance
+    ``var`` / n (both per round, from ``measure.relative_errors``), i.e. the mean over pixels of
+    e^2 - s^2 / N, s^2 the samples' unbiased variance. e^2 - s^2 / N is the mean over pairs of
+    distinct samples of the product of their errors, so E f^2 = the mean squared bias of the pixels
+    exactly, 0 for an unbiased estimator whatever the sign pattern of a bias; and a rare large
+    sample enters e^2 and s^2 / N alike, so it nearly cancels (the two-rung fit's squared errors
+    carry it whole)."""
+    return np.asarray(mse, float) - np.asarray(var, float) / n
 
 
 def _floor_rounds(spp, M):

@@ -294,6 +294,16 @@ def _footprint_rays(cam, pixels, per=64, seed=0):
     return np.ascontiguousarray(cam.directions(rows, cols, u, v).T)
 
 
+def _footprint_hits(s):
+    """The compiled scene and, per pixel, whether any of 64 rays through its footprint meets a
+    shape (the kernel's float64 closest hit)."""
+    C = compile_scene(s)
+    every = np.arange(s.camera.width * s.camera.height)
+    o = np.asarray(s.camera.origin, float)[:, None]
+    t = Geometry(C, np.float64, 1.0).intersect(o, _footprint_rays(s.camera, every), 0.0).t
+    return C, np.isfinite(t).reshape(-1, 64).any(axis=1)
+
+
 @pytest.mark.parametrize("scene_name", ["sphere-light-plane", "disk-light-plane", "rect-lights-plane", "small-plane",
                                         "tilted-small-plane"])
 def test_dark_pixels_see_nothing_and_are_most_of_what_sees_nothing(scene_name):
@@ -306,15 +316,10 @@ def test_dark_pixels_see_nothing_and_are_most_of_what_sees_nothing(scene_name):
         plane, light = s.objects
         tilted = Rectangle((-0.15, -0.15, 0.0), (0.3, 0.0, 0.1), (0.0, 0.25, 0.05))   # edges not orthogonal
         s = dataclasses.replace(s, objects=(dataclasses.replace(plane, shape=tilted), light))
-    C = compile_scene(s)
+    C, hit = _footprint_hits(s)
     dark = FastTracer(C, get_variant("mis-power")).dark
-    cam = s.camera
-    g = Geometry(C, np.float64, 1.0)
-    o = np.asarray(cam.origin, float)[:, None]
-    every = np.arange(cam.width * cam.height)
-    hit = np.isfinite(g.intersect(o, _footprint_rays(cam, every), 0.0).t).reshape(-1, 64).any(axis=1)
     assert not (hit & dark).any(), np.flatnonzero(hit & dark)
-    assert 0.4 <= dark.mean() and np.count_nonzero(~hit & ~dark) <= 0.02 * every.size, (dark.mean(), (~hit & ~dark).sum())
+    assert 0.4 <= dark.mean() and np.count_nonzero(~hit & ~dark) <= 0.02 * hit.size, (dark.mean(), (~hit & ~dark).sum())
 
 
 def test_dark_pixels_planted_faults_are_seen(monkeypatch):
@@ -323,16 +328,8 @@ def test_dark_pixels_planted_faults_are_seen(monkeypatch):
     that takes a parallelogram's edges for orthogonal (its coordinates as projections on the
     edges, not the dual basis)."""
     import estimators.film as F
-
-    def footprint_hits(s):
-        C = compile_scene(s)
-        g = Geometry(C, np.float64, 1.0)
-        every = np.arange(s.camera.width * s.camera.height)
-        o = np.asarray(s.camera.origin, float)[:, None]
-        return C, np.isfinite(g.intersect(o, _footprint_rays(s.camera, every), 0.0).t).reshape(-1, 64).any(axis=1)
-
     s = A.get("sphere-light-plane").scene(48, 32)
-    C, hit = footprint_hits(s)
+    C, hit = _footprint_hits(s)
     cam = s.camera
     every = np.arange(cam.width * cam.height)
     centre = np.ascontiguousarray(cam.directions(*np.divmod(every, cam.width), np.full(every.size, 0.5),
@@ -343,7 +340,7 @@ def test_dark_pixels_planted_faults_are_seen(monkeypatch):
     plane, light = s.objects
     slanted = Rectangle((-1.2, -1.0, 0.0), (1.2, 0.0, 0.0), (1.0, 1.6, 0.0))       # a parallelogram
     s2 = dataclasses.replace(s, objects=(dataclasses.replace(plane, shape=slanted), light))
-    C2, hit2 = footprint_hits(s2)
+    C2, hit2 = _footprint_hits(s2)
     shapes = ([(C2.sph_c[0], C2.sph_r[0])], [(C2.rect_c[0], C2.rect_e0[0], C2.rect_e1[0])])
     right = F.dark_pixels(cam, *shapes)
     assert not (hit2 & right).any()

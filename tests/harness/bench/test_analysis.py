@@ -150,17 +150,24 @@ def _trace_of(samples, ref_value):
     return tr
 
 
+def _moments_floor(tr):
+    """The bench's per-round moments floor of a trace, from the numbers ``measure`` keeps per round."""
+    from harness.bench.analysis import _floor_moments
+    from harness.bench.measure import relative_errors
+    mse, _, var = zip(*(relative_errors(b, tr.ref) for b in tr.top))
+    return _floor_moments(mse, var, tr.top[0].spp)
+
+
 def test_the_moments_floor_is_the_mean_over_sample_pairs_of_the_errors_product():
     """Per round, e^2 - s^2 / N (s^2 the unbiased sample variance) is, per pixel, the mean over
     ordered pairs i != j of d_i d_j (d = relative error of a sample): its expectation is the
     pixel's squared bias, whatever the samples' distribution. Checked against that sum directly,
     on lognormal samples with a checkerboard bias."""
-    from harness.bench.analysis import _floor_moments
     rng = np.random.default_rng(3)
     ref = np.full((4, 4, 3), 2.0)
     sign = np.where(np.add.outer(np.arange(4), np.arange(4)) % 2 == 0, 1.0, -1.0)[None, None, :, :, None]
     x = ref * (1 + 0.05 * sign) * rng.lognormal(-0.5, 1.0, (3, 7, 4, 4, 3))   # 3 rounds of 7 spp
-    got = _floor_moments(_trace_of(x, ref))
+    got = _moments_floor(_trace_of(x, ref))
     d = x / ref - 1
     N = d.shape[1]
     pairs = (d.sum(1) ** 2 - (d * d).sum(1)) / (N * (N - 1))               # sum_{i != j} d_i d_j / (N (N - 1))
@@ -171,16 +178,15 @@ def test_the_moments_floor_is_unbiased_where_the_two_rung_fit_is_not_needed():
     """Over many rounds of a heavy-tailed unbiased estimator the moments' floor averages to 0
     within its standard error, and with a +-3% checkerboard to 0.03^2; the variance without
     Bessel's N / (N - 1) (a planted error) leaves v / N^2 and is seen as a floor."""
-    from harness.bench.analysis import _floor_moments
     rng = np.random.default_rng(5)
     ref = np.full((8, 8, 3), 1.0)
     R, N = 400, 8
     x = rng.lognormal(-0.5, 1.0, (R, N, 8, 8, 3))                            # mean 1, relative variance e - 1
-    f0 = _floor_moments(_trace_of(x, ref))
+    f0 = _moments_floor(_trace_of(x, ref))
     se = f0.std(ddof=1) / math.sqrt(R)
     assert abs(f0.mean()) < 4 * se
     sign = np.where(np.add.outer(np.arange(8), np.arange(8)) % 2 == 0, 1.0, -1.0)[None, None, :, :, None]
-    f1 = _floor_moments(_trace_of(x * (1 + 0.03 * sign), ref))
+    f1 = _moments_floor(_trace_of(x * (1 + 0.03 * sign), ref))
     assert f1.mean() == pytest.approx(0.03 ** 2, abs=4 * f1.std(ddof=1) / math.sqrt(R))
     # the planted error: the variance without Bessel's correction, E = v / N^2 = (e - 1) / 64
     d = x - 1
